@@ -1,0 +1,48 @@
+//! # footfall-hal
+//!
+//! What the Footfall controller needs from a biped robot, and nothing about how a robot provides it.
+//!
+//! A planar biped on a boom: two legs, each with a hip and (on the 5-link robot) a knee, a foot
+//! switch per leg, and the boom's measurement of the hip position. The controller reads one
+//! [`Sensors`] snapshot per tick and answers with one [`Command`]:
+//!
+//! ```text
+//!  robot ──read_sensors──► Sensors { joints, contacts, hip, each with its time stamp }
+//!    ▲                              │
+//!    │                     Controller::tick(now, &sensors)
+//!    └──────apply────────── Command::Torques(JointTorques) | Command::TorqueOff
+//! ```
+//!
+//! - [`robot`]: the capability traits ([`robot::JointEncoders`], [`robot::FootContacts`],
+//!   [`robot::Boom`], [`robot::JointMotors`]), their error idiom (the one of embedded-hal 1.0), and
+//!   the glue [`robot::read_sensors`] / [`robot::apply`].
+//! - [`types`]: the values that cross the boundary, in SI units, in `f32`.
+//!
+//! Three implementations are planned behind the same traits: the simulated robot (host-sim,
+//! in-process, lockstep), a bus client generic over [`embedded_can`] (SocketCAN on Linux, a CAN
+//! peripheral on a board), and — on the far side of that bus — the simulator as drive and boom
+//! nodes. [`robot::mock::ScriptedRobot`] is a small test double that shows the shape.
+//!
+//! ```
+//! use footfall_hal::robot::{apply, read_sensors, mock::ScriptedRobot};
+//! use footfall_hal::types::{Command, Instant, JointTorques, Topology};
+//!
+//! let mut robot = ScriptedRobot::new(Topology::HipsAndKnees);
+//! robot.set_time(Instant::from_ticks(1_000));
+//! let sensors = read_sensors(&mut robot).unwrap();
+//! assert_eq!(sensors.now, Instant::from_ticks(1_000));
+//! // A controller would compute this from `sensors`.
+//! apply(&mut robot, &Command::Torques(JointTorques::ZERO)).unwrap();
+//! apply(&mut robot, &Command::TorqueOff).unwrap();
+//! assert!(robot.torque_is_off());
+//! ```
+#![no_std]
+#![cfg_attr(docsrs, feature(doc_cfg))]
+
+#[cfg(feature = "std")]
+extern crate std;
+
+pub mod robot;
+pub mod types;
+
+pub use embedded_can;
