@@ -1,3 +1,22 @@
 //! # footfall-sim
 //!
-//! The simulator of the paper's 3-link and 5-link bipeds (being written; see issue 3).
+//! The simulator of the paper's 3-link and 5-link bipeds on a boom (f64 physics), behind the
+//! same `footfall-hal` traits the controller runs against on the real robot.
+//!
+//! - [`model`]: the robot description (Tables I and II built in, TOML files for others).
+//! - [`dynamics`]: equations of motion of a planar tree of rigid links (mass matrix and bias forces).
+//! - [`contact`]: the ground plane with slope, compliant normal force, regularised Coulomb friction.
+//! - [`world`]: the state, the fixed-step integrator with sub-steps per control tick, stand mode.
+//! - [`robot`]: the simulated robot behind the HAL traits: torque limits, encoders, foot switches, boom.
+//! - [`scenario`]: scenario files (robot, mode, slope, initial state, controller, sensors).
+//! - [`trace`]: the CSV trajectory log.
+//! - [`render`]: stick figures on the slope (the paper's Figs. 3, 4, 8, 12).
+
+pub mod contact;
+pub mod dynamics;
+pub mod model;
+pub mod render;
+pub mod robot;
+pub mod scenario;
+pub mod trace;
+pub mod world;
