@@ -130,7 +130,8 @@ pub struct JointState {
 pub struct HipPosition {
     /// Horizontal position, m, positive in the walking direction.
     pub x_m: f32,
-    /// Height above the ground's reference point, m.
+    /// Height of the hip above the ground surface directly below it, m (on flat ground, the boom's
+    /// height reading; on a slope, the simulator reports the height above the slope).
     pub z_m: f32,
 }
 
