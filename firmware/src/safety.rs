@@ -1,1 +1,424 @@
-//! (being written)
+//! The safety gate: the first thing every tick does.
+//!
+//! A reading that cannot be trusted, a joint beyond its mechanical limit, or a fall puts the robot
+//! in torque-off, and it stays there — *latched* — until someone calls [`SafetyGate::reset`].
+//! The gate is deliberately dumb: it knows nothing about gait or learning, only about what a
+//! sensor snapshot may look like on a robot that is safe to drive.
+//!
+//! Checks, in order (the first that fails is the fault reported):
+//! 1. every reading present on this robot is finite ([`FaultCode::NonFinite`]);
+//! 2. every reading is physically plausible for a sensor — outside that it is a broken sensor or
+//!    a corrupt frame, not a robot state ([`FaultCode::OutOfRange`]);
+//! 3. every reading is fresh: measured no longer than `stale_timeout_us` before `now`
+//!    ([`FaultCode::Stale`]) — a bus node that stopped answering shows up here;
+//! 4. every joint is inside its mechanical limits ([`FaultCode::JointLimit`]);
+//! 5. the hip is above `fall_height_m` ([`FaultCode::Fall`]).
+
+use footfall_hal::types::{Instant, Joint, Sensors};
+
+/// Why the gate latched torque-off. The numbers are stable: they go on the bus in heartbeats
+/// and into logs, so a number is never reused for another meaning.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum FaultCode {
+    /// A reading was NaN or infinite.
+    NonFinite = 1,
+    /// A reading was outside what the sensor can physically report.
+    OutOfRange = 2,
+    /// A reading was older than the stale timeout.
+    Stale = 3,
+    /// A joint was beyond its mechanical limit.
+    JointLimit = 4,
+    /// The hip fell below the fall height.
+    Fall = 5,
+    /// The robot implementation returned an error (bus failure, device fault).
+    RobotError = 6,
+    /// An operator or a bus node asked for an emergency stop.
+    EmergencyStop = 7,
+}
+
+impl FaultCode {
+    /// The stable numeric code.
+    pub const fn code(self) -> u8 {
+        self as u8
+    }
+
+    /// The fault for a numeric code, if it is one.
+    pub const fn from_code(code: u8) -> Option<FaultCode> {
+        Some(match code {
+            1 => FaultCode::NonFinite,
+            2 => FaultCode::OutOfRange,
+            3 => FaultCode::Stale,
+            4 => FaultCode::JointLimit,
+            5 => FaultCode::Fall,
+            6 => FaultCode::RobotError,
+            7 => FaultCode::EmergencyStop,
+            _ => return None,
+        })
+    }
+
+    /// A short description.
+    pub const fn description(self) -> &'static str {
+        match self {
+            FaultCode::NonFinite => "a reading was NaN or infinite",
+            FaultCode::OutOfRange => "a reading was outside the sensor's range",
+            FaultCode::Stale => "a reading was stale",
+            FaultCode::JointLimit => "a joint was beyond its limit",
+            FaultCode::Fall => "the robot fell",
+            FaultCode::RobotError => "the robot reported an error",
+            FaultCode::EmergencyStop => "emergency stop",
+        }
+    }
+}
+
+impl core::fmt::Display for FaultCode {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.description())
+    }
+}
+
+/// Which reading caused a fault.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Source {
+    /// A joint encoder.
+    Joint(Joint),
+    /// A foot switch, by leg index (0 left, 1 right).
+    Contact(u8),
+    /// The boom's hip position.
+    Hip,
+    /// Not a reading: the robot itself, or an operator.
+    Robot,
+}
+
+/// A latched fault: what and where, and when it was seen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Fault {
+    /// What went wrong.
+    pub code: FaultCode,
+    /// Which reading.
+    pub source: Source,
+    /// When the gate saw it.
+    pub at: Instant,
+}
+
+/// A closed interval.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Range {
+    /// Lower bound (inclusive).
+    pub min: f32,
+    /// Upper bound (inclusive).
+    pub max: f32,
+}
+
+impl Range {
+    /// `[min, max]`.
+    pub const fn new(min: f32, max: f32) -> Range {
+        Range { min, max }
+    }
+
+    /// Whether `v` is inside.
+    pub fn contains(&self, v: f32) -> bool {
+        v >= self.min && v <= self.max
+    }
+}
+
+/// Limits of the safety gate. The defaults fit both of the paper's robots.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SafetyConfig {
+    /// A reading older than this is stale, µs. 5 ms: five control periods, long enough to ride
+    /// out one lost CAN frame, short enough that a falling leg moves < 1 cm in it.
+    pub stale_timeout_us: u32,
+    /// Joint angles a sensor can report at all, rad; outside is a sensor fault.
+    pub angle_sensor_range_rad: Range,
+    /// Joint velocities a sensor can report, rad/s; outside is a sensor fault.
+    pub velocity_sensor_range_rad_s: Range,
+    /// Hip heights the boom can report, m.
+    pub hip_z_sensor_range_m: Range,
+    /// Hip x positions the boom can report, m (a boom of a few metres radius, unwound).
+    pub hip_x_sensor_range_m: Range,
+    /// Mechanical limits of the hips, rad. ±70°: far beyond the ±10° pattern, before the thigh
+    /// hits the boom mount.
+    pub hip_limit_rad: Range,
+    /// Mechanical limits of the knees, rad. −50° … 130°: the policy may ask for θ_act down to
+    /// −0.7 rad (−40°), the swing flexes to 60°.
+    pub knee_limit_rad: Range,
+    /// Below this hip height the robot has fallen, m. 0.25 m: under the 0.35 m at which a trial
+    /// ends, so a trial ends (a learning event) before the gate trips (a fault).
+    pub fall_height_m: f32,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        SafetyConfig {
+            stale_timeout_us: 5_000,
+            angle_sensor_range_rad: Range::new(-core::f32::consts::PI, core::f32::consts::PI),
+            velocity_sensor_range_rad_s: Range::new(-200.0, 200.0),
+            hip_z_sensor_range_m: Range::new(-0.5, 2.0),
+            hip_x_sensor_range_m: Range::new(-1000.0, 1000.0),
+            hip_limit_rad: Range::new(-70f32.to_radians(), 70f32.to_radians()),
+            knee_limit_rad: Range::new(-50f32.to_radians(), 130f32.to_radians()),
+            fall_height_m: 0.25,
+        }
+    }
+}
+
+/// The gate: checks each snapshot, latches the first fault.
+#[derive(Debug, Clone)]
+pub struct SafetyGate {
+    config: SafetyConfig,
+    latched: Option<Fault>,
+}
+
+impl SafetyGate {
+    /// A gate with no fault latched.
+    pub fn new(config: SafetyConfig) -> Self {
+        SafetyGate {
+            config,
+            latched: None,
+        }
+    }
+
+    /// The limits in force.
+    pub fn config(&self) -> &SafetyConfig {
+        &self.config
+    }
+
+    /// The latched fault, if any.
+    pub fn fault(&self) -> Option<Fault> {
+        self.latched
+    }
+
+    /// Clears a latched fault. The next [`check`](Self::check) decides afresh.
+    pub fn reset(&mut self) {
+        self.latched = None;
+    }
+
+    /// Latches `code` from outside the sensor checks (a robot error, an e-stop). An earlier
+    /// fault stays the one reported.
+    pub fn trip(&mut self, code: FaultCode, source: Source, at: Instant) -> Fault {
+        *self.latched.get_or_insert(Fault { code, source, at })
+    }
+
+    /// Checks a snapshot. `Err` with the latched fault if this or an earlier check failed.
+    pub fn check(&mut self, now: Instant, sensors: &Sensors) -> Result<(), Fault> {
+        if let Some(fault) = self.latched {
+            return Err(fault);
+        }
+        match self.first_problem(now, sensors) {
+            None => Ok(()),
+            Some((code, source)) => Err(self.trip(code, source, now)),
+        }
+    }
+
+    fn first_problem(&self, now: Instant, s: &Sensors) -> Option<(FaultCode, Source)> {
+        let c = &self.config;
+        let joints = s.topology.joints();
+        let hip = s.hip.value;
+
+        // 1. Finite.
+        for &j in joints {
+            let v = s.joints[j.index()].value;
+            if !v.angle_rad.is_finite() || !v.velocity_rad_s.is_finite() {
+                return Some((FaultCode::NonFinite, Source::Joint(j)));
+            }
+        }
+        if !hip.x_m.is_finite() || !hip.z_m.is_finite() {
+            return Some((FaultCode::NonFinite, Source::Hip));
+        }
+
+        // 2. Physically plausible for the sensor.
+        for &j in joints {
+            let v = s.joints[j.index()].value;
+            if !c.angle_sensor_range_rad.contains(v.angle_rad)
+                || !c.velocity_sensor_range_rad_s.contains(v.velocity_rad_s)
+            {
+                return Some((FaultCode::OutOfRange, Source::Joint(j)));
+            }
+        }
+        if !c.hip_x_sensor_range_m.contains(hip.x_m) || !c.hip_z_sensor_range_m.contains(hip.z_m) {
+            return Some((FaultCode::OutOfRange, Source::Hip));
+        }
+
+        // 3. Fresh. A stamp from the future (clock skew between nodes) counts as fresh.
+        let stale = |stamp: Instant| {
+            now.checked_duration_since(stamp)
+                .is_some_and(|age| age.as_ticks() > u64::from(c.stale_timeout_us))
+        };
+        for &j in joints {
+            if stale(s.joints[j.index()].stamp) {
+                return Some((FaultCode::Stale, Source::Joint(j)));
+            }
+        }
+        for (i, contact) in s.contacts.iter().enumerate() {
+            if stale(contact.stamp) {
+                return Some((FaultCode::Stale, Source::Contact(i as u8)));
+            }
+        }
+        if stale(s.hip.stamp) {
+            return Some((FaultCode::Stale, Source::Hip));
+        }
+
+        // 4. Mechanical limits.
+        for &j in joints {
+            let limit = if j.is_knee() {
+                c.knee_limit_rad
+            } else {
+                c.hip_limit_rad
+            };
+            if !limit.contains(s.joints[j.index()].value.angle_rad) {
+                return Some((FaultCode::JointLimit, Source::Joint(j)));
+            }
+        }
+
+        // 5. Fall.
+        if hip.z_m < c.fall_height_m {
+            return Some((FaultCode::Fall, Source::Hip));
+        }
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use footfall_hal::types::{HipPosition, JointState, Sample, Topology};
+
+    fn at(us: u64) -> Instant {
+        Instant::from_ticks(us)
+    }
+
+    fn healthy(now: Instant, topology: Topology) -> Sensors {
+        let stamp = now;
+        Sensors {
+            now,
+            topology,
+            joints: [Sample {
+                value: JointState {
+                    angle_rad: 0.1,
+                    velocity_rad_s: 0.5,
+                },
+                stamp,
+            }; 4],
+            contacts: [Sample { value: true, stamp }; 2],
+            hip: Sample {
+                value: HipPosition {
+                    x_m: 0.0,
+                    z_m: 0.39,
+                },
+                stamp,
+            },
+        }
+    }
+
+    #[test]
+    fn a_healthy_snapshot_passes() {
+        let mut gate = SafetyGate::new(SafetyConfig::default());
+        assert_eq!(
+            gate.check(at(10), &healthy(at(10), Topology::HipsAndKnees)),
+            Ok(())
+        );
+        assert_eq!(gate.fault(), None);
+    }
+
+    #[test]
+    fn each_fault_is_detected_and_latched_until_reset() {
+        type Breaker = fn(&mut Sensors);
+        let cases: [(FaultCode, Source, Breaker); 9] = [
+            (FaultCode::NonFinite, Source::Joint(Joint::KneeR), |s| {
+                s.joints[3].value.angle_rad = f32::NAN
+            }),
+            (FaultCode::NonFinite, Source::Joint(Joint::HipL), |s| {
+                s.joints[0].value.velocity_rad_s = f32::INFINITY
+            }),
+            (FaultCode::NonFinite, Source::Hip, |s| {
+                s.hip.value.z_m = f32::NAN
+            }),
+            (FaultCode::OutOfRange, Source::Joint(Joint::HipR), |s| {
+                s.joints[2].value.angle_rad = 4.0
+            }),
+            (FaultCode::OutOfRange, Source::Hip, |s| {
+                s.hip.value.z_m = 7.0
+            }),
+            (FaultCode::Stale, Source::Contact(1), |s| {
+                s.contacts[1].stamp = at(0)
+            }),
+            (FaultCode::Stale, Source::Hip, |s| s.hip.stamp = at(1_000)),
+            (FaultCode::JointLimit, Source::Joint(Joint::KneeL), |s| {
+                s.joints[1].value.angle_rad = -1.2
+            }),
+            (FaultCode::Fall, Source::Hip, |s| s.hip.value.z_m = 0.2),
+        ];
+        let now = at(100_000);
+        for (code, source, breaker) in cases {
+            let mut gate = SafetyGate::new(SafetyConfig::default());
+            let mut s = healthy(now, Topology::HipsAndKnees);
+            breaker(&mut s);
+            let fault = gate.check(now, &s).unwrap_err();
+            assert_eq!((fault.code, fault.source), (code, source), "case {code:?}");
+            // Latched: a healthy snapshot does not clear it.
+            let later = at(100_001);
+            assert_eq!(
+                gate.check(later, &healthy(later, Topology::HipsAndKnees)),
+                Err(fault)
+            );
+            gate.reset();
+            assert_eq!(
+                gate.check(later, &healthy(later, Topology::HipsAndKnees)),
+                Ok(())
+            );
+        }
+    }
+
+    #[test]
+    fn staleness_is_measured_against_the_timeout() {
+        let config = SafetyConfig::default();
+        let timeout = u64::from(config.stale_timeout_us);
+        let now = at(1_000_000);
+        let mut s = healthy(now, Topology::HipsAndKnees);
+        s.joints[0].stamp = at(1_000_000 - timeout);
+        assert_eq!(SafetyGate::new(config).check(now, &s), Ok(()));
+        s.joints[0].stamp = at(1_000_000 - timeout - 1);
+        assert_eq!(
+            SafetyGate::new(config).check(now, &s).unwrap_err().code,
+            FaultCode::Stale
+        );
+    }
+
+    #[test]
+    fn absent_knees_of_the_three_link_robot_are_not_checked() {
+        let now = at(50_000);
+        let mut s = healthy(now, Topology::HipsOnly);
+        s.joints[Joint::KneeL.index()] = Sample {
+            value: JointState {
+                angle_rad: f32::NAN,
+                velocity_rad_s: 0.0,
+            },
+            stamp: at(0),
+        };
+        assert_eq!(
+            SafetyGate::new(SafetyConfig::default()).check(now, &s),
+            Ok(())
+        );
+    }
+
+    #[test]
+    fn fault_codes_round_trip_and_are_stable() {
+        for code in 0..=255u8 {
+            if let Some(f) = FaultCode::from_code(code) {
+                assert_eq!(f.code(), code);
+            }
+        }
+        assert_eq!(FaultCode::Stale.code(), 3);
+        assert_eq!(FaultCode::from_code(0), None);
+        assert_eq!(FaultCode::from_code(8), None);
+    }
+
+    #[test]
+    fn the_first_fault_stays_reported() {
+        let mut gate = SafetyGate::new(SafetyConfig::default());
+        let first = gate.trip(FaultCode::EmergencyStop, Source::Robot, at(5));
+        let second = gate.trip(FaultCode::Fall, Source::Hip, at(6));
+        assert_eq!(first, second);
+        assert_eq!(gate.fault().unwrap().code, FaultCode::EmergencyStop);
+    }
+}
