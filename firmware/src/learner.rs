@@ -1,1 +1,590 @@
-//! (being written)
+//! Model-based reinforcement learning of foot placement (Section III).
+//!
+//! At every Poincaré section (φ = π/2 or 3π/2) the controller hands the learner the state
+//! x = (d, ḋ) and the reward collected since the previous section; the learner answers with the
+//! swing knee target θ_act of the step that follows. Three RFWR approximators ([`crate::rfwr`])
+//! make up what is learned, all on the paper's fixed grids:
+//!
+//! - the Poincaré map f̂(x, u) → x' over (d, ḋ, θ_act), 20 × 20 × 20 fields, eq. (7);
+//! - the value function V̂(x), 20 × 20 fields, eqs. (9)–(12);
+//! - the policy mean A(x), 20 × 20 fields, eqs. (13)–(15).
+//!
+//! One transition (x, u, r, x') — an *option* of the SMDP, lasting half a walking cycle — is
+//! learned as follows:
+//! 1. the map learns f̂(x, u) ≈ x' (eqs. 19–20);
+//! 2. the TD error δ = r + γ V̂(x') − V̂(x) (eq. 11; δ = r − V̂(x) when the robot fell, as the
+//!    trial ends there);
+//! 3. the value moves to V̂(x) + βδ (eq. 12);
+//! 4. the policy moves to A(x) + α ∂V̂/∂x(x') · ∂f̂/∂u(x, A(x)) (eq. 15), clamped to the action
+//!    range;
+//!
+//! and the next action is u' = A(x') + σn, n ~ N(0, 1), clamped (eqs. 13–14), with σ falling with
+//! the trial number.
+//!
+//! The learner is generic over where its 800 KB of models live ([`Models`]): a `Box` on a host,
+//! a `&'static mut` to a zeroed static on a board. [`PolicyOnly`] runs a learned policy without
+//! the map or the value function, for boards too small for them.
+
+use core::borrow::{Borrow, BorrowMut};
+
+use bytemuck::Zeroable;
+use nalgebra::{SVector, Vector1, Vector2, Vector3};
+use rand_core::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use rand_xoshiro::Xoshiro128PlusPlus;
+
+use crate::rfwr::{ConfigError, GridAxis, Rfwr, RfwrConfig};
+
+/// Fields of the value function and of the policy (20 × 20).
+pub const STATE_FIELDS: usize = 400;
+/// Fields of the Poincaré map (20 × 20 × 20).
+pub const MAP_FIELDS: usize = 8000;
+
+/// The learned Poincaré map f̂(d, ḋ, θ_act) → (d', ḋ'), eq. (7).
+pub type PoincareMap = Rfwr<3, 4, 2, MAP_FIELDS>;
+/// The learned value function V̂(d, ḋ), eq. (10).
+pub type ValueFunction = Rfwr<2, 3, 1, STATE_FIELDS>;
+/// The learned policy mean A(d, ḋ), eq. (13).
+pub type Policy = Rfwr<2, 3, 1, STATE_FIELDS>;
+
+/// The mid-step state x = (d, ḋ).
+///
+/// d is the horizontal distance from the hip to the stance foot, positive when the foot is ahead
+/// of the hip (m); ḋ its rate (m/s), negative while the robot walks forward over the foot.
+pub type State = Vector2<f32>;
+
+/// The exploration schedule of eqs. (13)–(14): σ = (N_decay − N)/N_decay + σ_min for
+/// N ≤ N_decay, σ_min after.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Exploration {
+    /// Trials over which σ falls by 1 rad (the paper: 100).
+    pub decay_trials: u32,
+    /// σ after the decay, rad (the paper: 0.1).
+    pub min_std_rad: f32,
+}
+
+impl Exploration {
+    /// σ for trial number `trial` (1 for the first trial), rad.
+    pub fn std_rad(&self, trial: u32) -> f32 {
+        if trial <= self.decay_trials && self.decay_trials > 0 {
+            (self.decay_trials - trial) as f32 / self.decay_trials as f32 + self.min_std_rad
+        } else {
+            self.min_std_rad
+        }
+    }
+}
+
+/// Configuration of the learner. `Default` is the paper's Section III and IV-A.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LearnerConfig {
+    /// The grid of the value function and the policy over (d, ḋ).
+    pub state_grid: RfwrConfig<2>,
+    /// The grid of the Poincaré map over (d, ḋ, θ_act). Its third axis is the action range.
+    pub map_grid: RfwrConfig<3>,
+    /// Discount factor γ per half cycle (eq. 9); see docs/choices.md.
+    pub gamma: f32,
+    /// Value learning rate β (eq. 12).
+    pub beta: f32,
+    /// Policy learning rate α (eq. 15).
+    pub alpha: f32,
+    /// The exploration schedule (eqs. 13–14).
+    pub exploration: Exploration,
+    /// Seed of the exploration noise.
+    pub seed: u64,
+}
+
+impl Default for LearnerConfig {
+    fn default() -> Self {
+        LearnerConfig {
+            state_grid: RfwrConfig::paper_state_space(),
+            map_grid: RfwrConfig::paper_poincare_map(),
+            // Rewards of 0.1 per half cycle make V ≈ 0.1/(1 − γ) = 1 on a walk that goes on, the
+            // same size as the punishment of −1; a fall 10 half cycles ahead still weighs 0.35.
+            gamma: 0.9,
+            beta: 0.2,
+            alpha: 0.2,
+            exploration: Exploration {
+                decay_trials: 100,
+                min_std_rad: 0.1,
+            },
+            seed: 1,
+        }
+    }
+}
+
+impl LearnerConfig {
+    /// The action range [θ_min, θ_max], rad: the map grid's third axis.
+    pub fn action_range_rad(&self) -> (f32, f32) {
+        let axis: GridAxis = self.map_grid.axes[2];
+        (axis.min, axis.max)
+    }
+
+    fn clamp_action(&self, u: f32) -> f32 {
+        let (lo, hi) = self.action_range_rad();
+        u.clamp(lo, hi)
+    }
+}
+
+/// The three learned models. All zeros is a valid, never-configured value, so a host builds it
+/// with `bytemuck::zeroed_box()` and a board in a zeroed static, then calls [`Models::reset`].
+#[derive(Clone, Zeroable)]
+pub struct Models {
+    /// The Poincaré map.
+    pub map: PoincareMap,
+    /// The value function.
+    pub value: ValueFunction,
+    /// The policy mean.
+    pub policy: Policy,
+}
+
+impl Models {
+    /// Configures the grids and forgets everything learned.
+    pub fn reset(&mut self, config: &LearnerConfig) -> Result<(), ConfigError> {
+        self.map.reset(config.map_grid)?;
+        self.value.reset(config.state_grid)?;
+        self.policy.reset(config.state_grid)
+    }
+
+    /// Freshly configured models on the heap, never on the stack.
+    #[cfg(feature = "std")]
+    pub fn new_boxed(config: &LearnerConfig) -> Result<std::boxed::Box<Models>, ConfigError> {
+        let mut models: std::boxed::Box<Models> = bytemuck::zeroed_box();
+        models.reset(config)?;
+        Ok(models)
+    }
+}
+
+/// What the learner decided at a section.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decision {
+    /// The action to apply: the swing knee target θ_act, rad.
+    pub theta_act_rad: f32,
+    /// The policy mean A(x) before exploration, rad.
+    pub nominal_rad: f32,
+    /// σ used, rad.
+    pub exploration_std_rad: f32,
+    /// V̂(x) at the new state.
+    pub value: f32,
+    /// The TD error of the transition just learned, if one was.
+    pub td_error: Option<f32>,
+}
+
+/// How a trial ended, as the learner sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TrialEnd {
+    /// The robot fell: the last option ends in this (negative) reward, and the trial with it.
+    Fell {
+        /// The terminal reward (the paper: −1).
+        reward: f32,
+    },
+    /// The trial stopped without a fall (the step limit was reached, or it was aborted): the
+    /// last option is cut short and not learned from.
+    Stopped,
+}
+
+/// What decides foot placement at each Poincaré section: a learner, or a fixed policy.
+pub trait FootPlacement {
+    /// A trial starts; the first section of it has no transition to learn from.
+    fn start_trial(&mut self);
+
+    /// At a section with state `x`. `reward` is what the option that ends here earned, `None`
+    /// at the first section of a trial. Returns the action for the step that follows.
+    fn section(&mut self, x: State, reward: Option<f32>) -> Decision;
+
+    /// The trial ended.
+    fn end_trial(&mut self, end: TrialEnd);
+
+    /// The policy mean A(x), rad, without exploration or learning.
+    fn policy_mean(&self, x: State) -> f32;
+}
+
+impl<T: FootPlacement + ?Sized> FootPlacement for &mut T {
+    fn start_trial(&mut self) {
+        T::start_trial(self)
+    }
+    fn section(&mut self, x: State, reward: Option<f32>) -> Decision {
+        T::section(self, x, reward)
+    }
+    fn end_trial(&mut self, end: TrialEnd) {
+        T::end_trial(self, end)
+    }
+    fn policy_mean(&self, x: State) -> f32 {
+        T::policy_mean(self, x)
+    }
+}
+
+// An option under way: started at `x` with action `u`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Pending {
+    x: State,
+    u: f32,
+}
+
+/// What one learned transition changed, for logs and tests.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TransitionReport {
+    /// TD error δ (eq. 11).
+    pub td_error: f32,
+    /// The policy step α ∂V/∂x · ∂f/∂u applied at x (eq. 15), rad; 0 on a fall.
+    pub policy_step_rad: f32,
+}
+
+/// The learner of Section III, over models stored in `S` (`Box<Models>`, `&mut Models`).
+pub struct Learner<S> {
+    config: LearnerConfig,
+    models: S,
+    rng: Xoshiro128PlusPlus,
+    // Trials started so far; the current trial's number N_trial.
+    trial: u32,
+    pending: Option<Pending>,
+}
+
+impl<S: BorrowMut<Models>> Learner<S> {
+    /// A learner over `models`, which are reset to the configured grids (all learning lost).
+    pub fn new(config: LearnerConfig, mut models: S) -> Result<Self, ConfigError> {
+        models.borrow_mut().reset(&config)?;
+        Ok(Self::resume(config, models, 0))
+    }
+
+    /// A learner over already learned `models` that has run `trials_done` trials.
+    pub fn resume(config: LearnerConfig, models: S, trials_done: u32) -> Self {
+        Learner {
+            config,
+            models,
+            rng: Xoshiro128PlusPlus::seed_from_u64(config.seed ^ u64::from(trials_done)),
+            trial: trials_done,
+            pending: None,
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &LearnerConfig {
+        &self.config
+    }
+
+    /// The models.
+    pub fn models(&self) -> &Models {
+        self.models.borrow()
+    }
+
+    /// The models, mutably (loading parameters).
+    pub fn models_mut(&mut self) -> &mut Models {
+        self.models.borrow_mut()
+    }
+
+    /// Trials started so far (the current trial's N_trial).
+    pub fn trials(&self) -> u32 {
+        self.trial
+    }
+
+    /// Sets the trial count (after loading parameters); reseeds the exploration noise so a
+    /// resumed run is reproducible.
+    pub fn set_trials(&mut self, trials_done: u32) {
+        self.trial = trials_done;
+        self.rng = Xoshiro128PlusPlus::seed_from_u64(self.config.seed ^ u64::from(trials_done));
+        self.pending = None;
+    }
+
+    /// Learns one transition from `prev` with reward `reward` to `next` (`None`: the robot fell).
+    fn learn(&mut self, prev: Pending, reward: f32, next: Option<State>) -> TransitionReport {
+        let config = self.config;
+        let models = self.models.borrow_mut();
+        let x = prev.x;
+        // 1. The map (eq. 7): only a real successor state is a sample of it.
+        if let Some(x_next) = next {
+            models
+                .map
+                .update(&Vector3::new(x[0], x[1], prev.u), &x_next);
+        }
+        // 2.–3. TD error (eq. 11) and value update (eq. 12).
+        let v = models.value.predict(&x)[0];
+        let v_next = next.map_or(0.0, |xn| models.value.predict(&xn)[0]);
+        let td_error = reward + config.gamma * v_next - v;
+        models
+            .value
+            .update(&x, &Vector1::new(v + config.beta * td_error));
+        // 4. Policy (eq. 15): ∂V/∂x at the new state, ∂f/∂u at the old state and nominal action.
+        let mut policy_step_rad = 0.0;
+        if let Some(x_next) = next {
+            let (_, dv_dx) = models.value.predict_with_jacobian(&x_next);
+            let a = models.policy.predict(&x)[0];
+            let (_, df) = models
+                .map
+                .predict_with_jacobian(&Vector3::new(x[0], x[1], a));
+            let df_du = Vector2::new(df[(0, 2)], df[(1, 2)]);
+            policy_step_rad = config.alpha * (dv_dx.row(0) * df_du)[0];
+            let target = config.clamp_action(a + policy_step_rad);
+            models.policy.update(&x, &Vector1::new(target));
+        }
+        TransitionReport {
+            td_error,
+            policy_step_rad,
+        }
+    }
+
+    fn decide(&mut self, x: State, td_error: Option<f32>) -> Decision {
+        let models = self.models.borrow();
+        let nominal = self.config.clamp_action(models.policy.predict(&x)[0]);
+        let value = models.value.predict(&x)[0];
+        let std = self.config.exploration.std_rad(self.trial.max(1));
+        let n: f32 = StandardNormal.sample(&mut self.rng);
+        Decision {
+            theta_act_rad: self.config.clamp_action(nominal + std * n),
+            nominal_rad: nominal,
+            exploration_std_rad: std,
+            value,
+            td_error,
+        }
+    }
+}
+
+impl<S: BorrowMut<Models>> FootPlacement for Learner<S> {
+    fn start_trial(&mut self) {
+        self.trial = self.trial.saturating_add(1);
+        self.pending = None;
+    }
+
+    fn section(&mut self, x: State, reward: Option<f32>) -> Decision {
+        let td_error = match (self.pending.take(), reward) {
+            (Some(prev), Some(r)) => Some(self.learn(prev, r, Some(x)).td_error),
+            _ => None,
+        };
+        let decision = self.decide(x, td_error);
+        self.pending = Some(Pending {
+            x,
+            u: decision.theta_act_rad,
+        });
+        decision
+    }
+
+    fn end_trial(&mut self, end: TrialEnd) {
+        if let (Some(prev), TrialEnd::Fell { reward }) = (self.pending.take(), end) {
+            self.learn(prev, reward, None);
+        }
+    }
+
+    fn policy_mean(&self, x: State) -> f32 {
+        self.config
+            .clamp_action(self.models.borrow().policy.predict(&x)[0])
+    }
+}
+
+/// A learned policy run as is: θ_act = A(x), no exploration, no learning. 19 KB, for boards.
+#[derive(Clone)]
+pub struct PolicyOnly<P> {
+    policy: P,
+    action_range_rad: (f32, f32),
+}
+
+impl<P: Borrow<Policy>> PolicyOnly<P> {
+    /// Runs `policy`, clamping its output to `action_range_rad`.
+    pub fn new(policy: P, action_range_rad: (f32, f32)) -> Self {
+        PolicyOnly {
+            policy,
+            action_range_rad,
+        }
+    }
+
+    /// The policy.
+    pub fn policy(&self) -> &Policy {
+        self.policy.borrow()
+    }
+}
+
+impl<P: Borrow<Policy>> FootPlacement for PolicyOnly<P> {
+    fn start_trial(&mut self) {}
+
+    fn section(&mut self, x: State, _reward: Option<f32>) -> Decision {
+        let u = self.policy_mean(x);
+        Decision {
+            theta_act_rad: u,
+            nominal_rad: u,
+            exploration_std_rad: 0.0,
+            value: 0.0,
+            td_error: None,
+        }
+    }
+
+    fn end_trial(&mut self, _end: TrialEnd) {}
+
+    fn policy_mean(&self, x: State) -> f32 {
+        let (lo, hi) = self.action_range_rad;
+        self.policy.borrow().predict(&x)[0].clamp(lo, hi)
+    }
+}
+
+/// Evaluates a generic 2-vector, for callers holding arrays.
+pub fn state(d_m: f32, d_dot_m_s: f32) -> State {
+    SVector::<f32, 2>::new(d_m, d_dot_m_s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::boxed::Box;
+
+    fn learner(config: LearnerConfig) -> Learner<Box<Models>> {
+        let models: Box<Models> = bytemuck::zeroed_box();
+        Learner::new(config, models).unwrap()
+    }
+
+    #[test]
+    fn exploration_follows_eq_13_14() {
+        let e = LearnerConfig::default().exploration;
+        // σ = (100 − N)/100 + 0.1 for N ≤ 100, 0.1 after.
+        for (n, sigma) in [
+            (0, 1.1),
+            (1, 1.09),
+            (50, 0.6),
+            (100, 0.1),
+            (101, 0.1),
+            (500, 0.1),
+        ] {
+            assert!((e.std_rad(n) - sigma).abs() < 1e-6, "N = {n}");
+        }
+    }
+
+    #[test]
+    fn actions_stay_in_range_and_noise_shrinks_with_trials() {
+        let mut l = learner(LearnerConfig::default());
+        let (lo, hi) = l.config().action_range_rad();
+        let mut spread = [0.0f32; 2];
+        for (slot, trial) in [(0usize, 1u32), (1, 150)] {
+            l.set_trials(trial - 1);
+            l.start_trial();
+            let mut sum_sq = 0.0;
+            for i in 0..2000 {
+                let x = state(0.01 * (i % 7) as f32 - 0.03, -0.4);
+                let d = l.section(x, None);
+                assert!(d.theta_act_rad >= lo && d.theta_act_rad <= hi);
+                sum_sq += (d.theta_act_rad - d.nominal_rad).powi(2);
+            }
+            spread[slot] = libm::sqrtf(sum_sq / 2000.0);
+        }
+        // Trial 150: σ = 0.1, unclamped around A = 0, so the sample std is ≈ 0.1.
+        assert!((spread[1] - 0.1).abs() < 0.01, "late spread {}", spread[1]);
+        // Trial 1: σ = 1.09 but clamped to ±0.7.
+        assert!(spread[0] > 0.4, "early spread {}", spread[0]);
+    }
+
+    // With a cutoff above the neighbours' activation exp(−½) only the field centred at x
+    // learns. For one field fed the same x̃ = (0, 0, 1) again and again, exponentially-weighted
+    // RLS from P₀ = p·I has the closed form h_n = T_n q_n / (1 + S_n q_n), with
+    // T_n = Σ λ^(n−k) t_k, S_n = Σ λ^(n−k) and q_n = p/λ^n (Sherman–Morrison on
+    // P_n⁻¹ = λⁿP₀⁻¹ + S_n x̃x̃ᵀ). This is the reference for the value updates of eq. (12).
+    fn one_field_config() -> (LearnerConfig, State) {
+        let mut config = LearnerConfig::default();
+        config.state_grid.min_activation = 0.7;
+        let grid = config.state_grid;
+        let x = state(
+            grid.axes[0].min + 7.0 * grid.axes[0].spacing(),
+            grid.axes[1].min + 4.0 * grid.axes[1].spacing(),
+        );
+        (config, x)
+    }
+
+    fn reference_values(config: &LearnerConfig, n: usize, target: impl Fn(f64) -> f64) -> f64 {
+        let lambda = f64::from(config.state_grid.forgetting);
+        let p = f64::from(config.state_grid.p_init);
+        let (mut t_sum, mut s_sum, mut v, mut lambda_n) = (0.0, 0.0, 0.0, 1.0);
+        for _ in 0..n {
+            let t = target(v);
+            t_sum = lambda * t_sum + t;
+            s_sum = lambda * s_sum + 1.0;
+            lambda_n *= lambda;
+            let q = p / lambda_n;
+            v = t_sum * q / (1.0 + s_sum * q);
+        }
+        v
+    }
+
+    #[test]
+    fn a_fall_moves_the_value_as_eq_12_with_rls_predicts() {
+        let (config, x) = one_field_config();
+        let mut l = learner(config);
+        let (beta, n) = (f64::from(config.beta), 30);
+        for _ in 0..n {
+            l.start_trial();
+            l.section(x, None);
+            l.end_trial(TrialEnd::Fell { reward: -1.0 });
+        }
+        let v = f64::from(l.models().value.predict(&x)[0]);
+        // Terminal: δ = −1 − V, target V + βδ.
+        let want = reference_values(&config, n, |v| v + beta * (-1.0 - v));
+        assert!((v - want).abs() < 1e-4, "V = {v}, reference {want}");
+        assert!(v < -0.3, "a fall must make the state bad: V = {v}");
+    }
+
+    #[test]
+    fn td_error_of_a_self_transition_matches_eq_11() {
+        let (config, x) = one_field_config();
+        let mut l = learner(config);
+        l.start_trial();
+        l.section(x, None);
+        // First transition x → x: V = 0 everywhere, so δ = r.
+        let d = l.section(x, Some(0.1));
+        assert!((d.td_error.unwrap() - 0.1).abs() < 1e-6);
+        let n = 300;
+        for _ in 1..n {
+            l.section(x, Some(0.1));
+        }
+        let v = f64::from(l.models().value.predict(&x)[0]);
+        let (beta, gamma) = (f64::from(config.beta), f64::from(config.gamma));
+        // Self-transition: δ = r + γV − V.
+        let want = reference_values(&config, n, |v| v + beta * (0.1 + gamma * v - v));
+        assert!(
+            (v - want).abs() < 1e-4 * want.abs().max(1.0),
+            "V = {v}, reference {want}"
+        );
+        assert!(
+            v > 0.1 && v < 0.1 / (1.0 - gamma),
+            "V = {v} between r and r/(1−γ)"
+        );
+    }
+
+    #[test]
+    fn the_policy_climbs_the_value_through_the_model() {
+        // A plant whose next d is 0.2·u and whose value rises with d: eq. (15) must raise A.
+        let mut config = LearnerConfig::default();
+        config.exploration = Exploration {
+            decay_trials: 0,
+            min_std_rad: 0.05,
+        };
+        let mut l = learner(config);
+        // x0 lies far (10 grid steps in ḋ) from the successors, so the value updates at x0 do
+        // not disturb the taught slope where ∂V/∂x is read.
+        let x0 = state(0.0, 0.5);
+        // Teach V(d, ḋ) = 2 d around the successor states.
+        for i in 0..200 {
+            let d = -0.1 + 0.2 * (i % 21) as f32 / 20.0;
+            for dd in [-0.7f32, -0.5, -0.3] {
+                l.models_mut()
+                    .value
+                    .update(&state(d, dd), &Vector1::new(2.0 * d));
+            }
+        }
+        let before = l.policy_mean(x0);
+        for _ in 0..50 {
+            l.start_trial();
+            let d = l.section(x0, None);
+            l.section(state(0.2 * d.theta_act_rad, -0.5), Some(0.0));
+            l.end_trial(TrialEnd::Stopped);
+        }
+        let after = l.policy_mean(x0);
+        assert!(after > before + 0.05, "A(x0) {before} → {after}");
+    }
+
+    #[test]
+    fn policy_only_reproduces_the_learned_mean() {
+        let mut l = learner(LearnerConfig::default());
+        let x = state(0.03, -0.4);
+        for _ in 0..50 {
+            l.models_mut().policy.update(&x, &Vector1::new(0.3));
+        }
+        let policy: Policy = l.models().policy.clone();
+        let mut p = PolicyOnly::new(policy, (-0.7, 0.7));
+        let d = p.section(x, Some(0.1));
+        assert!((d.theta_act_rad - l.policy_mean(x)).abs() < 1e-6);
+        assert!((d.theta_act_rad - 0.3).abs() < 0.01);
+    }
+}
