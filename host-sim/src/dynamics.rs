@@ -1,1 +1,470 @@
-//! (being written)
+//! Equations of motion of a planar tree of rigid bodies in generalized coordinates.
+//!
+//! One algorithm for both robots: a [`Multibody`] is a list of bodies, each attached to its
+//! parent (or the world) by one joint, a prismatic slide or a revolute hinge. The robots become
+//! such trees in [`Multibody::from_model`]: world → x carriage (massless, prismatic x) → trunk
+//! (prismatic z, the boom holds its pitch) → thigh (revolute hip) → shin (revolute knee), for
+//! each leg. Body `i` is moved by coordinate `i`, so body and coordinate indices agree.
+//!
+//! The equations of motion are
+//!
+//! ```text
+//! M(q) q̈ + b(q, q̇) = τ + Σ_c J_c(q)ᵀ f_c
+//! ```
+//!
+//! with the mass matrix `M` from the composite-rigid-body algorithm, the bias forces `b`
+//! (Coriolis, centrifugal, gravity) from the recursive Newton–Euler algorithm with gravity as
+//! a fictitious upward acceleration of the base, and point Jacobians `J_c` for contact forces
+//! (Featherstone, *Rigid Body Dynamics Algorithms*, 2008, ch. 5 and 6, in the planar form of
+//! his Table 2.5).
+//!
+//! Spatial vectors are planar, `(ω, v_x, v_z)` for motion and `(n, f_x, f_z)` for force, all in
+//! world axes and taken about one reference point per evaluation (the hip), chosen so that the
+//! numbers stay small wherever the robot has walked to. Because all quantities share one frame,
+//! no coordinate transforms between bodies are needed: the composite inertia of a subtree is the
+//! plain sum of its bodies' inertias.
+//!
+//! Revolute coordinates are clockwise-positive as seen with x to the right and z up, so that a
+//! positive angle swings the distal end backwards: exactly Table III's hip and knee convention.
+//!
+//! Everything is fixed-size ([`MAX_DOF`] = 6): a robot with fewer coordinates uses the leading
+//! entries, the rest are zero. Nothing allocates.
+
+use crate::model::RobotModel;
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+
+/// The largest number of generalized coordinates (the 5-link robot).
+pub const MAX_DOF: usize = 6;
+/// A vector of generalized coordinates, velocities or forces.
+pub type DofVector = SVector<f64, MAX_DOF>;
+/// A matrix over generalized coordinates (the mass matrix).
+pub type DofMatrix = SMatrix<f64, MAX_DOF, MAX_DOF>;
+/// The Jacobian of a point's world velocity `(v_x, v_z)` with respect to `q̇`.
+pub type PointJacobian = SMatrix<f64, 2, MAX_DOF>;
+
+/// How a body is attached to its parent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum JointKind {
+    /// Slides along a unit `axis` fixed in the parent's frame; the coordinate is the travel, m.
+    Prismatic {
+        /// The sliding direction in the parent frame (unit length).
+        axis: [f64; 2],
+    },
+    /// Turns about the out-of-plane axis through `offset_m` (parent frame); the coordinate is the
+    /// clockwise angle, rad (a positive angle swings the distal end backwards, Table III).
+    Revolute {
+        /// The hinge position in the parent frame, m.
+        offset_m: [f64; 2],
+    },
+}
+
+/// One rigid body of the tree and the joint that carries it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodySpec {
+    /// The parent body's index, smaller than this body's; `None` for a body attached to the world.
+    pub parent: Option<usize>,
+    /// The joint to the parent.
+    pub joint: JointKind,
+    /// Mass, kg (zero for a massless carriage).
+    pub mass_kg: f64,
+    /// Centre of mass in the body frame, m. A link's frame has its origin at the proximal joint
+    /// and its y axis along the link pointing away from the distal end, so a link hanging straight
+    /// down has its centre at `(0, -l/2)`.
+    pub com_m: [f64; 2],
+    /// Moment of inertia about the centre of mass, kg·m².
+    pub inertia_kg_m2: f64,
+}
+
+impl BodySpec {
+    const NONE: BodySpec = BodySpec {
+        parent: None,
+        joint: JointKind::Prismatic { axis: [1.0, 0.0] },
+        mass_kg: 0.0,
+        com_m: [0.0, 0.0],
+        inertia_kg_m2: 0.0,
+    };
+}
+
+/// A planar tree of rigid bodies, one joint per body.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Multibody {
+    bodies: [BodySpec; MAX_DOF],
+    dof: usize,
+}
+
+/// Where the bodies are at one configuration: the result of forward kinematics, shared by all
+/// the dynamics functions evaluated at that configuration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Kinematics {
+    /// The point spatial quantities are taken about (world), m.
+    pub reference_m: [f64; 2],
+    /// Each body's orientation `(cos, sin)` of its counter-clockwise angle from the world axes.
+    pub rotation: [[f64; 2]; MAX_DOF],
+    /// Each body frame's origin (its joint) in the world, m.
+    pub origin_m: [[f64; 2]; MAX_DOF],
+    /// Each body's centre of mass in the world, m.
+    pub com_m: [[f64; 2]; MAX_DOF],
+    /// Each joint's motion subspace: the spatial velocity (about the reference point) of its body
+    /// per unit rate of its coordinate.
+    pub subspace: [Vector3<f64>; MAX_DOF],
+}
+
+/// The errors of building a [`Multibody`] from a list of bodies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum TreeError {
+    /// More bodies than [`MAX_DOF`], or none.
+    #[error("a tree needs 1 to {MAX_DOF} bodies, got {0}")]
+    BodyCount(usize),
+    /// A body's parent does not come before it.
+    #[error("body {0}'s parent must be an earlier body")]
+    ParentOrder(usize),
+}
+
+impl Multibody {
+    /// A tree from bodies in topological order (each parent before its children).
+    pub fn new(bodies: &[BodySpec]) -> Result<Self, TreeError> {
+        if bodies.is_empty() || bodies.len() > MAX_DOF {
+            return Err(TreeError::BodyCount(bodies.len()));
+        }
+        let mut all = [BodySpec::NONE; MAX_DOF];
+        for (i, body) in bodies.iter().enumerate() {
+            if body.parent.is_some_and(|p| p >= i) {
+                return Err(TreeError::ParentOrder(i));
+            }
+            all[i] = *body;
+        }
+        Ok(Multibody {
+            bodies: all,
+            dof: bodies.len(),
+        })
+    }
+
+    /// The robot as a tree: x carriage, trunk, then thigh (and shin) of the left leg, then of the
+    /// right leg, matching the coordinate order of [`crate::model`].
+    pub fn from_model(model: &RobotModel) -> Self {
+        let carriage = BodySpec {
+            parent: None,
+            joint: JointKind::Prismatic { axis: [1.0, 0.0] },
+            ..BodySpec::NONE
+        };
+        let trunk = BodySpec {
+            parent: Some(0),
+            joint: JointKind::Prismatic { axis: [0.0, 1.0] },
+            mass_kg: model.trunk.mass_kg,
+            com_m: [0.0, model.trunk.com_distance_m()],
+            inertia_kg_m2: model.trunk.inertia_kg_m2,
+        };
+        let link = |parent: usize, offset_m: [f64; 2], link: &crate::model::Link| BodySpec {
+            parent: Some(parent),
+            joint: JointKind::Revolute { offset_m },
+            mass_kg: link.mass_kg,
+            com_m: [0.0, -link.com_distance_m()],
+            inertia_kg_m2: link.inertia_kg_m2,
+        };
+        let thigh = &model.legs.thigh;
+        let mut bodies = [BodySpec::NONE; MAX_DOF];
+        bodies[0] = carriage;
+        bodies[1] = trunk;
+        let mut n = 2;
+        for _leg in 0..2 {
+            bodies[n] = link(1, [0.0, 0.0], thigh);
+            n += 1;
+            if let Some(shin) = &model.legs.shin {
+                bodies[n] = link(n - 1, [0.0, -thigh.length_m], shin);
+                n += 1;
+            }
+        }
+        Multibody { bodies, dof: n }
+    }
+
+    /// Number of generalized coordinates (= bodies).
+    pub fn dof(&self) -> usize {
+        self.dof
+    }
+
+    /// The bodies, in coordinate order.
+    pub fn bodies(&self) -> &[BodySpec] {
+        &self.bodies[..self.dof]
+    }
+
+    /// Forward kinematics at `q`, spatial quantities about `reference_m`.
+    pub fn kinematics_about(&self, q: &DofVector, reference_m: [f64; 2]) -> Kinematics {
+        let mut kin = Kinematics {
+            reference_m,
+            rotation: [[1.0, 0.0]; MAX_DOF],
+            origin_m: [[0.0; 2]; MAX_DOF],
+            com_m: [[0.0; 2]; MAX_DOF],
+            subspace: [Vector3::zeros(); MAX_DOF],
+        };
+        let mut angle = [0.0; MAX_DOF];
+        for i in 0..self.dof {
+            let body = &self.bodies[i];
+            let (parent_angle, parent_rot, parent_origin) = match body.parent {
+                Some(p) => (angle[p], kin.rotation[p], kin.origin_m[p]),
+                None => (0.0, [1.0, 0.0], [0.0, 0.0]),
+            };
+            let rotate = |v: [f64; 2]| {
+                [
+                    parent_rot[0] * v[0] - parent_rot[1] * v[1],
+                    parent_rot[1] * v[0] + parent_rot[0] * v[1],
+                ]
+            };
+            match body.joint {
+                JointKind::Prismatic { axis } => {
+                    let d = rotate(axis);
+                    angle[i] = parent_angle;
+                    kin.rotation[i] = parent_rot;
+                    kin.origin_m[i] = [
+                        parent_origin[0] + q[i] * d[0],
+                        parent_origin[1] + q[i] * d[1],
+                    ];
+                    kin.subspace[i] = Vector3::new(0.0, d[0], d[1]);
+                }
+                JointKind::Revolute { offset_m } => {
+                    let o = rotate(offset_m);
+                    let origin = [parent_origin[0] + o[0], parent_origin[1] + o[1]];
+                    // Clockwise-positive coordinate: the body turns by −q relative to its parent.
+                    angle[i] = parent_angle - q[i];
+                    let (s, c) = angle[i].sin_cos();
+                    kin.rotation[i] = [c, s];
+                    kin.origin_m[i] = origin;
+                    let r = [origin[0] - reference_m[0], origin[1] - reference_m[1]];
+                    // ω = −1 about `origin`: the reference point moves at ω × (ref − origin).
+                    kin.subspace[i] = Vector3::new(-1.0, -r[1], r[0]);
+                }
+            }
+            let [c, s] = kin.rotation[i];
+            let [cx, cy] = body.com_m;
+            kin.com_m[i] = [
+                kin.origin_m[i][0] + c * cx - s * cy,
+                kin.origin_m[i][1] + s * cx + c * cy,
+            ];
+        }
+        kin
+    }
+
+    /// Forward kinematics at `q`, spatial quantities about the first revolute joint's parent
+    /// origin (the hip on the robots).
+    pub fn kinematics(&self, q: &DofVector) -> Kinematics {
+        // The reference must not move with q inside one evaluation; any point works, the hip keeps
+        // the numbers small.
+        let mut origin = [0.0; 2];
+        for i in 0..self.dof {
+            if let JointKind::Prismatic { axis } = self.bodies[i].joint {
+                // Carriage chains of the robots are axis-aligned at the root; general trees only
+                // lose a little precision far from the origin.
+                if self.bodies[i].parent.is_none_or(|p| p + 1 == i) {
+                    origin[0] += q[i] * axis[0];
+                    origin[1] += q[i] * axis[1];
+                    continue;
+                }
+            }
+            break;
+        }
+        self.kinematics_about(q, origin)
+    }
+
+    /// Body `i`'s spatial inertia about the reference point, world axes.
+    fn spatial_inertia(&self, kin: &Kinematics, i: usize) -> Matrix3<f64> {
+        let body = &self.bodies[i];
+        let m = body.mass_kg;
+        let cx = kin.com_m[i][0] - kin.reference_m[0];
+        let cy = kin.com_m[i][1] - kin.reference_m[1];
+        Matrix3::new(
+            body.inertia_kg_m2 + m * (cx * cx + cy * cy),
+            -m * cy,
+            m * cx,
+            -m * cy,
+            m,
+            0.0,
+            m * cx,
+            0.0,
+            m,
+        )
+    }
+
+    /// The joint-space mass matrix `M(q)` by the composite-rigid-body algorithm; entries beyond
+    /// [`Multibody::dof`] are zero.
+    pub fn mass_matrix(&self, kin: &Kinematics) -> DofMatrix {
+        let mut composite = [Matrix3::zeros(); MAX_DOF];
+        for (i, c) in composite.iter_mut().enumerate().take(self.dof) {
+            *c = self.spatial_inertia(kin, i);
+        }
+        let mut h = DofMatrix::zeros();
+        for i in (0..self.dof).rev() {
+            let ci = composite[i];
+            if let Some(p) = self.bodies[i].parent {
+                composite[p] += ci;
+            }
+            // The force that accelerates body i's subtree by joint i, seen by each ancestor joint.
+            let f = ci * kin.subspace[i];
+            h[(i, i)] = kin.subspace[i].dot(&f);
+            let mut j = self.bodies[i].parent;
+            while let Some(jj) = j {
+                let hij = kin.subspace[jj].dot(&f);
+                h[(i, jj)] = hij;
+                h[(jj, i)] = hij;
+                j = self.bodies[jj].parent;
+            }
+        }
+        h
+    }
+
+    /// Inverse dynamics by the recursive Newton–Euler algorithm: the generalized forces that give
+    /// accelerations `qdd` at `(q, qd)` under gravity `gravity_m_s2` (pointing down, −z).
+    pub fn inverse_dynamics(
+        &self,
+        kin: &Kinematics,
+        qd: &DofVector,
+        qdd: &DofVector,
+        gravity_m_s2: f64,
+    ) -> DofVector {
+        let mut v = [Vector3::zeros(); MAX_DOF];
+        let mut f = [Vector3::zeros(); MAX_DOF];
+        // Gravity as an upward acceleration of the world (Featherstone §5.3).
+        let a_world = Vector3::new(0.0, 0.0, gravity_m_s2);
+        let mut a = [Vector3::zeros(); MAX_DOF];
+        for i in 0..self.dof {
+            let s = kin.subspace[i];
+            let (vp, ap) = match self.bodies[i].parent {
+                Some(p) => (v[p], a[p]),
+                None => (Vector3::zeros(), a_world),
+            };
+            let vj = s * qd[i];
+            v[i] = vp + vj;
+            a[i] = ap + s * qdd[i] + cross_motion(&v[i], &vj);
+            let inertia = self.spatial_inertia(kin, i);
+            let momentum = inertia * v[i];
+            f[i] = inertia * a[i] + cross_force(&v[i], &momentum);
+        }
+        let mut tau = DofVector::zeros();
+        for i in (0..self.dof).rev() {
+            tau[i] = kin.subspace[i].dot(&f[i]);
+            if let Some(p) = self.bodies[i].parent {
+                let fi = f[i];
+                f[p] += fi;
+            }
+        }
+        tau
+    }
+
+    /// The bias forces `b(q, q̇)`: Coriolis, centrifugal and gravity (inverse dynamics at q̈ = 0).
+    pub fn bias_forces(&self, kin: &Kinematics, qd: &DofVector, gravity_m_s2: f64) -> DofVector {
+        self.inverse_dynamics(kin, qd, &DofVector::zeros(), gravity_m_s2)
+    }
+
+    /// Kinetic energy, J, summed over the bodies from their spatial velocities (not from `M`).
+    pub fn kinetic_energy(&self, kin: &Kinematics, qd: &DofVector) -> f64 {
+        let mut v = [Vector3::zeros(); MAX_DOF];
+        let mut energy = 0.0;
+        for i in 0..self.dof {
+            let vp = self.bodies[i].parent.map_or(Vector3::zeros(), |p| v[p]);
+            v[i] = vp + kin.subspace[i] * qd[i];
+            energy += 0.5 * v[i].dot(&(self.spatial_inertia(kin, i) * v[i]));
+        }
+        energy
+    }
+
+    /// Gravitational potential energy, J, zero at world height z = 0.
+    pub fn potential_energy(&self, kin: &Kinematics, gravity_m_s2: f64) -> f64 {
+        (0..self.dof)
+            .map(|i| self.bodies[i].mass_kg * gravity_m_s2 * kin.com_m[i][1])
+            .sum()
+    }
+
+    /// Linear momentum `(p_x, p_z)`, kg·m/s, summed over the bodies' centre-of-mass velocities.
+    pub fn linear_momentum(&self, kin: &Kinematics, qd: &DofVector) -> [f64; 2] {
+        let mut p = [0.0; 2];
+        for i in 0..self.dof {
+            let v = self.point_jacobian(kin, i, kin.com_m[i]) * qd;
+            p[0] += self.bodies[i].mass_kg * v[0];
+            p[1] += self.bodies[i].mass_kg * v[1];
+        }
+        p
+    }
+
+    /// The world position of a point given in body `body`'s frame, m.
+    pub fn point_position(&self, kin: &Kinematics, body: usize, local_m: [f64; 2]) -> [f64; 2] {
+        let [c, s] = kin.rotation[body];
+        let o = kin.origin_m[body];
+        [
+            o[0] + c * local_m[0] - s * local_m[1],
+            o[1] + s * local_m[0] + c * local_m[1],
+        ]
+    }
+
+    /// The Jacobian of the world velocity of the point of body `body` that is at `world_m` now.
+    pub fn point_jacobian(
+        &self,
+        kin: &Kinematics,
+        body: usize,
+        world_m: [f64; 2],
+    ) -> PointJacobian {
+        let mut jac = PointJacobian::zeros();
+        let rx = world_m[0] - kin.reference_m[0];
+        let ry = world_m[1] - kin.reference_m[1];
+        let mut j = Some(body);
+        while let Some(jj) = j {
+            let s = kin.subspace[jj];
+            // Velocity of the point from the spatial velocity about the reference: v + ω × r.
+            jac[(0, jj)] = s[1] - s[0] * ry;
+            jac[(1, jj)] = s[2] + s[0] * rx;
+            j = self.bodies[jj].parent;
+        }
+        jac
+    }
+
+    /// The angular velocity of body `body`, rad/s, counter-clockwise.
+    pub fn angular_velocity(&self, kin: &Kinematics, body: usize, qd: &DofVector) -> f64 {
+        let mut w = 0.0;
+        let mut j = Some(body);
+        while let Some(jj) = j {
+            w += kin.subspace[jj][0] * qd[jj];
+            j = self.bodies[jj].parent;
+        }
+        w
+    }
+}
+
+/// Planar spatial cross product for motion vectors, `v ×ₘ m` (Featherstone Table 2.5).
+fn cross_motion(v: &Vector3<f64>, m: &Vector3<f64>) -> Vector3<f64> {
+    Vector3::new(0.0, v[2] * m[0] - v[0] * m[2], v[0] * m[1] - v[1] * m[0])
+}
+
+/// Planar spatial cross product for force vectors, `v ×_f f = −(v ×ₘ)ᵀ f`.
+fn cross_force(v: &Vector3<f64>, f: &Vector3<f64>) -> Vector3<f64> {
+    Vector3::new(v[1] * f[2] - v[2] * f[1], -v[0] * f[2], v[0] * f[1])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_tree_with_a_parent_after_its_child_is_refused() {
+        let b = BodySpec {
+            parent: Some(1),
+            ..BodySpec::NONE
+        };
+        assert_eq!(Multibody::new(&[b, b]), Err(TreeError::ParentOrder(0)));
+        assert_eq!(Multibody::new(&[]), Err(TreeError::BodyCount(0)));
+    }
+
+    #[test]
+    fn a_hanging_leg_has_the_mass_of_the_robot_on_the_carriage() {
+        let model = RobotModel::five_link();
+        let mb = Multibody::from_model(&model);
+        let kin = mb.kinematics(&DofVector::zeros());
+        let m = mb.mass_matrix(&kin);
+        assert!((m[(0, 0)] - model.total_mass_kg()).abs() < 1e-12);
+        assert!((m[(1, 1)] - model.total_mass_kg()).abs() < 1e-12);
+        // Thigh about the hip, shin carried at the knee: I + m l_c² + shin(I + m (l + l_c)²).
+        let thigh = model.legs.thigh;
+        let shin = model.legs.shin.unwrap();
+        let expected = thigh.inertia_kg_m2
+            + thigh.mass_kg * 0.1f64.powi(2)
+            + shin.inertia_kg_m2
+            + shin.mass_kg * 0.3f64.powi(2);
+        assert!((m[(2, 2)] - expected).abs() < 1e-12);
+    }
+}

@@ -1,1 +1,779 @@
-//! (being written)
+//! The simulated world: one robot on its boom, the ground, and the integrator.
+//!
+//! [`World::step_tick`] advances one control period (1 ms) with the joint torques held, in
+//! [`WorldConfig::substeps`] equal sub-steps. Each sub-step is semi-implicit Euler with the
+//! damping forces taken at the new velocity:
+//!
+//! ```text
+//! (M + h Jᵀ D J + h B) Δq̇ = h (τ − b(q, q̇) + J_nᵀ k δ − (Jᵀ D J + B) q̇)
+//! q̇ ← q̇ + Δq̇,   q ← q + h q̇
+//! ```
+//!
+//! `M` and `b` come from [`crate::dynamics`], `k δ` and the contact damping `D` (normal `c`,
+//! tangential secant friction) from [`crate::contact`], `B` is the joint damping. The system
+//! matrix is symmetric positive definite, solved by Cholesky. Taking the damping implicitly makes
+//! the stiff friction regularisation and the critically damped contact unconditionally stable (as
+//! in MuJoCo's implicit damping and Drake's TAMSI), so the step is set by accuracy alone; the
+//! semi-implicit update keeps the energy of the undamped swing bounded instead of drifting.
+//!
+//! Modes: [`Mode::Ground`], the robot on the sloped ground, free in x and z; [`Mode::Stand`],
+//! the hip held fixed in the air (the robot hanging on its boom), the legs swinging freely with no
+//! ground, to try servo gains and trajectories.
+//!
+//! Contact spheres: a foot at each leg tip, and the knees and the hip, which touch the ground
+//! only in a fall ([`World::fallen`]). The robot's links do not collide with each other.
+//!
+//! The same inputs give bit-identical trajectories: the step is a fixed sequence of f64
+//! operations, with no threads, clocks, hashing or allocation.
+
+use crate::contact::{ContactParams, Ground};
+use crate::dynamics::{DofMatrix, DofVector, MAX_DOF, Multibody};
+use crate::model::{ModelError, RobotModel, Skeleton};
+use footfall_hal::types::{Joint, Leg};
+use serde::{Deserialize, Serialize};
+
+/// What holds the robot.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "snake_case")]
+pub enum Mode {
+    /// On the ground, free to move in x and z (the boom only holds the trunk's pitch).
+    Ground,
+    /// Hanging on the boom with the hip held at `(hip_x_m, hip_z_m)` (world), no ground.
+    Stand {
+        /// Hip x, m.
+        hip_x_m: f64,
+        /// Hip z, m.
+        hip_z_m: f64,
+    },
+}
+
+/// Swing-foot clearance, for a robot whose straight swing leg would scuff the ground.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FootClearance {
+    /// Feet touch the ground whenever they reach it.
+    #[default]
+    Off,
+    /// The compass-gait convention for straight legs: a foot that leaves the ground passes
+    /// through it until it is ahead of the other foot (along the slope) and clear of the surface;
+    /// from then on it lands normally. Knees and hip always touch. For the 3-link robot (issue 4);
+    /// a robot with knees lifts its swing foot and needs none.
+    CompassGait,
+}
+
+/// Everything about the world except the robot.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldConfig {
+    /// Ground slope, rad; positive is downhill in +x.
+    pub slope_rad: f64,
+    /// What holds the robot.
+    pub mode: Mode,
+    /// Contact law parameters.
+    pub contact: ContactParams,
+    /// Gravitational acceleration, m/s², pointing down (−z).
+    pub gravity_m_s2: f64,
+    /// Control period: torques are held over it, s.
+    pub control_period_s: f64,
+    /// Integration sub-steps per control period.
+    pub substeps: u32,
+    /// Viscous friction at every hip and knee, N·m·s/rad.
+    pub joint_damping_nm_s_per_rad: f64,
+    /// Swing-foot clearance rule.
+    pub foot_clearance: FootClearance,
+}
+
+/// Sub-steps per 1 ms tick: 0.2 ms steps. At this step the walking trajectory agrees with one at
+/// 0.01 ms to well under a millimetre, and the simulator stays above 1000× real time
+/// (measured in the crate's benchmark and physics tests).
+pub const DEFAULT_SUBSTEPS: u32 = 5;
+
+impl Default for WorldConfig {
+    fn default() -> Self {
+        WorldConfig {
+            slope_rad: 0.0,
+            mode: Mode::Ground,
+            contact: ContactParams::default(),
+            gravity_m_s2: 9.81,
+            // The paper's controller runs at 1 kHz.
+            control_period_s: 1.0e-3,
+            substeps: DEFAULT_SUBSTEPS,
+            // The paper models no joint friction.
+            joint_damping_nm_s_per_rad: 0.0,
+            foot_clearance: FootClearance::Off,
+        }
+    }
+}
+
+impl WorldConfig {
+    /// Checks every field; the error names the field and the allowed values.
+    pub fn validate(&self) -> Result<(), WorldError> {
+        let invalid = |field, value, allowed| WorldError::Config {
+            field,
+            value,
+            allowed,
+        };
+        if !(self.slope_rad.is_finite() && self.slope_rad.abs() < 1.4) {
+            return Err(invalid(
+                "slope_rad",
+                self.slope_rad,
+                "a number in (-1.4, 1.4)",
+            ));
+        }
+        if let Mode::Stand { hip_x_m, hip_z_m } = self.mode {
+            if !hip_x_m.is_finite() {
+                return Err(invalid("mode.stand.hip_x_m", hip_x_m, "a finite number"));
+            }
+            if !hip_z_m.is_finite() {
+                return Err(invalid("mode.stand.hip_z_m", hip_z_m, "a finite number"));
+            }
+        }
+        self.contact
+            .validate()
+            .map_err(|(field, value, allowed)| invalid(field, value, allowed))?;
+        if !(self.gravity_m_s2.is_finite() && self.gravity_m_s2 >= 0.0) {
+            return Err(invalid(
+                "gravity_m_s2",
+                self.gravity_m_s2,
+                "a finite number >= 0",
+            ));
+        }
+        if !(self.control_period_s.is_finite() && self.control_period_s > 0.0) {
+            return Err(invalid(
+                "control_period_s",
+                self.control_period_s,
+                "a finite number > 0",
+            ));
+        }
+        if !(1..=100_000).contains(&self.substeps) {
+            return Err(invalid(
+                "substeps",
+                f64::from(self.substeps),
+                "an integer in 1..=100000",
+            ));
+        }
+        if !(self.joint_damping_nm_s_per_rad.is_finite() && self.joint_damping_nm_s_per_rad >= 0.0)
+        {
+            return Err(invalid(
+                "joint_damping_nm_s_per_rad",
+                self.joint_damping_nm_s_per_rad,
+                "a finite number >= 0",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The integration step, s.
+    pub fn substep_s(&self) -> f64 {
+        self.control_period_s / f64::from(self.substeps)
+    }
+}
+
+/// The errors of the simulated world.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WorldError {
+    /// The robot description is invalid.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// A configuration field is out of range.
+    #[error("world field `{field}` = {value}: must be {allowed}")]
+    Config {
+        /// The field, as a path (`contact.stiffness_n_per_m`).
+        field: &'static str,
+        /// The value found.
+        value: f64,
+        /// The values allowed.
+        allowed: &'static str,
+    },
+    /// A state entry is not finite.
+    #[error("state: `{coordinate}` is not finite")]
+    NonFiniteState {
+        /// The coordinate's name (`knee_l_dot` for a velocity).
+        coordinate: String,
+    },
+    /// A torque command is not finite.
+    #[error("torque of joint {joint:?} is not finite")]
+    NonFiniteTorque {
+        /// The joint.
+        joint: Joint,
+    },
+    /// The integration produced a non-finite state; the world keeps the last finite one.
+    #[error("the simulation diverged at t = {time_s} s")]
+    Diverged {
+        /// Simulated time of the failed tick, s.
+        time_s: f64,
+    },
+}
+
+/// Positions and velocities of every generalized coordinate, in the order of
+/// [`RobotModel::coordinate_names`]. Entries beyond the robot's [`RobotModel::dof`] are zero.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct State {
+    /// Coordinates: hip x and z, m; joint angles, rad.
+    pub q: [f64; MAX_DOF],
+    /// Their rates: m/s and rad/s.
+    pub qd: [f64; MAX_DOF],
+}
+
+impl State {
+    /// A state from slices in state order; `None` unless both hold exactly `model.dof()` values.
+    pub fn from_slices(model: &RobotModel, q: &[f64], qd: &[f64]) -> Option<State> {
+        let n = model.dof();
+        if q.len() != n || qd.len() != n {
+            return None;
+        }
+        let mut s = State::default();
+        s.q[..n].copy_from_slice(q);
+        s.qd[..n].copy_from_slice(qd);
+        Some(s)
+    }
+
+    /// At rest with the hip at `(hip_x_m, hip_z_m)` and every joint straight: hanging on the boom.
+    pub fn hanging(hip_x_m: f64, hip_z_m: f64) -> State {
+        let mut s = State::default();
+        s.q[0] = hip_x_m;
+        s.q[1] = hip_z_m;
+        s
+    }
+
+    /// At rest, legs straight and vertical, feet just touching the ground below the hip at x = 0.
+    pub fn standing(model: &RobotModel, slope_rad: f64) -> State {
+        // Foot centre (0, z − L) at distance r from the plane: (z − L) cos α = r.
+        let z = model.leg_length_m() + model.foot_radius_m / slope_rad.cos();
+        State::hanging(0.0, z)
+    }
+
+    /// Double support just after the right foot's touchdown: legs straight, `inter_leg_angle_rad`
+    /// apart and symmetric about the ground normal (right leg ahead), both feet just touching the
+    /// ground, hip at x = 0. The robot rolls forward over the right foot with the horizontal hip
+    /// velocity `forward_velocity_m_s`, both legs turning at the same rate, so the left (trailing)
+    /// foot lifts off at once.
+    pub fn double_support(
+        model: &RobotModel,
+        slope_rad: f64,
+        inter_leg_angle_rad: f64,
+        forward_velocity_m_s: f64,
+    ) -> State {
+        let l = model.leg_length_m();
+        let r = model.foot_radius_m;
+        let half = 0.5 * inter_leg_angle_rad;
+        let (hip_left, hip_right) = (slope_rad + half, slope_rad - half);
+        // Hip at normal distance L cos(half) + r from the plane.
+        let z = (l * half.cos() + r) / slope_rad.cos();
+        // The right leg rolls on its foot: the hip turns about the ground contact point.
+        let (s_a, c_a) = slope_rad.sin_cos();
+        let (s_r, c_r) = hip_right.sin_cos();
+        let rate = forward_velocity_m_s / (l * c_r + r * c_a);
+        let mut s = State::hanging(0.0, z);
+        s.qd[0] = rate * (l * c_r + r * c_a);
+        s.qd[1] = -rate * (l * s_r + r * s_a);
+        for (leg, angle) in [(Leg::Left, hip_left), (Leg::Right, hip_right)] {
+            if let Some(i) = model.coordinate_index(Joint::hip(leg)) {
+                s.q[i] = angle;
+                s.qd[i] = rate;
+            }
+        }
+        s
+    }
+
+    fn q_vector(&self) -> DofVector {
+        DofVector::from_column_slice(&self.q)
+    }
+
+    fn qd_vector(&self) -> DofVector {
+        DofVector::from_column_slice(&self.qd)
+    }
+}
+
+/// A contact sphere on the robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Site {
+    /// A foot at a leg tip.
+    Foot(Leg),
+    /// A knee (5-link robot).
+    Knee(Leg),
+    /// The hip.
+    Hip,
+}
+
+/// The force on one contact sphere over the last sub-step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactForce {
+    /// Which sphere.
+    pub site: Site,
+    /// Whether the ground pushed on it.
+    pub active: bool,
+    /// Penetration into the ground, m (negative: above it).
+    pub penetration_m: f64,
+    /// Normal force, N (≥ 0 up to round-off).
+    pub normal_n: f64,
+    /// Friction force along the downhill tangent, N.
+    pub tangential_n: f64,
+    /// Where the sphere is nearest the ground, on the surface (world), m.
+    pub point_m: [f64; 2],
+}
+
+impl ContactForce {
+    fn idle(site: Site) -> Self {
+        ContactForce {
+            site,
+            active: false,
+            penetration_m: f64::NEG_INFINITY,
+            normal_n: 0.0,
+            tangential_n: 0.0,
+            point_m: [0.0; 2],
+        }
+    }
+
+    /// The force in world axes `(F_x, F_z)`, N.
+    pub fn world_n(&self, ground: &Ground) -> [f64; 2] {
+        let n = ground.normal();
+        let t = ground.tangent();
+        [
+            self.normal_n * n[0] + self.tangential_n * t[0],
+            self.normal_n * n[1] + self.tangential_n * t[1],
+        ]
+    }
+}
+
+const MAX_SITES: usize = 5;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct SiteSpec {
+    site: Site,
+    body: usize,
+    local_m: [f64; 2],
+    radius_m: f64,
+}
+
+/// The robot, the ground and the integrator.
+#[derive(Debug, Clone)]
+pub struct World {
+    model: RobotModel,
+    config: WorldConfig,
+    multibody: Multibody,
+    ground: Ground,
+    sites: [SiteSpec; MAX_SITES],
+    site_count: usize,
+    /// Coordinates that do not move: x and z in stand mode, and those beyond the robot's dof.
+    locked: [bool; MAX_DOF],
+    q: DofVector,
+    qd: DofVector,
+    ticks: u64,
+    contacts: [ContactForce; MAX_SITES],
+    /// Compass-gait clearance: whether each foot may touch the ground.
+    armed: [bool; 2],
+    fallen: bool,
+}
+
+impl World {
+    /// A world holding `model`, configured by `config`, starting from `initial`. In stand mode the
+    /// hip is placed at the mode's position with zero velocity.
+    pub fn new(model: RobotModel, config: WorldConfig, initial: State) -> Result<Self, WorldError> {
+        model.validate()?;
+        config.validate()?;
+        let multibody = Multibody::from_model(&model);
+        let mut sites = [SiteSpec {
+            site: Site::Hip,
+            body: 1,
+            local_m: [0.0; 2],
+            radius_m: model.joint_radius_m,
+        }; MAX_SITES];
+        let mut site_count = 1;
+        let leg_bodies: [(Leg, usize); 2] = match model.legs.shin {
+            Some(_) => [(Leg::Left, 3), (Leg::Right, 5)],
+            None => [(Leg::Left, 2), (Leg::Right, 3)],
+        };
+        let tip_m = model
+            .legs
+            .shin
+            .map_or(model.legs.thigh.length_m, |s| s.length_m);
+        for (leg, body) in leg_bodies {
+            sites[site_count] = SiteSpec {
+                site: Site::Foot(leg),
+                body,
+                local_m: [0.0, -tip_m],
+                radius_m: model.foot_radius_m,
+            };
+            site_count += 1;
+            if model.legs.shin.is_some() {
+                // The knee is the shin's origin.
+                sites[site_count] = SiteSpec {
+                    site: Site::Knee(leg),
+                    body,
+                    local_m: [0.0, 0.0],
+                    radius_m: model.joint_radius_m,
+                };
+                site_count += 1;
+            }
+        }
+        let mut locked = [false; MAX_DOF];
+        for (i, l) in locked.iter_mut().enumerate() {
+            *l = i >= model.dof() || (matches!(config.mode, Mode::Stand { .. }) && i < 2);
+        }
+        let mut contacts = [ContactForce::idle(Site::Hip); MAX_SITES];
+        for (c, s) in contacts.iter_mut().zip(&sites) {
+            *c = ContactForce::idle(s.site);
+        }
+        let mut world = World {
+            ground: Ground::new(config.slope_rad),
+            model,
+            config,
+            multibody,
+            sites,
+            site_count,
+            locked,
+            q: DofVector::zeros(),
+            qd: DofVector::zeros(),
+            ticks: 0,
+            contacts,
+            armed: [true; 2],
+            fallen: false,
+        };
+        world.set_state(initial)?;
+        Ok(world)
+    }
+
+    /// Replaces the state (keeping the time). Entries beyond the robot's dof are ignored; in stand
+    /// mode the hip is put back at the mode's position at rest. Clears the fall flag and arms
+    /// both feet.
+    pub fn set_state(&mut self, state: State) -> Result<(), WorldError> {
+        let names = self.model.coordinate_names();
+        for (i, name) in names.iter().enumerate() {
+            if !state.q[i].is_finite() {
+                return Err(WorldError::NonFiniteState {
+                    coordinate: (*name).to_string(),
+                });
+            }
+            if !state.qd[i].is_finite() {
+                return Err(WorldError::NonFiniteState {
+                    coordinate: format!("{name}_dot"),
+                });
+            }
+        }
+        let mut q = state.q_vector();
+        let mut qd = state.qd_vector();
+        for i in self.model.dof()..MAX_DOF {
+            q[i] = 0.0;
+            qd[i] = 0.0;
+        }
+        if let Mode::Stand { hip_x_m, hip_z_m } = self.config.mode {
+            q[0] = hip_x_m;
+            q[1] = hip_z_m;
+            qd[0] = 0.0;
+            qd[1] = 0.0;
+        }
+        self.q = q;
+        self.qd = qd;
+        self.armed = [true; 2];
+        self.fallen = false;
+        for i in 0..self.site_count {
+            self.contacts[i] = ContactForce::idle(self.sites[i].site);
+        }
+        Ok(())
+    }
+
+    /// Advances one control period with `torques_nm` (hip_l, knee_l, hip_r, knee_r; knees are
+    /// ignored without knees) held. On divergence the state stays at its last finite value.
+    pub fn step_tick(&mut self, torques_nm: &[f64; 4]) -> Result<(), WorldError> {
+        let mut tau = DofVector::zeros();
+        for joint in Joint::ALL {
+            let t = torques_nm[joint.index()];
+            if !t.is_finite() {
+                return Err(WorldError::NonFiniteTorque { joint });
+            }
+            if let Some(i) = self.model.coordinate_index(joint) {
+                tau[i] = t;
+            }
+        }
+        let (q0, qd0) = (self.q, self.qd);
+        let h = self.config.substep_s();
+        for _ in 0..self.config.substeps {
+            if !self.substep(&tau, h) {
+                self.q = q0;
+                self.qd = qd0;
+                return Err(WorldError::Diverged {
+                    time_s: self.time_s(),
+                });
+            }
+        }
+        if !(self.q.iter().all(|v| v.is_finite()) && self.qd.iter().all(|v| v.is_finite())) {
+            self.q = q0;
+            self.qd = qd0;
+            return Err(WorldError::Diverged {
+                time_s: self.time_s(),
+            });
+        }
+        self.ticks += 1;
+        Ok(())
+    }
+
+    /// One semi-implicit Euler step of `h` seconds; `false` if the system matrix was singular.
+    fn substep(&mut self, tau: &DofVector, h: f64) -> bool {
+        let kin = self.multibody.kinematics(&self.q);
+        if matches!(self.config.mode, Mode::Ground) {
+            self.update_clearance(&kin);
+        }
+        let mb = &self.multibody;
+        let mut a = mb.mass_matrix(&kin);
+        let mut rhs = tau - mb.bias_forces(&kin, &self.qd, self.config.gravity_m_s2);
+
+        // Joint friction, implicit: B q̇_new.
+        let damping = self.config.joint_damping_nm_s_per_rad;
+        if damping > 0.0 {
+            for i in 2..self.model.dof() {
+                a[(i, i)] += h * damping;
+                rhs[i] -= damping * self.qd[i];
+            }
+        }
+
+        // Contacts: spring force explicit, damping implicit.
+        let mut normal_rows = [None; MAX_SITES];
+        if matches!(self.config.mode, Mode::Ground) {
+            let n = self.ground.normal();
+            let t = self.ground.tangent();
+            for (k, row) in normal_rows.iter_mut().enumerate().take(self.site_count) {
+                let spec = self.sites[k];
+                let centre = mb.point_position(&kin, spec.body, spec.local_m);
+                let distance = self.ground.signed_distance(centre);
+                let penetration_m = spec.radius_m - distance;
+                let surface = [centre[0] - distance * n[0], centre[1] - distance * n[1]];
+                self.contacts[k] = ContactForce {
+                    penetration_m,
+                    point_m: surface,
+                    ..ContactForce::idle(spec.site)
+                };
+                if penetration_m <= 0.0 {
+                    continue;
+                }
+                match spec.site {
+                    Site::Foot(leg) => {
+                        if !self.armed[leg.index()] {
+                            continue;
+                        }
+                    }
+                    Site::Knee(_) | Site::Hip => self.fallen = true,
+                }
+                // The material point at the bottom of the sphere: a rolling foot does not slip.
+                let bottom = [
+                    centre[0] - spec.radius_m * n[0],
+                    centre[1] - spec.radius_m * n[1],
+                ];
+                let jac = mb.point_jacobian(&kin, spec.body, bottom);
+                let jn = jac.row(0) * n[0] + jac.row(1) * n[1];
+                let jt = jac.row(0) * t[0] + jac.row(1) * t[1];
+                let vn = (jn * self.qd)[0];
+                let vt = (jt * self.qd)[0];
+                let Some(law) = self.config.contact.law(penetration_m, vn, vt) else {
+                    continue;
+                };
+                let cn = law.normal_damping_n_s_per_m;
+                let ct = law.tangential_damping_n_s_per_m;
+                let jn_t = jn.transpose();
+                let jt_t = jt.transpose();
+                rhs += jn_t * (law.spring_n - cn * vn) - jt_t * (ct * vt);
+                a += (jn_t * jn) * (h * cn) + (jt_t * jt) * (h * ct);
+                *row = Some((jn, jt, law));
+            }
+        }
+
+        // Locked coordinates keep zero velocity: identity rows and columns.
+        for i in 0..MAX_DOF {
+            if self.locked[i] {
+                for j in 0..MAX_DOF {
+                    a[(i, j)] = 0.0;
+                    a[(j, i)] = 0.0;
+                }
+                a[(i, i)] = 1.0;
+                rhs[i] = 0.0;
+            }
+        }
+        let Some(chol) = a.cholesky() else {
+            return false;
+        };
+        let dqd = chol.solve(&rhs) * h;
+        self.qd += dqd;
+        self.q += self.qd * h;
+
+        // The forces actually applied: the damping at the new velocity.
+        for (k, row) in normal_rows.iter().enumerate().take(self.site_count) {
+            if let Some((jn, jt, law)) = row {
+                let c = &mut self.contacts[k];
+                c.active = true;
+                c.normal_n = law.spring_n - law.normal_damping_n_s_per_m * (jn * self.qd)[0];
+                c.tangential_n = -law.tangential_damping_n_s_per_m * (jt * self.qd)[0];
+            }
+        }
+        true
+    }
+
+    /// Compass-gait clearance: a foot that left the ground is disarmed until it is ahead of the
+    /// other foot along the slope and clear of the surface.
+    fn update_clearance(&mut self, kin: &crate::dynamics::Kinematics) {
+        if self.config.foot_clearance != FootClearance::CompassGait {
+            return;
+        }
+        let mut along = [0.0; 2];
+        let mut clear = [false; 2];
+        let mut touching = [false; 2];
+        for k in 0..self.site_count {
+            let spec = self.sites[k];
+            if let Site::Foot(leg) = spec.site {
+                let centre = self.multibody.point_position(kin, spec.body, spec.local_m);
+                along[leg.index()] = self.ground.along_slope(centre);
+                clear[leg.index()] = self.ground.signed_distance(centre) >= spec.radius_m;
+                touching[leg.index()] = self.contacts[k].active;
+            }
+        }
+        for leg in Leg::BOTH {
+            let i = leg.index();
+            if self.armed[i] && touching[i] && clear[i] {
+                self.armed[i] = false;
+            }
+            if !self.armed[i] && clear[i] && along[i] > along[leg.other().index()] {
+                self.armed[i] = true;
+            }
+        }
+    }
+
+    /// The robot.
+    pub fn model(&self) -> &RobotModel {
+        &self.model
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &WorldConfig {
+        &self.config
+    }
+
+    /// The robot as a tree of rigid bodies.
+    pub fn multibody(&self) -> &Multibody {
+        &self.multibody
+    }
+
+    /// The ground plane.
+    pub fn ground(&self) -> &Ground {
+        &self.ground
+    }
+
+    /// Control ticks since the start.
+    pub fn ticks(&self) -> u64 {
+        self.ticks
+    }
+
+    /// Simulated time, s: ticks × control period.
+    pub fn time_s(&self) -> f64 {
+        self.ticks as f64 * self.config.control_period_s
+    }
+
+    /// The current state.
+    pub fn state(&self) -> State {
+        let mut s = State::default();
+        s.q.copy_from_slice(self.q.as_slice());
+        s.qd.copy_from_slice(self.qd.as_slice());
+        s
+    }
+
+    /// The forces on every contact sphere over the last sub-step (hip, then feet and knees).
+    pub fn site_forces(&self) -> &[ContactForce] {
+        &self.contacts[..self.site_count]
+    }
+
+    /// The force on each foot over the last sub-step, `[left, right]`.
+    pub fn contact_forces(&self) -> [ContactForce; 2] {
+        let mut feet = [
+            ContactForce::idle(Site::Foot(Leg::Left)),
+            ContactForce::idle(Site::Foot(Leg::Right)),
+        ];
+        for c in self.site_forces() {
+            if let Site::Foot(leg) = c.site {
+                feet[leg.index()] = *c;
+            }
+        }
+        feet
+    }
+
+    /// Whether the ground pushed on `leg`'s foot in the last sub-step.
+    pub fn foot_in_contact(&self, leg: Leg) -> bool {
+        self.contact_forces()[leg.index()].active
+    }
+
+    /// Whether a knee or the hip has touched the ground since the start or the last
+    /// [`World::set_state`].
+    pub fn fallen(&self) -> bool {
+        self.fallen
+    }
+
+    /// The hip's vertical height above the ground below it, m.
+    pub fn hip_height_above_ground_m(&self) -> f64 {
+        self.ground.height_above([self.q[0], self.q[1]])
+    }
+
+    /// Kinetic energy, J.
+    pub fn kinetic_energy(&self) -> f64 {
+        let kin = self.multibody.kinematics(&self.q);
+        self.multibody.kinetic_energy(&kin, &self.qd)
+    }
+
+    /// Gravitational potential energy, J (zero at z = 0).
+    pub fn potential_energy(&self) -> f64 {
+        let kin = self.multibody.kinematics(&self.q);
+        self.multibody
+            .potential_energy(&kin, self.config.gravity_m_s2)
+    }
+
+    /// Energy stored in the compressed contact springs, J (`½ k δ²` per touching sphere).
+    pub fn elastic_energy(&self) -> f64 {
+        if !matches!(self.config.mode, Mode::Ground) {
+            return 0.0;
+        }
+        let kin = self.multibody.kinematics(&self.q);
+        let k = self.config.contact.stiffness_n_per_m;
+        (0..self.site_count)
+            .map(|i| {
+                let spec = self.sites[i];
+                let armed = match spec.site {
+                    Site::Foot(leg) => self.armed[leg.index()],
+                    _ => true,
+                };
+                let centre = self.multibody.point_position(&kin, spec.body, spec.local_m);
+                let delta = spec.radius_m - self.ground.signed_distance(centre);
+                if armed && delta > 0.0 {
+                    0.5 * k * delta * delta
+                } else {
+                    0.0
+                }
+            })
+            .sum()
+    }
+
+    /// Kinetic + gravitational + contact-spring energy, J.
+    pub fn total_energy(&self) -> f64 {
+        self.kinetic_energy() + self.potential_energy() + self.elastic_energy()
+    }
+
+    /// Linear momentum of the whole robot `(p_x, p_z)`, kg·m/s.
+    pub fn linear_momentum(&self) -> [f64; 2] {
+        let kin = self.multibody.kinematics(&self.q);
+        self.multibody.linear_momentum(&kin, &self.qd)
+    }
+
+    /// The joint points for drawing.
+    pub fn skeleton(&self) -> Skeleton {
+        // The state always holds dof() coordinates.
+        self.model
+            .link_points(self.q.as_slice())
+            .unwrap_or(Skeleton {
+                hip: Default::default(),
+                trunk_top: Default::default(),
+                knees: [None; 2],
+                feet: [Default::default(); 2],
+            })
+    }
+
+    /// The mass matrix at the current configuration (entries beyond the dof are zero).
+    pub fn mass_matrix(&self) -> DofMatrix {
+        let kin = self.multibody.kinematics(&self.q);
+        self.multibody.mass_matrix(&kin)
+    }
+}
