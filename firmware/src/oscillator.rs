@@ -417,6 +417,8 @@ pub struct Oscillator {
     next_section: Section,
     // The leg of the previous touchdown, to reject same-leg "half periods".
     last_touchdown: Option<Leg>,
+    // The rounding error of the last phase addition (compensated summation), rad.
+    phase_carry_rad: f32,
 }
 
 impl Oscillator {
@@ -435,6 +437,7 @@ impl Oscillator {
             },
             next_section: Section::next_after(0.0),
             last_touchdown: None,
+            phase_carry_rad: 0.0,
         }
     }
 
@@ -491,6 +494,7 @@ impl Oscillator {
         };
         self.next_section = Section::next_after(self.state.phase_rad);
         self.last_touchdown = None;
+        self.phase_carry_rad = 0.0;
         Ok(())
     }
 
@@ -505,6 +509,7 @@ impl Oscillator {
         self.state.phase_rad = phase_rad;
         self.next_section = Section::next_after(phase_rad);
         self.last_touchdown = None;
+        self.phase_carry_rad = 0.0;
     }
 
     /// Advances the phase by ω̂·dt, wrapped into [0, 2π). Returns the expected section if the
@@ -518,7 +523,17 @@ impl Oscillator {
         }
         let delta_rad = self.state.omega_hat_rad_s * dt_s;
         let prev_rad = self.state.phase_rad;
-        self.state.phase_rad = wrap_two_pi(prev_rad + delta_rad);
+        // Compensated (Kahan) summation: each addition's rounding error is carried into the
+        // next, so φ stays ω̂t mod 2π to ~1e-5 rad over 20 s at 1 kHz instead of drifting by
+        // ~1e-3 rad. The wrap, t − 2π for t in [2π, 4π), is exact (Sterbenz).
+        let y = delta_rad - self.phase_carry_rad;
+        let sum = prev_rad + y;
+        self.phase_carry_rad = (sum - prev_rad) - y;
+        // A step of many cycles (a stalled caller) leaves a meaningless carry: drop it.
+        if !(self.phase_carry_rad.abs() < 1e-4) {
+            self.phase_carry_rad = 0.0;
+        }
+        self.state.phase_rad = wrap_two_pi(sum);
         self.take_section(prev_rad, delta_rad)
     }
 
@@ -587,6 +602,7 @@ impl Oscillator {
         let phi_bar_rad = *phi_bar;
         // Eq. (4).
         self.state.phase_rad = phi_bar_rad;
+        self.phase_carry_rad = 0.0;
         // φ_new − φ_old = (φ̄ + K_φe) − (φ̄ + e): computed from e, it keeps its sign exactly.
         let jump_rad = -(1.0 - k_phi) * error_rad;
         let section = self.take_section(prev_rad, jump_rad);
@@ -895,8 +911,12 @@ mod tests {
                     worst = worst.max(wrap_pi_ref(phase - exact).abs());
                 }
             }
-            // Bound: one rounding of the f32 sum (< 2π) per step, plus the rounding of ω̂·dt.
-            let bound = f64::from(steps) * (0.5 * f64::from(f32::EPSILON) * TAU64 + 1e-9);
+            // Bound: the rounding of ω̂·dt (½ε relative, every step), the excess of f32 2π
+            // over 2π (1.8e-7 rad per wrap), and a few ulp of 2π from the compensated sum. An
+            // uncompensated sum drifts by ~1.3e-3 rad here.
+            let total = f64::from(omega) * f64::from(dt_s) * f64::from(steps);
+            let wraps = total / TAU64;
+            let bound = 0.5 * f64::from(f32::EPSILON) * total + 2e-7 * wraps + 4e-6;
             assert!(
                 worst < bound,
                 "ω = {omega}: drift {worst} rad ≥ bound {bound}"
