@@ -530,7 +530,7 @@ impl Oscillator {
         let sum = prev_rad + y;
         self.phase_carry_rad = (sum - prev_rad) - y;
         // A step of many cycles (a stalled caller) leaves a meaningless carry: drop it.
-        if !(self.phase_carry_rad.abs() < 1e-4) {
+        if self.phase_carry_rad.is_nan() || self.phase_carry_rad.abs() >= 1e-4 {
             self.phase_carry_rad = 0.0;
         }
         self.state.phase_rad = wrap_two_pi(sum);
