@@ -1,1 +1,953 @@
-//! (being written)
+//! The 1 kHz tick: safety, gait events, oscillator, Poincaré sections, trajectory, servo.
+//!
+//! [`Controller::tick`] is a plain state machine: it takes the time and one sensor snapshot and
+//! returns one command and the events of this tick. No clock, no I/O, no allocation — so the
+//! same code runs in the simulator's lockstep, over a CAN bus, and on a board.
+//!
+//! ```text
+//! tick(now, sensors)
+//!   1. safety gate          bad, stale, out-of-limit readings, a fall → TorqueOff (latched)
+//!   2. gait events          debounced contact edge → touchdown: oscillator eqs. (1)–(4), step count
+//!   3. oscillator           φ += ω̂·dt
+//!   4. trial termination    hip below 0.35 m → reward −1, trial over; step limit → success
+//!   5. Poincaré section     φ crosses π/2 or 3π/2 → x = (d, ḋ), reward, learner, θ_act of the swing leg
+//!   6. trajectory           θ_d(φ; θ_act), Table III or eqs. (5)–(6)
+//!   7. servo                τ = k(θ_d − θ) − bθ̇, saturated, eq. (8)
+//! ```
+//!
+//! The mid-step state (Section III-A.1, Fig. 7): d is the horizontal distance from the hip to the
+//! stance foot, positive when the foot is ahead, computed from the stance leg's joint angles
+//! (the boom gives no foot position), and ḋ its rate from the joint velocities. With the hip
+//! angle θ_h from the downward vertical (positive with the foot behind) and the knee flexion θ_k,
+//! the foot lies at x_hip − l₁ sin θ_h − l₂ sin(θ_h + θ_k).
+
+use footfall_hal::types::{
+    Command, Instant, Joint, JointState, JointTorques, Leg, Sensors, Topology,
+};
+use heapless::Vec;
+
+use crate::learner::{Decision, FootPlacement, State, TrialEnd};
+use crate::oscillator::{Oscillator, OscillatorConfig, Section};
+use crate::safety::{Fault, FaultCode, SafetyConfig, SafetyGate, Source};
+use crate::servo::ServoConfig;
+use crate::trajectory::{FiveLinkPattern, ThreeLinkPattern};
+
+/// The leg's link lengths, for d and ḋ.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LegGeometry {
+    /// Hip to knee (the whole leg on the 3-link robot), m.
+    pub thigh_m: f32,
+    /// Knee to foot (0 on the 3-link robot), m.
+    pub shin_m: f32,
+}
+
+/// The desired-trajectory generator.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Pattern {
+    /// Table III with θ_act from the policy (the 5-link robot).
+    FiveLink(FiveLinkPattern),
+    /// Eqs. (5)–(6) (the 3-link robot); no foot placement.
+    ThreeLink(ThreeLinkPattern),
+}
+
+/// Gait-level settings: contact debouncing, trials and rewards.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GaitConfig {
+    /// A foot switch must read closed this many consecutive ticks before a touchdown counts
+    /// (and open as many before lift-off counts). 3 ticks = 3 ms: longer than switch bounce,
+    /// short against a 0.39 s half cycle.
+    pub contact_debounce_ticks: u8,
+    /// A trial succeeds after this many steps (touchdowns); `None` walks on. The paper: 50.
+    pub steps_per_trial: Option<u32>,
+    /// Reward per half cycle with the hip above `min_hip_height_m` (the paper: 0.1).
+    pub reward_per_half_cycle: f32,
+    /// Reward when the hip goes below `min_hip_height_m`; the trial ends (the paper: −1).
+    pub fall_reward: f32,
+    /// The hip height below which the robot has fallen for learning, m (the paper: 0.35).
+    pub min_hip_height_m: f32,
+    /// The longest tick interval accepted, s; a longer gap (a stalled loop) advances the phase
+    /// by this much only.
+    pub max_tick_interval_s: f32,
+}
+
+impl Default for GaitConfig {
+    fn default() -> Self {
+        GaitConfig {
+            contact_debounce_ticks: 3,
+            steps_per_trial: Some(50),
+            reward_per_half_cycle: 0.1,
+            fall_reward: -1.0,
+            min_hip_height_m: 0.35,
+            max_tick_interval_s: 0.01,
+        }
+    }
+}
+
+/// Everything the controller is configured with (persisted with the robot).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerConfig {
+    /// Which joints the robot has.
+    pub topology: Topology,
+    /// Link lengths for d and ḋ.
+    pub geometry: LegGeometry,
+    /// The nominal control period, s (1 ms); the first tick of a trial advances by this.
+    pub control_period_s: f32,
+    /// The phase oscillator.
+    pub oscillator: OscillatorConfig,
+    /// The trajectory generator.
+    pub pattern: Pattern,
+    /// The PD servo.
+    pub servo: ServoConfig,
+    /// The safety gate.
+    pub safety: SafetyConfig,
+    /// Gait events, trials, rewards.
+    pub gait: GaitConfig,
+}
+
+impl ControllerConfig {
+    /// The 5-link robot of Table II learning foot placement (Section IV-A): ω = 8 rad/s fixed.
+    pub fn five_link() -> Self {
+        ControllerConfig {
+            topology: Topology::HipsAndKnees,
+            geometry: LegGeometry {
+                thigh_m: 0.2,
+                shin_m: 0.2,
+            },
+            control_period_s: 0.001,
+            oscillator: OscillatorConfig::five_link_fixed(),
+            pattern: Pattern::FiveLink(FiveLinkPattern::default()),
+            servo: ServoConfig::five_link(),
+            safety: SafetyConfig::default(),
+            gait: GaitConfig::default(),
+        }
+    }
+
+    /// The 3-link robot of Table I with the sinusoidal pattern (Section II-B), fixed ω̂ = 10 rad/s.
+    pub fn three_link() -> Self {
+        ControllerConfig {
+            topology: Topology::HipsOnly,
+            geometry: LegGeometry {
+                thigh_m: 0.4,
+                shin_m: 0.0,
+            },
+            control_period_s: 0.001,
+            oscillator: OscillatorConfig::three_link_fixed(),
+            pattern: Pattern::ThreeLink(ThreeLinkPattern::default()),
+            servo: ServoConfig::three_link(),
+            safety: SafetyConfig::default(),
+            gait: GaitConfig::default(),
+        }
+    }
+}
+
+/// How a trial starts: the phase the oscillator starts at and the knee targets of the first
+/// step, before the policy has spoken (the "manually generated initial step" of IV-A).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrialStart {
+    /// The initial phase φ, rad.
+    pub phase_rad: f32,
+    /// θ_act per leg until the first section sets it, rad, [`Leg::BOTH`] order.
+    pub theta_act_rad: [f32; 2],
+}
+
+/// Why a trial ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// The step limit was reached.
+    Success,
+    /// The hip went below the minimum height.
+    Fell,
+    /// The safety gate latched a fault.
+    Fault(FaultCode),
+    /// [`Controller::stop_trial`] was called.
+    Stopped,
+}
+
+/// Something that happened in a tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Event {
+    /// A foot touched down (debounced).
+    Touchdown {
+        /// Which foot.
+        leg: Leg,
+        /// Time since the previous touchdown, s (`None` for the first of a trial).
+        half_period_s: Option<f32>,
+        /// Steps so far in this trial, this one included.
+        steps: u32,
+    },
+    /// A Poincaré section was crossed and foot placement decided.
+    Section {
+        /// Which section.
+        section: Section,
+        /// The mid-step state x = (d, ḋ), m and m/s.
+        x: [f32; 2],
+        /// What the foot placement chose (for the 3-link robot, nothing learned: θ_act 0).
+        decision: Decision,
+    },
+    /// The trial ended.
+    TrialEnded {
+        /// Why.
+        outcome: Outcome,
+        /// Steps taken.
+        steps: u32,
+        /// Accumulated reward.
+        total_reward: f32,
+    },
+    /// The safety gate latched a fault (reported once).
+    Fault(Fault),
+}
+
+/// What a tick returns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TickOutput {
+    /// The command for the motors.
+    pub command: Command,
+    /// What happened in this tick, in order.
+    pub events: Vec<Event, 4>,
+}
+
+/// The controller's mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// No trial running: torque off.
+    Idle,
+    /// Walking a trial.
+    Walking,
+    /// A trial ended: torque off until the next [`Controller::start_trial`].
+    Ended(Outcome),
+}
+
+/// Intermediates of the last tick, for logs and plots.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Telemetry {
+    /// Phase φ, rad.
+    pub phase_rad: f32,
+    /// Frequency estimate ω̂, rad/s.
+    pub omega_hat_rad_s: f32,
+    /// Desired joint angles, rad, [`Joint::ALL`] order.
+    pub desired_rad: [f32; 4],
+    /// Commanded torques, N·m.
+    pub torques: JointTorques,
+    /// Joints whose torque was limited.
+    pub saturated: [bool; 4],
+    /// θ_act per leg in force, rad.
+    pub theta_act_rad: [f32; 2],
+}
+
+/// Why [`Controller::start_trial`] refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StartError {
+    /// A fault is latched; [`Controller::reset_fault`] first.
+    Faulted(FaultCode),
+}
+
+// Debounced foot switch.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Debounce {
+    initialised: bool,
+    state: bool,
+    run: u8,
+}
+
+impl Debounce {
+    // Returns true on a debounced open → closed edge.
+    fn update(&mut self, raw: bool, ticks: u8) -> bool {
+        if !self.initialised {
+            *self = Debounce {
+                initialised: true,
+                state: raw,
+                run: 0,
+            };
+            return false;
+        }
+        if raw == self.state {
+            self.run = 0;
+            return false;
+        }
+        self.run = self.run.saturating_add(1);
+        if self.run >= ticks.max(1) {
+            self.state = raw;
+            self.run = 0;
+            return raw;
+        }
+        false
+    }
+}
+
+/// The controller, generic over its foot placement (a [`crate::learner::Learner`], a
+/// [`crate::learner::PolicyOnly`], or [`FixedPlacement`]).
+pub struct Controller<P> {
+    config: ControllerConfig,
+    placement: P,
+    gate: SafetyGate,
+    oscillator: Oscillator,
+    mode: Mode,
+    theta_act_rad: [f32; 2],
+    debounce: [Debounce; 2],
+    last_tick: Option<Instant>,
+    last_touchdown: Option<Instant>,
+    steps: u32,
+    total_reward: f32,
+    sections_in_trial: u32,
+    telemetry: Telemetry,
+}
+
+impl<P: FootPlacement> Controller<P> {
+    /// A controller in [`Mode::Idle`].
+    pub fn new(config: ControllerConfig, placement: P) -> Self {
+        Controller {
+            config,
+            placement,
+            gate: SafetyGate::new(config.safety),
+            oscillator: Oscillator::new(config.oscillator),
+            mode: Mode::Idle,
+            theta_act_rad: [0.0; 2],
+            debounce: [Debounce::default(); 2],
+            last_tick: None,
+            last_touchdown: None,
+            steps: 0,
+            total_reward: 0.0,
+            sections_in_trial: 0,
+            telemetry: Telemetry::default(),
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ControllerConfig {
+        &self.config
+    }
+
+    /// The foot placement (the learner).
+    pub fn placement(&self) -> &P {
+        &self.placement
+    }
+
+    /// The foot placement, mutably (loading parameters between trials).
+    pub fn placement_mut(&mut self) -> &mut P {
+        &mut self.placement
+    }
+
+    /// The oscillator.
+    pub fn oscillator(&self) -> &Oscillator {
+        &self.oscillator
+    }
+
+    /// The oscillator, mutably (restoring its learned state).
+    pub fn oscillator_mut(&mut self) -> &mut Oscillator {
+        &mut self.oscillator
+    }
+
+    /// The mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// The latched fault, if any.
+    pub fn fault(&self) -> Option<Fault> {
+        self.gate.fault()
+    }
+
+    /// Steps in the current (or last) trial.
+    pub fn steps(&self) -> u32 {
+        self.steps
+    }
+
+    /// Reward accumulated in the current (or last) trial.
+    pub fn total_reward(&self) -> f32 {
+        self.total_reward
+    }
+
+    /// Intermediates of the last tick.
+    pub fn telemetry(&self) -> &Telemetry {
+        &self.telemetry
+    }
+
+    /// Starts a trial. Refused while a fault is latched.
+    pub fn start_trial(&mut self, start: TrialStart) -> Result<(), StartError> {
+        if let Some(fault) = self.gate.fault() {
+            return Err(StartError::Faulted(fault.code));
+        }
+        self.oscillator.restart(start.phase_rad);
+        self.placement.start_trial();
+        self.theta_act_rad = start.theta_act_rad;
+        self.debounce = [Debounce::default(); 2];
+        self.last_tick = None;
+        self.last_touchdown = None;
+        self.steps = 0;
+        self.total_reward = 0.0;
+        self.sections_in_trial = 0;
+        self.mode = Mode::Walking;
+        Ok(())
+    }
+
+    /// Ends the current trial without a fall (an operator's stop, or the host's time limit).
+    pub fn stop_trial(&mut self) {
+        if self.mode == Mode::Walking {
+            self.placement.end_trial(TrialEnd::Stopped);
+            self.mode = Mode::Ended(Outcome::Stopped);
+        }
+    }
+
+    /// Latches an emergency stop: torque off from the next tick until [`reset_fault`](Self::reset_fault).
+    pub fn emergency_stop(&mut self, now: Instant) {
+        self.gate.trip(FaultCode::EmergencyStop, Source::Robot, now);
+    }
+
+    /// Latches a fault of the robot implementation (a bus error).
+    pub fn robot_error(&mut self, now: Instant) {
+        self.gate.trip(FaultCode::RobotError, Source::Robot, now);
+    }
+
+    /// Clears a latched fault. The robot stays torque-off until a trial starts.
+    pub fn reset_fault(&mut self) {
+        self.gate.reset();
+        if matches!(self.mode, Mode::Ended(Outcome::Fault(_))) {
+            self.mode = Mode::Idle;
+        }
+    }
+
+    /// One control tick at time `now`.
+    pub fn tick(&mut self, now: Instant, sensors: &Sensors) -> TickOutput {
+        let mut events = Vec::new();
+
+        // 1. Safety gate.
+        let was_faulted = self.gate.fault().is_some();
+        if let Err(fault) = self.gate.check(now, sensors) {
+            if !was_faulted {
+                let _ = events.push(Event::Fault(fault));
+                if self.mode == Mode::Walking {
+                    let end = if fault.code == FaultCode::Fall {
+                        TrialEnd::Fell {
+                            reward: self.config.gait.fall_reward,
+                        }
+                    } else {
+                        TrialEnd::Stopped
+                    };
+                    self.end_trial(Outcome::Fault(fault.code), end, &mut events);
+                }
+            }
+            return self.torque_off(events);
+        }
+        if self.mode != Mode::Walking {
+            return self.torque_off(events);
+        }
+
+        let dt_s = match self.last_tick {
+            Some(prev) => now
+                .checked_duration_since(prev)
+                .map_or(0.0, |d| d.as_ticks() as f32 * 1.0e-6)
+                .min(self.config.gait.max_tick_interval_s),
+            None => self.config.control_period_s,
+        };
+        self.last_tick = Some(now);
+
+        // 2. Gait events: touchdowns reset the oscillator (eqs. 1–4).
+        let mut section = None;
+        for leg in Leg::BOTH {
+            let raw = sensors.contact(leg);
+            if !self.debounce[leg.index()].update(raw, self.config.gait.contact_debounce_ticks) {
+                continue;
+            }
+            let half_period_s = self.last_touchdown.and_then(|t| {
+                now.checked_duration_since(t)
+                    .map(|d| d.as_ticks() as f32 * 1.0e-6)
+            });
+            self.last_touchdown = Some(now);
+            self.steps += 1;
+            let update = self.oscillator.on_touchdown(leg, half_period_s);
+            section = section.or(update.section);
+            let _ = events.push(Event::Touchdown {
+                leg,
+                half_period_s,
+                steps: self.steps,
+            });
+        }
+
+        // 3. Oscillator.
+        section = self.oscillator.advance(dt_s).or(section);
+
+        // 4. Trial termination: the reward's fall (Section III-A.3), then the step limit.
+        if sensors.hip.value.z_m < self.config.gait.min_hip_height_m {
+            let reward = self.config.gait.fall_reward;
+            self.total_reward += reward;
+            self.end_trial(Outcome::Fell, TrialEnd::Fell { reward }, &mut events);
+            return self.torque_off(events);
+        }
+        if self
+            .config
+            .gait
+            .steps_per_trial
+            .is_some_and(|limit| self.steps >= limit)
+        {
+            self.end_trial(Outcome::Success, TrialEnd::Stopped, &mut events);
+            return self.torque_off(events);
+        }
+
+        // 5. Poincaré section: learn, and choose θ_act for the swing leg.
+        if let Some(section) = section {
+            let x = self.mid_step_state(sensors, section.stance_leg());
+            let decision = match self.config.pattern {
+                Pattern::FiveLink(_) => {
+                    let reward = if self.sections_in_trial == 0 {
+                        None
+                    } else {
+                        let r = self.config.gait.reward_per_half_cycle;
+                        self.total_reward += r;
+                        Some(r)
+                    };
+                    let d = self.placement.section(x, reward);
+                    self.theta_act_rad[section.swing_leg().index()] = d.theta_act_rad;
+                    d
+                }
+                Pattern::ThreeLink(_) => Decision {
+                    theta_act_rad: 0.0,
+                    nominal_rad: 0.0,
+                    exploration_std_rad: 0.0,
+                    value: 0.0,
+                    td_error: None,
+                },
+            };
+            self.sections_in_trial += 1;
+            let _ = events.push(Event::Section {
+                section,
+                x: [x[0], x[1]],
+                decision,
+            });
+        }
+
+        // 6. Trajectory.
+        let phase_rad = self.oscillator.phase_rad();
+        let desired_rad = match &self.config.pattern {
+            Pattern::FiveLink(p) => p.desired(phase_rad, self.theta_act_rad),
+            Pattern::ThreeLink(p) => p.desired(phase_rad),
+        };
+
+        // 7. Servo.
+        let joints: [JointState; 4] = sensors.joints.map(|s| s.value);
+        let stance = FiveLinkPattern::stance_leg(phase_rad);
+        let out = self
+            .config
+            .servo
+            .torques(desired_rad, &joints, stance, self.config.topology);
+        self.telemetry = Telemetry {
+            phase_rad,
+            omega_hat_rad_s: self.oscillator.omega_hat_rad_s(),
+            desired_rad,
+            torques: out.torques,
+            saturated: out.saturated,
+            theta_act_rad: self.theta_act_rad,
+        };
+        TickOutput {
+            command: Command::Torques(out.torques),
+            events,
+        }
+    }
+
+    /// x = (d, ḋ) from the stance leg's joints (module doc).
+    pub fn mid_step_state(&self, sensors: &Sensors, stance: Leg) -> State {
+        let g = self.config.geometry;
+        let hip = sensors.joint(Joint::hip(stance));
+        let knee = if self.config.topology.has(Joint::knee(stance)) {
+            sensors.joint(Joint::knee(stance))
+        } else {
+            JointState::default()
+        };
+        let shin_angle = hip.angle_rad + knee.angle_rad;
+        let shin_rate = hip.velocity_rad_s + knee.velocity_rad_s;
+        let d = -(g.thigh_m * libm::sinf(hip.angle_rad) + g.shin_m * libm::sinf(shin_angle));
+        let d_dot = -(g.thigh_m * libm::cosf(hip.angle_rad) * hip.velocity_rad_s
+            + g.shin_m * libm::cosf(shin_angle) * shin_rate);
+        crate::learner::state(d, d_dot)
+    }
+
+    fn end_trial(&mut self, outcome: Outcome, end: TrialEnd, events: &mut Vec<Event, 4>) {
+        self.placement.end_trial(end);
+        self.mode = Mode::Ended(outcome);
+        let _ = events.push(Event::TrialEnded {
+            outcome,
+            steps: self.steps,
+            total_reward: self.total_reward,
+        });
+    }
+
+    fn torque_off(&mut self, events: Vec<Event, 4>) -> TickOutput {
+        self.telemetry.torques = JointTorques::ZERO;
+        TickOutput {
+            command: Command::TorqueOff,
+            events,
+        }
+    }
+}
+
+/// Foot placement by a constant knee target: no learning. For the 3-link robot (which has no
+/// knees) and for hand-tuned gaits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FixedPlacement {
+    /// θ_act, rad.
+    pub theta_act_rad: f32,
+}
+
+impl FootPlacement for FixedPlacement {
+    fn start_trial(&mut self) {}
+    fn section(&mut self, _x: State, _reward: Option<f32>) -> Decision {
+        Decision {
+            theta_act_rad: self.theta_act_rad,
+            nominal_rad: self.theta_act_rad,
+            exploration_std_rad: 0.0,
+            value: 0.0,
+            td_error: None,
+        }
+    }
+    fn end_trial(&mut self, _end: TrialEnd) {}
+    fn policy_mean(&self, _x: State) -> f32 {
+        self.theta_act_rad
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::learner::{Learner, Models};
+    use footfall_hal::robot::mock::ScriptedRobot;
+    use footfall_hal::robot::read_sensors;
+    use footfall_hal::types::HipPosition;
+    use std::boxed::Box;
+    use std::vec::Vec as StdVec;
+
+    const PERIOD_US: u64 = 1_000;
+
+    // A robot walking by script: feet alternate every `half_period_us`, the right foot lands at
+    // t = 0; joints swing gently; the hip is at `hip_z_m`.
+    struct Script {
+        robot: ScriptedRobot,
+        half_period_us: u64,
+        hip_z_m: f32,
+    }
+
+    impl Script {
+        fn new(half_period_us: u64) -> Self {
+            Script {
+                robot: ScriptedRobot::new(Topology::HipsAndKnees),
+                half_period_us,
+                hip_z_m: 0.39,
+            }
+        }
+
+        fn sensors(&mut self, t_us: u64) -> Sensors {
+            let r = &mut self.robot;
+            r.set_time(Instant::from_ticks(t_us));
+            // Right foot down in the first half of each cycle, left in the second; both down
+            // for a short double support after each touchdown.
+            let cycle = 2 * self.half_period_us;
+            let in_cycle = t_us % cycle;
+            let double = 20_000;
+            let right = in_cycle < self.half_period_us + double;
+            let left = in_cycle >= self.half_period_us || in_cycle < double;
+            r.set_contact(Leg::Right, right);
+            r.set_contact(Leg::Left, left || t_us < double);
+            let s = libm::sinf(t_us as f32 * 1e-6 * 8.0);
+            for j in Joint::ALL {
+                r.set_joint(
+                    j,
+                    JointState {
+                        angle_rad: 0.1 * s,
+                        velocity_rad_s: 0.8 * s,
+                    },
+                );
+            }
+            r.set_hip(HipPosition {
+                x_m: 0.3 * t_us as f32 * 1e-6,
+                z_m: self.hip_z_m,
+            });
+            read_sensors(r).unwrap()
+        }
+    }
+
+    fn start() -> TrialStart {
+        TrialStart {
+            phase_rad: 0.0,
+            theta_act_rad: [0.1, 0.1],
+        }
+    }
+
+    fn run<P: FootPlacement>(
+        c: &mut Controller<P>,
+        script: &mut Script,
+        ticks: u64,
+    ) -> StdVec<(u64, Event)> {
+        let mut events = StdVec::new();
+        for i in 0..ticks {
+            let t = i * PERIOD_US;
+            let s = script.sensors(t);
+            let out = c.tick(Instant::from_ticks(t), &s);
+            events.extend(out.events.iter().map(|e| (t, *e)));
+        }
+        events
+    }
+
+    #[test]
+    fn scripted_touchdowns_are_debounced_and_counted() {
+        let mut c = Controller::new(
+            ControllerConfig::five_link(),
+            FixedPlacement { theta_act_rad: 0.2 },
+        );
+        c.start_trial(start()).unwrap();
+        let half = 390_000;
+        let events = run(&mut c, &mut Script::new(half), 2_000);
+        let touchdowns: StdVec<_> = events
+            .iter()
+            .filter_map(|(t, e)| match e {
+                Event::Touchdown {
+                    leg, half_period_s, ..
+                } => Some((*t, *leg, *half_period_s)),
+                _ => None,
+            })
+            .collect();
+        // Left lands at half, 3·half…, right at 2·half…; each seen after 3 ticks of debounce.
+        let debounce_us = 3 * PERIOD_US - PERIOD_US;
+        assert!(touchdowns.len() >= 4, "{touchdowns:?}");
+        for (n, (t, leg, period)) in touchdowns.iter().enumerate() {
+            let k = n as u64 + 1;
+            assert_eq!(*leg, if k % 2 == 1 { Leg::Left } else { Leg::Right });
+            assert_eq!(*t, k * half + debounce_us, "touchdown {n}");
+            if n > 0 {
+                assert!((period.unwrap() - half as f32 * 1e-6).abs() < 1e-6);
+            }
+        }
+    }
+
+    #[test]
+    fn sections_come_at_half_pi_and_three_half_pi_with_actions_in_range() {
+        let models: Box<Models> = bytemuck::zeroed_box();
+        let learner = Learner::new(Default::default(), models).unwrap();
+        let mut c = Controller::new(ControllerConfig::five_link(), learner);
+        c.start_trial(start()).unwrap();
+        let events = run(&mut c, &mut Script::new(392_699), 3_000);
+        let sections: StdVec<_> = events
+            .iter()
+            .filter_map(|(t, e)| match e {
+                Event::Section {
+                    section, decision, ..
+                } => Some((*t, *section, *decision)),
+                _ => None,
+            })
+            .collect();
+        // ω = 8 rad/s from φ = 0 with no phase resetting: φ = π/2 at t = π/16 s ≈ 196.3 ms,
+        // then every π/8 s ≈ 392.7 ms.
+        assert!(sections.len() >= 7, "{sections:?}");
+        for (n, (t, section, decision)) in sections.iter().enumerate() {
+            let expected_s = core::f32::consts::PI / 16.0 + n as f32 * core::f32::consts::PI / 8.0;
+            assert!(
+                (*t as f32 * 1e-6 - expected_s).abs() <= 1.5e-3,
+                "section {n} at {t} µs"
+            );
+            let want = if n % 2 == 0 {
+                Section::Mid0
+            } else {
+                Section::Mid1
+            };
+            assert_eq!(*section, want);
+            assert!(decision.theta_act_rad.abs() <= 0.7);
+            // The first section of a trial has no transition to learn from.
+            assert_eq!(decision.td_error.is_some(), n > 0);
+        }
+        // The action chosen at a section drives the swing knee's via-point at the next
+        // touchdown (Table III): the controller holds it per leg.
+        let last = sections.last().unwrap();
+        // Held, not recomputed: bit-equal.
+        assert_eq!(
+            c.telemetry().theta_act_rad[last.1.swing_leg().index()].to_bits(),
+            last.2.theta_act_rad.to_bits()
+        );
+        assert!(c.total_reward() > 0.5, "reward {}", c.total_reward());
+    }
+
+    #[test]
+    fn a_trial_succeeds_after_the_step_limit() {
+        let mut config = ControllerConfig::five_link();
+        config.gait.steps_per_trial = Some(4);
+        let mut c = Controller::new(config, FixedPlacement { theta_act_rad: 0.0 });
+        c.start_trial(start()).unwrap();
+        let events = run(&mut c, &mut Script::new(300_000), 2_000);
+        let end = events.iter().find_map(|(t, e)| match e {
+            Event::TrialEnded { outcome, steps, .. } => Some((*t, *outcome, *steps)),
+            _ => None,
+        });
+        assert_eq!(end, Some((4 * 300_000 + 2_000, Outcome::Success, 4)));
+        assert_eq!(c.mode(), Mode::Ended(Outcome::Success));
+    }
+
+    #[test]
+    fn the_hip_below_the_reward_height_ends_the_trial_with_the_fall_reward() {
+        let models: Box<Models> = bytemuck::zeroed_box();
+        let learner = Learner::new(Default::default(), models).unwrap();
+        let mut c = Controller::new(ControllerConfig::five_link(), learner);
+        c.start_trial(start()).unwrap();
+        let mut script = Script::new(390_000);
+        run(&mut c, &mut script, 500);
+        script.hip_z_m = 0.3;
+        let s = script.sensors(500_000);
+        let out = c.tick(Instant::from_ticks(500_000), &s);
+        assert_eq!(out.command, Command::TorqueOff);
+        assert!(matches!(
+            out.events[0],
+            Event::TrialEnded {
+                outcome: Outcome::Fell,
+                ..
+            }
+        ));
+        // The only section so far (≈196 ms) was the first of the trial and paid nothing: −1 in all.
+        assert!(
+            (c.total_reward() + 1.0).abs() < 1e-6,
+            "{}",
+            c.total_reward()
+        );
+        // Not a fault: the next trial starts without a reset.
+        assert!(c.fault().is_none());
+        assert!(c.start_trial(start()).is_ok());
+    }
+
+    #[test]
+    fn every_fault_turns_torque_off_and_latches_until_reset() {
+        type Breaker = fn(&mut Sensors);
+        let cases: [(FaultCode, Breaker); 5] = [
+            (FaultCode::NonFinite, |s| {
+                s.joints[1].value.angle_rad = f32::NAN
+            }),
+            (FaultCode::OutOfRange, |s| {
+                s.joints[2].value.velocity_rad_s = 1e6
+            }),
+            (FaultCode::Stale, |s| {
+                s.joints[0].stamp = Instant::from_ticks(0)
+            }),
+            (FaultCode::JointLimit, |s| s.joints[3].value.angle_rad = 2.5),
+            (FaultCode::Fall, |s| s.hip.value.z_m = 0.1),
+        ];
+        for (code, breaker) in cases {
+            let mut c = Controller::new(
+                ControllerConfig::five_link(),
+                FixedPlacement { theta_act_rad: 0.0 },
+            );
+            c.start_trial(start()).unwrap();
+            let mut script = Script::new(390_000);
+            run(&mut c, &mut script, 100);
+            let t = 100_000;
+            let mut s = script.sensors(t);
+            breaker(&mut s);
+            let out = c.tick(Instant::from_ticks(t), &s);
+            assert_eq!(out.command, Command::TorqueOff, "{code:?}");
+            assert!(
+                matches!(out.events[0], Event::Fault(f) if f.code == code),
+                "{code:?}"
+            );
+            assert!(matches!(
+                out.events[1],
+                Event::TrialEnded { outcome: Outcome::Fault(c), .. } if c == code
+            ));
+            // Latched: healthy readings keep torque off, a trial cannot start.
+            let s = script.sensors(t + 1_000);
+            assert_eq!(
+                c.tick(Instant::from_ticks(t + 1_000), &s).command,
+                Command::TorqueOff
+            );
+            assert_eq!(c.start_trial(start()), Err(StartError::Faulted(code)));
+            c.reset_fault();
+            c.start_trial(start()).unwrap();
+            let s = script.sensors(t + 2_000);
+            assert!(matches!(
+                c.tick(Instant::from_ticks(t + 2_000), &s).command,
+                Command::Torques(_)
+            ));
+        }
+    }
+
+    #[test]
+    fn an_emergency_stop_takes_effect_on_the_next_tick() {
+        let mut c = Controller::new(
+            ControllerConfig::five_link(),
+            FixedPlacement { theta_act_rad: 0.0 },
+        );
+        c.start_trial(start()).unwrap();
+        let mut script = Script::new(390_000);
+        run(&mut c, &mut script, 10);
+        c.emergency_stop(Instant::from_ticks(10_000));
+        let s = script.sensors(10_000);
+        let out = c.tick(Instant::from_ticks(10_000), &s);
+        assert_eq!(out.command, Command::TorqueOff);
+        assert_eq!(c.fault().unwrap().code, FaultCode::EmergencyStop);
+    }
+
+    #[test]
+    fn mid_step_state_matches_forward_kinematics_and_its_derivative() {
+        let c = Controller::new(
+            ControllerConfig::five_link(),
+            FixedPlacement { theta_act_rad: 0.0 },
+        );
+        let mut robot = ScriptedRobot::new(Topology::HipsAndKnees);
+        // Joint trajectories θ_h(t) = 0.3 − 0.5t, θ_k(t) = 0.2 + 0.4t; stance leg right.
+        let angles = |t: f32| (0.3 - 0.5 * t, 0.2 + 0.4 * t);
+        let foot_x = |t: f32| {
+            // Independent: the foot position from link vectors, hip at the origin.
+            let (h, k) = angles(t);
+            let knee = (-0.2 * libm::sinf(h), -0.2 * libm::cosf(h));
+            (
+                knee.0 - 0.2 * libm::sinf(h + k),
+                knee.1 - 0.2 * libm::cosf(h + k),
+            )
+        };
+        let t = 0.1f32;
+        let (h, k) = angles(t);
+        robot.set_joint(
+            Joint::HipR,
+            JointState {
+                angle_rad: h,
+                velocity_rad_s: -0.5,
+            },
+        );
+        robot.set_joint(
+            Joint::KneeR,
+            JointState {
+                angle_rad: k,
+                velocity_rad_s: 0.4,
+            },
+        );
+        let s = read_sensors(&mut robot).unwrap();
+        let x = c.mid_step_state(&s, Leg::Right);
+        assert!((x[0] - foot_x(t).0).abs() < 1e-6);
+        let eps = 1e-3;
+        let rate = (foot_x(t + eps).0 - foot_x(t - eps).0) / (2.0 * eps);
+        assert!(
+            (x[1] - rate).abs() < 1e-3,
+            "ḋ {} vs finite difference {rate}",
+            x[1]
+        );
+        // A hip angle > 0 puts the foot behind the hip: d < 0.
+        assert!(x[0] < 0.0);
+    }
+
+    #[test]
+    fn the_three_link_robot_walks_the_sinusoid_without_the_learner() {
+        let mut c = Controller::new(
+            ControllerConfig::three_link(),
+            FixedPlacement { theta_act_rad: 0.5 },
+        );
+        c.start_trial(start()).unwrap();
+        let mut script = Script::new(314_159);
+        script.robot = ScriptedRobot::new(Topology::HipsOnly);
+        let mut max_knee_torque = 0.0f32;
+        for i in 0..700u64 {
+            let s = script.sensors(i * PERIOD_US);
+            let out = c.tick(Instant::from_ticks(i * PERIOD_US), &s);
+            if let Command::Torques(t) = out.command {
+                max_knee_torque = max_knee_torque.max(t.get(Joint::KneeL).abs());
+            }
+            // At φ = ω̂t the hip targets are ±a sin φ (eqs. 5–6).
+            let phi = c.telemetry().phase_rad;
+            let a = 10f32.to_radians();
+            assert!((c.telemetry().desired_rad[0] - a * libm::sinf(phi)).abs() < 1e-5);
+            assert!((c.telemetry().desired_rad[2] + a * libm::sinf(phi)).abs() < 1e-5);
+        }
+        // Absent joints get no torque at all.
+        assert_eq!(max_knee_torque.to_bits(), 0.0f32.to_bits());
+    }
+}

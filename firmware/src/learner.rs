@@ -146,7 +146,7 @@ impl Models {
     }
 
     /// Freshly configured models on the heap, never on the stack.
-    #[cfg(feature = "std")]
+    #[cfg(any(feature = "std", test))]
     pub fn new_boxed(config: &LearnerConfig) -> Result<std::boxed::Box<Models>, ConfigError> {
         let mut models: std::boxed::Box<Models> = bytemuck::zeroed_box();
         models.reset(config)?;
@@ -545,10 +545,12 @@ mod tests {
     #[test]
     fn the_policy_climbs_the_value_through_the_model() {
         // A plant whose next d is 0.2·u and whose value rises with d: eq. (15) must raise A.
-        let mut config = LearnerConfig::default();
-        config.exploration = Exploration {
-            decay_trials: 0,
-            min_std_rad: 0.05,
+        let config = LearnerConfig {
+            exploration: Exploration {
+                decay_trials: 0,
+                min_std_rad: 0.05,
+            },
+            ..LearnerConfig::default()
         };
         let mut l = learner(config);
         // x0 lies far (10 grid steps in ḋ) from the successors, so the value updates at x0 do
