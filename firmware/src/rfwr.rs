@@ -998,25 +998,34 @@ mod tests {
     #[test]
     fn rls_with_unit_forgetting_equals_batch_weighted_least_squares() {
         // 3 × 3 grid over [-1, 1]², one step = σ: every sample is above a 1e-6 cutoff for
-        // every field, so each field sees the whole stream.
-        let mut config = unit_step_config([(-1.0, 1.0, 3), (-1.0, 1.0, 3)]);
-        config.forgetting = 1.0;
-        config.p_init = 10.0;
-        config.min_activation = 1e-6;
-        let mut model = Rfwr::<2, 3, 2, 9>::new(config).unwrap();
-        let samples = noisy_samples(11, 300, &config);
-        for (x, y) in &samples {
-            assert_eq!(model.update(x, y).fields_updated, 9);
-        }
-        for k in [0, 4, 8] {
-            let centre = model.centre(k).unwrap();
-            let (w_batch, p_batch) = batch_solution(&samples, &centre, &config, |a| a);
-            let field = &model.fields()[k];
-            let w_err = max_rel_err(&field.w, &w_batch);
-            let p_err = max_rel_err(&field.p, &p_batch);
-            // f32 RLS over 300 steps against an f64 direct solve; measured ≤ 5e-7.
-            assert!(w_err < 1e-5, "field {k}: w rel. error {w_err:e}");
-            assert!(p_err < 1e-5, "field {k}: P rel. error {p_err:e}");
+        // every field, so each field sees the whole stream. A strong prior (p_init = 10) makes
+        // the prior term count; the default one checks f32 cancellation in the first updates.
+        for p_init in [10.0, DEFAULT_P_INIT] {
+            let mut config = unit_step_config([(-1.0, 1.0, 3), (-1.0, 1.0, 3)]);
+            config.forgetting = 1.0;
+            config.p_init = p_init;
+            config.min_activation = 1e-6;
+            let mut model = Rfwr::<2, 3, 2, 9>::new(config).unwrap();
+            let samples = noisy_samples(11, 300, &config);
+            for (x, y) in &samples {
+                assert_eq!(model.update(x, y).fields_updated, 9);
+            }
+            for k in [0, 4, 8] {
+                let centre = model.centre(k).unwrap();
+                let (w_batch, p_batch) = batch_solution(&samples, &centre, &config, |a| a);
+                let field = &model.fields()[k];
+                let w_err = max_rel_err(&field.w, &w_batch);
+                let p_err = max_rel_err(&field.p, &p_batch);
+                // f32 RLS over 300 steps against an f64 direct solve; measured ≤ 8e-6.
+                assert!(
+                    w_err < 5e-5,
+                    "p_init {p_init}, field {k}: w rel. error {w_err:e}"
+                );
+                assert!(
+                    p_err < 5e-5,
+                    "p_init {p_init}, field {k}: P rel. error {p_err:e}"
+                );
+            }
         }
     }
 
