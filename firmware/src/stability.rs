@@ -122,7 +122,7 @@ impl Default for ActionLimits {
 /// Eq. (21) at one state: the closed-loop Jacobian and its parts.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Jacobian {
-    /// The state x = (d [m], ḋ [m/s]) at which J was taken.
+    /// The state x = (d in m, ḋ in m/s) at which J was taken.
     pub state: Vector2<f32>,
     /// The action u = A(x) fed to the map (clamped when limits were given), rad.
     pub action_rad: f32,
