@@ -416,7 +416,10 @@ impl<P: FootPlacement> Controller<P> {
             if !was_faulted {
                 let _ = events.push(Event::Fault(fault));
                 if self.mode == Mode::Walking {
-                    let end = if fault.code == FaultCode::Fall {
+                    // A joint driven past its limit or a collapse is the gait failing: the
+                    // learner is punished as for a fall. A sensor or bus fault is not the
+                    // policy's doing: the option is dropped.
+                    let end = if matches!(fault.code, FaultCode::Fall | FaultCode::JointLimit) {
                         TrialEnd::Fell {
                             reward: self.config.gait.fall_reward,
                         }
