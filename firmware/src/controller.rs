@@ -286,6 +286,8 @@ pub struct Controller<P> {
     debounce: [Debounce; 2],
     last_tick: Option<Instant>,
     last_touchdown: Option<Instant>,
+    // The leg of the last counted touchdown: the next one must be the other leg's.
+    last_touchdown_leg: Option<Leg>,
     steps: u32,
     total_reward: f32,
     sections_in_trial: u32,
@@ -305,6 +307,7 @@ impl<P: FootPlacement> Controller<P> {
             debounce: [Debounce::default(); 2],
             last_tick: None,
             last_touchdown: None,
+            last_touchdown_leg: None,
             steps: 0,
             total_reward: 0.0,
             sections_in_trial: 0,
@@ -373,6 +376,9 @@ impl<P: FootPlacement> Controller<P> {
         self.debounce = [Debounce::default(); 2];
         self.last_tick = None;
         self.last_touchdown = None;
+        // The trial starts in the stance of the leg the start phase says: its touchdown is
+        // behind us, the other leg's is the next.
+        self.last_touchdown_leg = Some(FiveLinkPattern::stance_leg(start.phase_rad));
         self.steps = 0;
         self.total_reward = 0.0;
         self.sections_in_trial = 0;
@@ -451,6 +457,12 @@ impl<P: FootPlacement> Controller<P> {
             if !self.debounce[leg.index()].update(raw, self.config.gait.contact_debounce_ticks) {
                 continue;
             }
+            // Gait events alternate: a stance foot that bounces or slides and lands again is
+            // not a step.
+            if self.last_touchdown_leg == Some(leg) {
+                continue;
+            }
+            self.last_touchdown_leg = Some(leg);
             let half_period_s = self.last_touchdown.and_then(|t| {
                 now.checked_duration_since(t)
                     .map(|d| d.as_ticks() as f32 * 1.0e-6)

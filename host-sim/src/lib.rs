@@ -10,10 +10,12 @@
 //! - [`robot`]: the simulated robot behind the HAL traits: torque limits, encoders, foot switches, boom.
 //! - [`scenario`]: scenario files (robot, mode, slope, initial state, controller, sensors).
 //! - [`trace`]: the CSV trajectory log.
+//! - [`experiments`]: closed-loop trials of the firmware controller, learning, timing, stability.
 //! - [`render`]: stick figures on the slope (the paper's Figs. 3, 4, 8, 12).
 
 pub mod contact;
 pub mod dynamics;
+pub mod experiments;
 pub mod model;
 pub mod render;
 pub mod robot;

@@ -1,0 +1,208 @@
+//! One trial in closed loop: the firmware controller against the simulated robot, in lockstep.
+//!
+//! read the sensors → `Controller::tick` → apply the command → advance the world one period.
+//! The same loop serves the learning runs, the timing comparisons and the tests.
+
+use footfall_firmware::controller::{
+    Controller, ControllerConfig, Event, Mode, Outcome, StartError, TrialStart,
+};
+use footfall_firmware::learner::FootPlacement;
+use footfall_hal::robot::{apply, read_sensors};
+use footfall_hal::types::{Command, Leg};
+
+use crate::model::RobotModel;
+use crate::robot::{SensorConfig, SimConfig, SimError, SimRobot};
+use crate::world::{FootClearance, Mode as WorldMode, State, WorldConfig, WorldError};
+
+/// The manually designed step that starts every trial (Section IV-A; docs/choices.md): double
+/// support just after the right foot's touchdown, legs straight and `inter_leg_angle_rad` apart,
+/// the body rolling forward at `forward_velocity_m_s`; the controller starts at φ = 0 with
+/// straight knees planned for the first touchdown.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InitialStep {
+    /// Angle between the legs at the start, rad (Table III's hips at φ = 0: 20°).
+    pub inter_leg_angle_rad: f64,
+    /// Horizontal hip velocity at the start, m/s.
+    pub forward_velocity_m_s: f64,
+    /// Phase the oscillator starts at, rad.
+    pub phase_rad: f32,
+    /// θ_act per leg before the first section, rad.
+    pub theta_act_rad: [f32; 2],
+}
+
+impl Default for InitialStep {
+    fn default() -> Self {
+        InitialStep {
+            inter_leg_angle_rad: 20f64.to_radians(),
+            forward_velocity_m_s: 0.3,
+            phase_rad: 0.0,
+            theta_act_rad: [0.0, 0.0],
+        }
+    }
+}
+
+impl InitialStep {
+    /// The world state at the start of a trial.
+    pub fn state(&self, model: &RobotModel, slope_rad: f64) -> State {
+        State::double_support(
+            model,
+            slope_rad,
+            self.inter_leg_angle_rad,
+            self.forward_velocity_m_s,
+        )
+    }
+
+    /// The controller's start.
+    pub fn trial_start(&self) -> TrialStart {
+        TrialStart {
+            phase_rad: self.phase_rad,
+            theta_act_rad: self.theta_act_rad,
+        }
+    }
+}
+
+/// A robot on the ground for walking: the world of the experiments.
+pub fn ground_sim(model: RobotModel, slope_rad: f64, initial: State) -> SimConfig {
+    let foot_clearance = match model.topology() {
+        footfall_hal::types::Topology::HipsOnly => FootClearance::CompassGait,
+        footfall_hal::types::Topology::HipsAndKnees => FootClearance::Off,
+    };
+    SimConfig {
+        model,
+        world: WorldConfig {
+            slope_rad,
+            mode: WorldMode::Ground,
+            foot_clearance,
+            ..WorldConfig::default()
+        },
+        sensors: SensorConfig::default(),
+        initial,
+    }
+}
+
+/// Why a trial could not run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrialError {
+    /// The simulated world refused a state or a command.
+    #[error(transparent)]
+    World(#[from] WorldError),
+    /// The simulated robot refused a read or a command.
+    #[error(transparent)]
+    Robot(#[from] SimError),
+    /// The controller refused to start (a latched fault).
+    #[error("the controller refused to start the trial: {0:?}")]
+    Start(StartError),
+}
+
+/// What happened in one trial.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialRecord {
+    /// Why it ended; `None` if the time limit came first.
+    pub outcome: Option<Outcome>,
+    /// Steps (touchdowns).
+    pub steps: u32,
+    /// Accumulated reward.
+    pub total_reward: f32,
+    /// Simulated duration, s.
+    pub duration_s: f64,
+    /// Touchdown times, s, and legs.
+    pub touchdowns: Vec<(f64, Leg)>,
+    /// Section states x = (d, ḋ) and the actions chosen there.
+    pub sections: Vec<([f32; 2], f32)>,
+    /// ω̂ at every touchdown, rad/s.
+    pub omega_at_touchdown: Vec<f32>,
+}
+
+/// Per-tick observation for traces and plots.
+pub struct TickView<'a> {
+    /// The robot after the tick's step.
+    pub robot: &'a SimRobot,
+    /// The command applied during the step.
+    pub command: &'a Command,
+    /// The controller's phase in that tick, rad.
+    pub phase_rad: f32,
+    /// The controller's ω̂, rad/s.
+    pub omega_hat_rad_s: f32,
+}
+
+/// Runs one trial from the robot's current state until it ends or `max_duration_s` passes.
+pub fn run_trial<P: FootPlacement>(
+    robot: &mut SimRobot,
+    controller: &mut Controller<P>,
+    start: TrialStart,
+    max_duration_s: f64,
+    mut observe: impl FnMut(TickView<'_>),
+) -> Result<TrialRecord, TrialError> {
+    controller.start_trial(start).map_err(TrialError::Start)?;
+    let t0 = robot.time_s();
+    let mut record = TrialRecord {
+        outcome: None,
+        steps: 0,
+        total_reward: 0.0,
+        duration_s: 0.0,
+        touchdowns: Vec::new(),
+        sections: Vec::new(),
+        omega_at_touchdown: Vec::new(),
+    };
+    while robot.time_s() - t0 < max_duration_s {
+        let sensors = read_sensors(robot)?;
+        let out = controller.tick(sensors.now, &sensors);
+        for event in &out.events {
+            match *event {
+                Event::Touchdown { leg, .. } => {
+                    record.touchdowns.push((robot.time_s(), leg));
+                    record
+                        .omega_at_touchdown
+                        .push(controller.oscillator().omega_hat_rad_s());
+                }
+                Event::Section { x, decision, .. } => {
+                    record.sections.push((x, decision.theta_act_rad));
+                }
+                Event::TrialEnded { outcome, .. } => record.outcome = Some(outcome),
+                Event::Fault(_) => {}
+            }
+        }
+        apply(robot, &out.command)?;
+        if record.outcome.is_some() {
+            break;
+        }
+        let phase_rad = controller.telemetry().phase_rad;
+        let omega_hat_rad_s = controller.telemetry().omega_hat_rad_s;
+        robot.step()?;
+        observe(TickView {
+            robot,
+            command: &out.command,
+            phase_rad,
+            omega_hat_rad_s,
+        });
+    }
+    if controller.mode() == Mode::Walking {
+        controller.stop_trial();
+    }
+    record.steps = controller.steps();
+    record.total_reward = controller.total_reward();
+    record.duration_s = robot.time_s() - t0;
+    Ok(record)
+}
+
+/// A fresh robot and a trial with `placement`, for one-off walks.
+pub fn walk_once<P: FootPlacement>(
+    model: RobotModel,
+    slope_rad: f64,
+    config: ControllerConfig,
+    placement: P,
+    step: &InitialStep,
+    max_duration_s: f64,
+) -> Result<(TrialRecord, Controller<P>, SimRobot), TrialError> {
+    let initial = step.state(&model, slope_rad);
+    let mut robot = SimRobot::new(ground_sim(model, slope_rad, initial))?;
+    let mut controller = Controller::new(config, placement);
+    let record = run_trial(
+        &mut robot,
+        &mut controller,
+        step.trial_start(),
+        max_duration_s,
+        |_| {},
+    )?;
+    Ok((record, controller, robot))
+}
