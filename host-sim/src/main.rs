@@ -1,6 +1,276 @@
-//! `footfall-sim`: the simulator's command line (being written).
+//! `footfall-sim`: the simulator's command line.
+//!
+//! ```text
+//! footfall-sim simulate SCENARIO.toml --out traj.csv     run a scenario, write the CSV trace
+//! footfall-sim render traj.csv --out walk.svg            draw it as stick figures (.svg or .png)
+//! ```
+//!
+//! Each subcommand is one function taking its parsed arguments; a new subcommand is a variant
+//! of [`Command`], an `Args` struct and a function. Errors end the program with exit code 1 and
+//! one line on stderr: `footfall-sim: error: <what>: <why>`.
 
-fn main() {
-    eprintln!("footfall-sim: the command line is being written (issue 3)");
-    std::process::exit(2);
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+
+use footfall_hal::types::Topology;
+use footfall_sim::model::{BUILTIN_NAMES, RobotModel};
+use footfall_sim::render::{self, RenderOptions};
+use footfall_sim::scenario::{ModeSpec, Scenario};
+use footfall_sim::trace::{META_FORMAT, Trace, TraceMeta, TraceWriter};
+
+const TRACE_HELP: &str = "\
+The trace (CSV, one header row, one row per 1 ms control tick), SI units:
+  t                                 s      time at the start of the tick
+  x, z                              m      hip position, world frame (forward, up)
+  hip_l, knee_l, hip_r, knee_r      rad    joint angles (Table III; no knees on the 3-link robot)
+  x_dot, z_dot                      m/s    hip velocity
+  hip_l_dot, ..., knee_r_dot        rad/s  joint velocities
+  tau_hip_l, ..., tau_knee_r        N·m    torque applied over the tick, after the motor limits
+  contact_l, contact_r              0/1    foot switch closed at t
+Next to it, <out>.meta.toml records the robot and the slope for `render`.";
+
+/// The simulator of the paper's 3-link and 5-link bipeds (Morimoto et al. 2004).
+#[derive(Debug, Parser)]
+#[command(name = "footfall-sim", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run a scenario file and write its trajectory as CSV.
+    #[command(after_long_help = TRACE_HELP)]
+    Simulate(SimulateArgs),
+    /// Draw a trajectory as stick figures on the slope (the paper's Figs. 3, 4, 8, 12).
+    Render(RenderArgs),
+}
+
+#[derive(Debug, Args)]
+struct SimulateArgs {
+    /// The scenario file (TOML; see host-sim/scenarios/ and the `scenario` module docs).
+    scenario: PathBuf,
+    /// Where to write the CSV trace; `<out>.meta.toml` is written next to it.
+    #[arg(long, short)]
+    out: PathBuf,
+    /// Run this long instead of the scenario's `duration_s`: seconds, "2s" or "500ms".
+    #[arg(long, value_parser = parse_duration_s)]
+    duration: Option<f64>,
+}
+
+#[derive(Debug, Args)]
+struct RenderArgs {
+    /// The CSV trace written by `simulate`.
+    trace: PathBuf,
+    /// The image to write: .svg or .png.
+    #[arg(long, short)]
+    out: PathBuf,
+    /// The robot: "three-link", "five-link" or a robot file [default: from <trace>.meta.toml,
+    /// else the built-in robot with the trace's joints].
+    #[arg(long)]
+    robot: Option<String>,
+    /// Time between figures: seconds, "0.1s" or "100ms".
+    #[arg(long, default_value = "0.1s", value_parser = parse_duration_s)]
+    every: f64,
+    /// First time to draw: seconds, "2s" or "2000ms" [default: the trace's start].
+    #[arg(long, value_parser = parse_duration_s)]
+    from: Option<f64>,
+    /// Last time to draw [default: the trace's end].
+    #[arg(long, value_parser = parse_duration_s)]
+    to: Option<f64>,
+    /// Ground slope, degrees, positive = downhill [default: from <trace>.meta.toml, else 0].
+    #[arg(long, allow_negative_numbers = true)]
+    slope_deg: Option<f64>,
+    /// Image width, px; the height keeps the world's aspect ratio.
+    #[arg(long, default_value_t = 1200)]
+    width: u32,
+    /// A title above the figures [default: robot, slope and time window].
+    #[arg(long)]
+    title: Option<String>,
+    /// Draw no title.
+    #[arg(long, conflicts_with = "title")]
+    no_title: bool,
+}
+
+/// Parses "0.1", "0.1s" or "100ms" into seconds.
+fn parse_duration_s(text: &str) -> Result<f64, String> {
+    let text = text.trim();
+    let (number, scale) = if let Some(ms) = text.strip_suffix("ms") {
+        (ms, 1e-3)
+    } else if let Some(s) = text.strip_suffix('s') {
+        (s, 1.0)
+    } else {
+        (text, 1.0)
+    };
+    match number.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v * scale),
+        _ => Err(format!(
+            "`{text}` is not a duration: give seconds (0.1, 0.1s) or milliseconds (100ms)"
+        )),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Simulate(args) => simulate(args),
+        Command::Render(args) => render_command(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            // `{:#}` joins the context chain on one line.
+            eprintln!("footfall-sim: error: {err:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// `simulate`: runs the scenario and writes the trace and its metadata.
+fn simulate(args: &SimulateArgs) -> Result<()> {
+    let mut scenario = Scenario::from_path(&args.scenario)?;
+    if let Some(duration_s) = args.duration {
+        scenario.duration_s = duration_s;
+        scenario
+            .validate()
+            .context("--duration overrides `duration_s`")?;
+    }
+    let model = scenario.robot_model()?;
+    let file = std::fs::File::create(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let mut writer = TraceWriter::new(std::io::BufWriter::new(file), model.topology())
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    let summary = scenario
+        .run(|row| writer.write_row(row))
+        .with_context(|| format!("running {}", args.scenario.display()))?;
+    writer
+        .finish()
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    let meta = TraceMeta {
+        format: META_FORMAT,
+        robot: scenario.robot_reference(),
+        mode: match scenario.mode {
+            ModeSpec::Ground { .. } => "ground".into(),
+            ModeSpec::Stand { .. } => "stand".into(),
+        },
+        slope_deg: scenario.slope_deg(),
+        scenario: Some(args.scenario.display().to_string()),
+    };
+    let meta_path = meta.write_next_to(&args.out)?;
+    let fell = summary
+        .fell_at_s
+        .map(|t| format!("; the robot fell at t = {t:.3} s"))
+        .unwrap_or_default();
+    eprintln!(
+        "footfall-sim: {} ticks of {} written to {} (metadata {}){fell}",
+        summary.ticks,
+        model.name,
+        args.out.display(),
+        meta_path.display()
+    );
+    Ok(())
+}
+
+/// A robot named on the command line or in a trace's metadata: a built-in name or a file.
+fn load_robot(reference: &str) -> Result<RobotModel> {
+    if let Some(model) = RobotModel::builtin(reference) {
+        return Ok(model);
+    }
+    let path = Path::new(reference);
+    if !path.exists() {
+        bail!(
+            "robot `{reference}` is neither a built-in robot ({}) nor a robot file",
+            BUILTIN_NAMES.join(", ")
+        );
+    }
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read robot file {}", path.display()))?;
+    RobotModel::from_toml_str(&text).with_context(|| format!("robot file {}", path.display()))
+}
+
+/// `render`: draws a trace as stick figures.
+fn render_command(args: &RenderArgs) -> Result<()> {
+    let trace = Trace::read_path(&args.trace)
+        .with_context(|| format!("reading trace {}", args.trace.display()))?;
+    let meta = TraceMeta::read_next_to(&args.trace)?;
+    let model = match (&args.robot, &meta) {
+        (Some(robot), _) => load_robot(robot)?,
+        (None, Some(meta)) => load_robot(&meta.robot).with_context(|| {
+            format!(
+                "the robot of {}",
+                TraceMeta::path_for(&args.trace).display()
+            )
+        })?,
+        (None, None) => match trace.topology {
+            Topology::HipsOnly => RobotModel::three_link(),
+            Topology::HipsAndKnees => RobotModel::five_link(),
+        },
+    };
+    let slope_deg = args
+        .slope_deg
+        .or(meta.as_ref().map(|m| m.slope_deg))
+        .unwrap_or(0.0);
+    let ground = meta.as_ref().is_none_or(|m| m.mode != "stand");
+    let first_s = trace.rows.first().map_or(0.0, |r| r.t_s);
+    let last_s = trace.rows.last().map_or(0.0, |r| r.t_s);
+    let title = if args.no_title {
+        None
+    } else {
+        Some(args.title.clone().unwrap_or_else(|| {
+            let place = if ground {
+                format!("slope {slope_deg:.1}°")
+            } else {
+                "hanging on the boom".to_string()
+            };
+            format!(
+                "{}, {place}, t = {:.2}–{:.2} s, every {:.2} s",
+                model.name,
+                args.from.unwrap_or(first_s),
+                args.to.unwrap_or(last_s),
+                args.every
+            )
+        }))
+    };
+    let options = RenderOptions {
+        every_s: args.every,
+        from_s: args.from,
+        to_s: args.to,
+        slope_deg,
+        ground,
+        width_px: args.width,
+        title,
+    };
+    let summary = render::render(&trace, &model, &options, &args.out)
+        .with_context(|| format!("rendering {}", args.out.display()))?;
+    eprintln!(
+        "footfall-sim: {} figures drawn to {} ({}×{} px)",
+        summary.figures,
+        args.out.display(),
+        summary.size_px.0,
+        summary.size_px.1
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn durations_parse_in_seconds_and_milliseconds() {
+        assert_eq!(parse_duration_s("0.25"), Ok(0.25));
+        assert_eq!(parse_duration_s("0.25s"), Ok(0.25));
+        assert!((parse_duration_s("100ms").unwrap() - 0.1).abs() < 1e-15);
+        assert!(parse_duration_s("fast").is_err());
+        assert!(parse_duration_s("-1s").is_err());
+    }
+
+    #[test]
+    fn the_command_line_is_consistent() {
+        use clap::CommandFactory;
+        Cli::command().debug_assert();
+    }
 }
