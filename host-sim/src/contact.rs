@@ -5,16 +5,18 @@
 //! centre is `d` above the plane (along its normal) penetrates by `δ = r − d`. While `δ > 0`:
 //!
 //! ```text
-//! normal:      F_n = max(0, k δ − c v_n)                 (spring-damper that never pulls)
+//! normal:      F_n = max(0, k δ (1 − d v_n))             (Hunt–Crossley, never pulls)
 //! tangential:  F_t = −μ F_n · v_t / max(|v_t|, v_s)      (Coulomb, regularised below v_s)
 //! ```
 //!
-//! where `v_n` and `v_t` are the normal and downhill-tangential velocities of the body point at the
-//! bottom of the sphere (so a rolling foot has no slip). The world integrates both damping terms
-//! implicitly (see [`crate::world`]): the force law is handed over as a spring force and two
-//! damping coefficients, [`ContactLaw`], and the new velocities give the forces actually applied.
+//! where `v_n` and `v_t` are the normal (positive = separating) and downhill-tangential velocities
+//! of the body point at the bottom of the sphere (so a rolling foot has no slip). The normal
+//! damping `k d δ` grows with the penetration (Hunt and Crossley, 1975), so the force is
+//! continuous at touchdown and fades to zero at lift-off instead of jumping. The world integrates
+//! both damping terms implicitly (see [`crate::world`]): the law is handed over as a spring force
+//! and two damping coefficients, [`ContactLaw`], and the new velocities give the forces applied.
 //! Written with the secant coefficient `μ F_n / max(|v_t|, v_s)`, friction can slow a sliding
-//! foot to rest within one step but can never reverse it, however stiff the regularisation.
+//! foot to rest within one step but never reverse it, however stiff the regularisation.
 //!
 //! # Parameters ([`ContactParams::default`])
 //!
@@ -22,14 +24,15 @@
 //!
 //! - Stiffness `k = 35 kN/m`: the whole weight on one foot compresses it by `W/k ≈ 1.0 mm`
 //!   (0.5 mm in double support): stiff enough that the leg geometry is that of a rigid floor,
-//!   soft enough to be integrated at 0.2 ms (the robot bounces on it at `√(k/m) ≈ 99 rad/s`, a
-//!   light shin at most ~900 rad/s, far inside explicit stability `ω h < 2`).
-//! - Damping `c = 700 N·s/m`: critical damping `2√(k m)` of the whole robot on one foot, so a
-//!   landing does not bounce (the inelastic foot impact of walking models) and a stance settles
-//!   in ~20 ms. Integrated implicitly, it is stable for any effective mass.
+//!   soft enough for the explicit spring at the integration step (the robot bounces on it at
+//!   `√(k/m) ≈ 99 rad/s`, a light shin at most ~900 rad/s, inside explicit stability `ω h < 2`).
+//! - Dissipation `d = 20 s/m`: at the static penetration the damping `k d δ = W d ≈ 700 N·s/m`
+//!   is `2√(k m)`, critical for the whole robot on one foot, so a stance settles in ~20 ms; a
+//!   landing faster than `1/d = 5 cm/s` does not bounce (restitution ≈ 0, the inelastic foot
+//!   impact of walking models).
 //! - Friction `μ = 0.8`: rubber foot pads on a floor or a treadmill belt (0.6–1.0); the paper gives
 //!   none, and walking needs far less (a stance foot uses `|F_t/F_n| ≲ 0.3`).
-//! - Regularisation `v_s = 1 mm/s`: a stuck foot creeps at most `v_s · (F_t / μ F_n)`, < 0.3 mm over
+//! - Regularisation `v_s = 1 mm/s`: a stuck foot creeps at `v_s · (F_t / μ F_n)`, < 0.3 mm over
 //!   a 0.3 s stance; lower values only cost conditioning, since the damping is implicit.
 
 use serde::{Deserialize, Serialize};
@@ -40,8 +43,8 @@ use serde::{Deserialize, Serialize};
 pub struct ContactParams {
     /// Normal stiffness `k`, N/m.
     pub stiffness_n_per_m: f64,
-    /// Normal damping `c`, N·s/m.
-    pub damping_n_s_per_m: f64,
+    /// Hunt–Crossley dissipation `d`, s/m: the normal damping is `k d δ`.
+    pub dissipation_s_per_m: f64,
     /// Coulomb friction coefficient `μ` (static = kinetic).
     pub friction_coefficient: f64,
     /// Slip speed `v_s` below which friction grows linearly with the speed, m/s.
@@ -54,8 +57,8 @@ impl Default for ContactParams {
         ContactParams {
             // W / k ≈ 1 mm with the whole 35 N robot on one foot.
             stiffness_n_per_m: 3.5e4,
-            // 2 √(k m) with m = 3.58 kg: critical for the robot on one foot.
-            damping_n_s_per_m: 700.0,
+            // k d δ_static = W d = 2 √(k m): critical for the 3.58 kg robot resting on one foot.
+            dissipation_s_per_m: 20.0,
             // Rubber pad on floor; the paper gives no value.
             friction_coefficient: 0.8,
             // Stuck-foot creep < 0.3 mm per stance.
@@ -74,7 +77,11 @@ impl ContactParams {
     pub fn validate(&self) -> Result<(), (&'static str, f64, &'static str)> {
         let fields = [
             ("contact.stiffness_n_per_m", self.stiffness_n_per_m, true),
-            ("contact.damping_n_s_per_m", self.damping_n_s_per_m, false),
+            (
+                "contact.dissipation_s_per_m",
+                self.dissipation_s_per_m,
+                false,
+            ),
             (
                 "contact.friction_coefficient",
                 self.friction_coefficient,
@@ -114,14 +121,15 @@ impl ContactParams {
             return None;
         }
         let spring_n = self.stiffness_n_per_m * penetration_m;
-        let normal_n = spring_n - self.damping_n_s_per_m * normal_velocity_m_s;
+        let damping_n_s_per_m = spring_n * self.dissipation_s_per_m;
+        let normal_n = spring_n - damping_n_s_per_m * normal_velocity_m_s;
         if normal_n <= 0.0 {
             return None;
         }
         let slip = slip_speed_m_s.abs().max(self.stiction_velocity_m_s);
         Some(ContactLaw {
             spring_n,
-            normal_damping_n_s_per_m: self.damping_n_s_per_m,
+            normal_damping_n_s_per_m: damping_n_s_per_m,
             tangential_damping_n_s_per_m: self.friction_coefficient * normal_n / slip,
         })
     }
@@ -133,7 +141,7 @@ impl ContactParams {
 pub struct ContactLaw {
     /// The spring force `k δ`, N.
     pub spring_n: f64,
-    /// `c`, N·s/m.
+    /// The Hunt–Crossley damping `k d δ`, N·s/m.
     pub normal_damping_n_s_per_m: f64,
     /// The secant friction coefficient `μ F_n / max(|v_t|, v_s)`, N·s/m.
     pub tangential_damping_n_s_per_m: f64,

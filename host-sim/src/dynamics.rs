@@ -31,7 +31,7 @@
 //! entries, the rest are zero. Nothing allocates.
 
 use crate::model::RobotModel;
-use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use nalgebra::{SMatrix, SVector, Vector3};
 
 /// The largest number of generalized coordinates (the 5-link robot).
 pub const MAX_DOF: usize = 6;
@@ -90,6 +90,9 @@ impl BodySpec {
 pub struct Multibody {
     bodies: [BodySpec; MAX_DOF],
     dof: usize,
+    /// Per body, the coordinates that move it (its ancestors' and its own), ascending.
+    support: [[usize; MAX_DOF]; MAX_DOF],
+    support_len: [usize; MAX_DOF],
 }
 
 /// Where the bodies are at one configuration: the result of forward kinematics, shared by all
@@ -133,10 +136,7 @@ impl Multibody {
             }
             all[i] = *body;
         }
-        Ok(Multibody {
-            bodies: all,
-            dof: bodies.len(),
-        })
+        Ok(Multibody::with_support(all, bodies.len()))
     }
 
     /// The robot as a tree: x carriage, trunk, then thigh (and shin) of the left leg, then of the
@@ -174,7 +174,39 @@ impl Multibody {
                 n += 1;
             }
         }
-        Multibody { bodies, dof: n }
+        Multibody::with_support(bodies, n)
+    }
+
+    fn with_support(bodies: [BodySpec; MAX_DOF], dof: usize) -> Self {
+        let mut support = [[0; MAX_DOF]; MAX_DOF];
+        let mut support_len = [0; MAX_DOF];
+        for i in 0..dof {
+            let mut chain = [0; MAX_DOF];
+            let mut len = 0;
+            let mut j = Some(i);
+            while let Some(jj) = j {
+                chain[len] = jj;
+                len += 1;
+                j = bodies[jj].parent;
+            }
+            // Parents come before children, so the reversed chain is ascending.
+            for k in 0..len {
+                support[i][k] = chain[len - 1 - k];
+            }
+            support_len[i] = len;
+        }
+        Multibody {
+            bodies,
+            dof,
+            support,
+            support_len,
+        }
+    }
+
+    /// The coordinates that move body `body`: its ancestors' and its own, ascending. A point
+    /// Jacobian of the body is zero outside them.
+    pub fn support(&self, body: usize) -> &[usize] {
+        &self.support[body][..self.support_len[body]]
     }
 
     /// Number of generalized coordinates (= bodies).
@@ -265,39 +297,76 @@ impl Multibody {
     }
 
     /// Body `i`'s spatial inertia about the reference point, world axes.
-    fn spatial_inertia(&self, kin: &Kinematics, i: usize) -> Matrix3<f64> {
+    fn spatial_inertia(&self, kin: &Kinematics, i: usize) -> PlanarInertia {
         let body = &self.bodies[i];
         let m = body.mass_kg;
         let cx = kin.com_m[i][0] - kin.reference_m[0];
         let cy = kin.com_m[i][1] - kin.reference_m[1];
-        Matrix3::new(
-            body.inertia_kg_m2 + m * (cx * cx + cy * cy),
-            -m * cy,
-            m * cx,
-            -m * cy,
-            m,
-            0.0,
-            m * cx,
-            0.0,
-            m,
-        )
+        PlanarInertia {
+            mass_kg: m,
+            first_moment_kg_m: [m * cx, m * cy],
+            inertia_kg_m2: body.inertia_kg_m2 + m * (cx * cx + cy * cy),
+        }
     }
 
     /// The joint-space mass matrix `M(q)` by the composite-rigid-body algorithm; entries beyond
     /// [`Multibody::dof`] are zero.
     pub fn mass_matrix(&self, kin: &Kinematics) -> DofMatrix {
-        let mut composite = [Matrix3::zeros(); MAX_DOF];
-        for (i, c) in composite.iter_mut().enumerate().take(self.dof) {
+        let inertia = self.spatial_inertias(kin);
+        self.composite_rigid_body(kin, &inertia)
+    }
+
+    /// Inverse dynamics by the recursive Newton–Euler algorithm: the generalized forces that give
+    /// accelerations `qdd` at `(q, qd)` under gravity `gravity_m_s2` (pointing down, −z).
+    pub fn inverse_dynamics(
+        &self,
+        kin: &Kinematics,
+        qd: &DofVector,
+        qdd: &DofVector,
+        gravity_m_s2: f64,
+    ) -> DofVector {
+        let inertia = self.spatial_inertias(kin);
+        self.newton_euler(kin, &inertia, qd, Some(qdd), gravity_m_s2)
+    }
+
+    /// `M(q)` and `b(q, q̇)` together, sharing the bodies' spatial inertias: what the integrator
+    /// needs at each configuration.
+    pub fn mass_matrix_and_bias(
+        &self,
+        kin: &Kinematics,
+        qd: &DofVector,
+        gravity_m_s2: f64,
+    ) -> (DofMatrix, DofVector) {
+        let inertia = self.spatial_inertias(kin);
+        (
+            self.composite_rigid_body(kin, &inertia),
+            self.newton_euler(kin, &inertia, qd, None, gravity_m_s2),
+        )
+    }
+
+    fn spatial_inertias(&self, kin: &Kinematics) -> [PlanarInertia; MAX_DOF] {
+        let mut inertia = [PlanarInertia::ZERO; MAX_DOF];
+        for (i, c) in inertia.iter_mut().enumerate().take(self.dof) {
             *c = self.spatial_inertia(kin, i);
         }
+        inertia
+    }
+
+    fn composite_rigid_body(
+        &self,
+        kin: &Kinematics,
+        inertia: &[PlanarInertia; MAX_DOF],
+    ) -> DofMatrix {
+        // All inertias are about one point in world axes, so a subtree's is the plain sum.
+        let mut composite = *inertia;
         let mut h = DofMatrix::zeros();
         for i in (0..self.dof).rev() {
             let ci = composite[i];
             if let Some(p) = self.bodies[i].parent {
-                composite[p] += ci;
+                composite[p].add(&ci);
             }
             // The force that accelerates body i's subtree by joint i, seen by each ancestor joint.
-            let f = ci * kin.subspace[i];
+            let f = ci.apply(&kin.subspace[i]);
             h[(i, i)] = kin.subspace[i].dot(&f);
             let mut j = self.bodies[i].parent;
             while let Some(jj) = j {
@@ -310,20 +379,19 @@ impl Multibody {
         h
     }
 
-    /// Inverse dynamics by the recursive Newton–Euler algorithm: the generalized forces that give
-    /// accelerations `qdd` at `(q, qd)` under gravity `gravity_m_s2` (pointing down, −z).
-    pub fn inverse_dynamics(
+    fn newton_euler(
         &self,
         kin: &Kinematics,
+        inertia: &[PlanarInertia; MAX_DOF],
         qd: &DofVector,
-        qdd: &DofVector,
+        qdd: Option<&DofVector>,
         gravity_m_s2: f64,
     ) -> DofVector {
         let mut v = [Vector3::zeros(); MAX_DOF];
+        let mut a = [Vector3::zeros(); MAX_DOF];
         let mut f = [Vector3::zeros(); MAX_DOF];
         // Gravity as an upward acceleration of the world (Featherstone §5.3).
         let a_world = Vector3::new(0.0, 0.0, gravity_m_s2);
-        let mut a = [Vector3::zeros(); MAX_DOF];
         for i in 0..self.dof {
             let s = kin.subspace[i];
             let (vp, ap) = match self.bodies[i].parent {
@@ -332,10 +400,12 @@ impl Multibody {
             };
             let vj = s * qd[i];
             v[i] = vp + vj;
-            a[i] = ap + s * qdd[i] + cross_motion(&v[i], &vj);
-            let inertia = self.spatial_inertia(kin, i);
-            let momentum = inertia * v[i];
-            f[i] = inertia * a[i] + cross_force(&v[i], &momentum);
+            a[i] = ap + cross_motion(&v[i], &vj);
+            if let Some(qdd) = qdd {
+                a[i] += s * qdd[i];
+            }
+            let momentum = inertia[i].apply(&v[i]);
+            f[i] = inertia[i].apply(&a[i]) + cross_force(&v[i], &momentum);
         }
         let mut tau = DofVector::zeros();
         for i in (0..self.dof).rev() {
@@ -353,14 +423,14 @@ impl Multibody {
         self.inverse_dynamics(kin, qd, &DofVector::zeros(), gravity_m_s2)
     }
 
-    /// Kinetic energy, J, summed over the bodies from their spatial velocities (not from `M`).
+    /// Kinetic energy, J, summed over the bodies from their centre-of-mass and angular velocities
+    /// (not from `M`).
     pub fn kinetic_energy(&self, kin: &Kinematics, qd: &DofVector) -> f64 {
-        let mut v = [Vector3::zeros(); MAX_DOF];
         let mut energy = 0.0;
-        for i in 0..self.dof {
-            let vp = self.bodies[i].parent.map_or(Vector3::zeros(), |p| v[p]);
-            v[i] = vp + kin.subspace[i] * qd[i];
-            energy += 0.5 * v[i].dot(&(self.spatial_inertia(kin, i) * v[i]));
+        for (i, body) in self.bodies().iter().enumerate() {
+            let v = self.point_jacobian(kin, i, kin.com_m[i]) * qd;
+            let w = self.angular_velocity(kin, i, qd);
+            energy += 0.5 * (body.mass_kg * v.norm_squared() + body.inertia_kg_m2 * w * w);
         }
         energy
     }
@@ -423,6 +493,43 @@ impl Multibody {
             j = self.bodies[jj].parent;
         }
         w
+    }
+}
+
+/// A planar spatial inertia about the reference point: mass, first moment `m c` and moment of
+/// inertia about the point. Sums of such inertias (a subtree's) have the same form, so the
+/// composite-rigid-body algorithm adds four numbers per body instead of a 3×3 matrix.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct PlanarInertia {
+    mass_kg: f64,
+    first_moment_kg_m: [f64; 2],
+    inertia_kg_m2: f64,
+}
+
+impl PlanarInertia {
+    const ZERO: PlanarInertia = PlanarInertia {
+        mass_kg: 0.0,
+        first_moment_kg_m: [0.0; 2],
+        inertia_kg_m2: 0.0,
+    };
+
+    fn add(&mut self, other: &PlanarInertia) {
+        self.mass_kg += other.mass_kg;
+        self.first_moment_kg_m[0] += other.first_moment_kg_m[0];
+        self.first_moment_kg_m[1] += other.first_moment_kg_m[1];
+        self.inertia_kg_m2 += other.inertia_kg_m2;
+    }
+
+    /// The spatial force (momentum) `I v` for a motion `v = (ω, v_x, v_z)`: the matrix
+    /// `[[I, −h_z, h_x], [−h_z, m, 0], [h_x, 0, m]]` with `h = m c`.
+    fn apply(&self, v: &Vector3<f64>) -> Vector3<f64> {
+        let [hx, hy] = self.first_moment_kg_m;
+        let m = self.mass_kg;
+        Vector3::new(
+            self.inertia_kg_m2 * v[0] - hy * v[1] + hx * v[2],
+            m * v[1] - hy * v[0],
+            m * v[2] + hx * v[0],
+        )
     }
 }
 

@@ -51,8 +51,8 @@ impl Default for SensorConfig {
             encoder_counts_per_rev: None,
             angle_noise_std_rad: 0.0,
             velocity_noise_std_rad_s: 0.0,
-            // ~6 % of the robot's 35 N weight: ignores grazing scuffs, closes within ~1 ms of a
-            // landing (the contact force rises at c · v ≈ 700 N·s/m × 0.1 m/s).
+            // ~6 % of the robot's 35 N weight: ignores grazing scuffs, closes within ~0.2 ms of a
+            // 0.1 m/s landing (the force rises at k v (1 + d v) ≈ 10 N/ms).
             contact_force_threshold_n: 2.0,
             seed: 0,
         }
