@@ -47,6 +47,12 @@ enum Command {
     Simulate(SimulateArgs),
     /// Draw a trajectory as stick figures on the slope (the paper's Figs. 3, 4, 8, 12).
     Render(RenderArgs),
+    /// Learn to walk (Section IV-A): seeds in parallel, summary.json, policies, Figs. 8-11, 13.
+    Learn(footfall_sim::experiments::learn::LearnArgs),
+    /// Fixed against adapted walking frequency on slopes (Sections II-B, IV-B; Figs. 3-5, 12).
+    Timing(footfall_sim::experiments::timing::TimingArgs),
+    /// The learned cycle's fixed point, its Jacobian (eq. 21) and eigenvalues (Section IV-C).
+    Stability(footfall_sim::experiments::stability::StabilityArgs),
 }
 
 #[derive(Debug, Args)]
@@ -118,6 +124,9 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Simulate(args) => simulate(args),
         Command::Render(args) => render_command(args),
+        Command::Learn(args) => footfall_sim::experiments::learn::run(args),
+        Command::Timing(args) => footfall_sim::experiments::timing::run(args),
+        Command::Stability(args) => footfall_sim::experiments::stability::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

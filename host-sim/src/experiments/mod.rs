@@ -1,4 +1,14 @@
 //! The paper's experiments on the simulator: walking trials, learning (Section IV-A), timing
 //! (Sections II-B, IV-B) and stability (Section IV-C).
+//!
+//! - [`walk`]: one closed-loop trial of the firmware controller against the simulated robot.
+//! - [`learn`]: `footfall-sim learn`, learning foot placement over trials, several seeds at once.
+//! - [`timing`]: `footfall-sim timing`, fixed against adapted walking frequency on slopes.
+//! - [`stability`]: `footfall-sim stability`, the learned cycle's fixed point and eq. (21).
+//! - [`plots`]: the paper's figures as SVG and PNG.
 
+pub mod learn;
+pub mod plots;
+pub mod stability;
+pub mod timing;
 pub mod walk;

@@ -1,0 +1,1206 @@
+//! Learning to walk (Section IV-A): `footfall-sim learn`.
+//!
+//! The 5-link robot starts every trial from the manual initial step ([`InitialStep`]) and walks
+//! with the firmware controller and its learner in lockstep with the simulator. A trial ends
+//! after 50 steps (a success) or a fall; between trials the robot is put back and a latched fault
+//! cleared, as an operator would. The learner keeps its models across trials: the Poincaré map
+//! (eq. 7), the value function (eqs. 9–12) and the policy (eqs. 13–15), exploring with
+//! σ = (100 − N)/100 + 0.1 (eq. 14).
+//!
+//! ```text
+//! SeedRun::new ─► run_trial ─► run_trial ─► … ─► SeedResult
+//!                  │ reset robot, clear fault, reseed exploration for trial N
+//!                  │ walk::run_trial (≤ 50 steps or a fall)
+//!                  │ TrialSummary: reward, steps, outcome, |λ(J)| of eq. (21)
+//!                  └ save_checkpoint: trials-<seed>.json, then policy-<seed>.bin (atomic)
+//! ```
+//!
+//! One run per seed; [`run`] runs the seeds in parallel and writes to the output directory:
+//! `summary.json` ([`Summary`]), `policy-<seed>.bin` (the parameter blob with every model, so
+//! learning can go on), `trials-<seed>.json` (the checkpoint's trial records) and the figures of
+//! [`super::plots`]. Run again with the same directory, a run goes on from the last finished
+//! trial of each seed; because the exploration noise of trial N is seeded from (seed, N), a
+//! resumed run is bit-identical to one that was never interrupted.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+use anyhow::Context as _;
+use footfall_firmware::controller::{Controller, ControllerConfig, Outcome};
+use footfall_firmware::learner::{Learner, LearnerConfig, Models, PolicyOnly};
+use footfall_firmware::oscillator::OscillatorState;
+use footfall_firmware::params::{self, Contents, ParamsError, Snapshot, Target};
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use serde::{Deserialize, Serialize};
+
+use super::plots;
+use super::stability::{self, StabilityEstimate};
+use super::walk::{self, InitialStep, TrialError, ground_sim};
+use crate::model::RobotModel;
+use crate::robot::SimRobot;
+
+/// Consecutive successful trials that make walking "acquired" (issue 4: 10).
+pub const ACQUISITION_RUN: u32 = 10;
+/// Trials whose stick figures are kept for Fig. 8: before learning, and after 30 trials.
+pub const FIGURE_TRIALS: [u32; 2] = [1, 31];
+/// The part of a trial kept for stick figures, s: a few steps, as the paper's Fig. 8 shows.
+pub const FIGURE_WINDOW_S: f64 = 4.0;
+/// Ticks (1 ms) between kept frames: 10 ms, fine enough for figures every 0.1 s.
+pub const FRAME_INTERVAL_TICKS: u32 = 10;
+/// How long the learned policy walks without exploration for Figs. 8 (bottom) and 9, s.
+pub const POLICY_WALK_S: f64 = 6.0;
+/// The version of `trials-<seed>.json` this code reads and writes.
+pub const CHECKPOINT_FORMAT: u32 = 1;
+/// The version of `summary.json`.
+pub const SUMMARY_FORMAT: u32 = 1;
+
+/// Why learning could not run or be saved.
+#[derive(Debug, thiserror::Error)]
+pub enum LearnError {
+    /// A setting is out of range.
+    #[error("{0}")]
+    Config(String),
+    /// A trial could not run (the simulation refused a state or diverged).
+    #[error("trial {trial}: {source}")]
+    Trial {
+        /// The trial, from 1.
+        trial: u32,
+        /// What went wrong.
+        source: TrialError,
+    },
+    /// The learner's grids are invalid.
+    #[error("learner grids: {0}")]
+    Grids(String),
+    /// A parameter blob could not be written or read.
+    #[error("{path}: {source}")]
+    Params {
+        /// The blob.
+        path: PathBuf,
+        /// Why.
+        source: ParamsError,
+    },
+    /// A file could not be written or read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// A checkpoint does not fit this run.
+    #[error("{path}: {reason}")]
+    Checkpoint {
+        /// The checkpoint file.
+        path: PathBuf,
+        /// Why it cannot be resumed.
+        reason: String,
+    },
+}
+
+/// Everything a learning run depends on. [`LearnConfig::paper`] is Section IV-A.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LearnConfig {
+    /// The robot (it must have knees).
+    pub model: RobotModel,
+    /// Ground slope, rad, positive downhill in +x.
+    pub slope_rad: f64,
+    /// The controller: oscillator (ω = 8 rad/s fixed), Table III, servo, gait (50 steps a trial).
+    pub controller: ControllerConfig,
+    /// The learner; its `seed` is replaced by each run's seed.
+    pub learner: LearnerConfig,
+    /// The manual initial step of every trial.
+    pub initial_step: InitialStep,
+    /// A trial that neither falls nor reaches the step limit stops after this much simulated
+    /// time, s. 60 s: three times the 20 s that 50 steps take at T = 0.79 s.
+    pub max_trial_duration_s: f64,
+}
+
+impl LearnConfig {
+    /// Section IV-A: the 5-link robot of Table II on flat ground, the current defaults of the
+    /// controller, the learner and the initial step.
+    pub fn paper() -> Self {
+        LearnConfig {
+            model: RobotModel::five_link(),
+            slope_rad: 0.0,
+            controller: ControllerConfig::five_link(),
+            learner: LearnerConfig::default(),
+            initial_step: InitialStep::default(),
+            max_trial_duration_s: 60.0,
+        }
+    }
+
+    /// Section IV-A on another robot and slope: the controller takes the robot's link lengths.
+    pub fn on(model: RobotModel, slope_rad: f64) -> Result<Self, LearnError> {
+        let controller = stability::five_link_controller(&model)
+            .map_err(|e| LearnError::Config(e.to_string()))?;
+        let config = LearnConfig {
+            model,
+            slope_rad,
+            controller,
+            ..Self::paper()
+        };
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Checks the settings that the firmware and the simulator do not check themselves.
+    pub fn validate(&self) -> Result<(), LearnError> {
+        // Steeper than 20° the boom's robot cannot stand on its initial step at all.
+        if !(self.slope_rad.is_finite() && self.slope_rad.abs() <= 20f64.to_radians()) {
+            return Err(LearnError::Config(format!(
+                "slope {:.2}°: must be a number of degrees in [-20, 20]",
+                self.slope_rad.to_degrees()
+            )));
+        }
+        if !(self.max_trial_duration_s.is_finite() && self.max_trial_duration_s > 0.0) {
+            return Err(LearnError::Config(format!(
+                "trial time limit {} s: must be > 0",
+                self.max_trial_duration_s
+            )));
+        }
+        if self.model.legs.shin.is_none() {
+            return Err(LearnError::Config(format!(
+                "robot `{}` has no knees: foot placement is learned on a robot with knees",
+                self.model.name
+            )));
+        }
+        Ok(())
+    }
+
+    /// The learner of the run with `seed`.
+    ///
+    /// The seed goes through SplitMix64 first: the learner reseeds its noise per trial with
+    /// `seed ^ trial`, under which small seeds collide (1 ^ 2 = 3 ^ 0); mixed seeds do not.
+    pub fn learner_for(&self, seed: u64) -> LearnerConfig {
+        LearnerConfig {
+            seed: splitmix64(seed),
+            ..self.learner
+        }
+    }
+
+    /// A hash of every setting (seed aside), to tell whether a checkpoint belongs to this run.
+    pub fn identity(&self) -> String {
+        let learner = LearnerConfig {
+            seed: 0,
+            ..self.learner
+        };
+        let text = format!(
+            "{:?}|{:?}|{:?}|{:?}|{:?}|{:?}",
+            self.model,
+            self.slope_rad.to_bits(),
+            self.controller,
+            learner,
+            self.initial_step,
+            self.max_trial_duration_s.to_bits()
+        );
+        format!("{:016x}", fnv1a64(text.as_bytes()))
+    }
+
+    /// The blob fingerprint of this configuration.
+    pub fn fingerprint(&self) -> u32 {
+        params::fingerprint(&self.controller, &self.learner)
+    }
+}
+
+impl Default for LearnConfig {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+fn splitmix64(seed: u64) -> u64 {
+    let mut z = seed.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+fn fnv1a64(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+/// How a trial ended.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrialOutcome {
+    /// 50 steps: a successful trial.
+    Success,
+    /// The hip went below 0.35 m.
+    Fell,
+    /// The safety gate latched a fault (a joint past its limit, …); the learner took it as a fall.
+    Fault(String),
+    /// Neither within the trial's time limit.
+    TimeLimit,
+}
+
+impl TrialOutcome {
+    fn from_record(outcome: Option<Outcome>) -> Self {
+        match outcome {
+            Some(Outcome::Success) => TrialOutcome::Success,
+            Some(Outcome::Fell) => TrialOutcome::Fell,
+            Some(Outcome::Fault(code)) => TrialOutcome::Fault(code.to_string()),
+            Some(Outcome::Stopped) | None => TrialOutcome::TimeLimit,
+        }
+    }
+}
+
+/// One trial of a learning run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialSummary {
+    /// The trial number N, from 1.
+    pub trial: u32,
+    /// Accumulated reward (0.1 per half cycle, −1 for a fall).
+    pub reward: f32,
+    /// Steps (touchdowns).
+    pub steps: u32,
+    /// How it ended.
+    pub outcome: TrialOutcome,
+    /// Simulated duration, s (whole milliseconds).
+    pub duration_s: f64,
+    /// Poincaré sections crossed.
+    pub sections: u32,
+    /// The exploration σ of eq. (14) in this trial, rad.
+    pub exploration_std_rad: f32,
+    /// |λ| of eq. (21) after the trial ([`stability::estimate_near`]); `None` where the learned
+    /// models could not be evaluated near the trial's states.
+    pub stability: Option<StabilityEstimate>,
+}
+
+impl TrialSummary {
+    /// Whether the trial reached the step limit.
+    pub fn succeeded(&self) -> bool {
+        self.outcome == TrialOutcome::Success
+    }
+}
+
+/// The robot's coordinates at one moment, for stick figures and joint plots.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameSample {
+    /// Time since the trial started, ms.
+    pub t_ms: u32,
+    /// Coordinates in state order (x, z, joint angles), m and rad.
+    pub q: Vec<f32>,
+}
+
+/// The kept frames of one trial ([`FIGURE_TRIALS`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialFrames {
+    /// The trial.
+    pub trial: u32,
+    /// Its first [`FIGURE_WINDOW_S`], every [`FRAME_INTERVAL_TICKS`] ms.
+    pub frames: Vec<FrameSample>,
+}
+
+/// The first trial that succeeded.
+pub fn first_success(trials: &[TrialSummary]) -> Option<u32> {
+    trials.iter().find(|t| t.succeeded()).map(|t| t.trial)
+}
+
+/// The acquisition trial: the first trial from which `run` consecutive trials succeed.
+pub fn acquisition_trial(trials: &[TrialSummary], run: u32) -> Option<u32> {
+    let run = run.max(1) as usize;
+    trials
+        .windows(run)
+        .find(|w| w.iter().all(TrialSummary::succeeded))
+        .map(|w| w[0].trial)
+}
+
+/// One seed's learning, trial by trial.
+pub struct SeedRun {
+    config: LearnConfig,
+    seed: u64,
+    robot: SimRobot,
+    controller: Controller<Learner<Box<Models>>>,
+    trials: Vec<TrialSummary>,
+    frames: Vec<TrialFrames>,
+    wall_s: f64,
+}
+
+/// What one seed learned.
+pub struct SeedResult {
+    /// The seed.
+    pub seed: u64,
+    /// Every trial.
+    pub trials: Vec<TrialSummary>,
+    /// The first successful trial.
+    pub first_success: Option<u32>,
+    /// The first trial of [`ACQUISITION_RUN`] consecutive successes.
+    pub acquisition: Option<u32>,
+    /// The learned models.
+    pub models: Box<Models>,
+    /// The oscillator's state at the end.
+    pub oscillator: OscillatorState,
+    /// Frames of the [`FIGURE_TRIALS`].
+    pub frames: Vec<TrialFrames>,
+    /// Wall time spent learning, s (over all resumed runs).
+    pub wall_s: f64,
+}
+
+impl SeedRun {
+    /// A run with fresh models.
+    pub fn new(config: &LearnConfig, seed: u64) -> Result<Self, LearnError> {
+        config.validate()?;
+        let learner = config.learner_for(seed);
+        let models =
+            Models::new_boxed(&learner).map_err(|e| LearnError::Grids(format!("{e:?}")))?;
+        let learner =
+            Learner::new(learner, models).map_err(|e| LearnError::Grids(format!("{e:?}")))?;
+        Self::with_learner(config, seed, learner, Vec::new(), Vec::new(), 0.0)
+    }
+
+    fn with_learner(
+        config: &LearnConfig,
+        seed: u64,
+        learner: Learner<Box<Models>>,
+        trials: Vec<TrialSummary>,
+        frames: Vec<TrialFrames>,
+        wall_s: f64,
+    ) -> Result<Self, LearnError> {
+        let initial = config.initial_step.state(&config.model, config.slope_rad);
+        let robot = SimRobot::new(ground_sim(config.model.clone(), config.slope_rad, initial))
+            .map_err(|e| LearnError::Trial {
+                trial: trials.len() as u32 + 1,
+                source: TrialError::World(e),
+            })?;
+        Ok(SeedRun {
+            config: config.clone(),
+            seed,
+            robot,
+            controller: Controller::new(config.controller, learner),
+            trials,
+            frames,
+            wall_s,
+        })
+    }
+
+    /// The seed.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// Trials finished.
+    pub fn trials_done(&self) -> u32 {
+        self.trials.len() as u32
+    }
+
+    /// The trials so far.
+    pub fn trials(&self) -> &[TrialSummary] {
+        &self.trials
+    }
+
+    /// The learned models so far.
+    pub fn models(&self) -> &Models {
+        self.controller.placement().models()
+    }
+
+    /// Runs the next trial and learns from it.
+    pub fn run_trial(&mut self) -> Result<&TrialSummary, LearnError> {
+        let started = Instant::now();
+        let trial = self.trials_done() + 1;
+        let c = &self.config;
+        let fail = |source| LearnError::Trial { trial, source };
+        self.robot
+            .set_state(c.initial_step.state(&c.model, c.slope_rad))
+            .map_err(|e| fail(TrialError::World(e)))?;
+        self.controller.reset_fault();
+        // Reseeds the exploration noise from (seed, N): a resumed run draws what a straight one does.
+        self.controller.placement_mut().set_trials(trial - 1);
+
+        let keep = FIGURE_TRIALS.contains(&trial);
+        let dof = c.model.dof();
+        let sample = |robot: &SimRobot, t_ms: u32| FrameSample {
+            t_ms,
+            q: robot.world().state().q[..dof]
+                .iter()
+                .map(|v| *v as f32)
+                .collect(),
+        };
+        let mut frames = Vec::new();
+        if keep {
+            frames.push(sample(&self.robot, 0));
+        }
+        let window_ticks = (FIGURE_WINDOW_S * 1000.0) as u32;
+        let mut tick = 0u32;
+        let record = walk::run_trial(
+            &mut self.robot,
+            &mut self.controller,
+            c.initial_step.trial_start(),
+            c.max_trial_duration_s,
+            |view| {
+                tick += 1;
+                if keep && tick <= window_ticks && tick % FRAME_INTERVAL_TICKS == 0 {
+                    frames.push(sample(view.robot, tick));
+                }
+            },
+        )
+        .map_err(fail)?;
+
+        let learner = self.controller.placement();
+        let states: Vec<[f32; 2]> = record.sections.iter().map(|(x, _)| *x).collect();
+        let summary = TrialSummary {
+            trial,
+            reward: record.total_reward,
+            steps: record.steps,
+            outcome: TrialOutcome::from_record(record.outcome),
+            // Whole ticks: the JSON round trip of a short decimal is exact.
+            duration_s: (record.duration_s * 1000.0).round() / 1000.0,
+            sections: record.sections.len() as u32,
+            exploration_std_rad: learner.config().exploration.std_rad(trial),
+            stability: stability::estimate_near(learner.models(), learner.config(), &states),
+        };
+        if keep {
+            self.frames.push(TrialFrames { trial, frames });
+        }
+        self.trials.push(summary);
+        self.wall_s += started.elapsed().as_secs_f64();
+        Ok(self.trials.last().expect("a trial was just pushed"))
+    }
+
+    /// The blob of everything learned so far: every model, so that learning can go on.
+    pub fn encode(&self) -> Result<Vec<u8>, ParamsError> {
+        let mut blob = vec![0u8; params::max_encoded_len(Contents::ALL)];
+        let len = params::encode(
+            &Snapshot {
+                models: self.models(),
+                contents: Contents::ALL,
+                oscillator: self.controller.oscillator().state(),
+                trials: self.trials_done(),
+                fingerprint: self.config.fingerprint(),
+            },
+            &mut blob,
+        )?;
+        blob.truncate(len);
+        Ok(blob)
+    }
+
+    /// Writes the checkpoint to `dir`: the trial records (`trials-<seed>.json`), then the blob
+    /// (`policy-<seed>.bin`), each to a temporary file renamed into place. A run killed between
+    /// the two leaves records one trial ahead of the blob, which [`SeedRun::resume`] drops.
+    pub fn save_checkpoint(&self, dir: &Path) -> Result<(), LearnError> {
+        let records = Checkpoint {
+            format: CHECKPOINT_FORMAT,
+            seed: self.seed,
+            config: self.config.identity(),
+            trials: self.trials.clone(),
+            frames: self.frames.clone(),
+            wall_s: self.wall_s,
+        };
+        let path = records_path(dir, self.seed);
+        let json = serde_json::to_vec(&records).map_err(|e| LearnError::Io {
+            path: path.clone(),
+            source: e.into(),
+        })?;
+        write_atomic(&path, &json)?;
+        let path = policy_path(dir, self.seed);
+        let blob = self.encode().map_err(|source| LearnError::Params {
+            path: path.clone(),
+            source,
+        })?;
+        write_atomic(&path, &blob)
+    }
+
+    /// The run of `seed` checkpointed in `dir`, or `None` if `dir` holds none. A checkpoint of
+    /// another configuration, a corrupt file or records that fall short of the blob are errors
+    /// that name the file; nothing is changed.
+    pub fn resume(config: &LearnConfig, seed: u64, dir: &Path) -> Result<Option<Self>, LearnError> {
+        let records_path = records_path(dir, seed);
+        let blob_path = policy_path(dir, seed);
+        let records = match std::fs::read(&records_path) {
+            Ok(bytes) => bytes,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                if blob_path.exists() {
+                    return Err(LearnError::Checkpoint {
+                        path: blob_path,
+                        reason: format!(
+                            "a policy without its trial records ({}): not a checkpoint of `learn`; use another --out",
+                            records_path.display()
+                        ),
+                    });
+                }
+                return Ok(None);
+            }
+            Err(source) => {
+                return Err(LearnError::Io {
+                    path: records_path,
+                    source,
+                });
+            }
+        };
+        let bad = |reason: String| LearnError::Checkpoint {
+            path: records_path.clone(),
+            reason,
+        };
+        let mut records: Checkpoint = serde_json::from_slice(&records)
+            .map_err(|e| bad(format!("not a trial record file of this version: {e}")))?;
+        if records.format != CHECKPOINT_FORMAT || records.seed != seed {
+            return Err(bad(format!(
+                "format {} of seed {}, expected format {CHECKPOINT_FORMAT} of seed {seed}",
+                records.format, records.seed
+            )));
+        }
+        if records.config != config.identity() {
+            return Err(bad(
+                "learned with other settings (robot, slope or controller/learner defaults differ); use another --out or delete the directory"
+                    .into(),
+            ));
+        }
+        let blob = match std::fs::read(&blob_path) {
+            Ok(blob) => blob,
+            // Killed after the first records but before the first blob.
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(source) => {
+                return Err(LearnError::Io {
+                    path: blob_path,
+                    source,
+                });
+            }
+        };
+        let learner = config.learner_for(seed);
+        let mut models =
+            Models::new_boxed(&learner).map_err(|e| LearnError::Grids(format!("{e:?}")))?;
+        let loaded = params::decode(&blob, config.fingerprint(), Target::Models(&mut models))
+            .map_err(|source| LearnError::Params {
+                path: blob_path.clone(),
+                source,
+            })?;
+        let done = loaded.trials as usize;
+        if records.trials.len() < done {
+            return Err(bad(format!(
+                "{} trial records for a policy of {done} trials",
+                records.trials.len()
+            )));
+        }
+        records.trials.truncate(done);
+        records.frames.retain(|f| f.trial as usize <= done);
+        if records
+            .trials
+            .iter()
+            .enumerate()
+            .any(|(i, t)| t.trial as usize != i + 1)
+        {
+            return Err(bad("trial records out of order".into()));
+        }
+        let mut learner = Learner::resume(learner, models, loaded.trials);
+        learner.set_trials(loaded.trials);
+        let mut run = Self::with_learner(
+            config,
+            seed,
+            learner,
+            records.trials,
+            records.frames,
+            records.wall_s,
+        )?;
+        run.controller
+            .oscillator_mut()
+            .set_state(loaded.oscillator)
+            .map_err(|_| LearnError::Params {
+                path: blob_path,
+                source: ParamsError::InvalidValue,
+            })?;
+        Ok(Some(run))
+    }
+
+    /// What was learned.
+    pub fn into_result(self) -> SeedResult {
+        let oscillator = self.controller.oscillator().state();
+        let first_success = first_success(&self.trials);
+        let acquisition = acquisition_trial(&self.trials, ACQUISITION_RUN);
+        // The models leave the learner by cloning its 800 KB once: the learner owns its box.
+        let models = Box::new(self.controller.placement().models().clone());
+        SeedResult {
+            seed: self.seed,
+            trials: self.trials,
+            first_success,
+            acquisition,
+            models,
+            oscillator,
+            frames: self.frames,
+            wall_s: self.wall_s,
+        }
+    }
+}
+
+/// `trials-<seed>.json`: the checkpoint's trial records.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Checkpoint {
+    format: u32,
+    seed: u64,
+    config: String,
+    trials: Vec<TrialSummary>,
+    frames: Vec<TrialFrames>,
+    wall_s: f64,
+}
+
+/// `policy-<seed>.bin` in `dir`.
+pub fn policy_path(dir: &Path, seed: u64) -> PathBuf {
+    dir.join(format!("policy-{seed}.bin"))
+}
+
+/// `trials-<seed>.json` in `dir`.
+pub fn records_path(dir: &Path, seed: u64) -> PathBuf {
+    dir.join(format!("trials-{seed}.json"))
+}
+
+/// Writes `bytes` to `<path>.tmp`, then renames it to `path`: a reader (or a killed writer)
+/// never sees a half-written `path`.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), LearnError> {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(".tmp");
+    let tmp = path.with_file_name(name);
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| LearnError::Io { path, source }
+    };
+    std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io(path))
+}
+
+/// Runs `trials` trials of `seed` from fresh models, calling `on_trial` after each.
+pub fn learn_seed(
+    config: &LearnConfig,
+    seed: u64,
+    trials: u32,
+    mut on_trial: impl FnMut(&TrialSummary),
+) -> Result<SeedResult, LearnError> {
+    let mut run = SeedRun::new(config, seed)?;
+    for _ in 0..trials {
+        on_trial(run.run_trial()?);
+    }
+    Ok(run.into_result())
+}
+
+/// The learned policy walking without exploration or learning: the joint angles of Fig. 9 and
+/// the stick figures of Fig. 8 (bottom).
+pub struct PolicyWalk {
+    /// The trial.
+    pub record: walk::TrialRecord,
+    /// Every [`FRAME_INTERVAL_TICKS`] ms.
+    pub frames: Vec<FrameSample>,
+}
+
+/// Walks `models`' policy (A(x), no noise, [`PolicyOnly`]) from the initial step for up to
+/// `duration_s`, with no step limit.
+pub fn walk_policy(
+    config: &LearnConfig,
+    models: &Models,
+    duration_s: f64,
+) -> Result<PolicyWalk, LearnError> {
+    let fail = |source| LearnError::Trial { trial: 0, source };
+    let initial = config.initial_step.state(&config.model, config.slope_rad);
+    let mut robot = SimRobot::new(ground_sim(config.model.clone(), config.slope_rad, initial))
+        .map_err(|e| fail(TrialError::World(e)))?;
+    let mut controller_config = config.controller;
+    controller_config.gait.steps_per_trial = None;
+    let policy = PolicyOnly::new(&models.policy, config.learner.action_range_rad());
+    let mut controller = Controller::new(controller_config, policy);
+    let dof = config.model.dof();
+    let sample = |robot: &SimRobot, t_ms: u32| FrameSample {
+        t_ms,
+        q: robot.world().state().q[..dof]
+            .iter()
+            .map(|v| *v as f32)
+            .collect(),
+    };
+    let mut frames = vec![sample(&robot, 0)];
+    let mut tick = 0u32;
+    let record = walk::run_trial(
+        &mut robot,
+        &mut controller,
+        config.initial_step.trial_start(),
+        duration_s,
+        |view| {
+            tick += 1;
+            if tick % FRAME_INTERVAL_TICKS == 0 {
+                frames.push(sample(view.robot, tick));
+            }
+        },
+    )
+    .map_err(fail)?;
+    Ok(PolicyWalk { record, frames })
+}
+
+/// Whether a saved policy walks: loads `blob`'s policy and runs it as [`walk_policy`] with the
+/// trial's step limit; returns the trial.
+pub fn walk_saved_policy(
+    config: &LearnConfig,
+    blob: &[u8],
+    max_duration_s: f64,
+) -> Result<walk::TrialRecord, LearnError> {
+    let mut policy = Box::new(
+        footfall_firmware::learner::Policy::new(config.learner.state_grid)
+            .map_err(|e| LearnError::Grids(format!("{e:?}")))?,
+    );
+    params::decode(blob, config.fingerprint(), Target::Policy(&mut policy)).map_err(|source| {
+        LearnError::Params {
+            path: PathBuf::from("<blob>"),
+            source,
+        }
+    })?;
+    let placement = PolicyOnly::new(&*policy, config.learner.action_range_rad());
+    let (record, _, _) = walk::walk_once(
+        config.model.clone(),
+        config.slope_rad,
+        config.controller,
+        placement,
+        &config.initial_step,
+        max_duration_s,
+    )
+    .map_err(|source| LearnError::Trial { trial: 0, source })?;
+    Ok(record)
+}
+
+// ---------------------------------------------------------------------------------------------
+// summary.json
+
+/// `summary.json`. Everything but [`Summary::wall_time`] is a function of the settings and the
+/// seeds: the same run gives the same bytes. Keys are in declaration order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// [`SUMMARY_FORMAT`].
+    pub format: u32,
+    /// "learn".
+    pub experiment: String,
+    /// What was run.
+    pub settings: Settings,
+    /// Per seed.
+    pub seeds: Vec<SeedSummary>,
+    /// Over the seeds.
+    pub aggregate: Aggregate,
+    /// Wall times: the only field that differs between identical runs.
+    pub wall_time: WallTime,
+}
+
+/// The settings of a learning run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Settings {
+    /// The robot's name.
+    pub robot: String,
+    /// Ground slope, degrees, positive downhill.
+    pub slope_deg: f64,
+    /// The oscillator's (fixed) frequency, rad/s.
+    pub omega_rad_s: f32,
+    /// Steps that make a successful trial.
+    pub steps_per_trial: Option<u32>,
+    /// Trials per seed.
+    pub trials: u32,
+    /// Consecutive successes that make the acquisition trial.
+    pub acquisition_run: u32,
+    /// [`LearnConfig::identity`].
+    pub config: String,
+    /// How `stability` in each trial was evaluated.
+    pub stability_method: String,
+}
+
+/// One seed in `summary.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SeedSummary {
+    /// The seed.
+    pub seed: u64,
+    /// The first successful trial.
+    pub first_success: Option<u32>,
+    /// The first trial of [`ACQUISITION_RUN`] consecutive successes.
+    pub acquisition: Option<u32>,
+    /// Successful trials.
+    pub successes: u32,
+    /// |λ| after the last trial.
+    pub final_stability: Option<StabilityEstimate>,
+    /// Every trial.
+    pub trials: Vec<TrialSummary>,
+}
+
+/// Statistics over the seeds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Aggregate {
+    /// Seeds that acquired walking.
+    pub acquired: u32,
+    /// Seeds that did not.
+    pub not_acquired: Vec<u64>,
+    /// Mean acquisition trial over the seeds that acquired.
+    pub mean_acquisition: Option<f64>,
+    /// Median acquisition trial over the seeds that acquired (mean of the middle two for an
+    /// even count).
+    pub median_acquisition: Option<f64>,
+    /// Latest acquisition trial over the seeds that acquired.
+    pub worst_acquisition: Option<u32>,
+    /// Seeds whose last trial has max |λ| < 1 at a fixed point.
+    pub stable_after_learning: u32,
+}
+
+/// Wall times, s.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WallTime {
+    /// This invocation, from start to the summary.
+    pub total_s: f64,
+    /// Learning per seed, summed over resumed runs.
+    pub seeds: Vec<SeedWall>,
+}
+
+/// One seed's learning wall time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SeedWall {
+    /// The seed.
+    pub seed: u64,
+    /// s.
+    pub learning_s: f64,
+}
+
+/// The summary of `results`, learned with `config` for `trials` trials each.
+pub fn summarize(
+    config: &LearnConfig,
+    trials: u32,
+    results: &[SeedResult],
+    total_s: f64,
+) -> Summary {
+    let seeds: Vec<SeedSummary> = results
+        .iter()
+        .map(|r| SeedSummary {
+            seed: r.seed,
+            first_success: r.first_success,
+            acquisition: r.acquisition,
+            successes: r.trials.iter().filter(|t| t.succeeded()).count() as u32,
+            final_stability: r.trials.last().and_then(|t| t.stability),
+            trials: r.trials.clone(),
+        })
+        .collect();
+    let mut acquired: Vec<u32> = seeds.iter().filter_map(|s| s.acquisition).collect();
+    acquired.sort_unstable();
+    let mean = (!acquired.is_empty())
+        .then(|| acquired.iter().map(|&a| f64::from(a)).sum::<f64>() / acquired.len() as f64);
+    let median = (!acquired.is_empty()).then(|| {
+        let n = acquired.len();
+        if n % 2 == 1 {
+            f64::from(acquired[n / 2])
+        } else {
+            0.5 * (f64::from(acquired[n / 2 - 1]) + f64::from(acquired[n / 2]))
+        }
+    });
+    Summary {
+        format: SUMMARY_FORMAT,
+        experiment: "learn".into(),
+        settings: Settings {
+            robot: config.model.name.clone(),
+            slope_deg: config.slope_rad.to_degrees(),
+            omega_rad_s: config.controller.oscillator.omega_init_rad_s,
+            steps_per_trial: config.controller.gait.steps_per_trial,
+            trials,
+            acquisition_run: ACQUISITION_RUN,
+            config: config.identity(),
+            stability_method: "eq. (21) with the executed (clamped) action, at the fixed point of the learned map under the learned policy found by Newton from the mean section state of the trial if it lies within two grid steps of the trial's section states (at = fixed_point), else at that mean (at = mean_section_state)".into(),
+        },
+        aggregate: Aggregate {
+            acquired: acquired.len() as u32,
+            not_acquired: seeds
+                .iter()
+                .filter(|s| s.acquisition.is_none())
+                .map(|s| s.seed)
+                .collect(),
+            mean_acquisition: mean,
+            median_acquisition: median,
+            worst_acquisition: acquired.last().copied(),
+            stable_after_learning: seeds
+                .iter()
+                .filter(|s| {
+                    s.final_stability.is_some_and(|e| {
+                        e.at == stability::EvaluatedAt::FixedPoint && e.spectral_radius() < 1.0
+                    })
+                })
+                .count() as u32,
+        },
+        wall_time: WallTime {
+            total_s,
+            seeds: results
+                .iter()
+                .map(|r| SeedWall {
+                    seed: r.seed,
+                    learning_s: r.wall_s,
+                })
+                .collect(),
+        },
+        seeds,
+    }
+}
+
+/// The table `learn` prints at the end.
+pub fn table(summary: &Summary) -> String {
+    let mut out = String::new();
+    let cell = |v: Option<u32>| v.map_or("—".to_string(), |v| v.to_string());
+    let _ = writeln!(
+        out,
+        "{:>6}  {:>13}  {:>11}  {:>9}  {:>14}  {:>9}",
+        "seed", "first success", "acquisition", "successes", "final max |λ|", "wall s"
+    );
+    for (s, w) in summary.seeds.iter().zip(&summary.wall_time.seeds) {
+        let lambda = s.final_stability.map_or("—".to_string(), |e| {
+            let at = match e.at {
+                stability::EvaluatedAt::FixedPoint => "x*",
+                stability::EvaluatedAt::MeanSectionState => "x̄",
+            };
+            format!("{:.3} at {at}", e.spectral_radius())
+        });
+        let _ = writeln!(
+            out,
+            "{:>6}  {:>13}  {:>11}  {:>9}  {:>14}  {:>9.1}",
+            s.seed,
+            cell(s.first_success),
+            cell(s.acquisition),
+            format!("{}/{}", s.successes, s.trials.len()),
+            lambda,
+            w.learning_s
+        );
+    }
+    let a = &summary.aggregate;
+    let _ = writeln!(
+        out,
+        "acquired: {}/{} seeds; acquisition trial mean {}, median {}, worst {}; stable (max |λ| < 1 at x*) after learning: {}",
+        a.acquired,
+        summary.seeds.len(),
+        a.mean_acquisition.map_or("—".into(), |m| format!("{m:.1}")),
+        a.median_acquisition
+            .map_or("—".into(), |m| format!("{m:.1}")),
+        cell(a.worst_acquisition),
+        a.stable_after_learning
+    );
+    out
+}
+
+// ---------------------------------------------------------------------------------------------
+// The subcommand
+
+/// `footfall-sim learn`: Section IV-A, several seeds in parallel.
+#[derive(Debug, clap::Args)]
+pub struct LearnArgs {
+    /// Independent learning runs (seeds seed-base, seed-base + 1, …).
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    pub seeds: u32,
+    /// Trials per seed.
+    #[arg(long, default_value_t = 150, value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
+    pub trials: u32,
+    /// Ground slope, degrees, positive downhill.
+    #[arg(
+        long,
+        value_name = "DEG",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
+    pub slope: f64,
+    /// The robot: "five-link" or a robot file (TOML) of a robot with knees.
+    #[arg(long, value_name = "FILE", default_value = "five-link")]
+    pub robot: String,
+    /// Output directory; a run in a directory that holds checkpoints goes on from them.
+    #[arg(long, value_name = "DIR", default_value = "out/learn")]
+    pub out: PathBuf,
+    /// The first seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed_base: u64,
+    /// Seeds run at once [default: the available cores].
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
+    pub threads: Option<u32>,
+    /// Write summary.json and the policies but no figures.
+    #[arg(long)]
+    pub no_plots: bool,
+}
+
+/// Runs `footfall-sim learn`.
+pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
+    let started = Instant::now();
+    let model = stability::load_robot(&args.robot)?;
+    let config = LearnConfig::on(model, args.slope.to_radians()).context("--slope/--robot")?;
+    let seeds: Vec<u64> = (0..u64::from(args.seeds))
+        .map(|i| args.seed_base.checked_add(i))
+        .collect::<Option<_>>()
+        .context("--seed-base + --seeds overflows a u64")?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let threads = args
+        .threads
+        .map(|t| t as usize)
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .min(seeds.len());
+
+    let progress = MultiProgress::new();
+    let style = ProgressStyle::with_template(
+        "{prefix:>8} [{bar:30.cyan/blue}] {pos:>4}/{len} {elapsed:>4} {msg}",
+    )
+    .expect("the template is valid")
+    .progress_chars("=> ");
+    let bars: Vec<ProgressBar> = seeds
+        .iter()
+        .map(|seed| {
+            let bar = progress.add(ProgressBar::new(u64::from(args.trials)));
+            bar.set_style(style.clone());
+            bar.set_prefix(format!("seed {seed}"));
+            bar.set_message("waiting");
+            bar
+        })
+        .collect();
+
+    let next = AtomicUsize::new(0);
+    type Outcome = anyhow::Result<(SeedResult, Vec<PathBuf>)>;
+    let results: Mutex<Vec<Option<Outcome>>> = Mutex::new((0..seeds.len()).map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..threads {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= seeds.len() {
+                        break;
+                    }
+                    let outcome = learn_one(&config, seeds[i], args, &bars[i]);
+                    if let Err(e) = &outcome {
+                        bars[i].abandon_with_message(format!("error: {e:#}"));
+                    }
+                    results.lock().expect("no worker panics holding the lock")[i] = Some(outcome);
+                }
+            });
+        }
+    });
+    let mut done = Vec::new();
+    let mut written = Vec::new();
+    let mut first_error = None;
+    for outcome in results
+        .into_inner()
+        .expect("workers joined")
+        .into_iter()
+        .flatten()
+    {
+        match outcome {
+            Ok((result, files)) => {
+                done.push(result);
+                written.extend(files);
+            }
+            Err(e) => {
+                first_error.get_or_insert(e);
+            }
+        }
+    }
+    if let Some(e) = first_error {
+        return Err(e.context(format!(
+            "learning stopped; finished trials are kept in {} and a new run there goes on from them",
+            args.out.display()
+        )));
+    }
+
+    if !args.no_plots {
+        written.extend(plots::run_figures(&args.out, &done)?);
+    }
+    let summary = summarize(&config, args.trials, &done, started.elapsed().as_secs_f64());
+    let json = serde_json::to_vec_pretty(&summary).context("summary.json")?;
+    write_atomic(&args.out.join("summary.json"), &json)?;
+    print!("{}", table(&summary));
+    eprintln!(
+        "footfall-sim: {} seeds × {} trials in {:.1} s; wrote summary.json, policy-<seed>.bin, trials-<seed>.json and {} figure files to {}",
+        seeds.len(),
+        args.trials,
+        summary.wall_time.total_s,
+        written.len(),
+        args.out.display(),
+    );
+    Ok(())
+}
+
+// One seed: resume or start, trials with a checkpoint after each, per-seed figures.
+fn learn_one(
+    config: &LearnConfig,
+    seed: u64,
+    args: &LearnArgs,
+    bar: &ProgressBar,
+) -> anyhow::Result<(SeedResult, Vec<PathBuf>)> {
+    let mut run = match SeedRun::resume(config, seed, &args.out)? {
+        Some(run) => run,
+        None => SeedRun::new(config, seed)?,
+    };
+    if run.trials_done() > args.trials {
+        anyhow::bail!(
+            "{} holds {} trials of seed {seed}, more than --trials {}; ask for at least that many or use another --out",
+            args.out.display(),
+            run.trials_done(),
+            args.trials
+        );
+    }
+    bar.set_position(u64::from(run.trials_done()));
+    bar.reset_elapsed();
+    bar.set_message(progress_message(run.trials()));
+    while run.trials_done() < args.trials {
+        run.run_trial()?;
+        run.save_checkpoint(&args.out)?;
+        bar.inc(1);
+        bar.set_message(progress_message(run.trials()));
+    }
+    let result = run.into_result();
+    let verdict = match result.acquisition {
+        Some(a) => format!("acquired at trial {a}"),
+        None => "not acquired".to_string(),
+    };
+    let files = if args.no_plots {
+        Vec::new()
+    } else {
+        bar.set_message(format!("{verdict}; drawing figures"));
+        plots::seed_figures(&args.out, config, &result)?
+    };
+    bar.finish_with_message(verdict);
+    Ok((result, files))
+}
+
+fn progress_message(trials: &[TrialSummary]) -> String {
+    let Some(last) = trials.last() else {
+        return "starting".into();
+    };
+    let acquisition = acquisition_trial(trials, ACQUISITION_RUN)
+        .map_or(String::new(), |a| format!(", acquired at {a}"));
+    format!(
+        "{} steps, reward {:+.1}{acquisition}",
+        last.steps, last.reward
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn trial(n: u32, success: bool) -> TrialSummary {
+        TrialSummary {
+            trial: n,
+            reward: 0.0,
+            steps: if success { 50 } else { 3 },
+            outcome: if success {
+                TrialOutcome::Success
+            } else {
+                TrialOutcome::Fell
+            },
+            duration_s: 1.0,
+            sections: 2,
+            exploration_std_rad: 0.1,
+            stability: None,
+        }
+    }
+
+    #[test]
+    fn acquisition_is_the_first_of_ten_consecutive_successes() {
+        // Successes at 3, 5–13 (nine), 15–24 (ten): acquired at 15.
+        let ok = |n: u32| n == 3 || (5..=13).contains(&n) || (15..=24).contains(&n);
+        let trials: Vec<_> = (1..=30).map(|n| trial(n, ok(n))).collect();
+        assert_eq!(first_success(&trials), Some(3));
+        assert_eq!(acquisition_trial(&trials, 10), Some(15));
+        // Nine at the end of the run are not ten.
+        assert_eq!(acquisition_trial(&trials[..23], 10), None);
+        assert_eq!(acquisition_trial(&[], 10), None);
+    }
+
+    #[test]
+    fn mixed_seeds_do_not_collide_under_the_learners_per_trial_xor() {
+        // The learner seeds trial N with seed ^ N: raw seeds 1..=20 collide within 150 trials.
+        let raw: std::collections::HashSet<u64> = (1..=20u64)
+            .flat_map(|s| (0..150u64).map(move |n| s ^ n))
+            .collect();
+        assert!(raw.len() < 20 * 150);
+        let mixed: std::collections::HashSet<u64> = (1..=20u64)
+            .flat_map(|s| (0..150u64).map(move |n| splitmix64(s) ^ n))
+            .collect();
+        assert_eq!(mixed.len(), 20 * 150);
+    }
+}
