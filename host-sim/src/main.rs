@@ -99,6 +99,10 @@ struct RenderArgs {
     /// Draw no title.
     #[arg(long, conflicts_with = "title")]
     no_title: bool,
+    /// Shift each figure this many metres further along x than the one before: a film strip of a
+    /// stand-mode trace, whose hip does not move.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    spread_m: f64,
 }
 
 /// Parses "0.1", "0.1s" or "100ms" into seconds.
@@ -252,8 +256,11 @@ fn render_command(args: &RenderArgs) -> Result<()> {
         width_px: args.width,
         title,
     };
-    let summary = render::render(&trace, &model, &options, &args.out)
-        .with_context(|| format!("rendering {}", args.out.display()))?;
+    let context = || format!("rendering {}", args.out.display());
+    let mut figures = render::figures(&trace, &model, &options).with_context(context)?;
+    render::spread(&mut figures, args.spread_m).with_context(context)?;
+    let summary =
+        render::render_figures(&figures, &model, &options, &args.out).with_context(context)?;
     eprintln!(
         "footfall-sim: {} figures drawn to {} ({}×{} px)",
         summary.figures,

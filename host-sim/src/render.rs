@@ -183,6 +183,35 @@ pub fn figures(
     Ok(out)
 }
 
+/// Shifts the k-th figure by `k · dx_m` along x: a film strip of a stand-mode trace, whose hip
+/// does not move.
+pub fn spread(figures: &mut [Figure], dx_m: f64) -> Result<(), RenderError> {
+    if !dx_m.is_finite() {
+        return Err(RenderError::Option {
+            option: "spread-m",
+            value: dx_m,
+            allowed: "a finite distance in m",
+        });
+    }
+    for (k, f) in figures.iter_mut().enumerate() {
+        f.skeleton = shifted(f.skeleton, dx_m * k as f64);
+    }
+    Ok(())
+}
+
+fn shifted(s: Skeleton, dx_m: f64) -> Skeleton {
+    let shift = |p: Point| Point {
+        x_m: p.x_m + dx_m,
+        z_m: p.z_m,
+    };
+    Skeleton {
+        hip: shift(s.hip),
+        trunk_top: shift(s.trunk_top),
+        knees: s.knees.map(|k| k.map(shift)),
+        feet: s.feet.map(shift),
+    }
+}
+
 fn skeleton_points(s: &Skeleton) -> impl Iterator<Item = Point> + '_ {
     [s.hip, s.trunk_top]
         .into_iter()
@@ -202,7 +231,9 @@ fn leg_path(s: &Skeleton, leg: usize) -> Vec<(f64, f64)> {
 // Layout constants, px.
 const MARGIN_PX: u32 = 20;
 const TITLE_PX: u32 = 28;
-const MAX_HEIGHT_PX: u32 = 2000;
+const MAX_HEIGHT_PX: u32 = 1200;
+// The narrowest drawing, in leg lengths: a figure standing still fills a third of the width.
+const MIN_SPAN_LEGS: f64 = 3.0;
 const MIN_WIDTH_PX: u32 = 200;
 
 /// The world window and image size: equal scale on both axes.
@@ -225,6 +256,13 @@ fn layout(figures: &[Figure], model: &RobotModel, options: &RenderOptions) -> La
     let pad_m = 0.1 * model.leg_length_m();
     x0 -= pad_m;
     x1 += pad_m;
+    // A robot that hardly moves still gets a landscape strip, not a tall close-up.
+    let min_span_m = MIN_SPAN_LEGS * model.leg_length_m();
+    if x1 - x0 < min_span_m {
+        let grow = 0.5 * (min_span_m - (x1 - x0));
+        x0 -= grow;
+        x1 += grow;
+    }
     z1 += pad_m;
     if options.ground {
         let tan = options.slope_deg.to_radians().tan();
@@ -343,7 +381,7 @@ fn draw<DB: DrawingBackend>(
     chart
         .draw_series(std::iter::once(Text::new(
             "10 cm",
-            (bx, bz + 6.0 / layout.px_per_m + 0.004),
+            (bx, bz + 22.0 / layout.px_per_m),
             ("sans-serif", 14).into_font().color(&BLACK),
         )))
         .map_err(e)?;
@@ -438,6 +476,21 @@ mod tests {
         for (k, fig) in f.iter().enumerate() {
             assert!((fig.t_s - 0.1 * k as f64).abs() < 1e-9, "{k}: {}", fig.t_s);
         }
+    }
+
+    #[test]
+    fn spreading_shifts_the_kth_figure_by_k_steps() {
+        let model = RobotModel::three_link();
+        let plain = figures(&trace(501), &model, &RenderOptions::default()).unwrap();
+        let mut spread_out = plain.clone();
+        spread(&mut spread_out, 0.25).unwrap();
+        for (k, (a, b)) in plain.iter().zip(&spread_out).enumerate() {
+            let dx = 0.25 * k as f64;
+            assert!((b.skeleton.hip.x_m - a.skeleton.hip.x_m - dx).abs() < 1e-12);
+            assert!((b.skeleton.feet[1].x_m - a.skeleton.feet[1].x_m - dx).abs() < 1e-12);
+            assert!((b.skeleton.feet[1].z_m - a.skeleton.feet[1].z_m).abs() < 1e-15);
+        }
+        assert!(spread(&mut spread_out, f64::NAN).is_err());
     }
 
     #[test]
