@@ -17,9 +17,15 @@
 //!   [`robot::Boom`], [`robot::JointMotors`]), their error idiom (the one of embedded-hal 1.0), and
 //!   the glue [`robot::read_sensors`] / [`robot::apply`].
 //! - [`types`]: the values that cross the boundary, in SI units, in `f32`.
+//! - [`protocol`]: the CAN wire format — nodes and identifiers, the 1 ms cycle, a
+//!   `Packet`/`Repr` codec for every frame, segmented blob transfer with CRC, the bus schedule
+//!   and its worst-case load. `footfall.dbc` describes the same frames for standard tools.
+//! - [`bus`]: [`bus::BusRobot`], the robot traits over any [`embedded_can::nb::Can`].
+//! - `socketcan` (feature `socketcan`, Linux): [`bus::BusRobot`]'s driver for a SocketCAN
+//!   interface, with the protocol's filters and error frames as errors.
 //!
-//! Three implementations are planned behind the same traits: the simulated robot (host-sim,
-//! in-process, lockstep), a bus client generic over [`embedded_can`] (SocketCAN on Linux, a CAN
+//! Three implementations sit behind the same traits: the simulated robot (host-sim,
+//! in-process, lockstep), the bus client [`bus::BusRobot`] (SocketCAN on Linux, a CAN
 //! peripheral on a board), and — on the far side of that bus — the simulator as drive and boom
 //! nodes. [`robot::mock::ScriptedRobot`] is a small test double that shows the shape.
 //!
@@ -42,7 +48,14 @@
 #[cfg(feature = "std")]
 extern crate std;
 
+pub mod bus;
+pub mod protocol;
 pub mod robot;
+#[cfg(all(feature = "socketcan", target_os = "linux"))]
+pub mod socketcan;
 pub mod types;
+
+#[cfg(all(feature = "socketcan", not(target_os = "linux")))]
+compile_error!("the `socketcan` feature needs Linux (SocketCAN is a Linux kernel interface)");
 
 pub use embedded_can;

@@ -1,0 +1,1139 @@
+//! The bus client: the robot traits over a CAN bus, generic over embedded-can.
+//!
+//! [`BusRobot`] is the controller's side of the [`crate::protocol`]. It implements [`Robot`] on
+//! top of any [`embedded_can::nb::Can`]: SocketCAN on Linux (`footfall_hal::socketcan`, feature
+//! `socketcan`), a CAN peripheral's HAL on a board, an in-memory bus in tests.
+//!
+//! ```text
+//!  each tick (1 kHz):
+//!    bus.poll(now)            drain received frames (bounded), stamp each reading with `now`;
+//!                             send the controller's heartbeat and blob status when due
+//!    read_sensors(&mut bus)   the newest reading of every node, with its stamp
+//!    controller.tick(…)
+//!    apply(&mut bus, &cmd)    one COMMAND frame: all torques packed, or torque-off
+//! ```
+//!
+//! Time is passed in: the client has no clock. A node that stops answering is not an error
+//! here: its last reading stays, with its old stamp, and the controller's safety gate turns the
+//! stale reading into torque-off. A drive that reports a fault makes reads of its joint fail
+//! ([`ErrorKind::DeviceFault`]); an `EMERGENCY_STOP` frame from any node latches: the client
+//! sends torque-off at once, and every read and every torque command fails until
+//! [`BusRobot::clear_emergency_stop`]. Frames that do not decode are counted
+//! ([`BusStats::malformed`]) and ignored.
+//!
+//! The client is also the receiving end of segmented transfers: give it storage with
+//! [`BusRobot::with_blob_storage`] and a policy sent by the tool appears in
+//! [`BusRobot::blob`].
+
+use core::fmt;
+
+use embedded_can::nb::Can;
+
+use crate::protocol::ids::Node;
+use crate::protocol::schedule::HEARTBEAT_PERIOD_US;
+use crate::protocol::segmented::{BlobKind, Reassembler, STATUS_MIN_INTERVAL_US};
+use crate::protocol::{
+    self, CommandRepr, EmergencyStopRepr, ErrorCode, HeartbeatRepr, Message, NodeState, RawFrame,
+    TransferStatusRepr,
+};
+use crate::robot::{
+    Boom, Error, ErrorKind, ErrorType, FootContacts, JointEncoders, JointMotors, Robot,
+};
+use crate::types::{
+    Duration, HipPosition, Instant, Joint, JointState, JointTorques, Leg, Sample, Topology,
+};
+
+/// How the client runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BusConfig {
+    /// Which robot is on the bus: the drives it expects and where the foot switches are.
+    pub topology: Topology,
+    /// The controller's heartbeat period, µs (the protocol's 100 ms).
+    pub heartbeat_period_us: u32,
+    /// Most frames one [`BusRobot::poll`] drains, so that a flood cannot stall the control
+    /// loop. 64: a cycle brings 4–8 frames; the rest of a burst waits for the next poll.
+    pub max_frames_per_poll: usize,
+}
+
+impl BusConfig {
+    /// The defaults for a robot with `topology`.
+    pub const fn new(topology: Topology) -> Self {
+        BusConfig {
+            topology,
+            heartbeat_period_us: HEARTBEAT_PERIOD_US,
+            max_frames_per_poll: 64,
+        }
+    }
+}
+
+impl Default for BusConfig {
+    /// The 5-link robot, the paper's main one.
+    fn default() -> Self {
+        BusConfig::new(Topology::HipsAndKnees)
+    }
+}
+
+/// What the client has seen and done since it started.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct BusStats {
+    /// Frames received, malformed ones included.
+    pub frames_received: u32,
+    /// Frames handed to the driver.
+    pub frames_sent: u32,
+    /// Received frames that did not decode and were ignored.
+    pub malformed: u32,
+    /// Why the last malformed frame was refused.
+    pub last_malformed: Option<protocol::Error>,
+    /// Errors the driver returned on receive (error frames, bus-off, I/O).
+    pub receive_errors: u32,
+    /// Frames the driver displaced from its transmit queue that could not be sent later.
+    pub transmit_dropped: u32,
+}
+
+/// An error of the bus client.
+#[derive(Debug, Clone, PartialEq)]
+pub enum BusError<E> {
+    /// The driver failed (an error frame, bus-off, an I/O error).
+    Can(E),
+    /// The driver's transmit queue is full.
+    TransmitBusy,
+    /// The robot has no such joint.
+    Unsupported(Joint),
+    /// A value cannot be put on the wire (a torque NaN or beyond ±32.767 N·m); torque-off was
+    /// sent instead.
+    Encode(protocol::Error),
+    /// The joint's drive reports a fault.
+    DriveFault(Joint),
+    /// An emergency stop is latched.
+    EmergencyStop(EmergencyStopRepr),
+    /// The driver's frame type refused a classic CAN frame.
+    FrameType,
+}
+
+impl<E: embedded_can::Error> Error for BusError<E> {
+    fn kind(&self) -> ErrorKind {
+        match self {
+            BusError::Can(_) | BusError::TransmitBusy => ErrorKind::Bus,
+            BusError::Unsupported(_) => ErrorKind::Unsupported,
+            BusError::Encode(_) => ErrorKind::OutOfRange,
+            BusError::DriveFault(_) | BusError::EmergencyStop(_) => ErrorKind::DeviceFault,
+            BusError::FrameType => ErrorKind::Other,
+        }
+    }
+}
+
+impl<E: fmt::Debug> fmt::Display for BusError<E> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            BusError::Can(e) => write!(f, "CAN driver error: {e:?}"),
+            BusError::TransmitBusy => f.write_str("CAN transmit queue full"),
+            BusError::Unsupported(j) => write!(f, "the robot has no {j:?}"),
+            BusError::Encode(e) => write!(f, "cannot encode the command ({e}); torque-off sent"),
+            BusError::DriveFault(j) => write!(f, "the {j:?} drive reports a fault"),
+            BusError::EmergencyStop(e) => {
+                write!(f, "emergency stop from {} ({})", e.source.name(), e.reason)
+            }
+            BusError::FrameType => f.write_str("the driver's frame type refused a CAN frame"),
+        }
+    }
+}
+
+impl<E: fmt::Debug> core::error::Error for BusError<E> {}
+
+/// The robot on the far side of a CAN bus.
+///
+/// `B` is the storage of the segmented-transfer reassembler (no storage by default: every
+/// transfer is refused as too large).
+pub struct BusRobot<C: Can, B = [u8; 0]> {
+    can: C,
+    config: BusConfig,
+    now: Instant,
+    joints: [Sample<JointState>; 4],
+    drive_fault: [bool; 4],
+    contacts: [Sample<bool>; 2],
+    hip: Sample<HipPosition>,
+    heartbeats: [Option<Sample<HeartbeatRepr>>; 7],
+    emergency_stop: Option<EmergencyStopRepr>,
+    torque_on: bool,
+    fault: ErrorCode,
+    heartbeat_sequence: u8,
+    last_heartbeat: Option<Instant>,
+    displaced: Option<C::Frame>,
+    reassembler: Reassembler<B>,
+    pending_status: Option<TransferStatusRepr>,
+    last_status: Option<Instant>,
+    stats: BusStats,
+}
+
+impl<C: Can> BusRobot<C> {
+    /// A client on `can` that refuses blob transfers.
+    pub fn new(can: C, config: BusConfig) -> Self {
+        BusRobot::with_blob_storage(can, config, [])
+    }
+}
+
+impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
+    /// A client on `can` that accepts blobs up to `storage.len()` bytes.
+    pub fn with_blob_storage(can: C, config: BusConfig, storage: B) -> Self {
+        BusRobot {
+            can,
+            config,
+            now: Instant::from_ticks(0),
+            joints: [Sample::default(); 4],
+            drive_fault: [false; 4],
+            contacts: [Sample::default(); 2],
+            hip: Sample::default(),
+            heartbeats: [None; 7],
+            emergency_stop: None,
+            torque_on: false,
+            fault: ErrorCode::None,
+            heartbeat_sequence: 0,
+            last_heartbeat: None,
+            displaced: None,
+            reassembler: Reassembler::new(storage),
+            pending_status: None,
+            last_status: None,
+            stats: BusStats::default(),
+        }
+    }
+
+    /// Drains received frames (at most [`BusConfig::max_frames_per_poll`]), stamping every
+    /// reading with `now`, and sends what is due: a frame the driver displaced earlier, the
+    /// heartbeat, a blob status. Returns the number of frames drained, or the first driver
+    /// error met (the frames around it are still processed).
+    pub fn poll(&mut self, now: Instant) -> Result<usize, BusError<C::Error>> {
+        self.now = now;
+        let mut first_error = None;
+        let mut drained = 0;
+        while drained < self.config.max_frames_per_poll {
+            match self.can.receive() {
+                Ok(frame) => {
+                    drained += 1;
+                    self.handle(&frame);
+                }
+                Err(nb::Error::WouldBlock) => break,
+                Err(nb::Error::Other(e)) => {
+                    drained += 1;
+                    self.stats.receive_errors = self.stats.receive_errors.saturating_add(1);
+                    first_error.get_or_insert(BusError::Can(e));
+                }
+            }
+        }
+        if let Err(e) = self.send_due(now) {
+            first_error.get_or_insert(e);
+        }
+        match first_error {
+            Some(e) => Err(e),
+            None => Ok(drained),
+        }
+    }
+
+    fn handle(&mut self, frame: &C::Frame) {
+        self.stats.frames_received = self.stats.frames_received.saturating_add(1);
+        let message = RawFrame::from_can(frame).and_then(|raw| Message::parse(&raw));
+        let message = match message {
+            Ok(m) => m,
+            Err(e) => {
+                self.stats.malformed = self.stats.malformed.saturating_add(1);
+                self.stats.last_malformed = Some(e);
+                return;
+            }
+        };
+        let stamp = self.now;
+        let topology = self.config.topology;
+        match message {
+            Message::DriveFeedback { joint, feedback } if topology.has(joint) => {
+                self.joints[joint.index()] = Sample {
+                    value: feedback.state(),
+                    stamp,
+                };
+                self.drive_fault[joint.index()] = feedback.fault;
+                let leg = joint.leg();
+                if joint == switch_drive(topology, leg) {
+                    self.contacts[leg.index()] = Sample {
+                        value: feedback.foot_switch,
+                        stamp,
+                    };
+                }
+            }
+            Message::BoomFeedback(boom) => {
+                self.hip = Sample {
+                    value: boom.hip(),
+                    stamp,
+                };
+            }
+            Message::Heartbeat { node, heartbeat } => {
+                self.heartbeats[node_slot(node)] = Some(Sample {
+                    value: heartbeat,
+                    stamp,
+                });
+            }
+            Message::EmergencyStop(stop) => {
+                self.emergency_stop.get_or_insert(stop);
+                // The drives stop on the e-stop frame themselves; this makes sure that the
+                // next COMMAND they see says the same. A failure shows at the next command.
+                let _ = self.send_torque_off();
+            }
+            Message::BlobSegment(segment) => {
+                let outcome = self.reassembler.receive(&segment);
+                if let Some(status) = self.reassembler.status_for(&outcome) {
+                    self.pending_status = Some(status);
+                }
+            }
+            // Feedback of a joint this robot lacks, another node's COMMAND (a second
+            // controller?) or a status meant for the tool: valid, not ours.
+            Message::DriveFeedback { .. } | Message::Command(_) | Message::BlobStatus(_) => {}
+        }
+    }
+
+    fn send_due(&mut self, now: Instant) -> Result<(), BusError<C::Error>> {
+        if let Some(frame) = self.displaced.take() {
+            match self.can.transmit(&frame) {
+                Ok(None) => self.count_sent(),
+                Ok(Some(other)) => {
+                    self.count_sent();
+                    self.displaced = Some(other);
+                }
+                Err(nb::Error::WouldBlock) => self.displaced = Some(frame),
+                Err(nb::Error::Other(e)) => {
+                    self.stats.transmit_dropped = self.stats.transmit_dropped.saturating_add(1);
+                    return Err(BusError::Can(e));
+                }
+            }
+        }
+        if due(self.last_heartbeat, now, self.config.heartbeat_period_us) {
+            let heartbeat = Message::Heartbeat {
+                node: Node::Controller,
+                heartbeat: self.own_heartbeat(),
+            };
+            match self.transmit(heartbeat.emit()) {
+                Ok(()) => {
+                    self.last_heartbeat = Some(now);
+                    self.heartbeat_sequence = self.heartbeat_sequence.wrapping_add(1);
+                }
+                // Queue full: try again at the next poll.
+                Err(BusError::TransmitBusy) => {}
+                Err(e) => return Err(e),
+            }
+        }
+        if let Some(status) = self.pending_status
+            && due(self.last_status, now, STATUS_MIN_INTERVAL_US)
+        {
+            match self.transmit(Message::BlobStatus(status).emit()) {
+                Ok(()) => {
+                    self.last_status = Some(now);
+                    self.pending_status = None;
+                }
+                Err(BusError::TransmitBusy) => {}
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(())
+    }
+
+    fn own_heartbeat(&self) -> HeartbeatRepr {
+        let (state, code) = match (self.emergency_stop, self.fault) {
+            (Some(stop), _) => (NodeState::EmergencyStop, stop.reason),
+            (None, ErrorCode::None) if self.torque_on => (NodeState::Operational, ErrorCode::None),
+            (None, ErrorCode::None) => (NodeState::Ready, ErrorCode::None),
+            (None, code) => (NodeState::Fault, code),
+        };
+        HeartbeatRepr {
+            state,
+            code,
+            sequence: self.heartbeat_sequence,
+        }
+    }
+
+    fn count_sent(&mut self) {
+        self.stats.frames_sent = self.stats.frames_sent.saturating_add(1);
+    }
+
+    fn transmit(&mut self, raw: RawFrame) -> Result<(), BusError<C::Error>> {
+        let frame: C::Frame = raw.to_can().ok_or(BusError::FrameType)?;
+        match self.can.transmit(&frame) {
+            Ok(None) => {}
+            Ok(Some(displaced)) => {
+                // The driver made room by taking back a lower-priority frame: send it later.
+                // If one is already waiting, keep the more urgent (lower identifier).
+                if let Some(waiting) = self.displaced.take() {
+                    self.stats.transmit_dropped = self.stats.transmit_dropped.saturating_add(1);
+                    let keep = if raw_id(&waiting) <= raw_id(&displaced) {
+                        waiting
+                    } else {
+                        displaced
+                    };
+                    self.displaced = Some(keep);
+                } else {
+                    self.displaced = Some(displaced);
+                }
+            }
+            Err(nb::Error::WouldBlock) => return Err(BusError::TransmitBusy),
+            Err(nb::Error::Other(e)) => return Err(BusError::Can(e)),
+        }
+        self.count_sent();
+        Ok(())
+    }
+
+    fn send_torque_off(&mut self) -> Result<(), BusError<C::Error>> {
+        self.torque_on = false;
+        self.transmit(Message::Command(CommandRepr::TORQUE_OFF).emit())
+    }
+
+    /// Sends an `EMERGENCY_STOP` from the controller, and latches it here too.
+    pub fn send_emergency_stop(&mut self, reason: ErrorCode) -> Result<(), BusError<C::Error>> {
+        let stop = EmergencyStopRepr {
+            source: Node::Controller,
+            // An e-stop always has a reason.
+            reason: match reason {
+                ErrorCode::None => ErrorCode::EmergencyStop,
+                r => r,
+            },
+        };
+        self.emergency_stop.get_or_insert(stop);
+        self.transmit(Message::EmergencyStop(stop).emit())?;
+        self.send_torque_off()
+    }
+
+    /// The latched emergency stop, if any.
+    pub fn emergency_stop(&self) -> Option<EmergencyStopRepr> {
+        self.emergency_stop
+    }
+
+    /// Clears a latched emergency stop (an operator's decision); torque stays off until the
+    /// next command.
+    pub fn clear_emergency_stop(&mut self) {
+        self.emergency_stop = None;
+    }
+
+    /// Sets the fault the controller's heartbeat reports ([`ErrorCode::None`] clears it).
+    pub fn set_fault(&mut self, code: ErrorCode) {
+        self.fault = code;
+    }
+
+    /// The last heartbeat of `node`, stamped when it was received.
+    pub fn heartbeat(&self, node: Node) -> Option<Sample<HeartbeatRepr>> {
+        self.heartbeats[node_slot(node)]
+    }
+
+    /// A blob that arrived complete with a matching CRC, if any.
+    pub fn blob(&self) -> Option<(BlobKind, &[u8])> {
+        self.reassembler.blob()
+    }
+
+    /// Drops the completed blob, so that the next transfer is accepted.
+    pub fn release_blob(&mut self) {
+        self.reassembler.release();
+    }
+
+    /// What the client has seen and done.
+    pub fn stats(&self) -> &BusStats {
+        &self.stats
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &BusConfig {
+        &self.config
+    }
+
+    /// The driver.
+    pub fn can(&self) -> &C {
+        &self.can
+    }
+
+    /// The driver, mutably (to reconfigure it, or to inject frames in tests).
+    pub fn can_mut(&mut self) -> &mut C {
+        &mut self.can
+    }
+
+    /// Gives the driver back.
+    pub fn into_inner(self) -> C {
+        self.can
+    }
+
+    fn check_stop(&self) -> Result<(), BusError<C::Error>> {
+        match self.emergency_stop {
+            Some(stop) => Err(BusError::EmergencyStop(stop)),
+            None => Ok(()),
+        }
+    }
+}
+
+impl<C: Can, B> fmt::Debug for BusRobot<C, B> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("BusRobot")
+            .field("config", &self.config)
+            .field("now", &self.now)
+            .field("emergency_stop", &self.emergency_stop)
+            .field("torque_on", &self.torque_on)
+            .field("stats", &self.stats)
+            .field("reassembler", &self.reassembler)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The drive a leg's foot switch is wired to: its most distal joint's.
+pub const fn switch_drive(topology: Topology, leg: Leg) -> Joint {
+    match topology {
+        Topology::HipsAndKnees => Joint::knee(leg),
+        Topology::HipsOnly => Joint::hip(leg),
+    }
+}
+
+const fn node_slot(node: Node) -> usize {
+    node.id() as usize - 1
+}
+
+fn raw_id<F: embedded_can::Frame>(frame: &F) -> u32 {
+    match frame.id() {
+        embedded_can::Id::Standard(id) => u32::from(id.as_raw()),
+        embedded_can::Id::Extended(id) => id.as_raw(),
+    }
+}
+
+fn due(last: Option<Instant>, now: Instant, period_us: u32) -> bool {
+    match last {
+        None => true,
+        Some(last) => now
+            .checked_duration_since(last)
+            .is_none_or(|elapsed| elapsed >= Duration::from_ticks(u64::from(period_us))),
+    }
+}
+
+impl<C: Can, B> ErrorType for BusRobot<C, B> {
+    type Error = BusError<C::Error>;
+}
+
+impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> JointEncoders for BusRobot<C, B> {
+    fn topology(&self) -> Topology {
+        self.config.topology
+    }
+
+    fn read_joint(&mut self, joint: Joint) -> Result<Sample<JointState>, Self::Error> {
+        if !self.config.topology.has(joint) {
+            return Err(BusError::Unsupported(joint));
+        }
+        self.check_stop()?;
+        if self.drive_fault[joint.index()] {
+            return Err(BusError::DriveFault(joint));
+        }
+        Ok(self.joints[joint.index()])
+    }
+}
+
+impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> FootContacts for BusRobot<C, B> {
+    fn read_contact(&mut self, leg: Leg) -> Result<Sample<bool>, Self::Error> {
+        self.check_stop()?;
+        Ok(self.contacts[leg.index()])
+    }
+}
+
+impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> Boom for BusRobot<C, B> {
+    fn read_hip(&mut self) -> Result<Sample<HipPosition>, Self::Error> {
+        self.check_stop()?;
+        Ok(self.hip)
+    }
+}
+
+impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> JointMotors for BusRobot<C, B> {
+    /// Sends one `COMMAND` with every torque; joints the robot lacks get torque-off. A torque
+    /// that cannot be encoded, or a latched e-stop, sends torque-off instead and fails.
+    fn set_torques(&mut self, torques: &JointTorques) -> Result<(), Self::Error> {
+        if let Some(stop) = self.emergency_stop {
+            self.send_torque_off()?;
+            return Err(BusError::EmergencyStop(stop));
+        }
+        match CommandRepr::from_torques(torques, self.config.topology) {
+            Ok(command) => {
+                self.transmit(Message::Command(command).emit())?;
+                self.torque_on = true;
+                Ok(())
+            }
+            Err(e) => {
+                self.send_torque_off()?;
+                Err(BusError::Encode(e))
+            }
+        }
+    }
+
+    /// Sends a `COMMAND` with every drive torque-off.
+    fn torque_off(&mut self) -> Result<(), Self::Error> {
+        self.send_torque_off()
+    }
+}
+
+impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> Robot for BusRobot<C, B> {
+    /// The `now` of the last [`BusRobot::poll`].
+    fn now(&self) -> Instant {
+        self.now
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+
+    use std::collections::VecDeque;
+    use std::vec::Vec;
+
+    use embedded_can::{ExtendedId, Frame, Id, StandardId};
+
+    use super::*;
+    use crate::protocol::segmented::{SEGMENT_PERIOD_US, Sender, TransferStatus};
+    use crate::protocol::{BoomFeedbackRepr, DriveFeedbackRepr, JointCommand};
+    use crate::robot::read_sensors;
+
+    /// A frame of the in-memory bus.
+    #[derive(Debug, Clone, PartialEq)]
+    struct TestFrame {
+        id: Id,
+        data: Vec<u8>,
+        remote: bool,
+    }
+
+    impl Frame for TestFrame {
+        fn new(id: impl Into<Id>, data: &[u8]) -> Option<Self> {
+            (data.len() <= 8).then(|| TestFrame {
+                id: id.into(),
+                data: data.to_vec(),
+                remote: false,
+            })
+        }
+        fn new_remote(id: impl Into<Id>, dlc: usize) -> Option<Self> {
+            (dlc <= 8).then(|| TestFrame {
+                id: id.into(),
+                data: std::vec![0; dlc],
+                remote: true,
+            })
+        }
+        fn is_extended(&self) -> bool {
+            matches!(self.id, Id::Extended(_))
+        }
+        fn is_remote_frame(&self) -> bool {
+            self.remote
+        }
+        fn id(&self) -> Id {
+            self.id
+        }
+        fn dlc(&self) -> usize {
+            self.data.len()
+        }
+        fn data(&self) -> &[u8] {
+            &self.data
+        }
+    }
+
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    struct TestError;
+
+    impl embedded_can::Error for TestError {
+        fn kind(&self) -> embedded_can::ErrorKind {
+            embedded_can::ErrorKind::Other
+        }
+    }
+
+    /// The other end of the bus, in memory: what the client transmits lands in `sent`; what a
+    /// test pushes into `inbox` the client receives. `capacity` models the controller's
+    /// transmit mailboxes (frames not yet on the wire); `wire()` puts them on the wire.
+    #[derive(Debug, Default)]
+    struct Loopback {
+        inbox: VecDeque<Result<TestFrame, TestError>>,
+        mailboxes: Vec<TestFrame>,
+        capacity: usize,
+        sent: Vec<TestFrame>,
+    }
+
+    impl Loopback {
+        fn new() -> Self {
+            Loopback {
+                capacity: 64,
+                ..Default::default()
+            }
+        }
+
+        fn push(&mut self, raw: RawFrame) {
+            self.inbox.push_back(Ok(raw.to_can().unwrap()));
+        }
+
+        /// Moves the mailboxes onto the wire and returns what went out, decoded.
+        fn wire(&mut self) -> Vec<Message> {
+            let out: Vec<TestFrame> = self.mailboxes.drain(..).collect();
+            self.sent.extend(out.iter().cloned());
+            out.iter()
+                .map(|f| Message::parse(&RawFrame::from_can(f).unwrap()).unwrap())
+                .collect()
+        }
+    }
+
+    impl Can for Loopback {
+        type Frame = TestFrame;
+        type Error = TestError;
+
+        fn transmit(&mut self, frame: &TestFrame) -> nb::Result<Option<TestFrame>, TestError> {
+            if self.mailboxes.len() < self.capacity {
+                self.mailboxes.push(frame.clone());
+                return Ok(None);
+            }
+            // Full: replace the lowest-priority pending frame if the new one outranks it.
+            let (worst, worst_id) = self
+                .mailboxes
+                .iter()
+                .enumerate()
+                .map(|(i, f)| (i, raw_id(f)))
+                .max_by_key(|&(_, id)| id)
+                .ok_or(nb::Error::WouldBlock)?;
+            if raw_id(frame) < worst_id {
+                Ok(Some(core::mem::replace(
+                    &mut self.mailboxes[worst],
+                    frame.clone(),
+                )))
+            } else {
+                Err(nb::Error::WouldBlock)
+            }
+        }
+
+        fn receive(&mut self) -> nb::Result<TestFrame, TestError> {
+            match self.inbox.pop_front() {
+                Some(Ok(f)) => Ok(f),
+                Some(Err(e)) => Err(nb::Error::Other(e)),
+                None => Err(nb::Error::WouldBlock),
+            }
+        }
+    }
+
+    /// The robot's side: drives and boom board answering each COMMAND with fixed readings.
+    struct Nodes {
+        topology: Topology,
+        silent: Vec<Joint>,
+        cycle: u32,
+        contacts: [bool; 2],
+    }
+
+    fn angle_of(joint: Joint) -> f32 {
+        0.1 * (joint.index() as f32 + 1.0)
+    }
+
+    fn velocity_of(joint: Joint) -> f32 {
+        -0.5 * (joint.index() as f32 + 1.0)
+    }
+
+    const HIP: HipPosition = HipPosition {
+        x_m: 1.25,
+        z_m: 0.39,
+    };
+
+    impl Nodes {
+        fn new(topology: Topology) -> Self {
+            Nodes {
+                topology,
+                silent: Vec::new(),
+                cycle: 0,
+                contacts: [true, false],
+            }
+        }
+
+        /// Answers every COMMAND on the wire; returns the commands seen.
+        fn answer(&mut self, bus: &mut Loopback) -> Vec<CommandRepr> {
+            let mut commands = Vec::new();
+            for message in bus.wire() {
+                let Message::Command(c) = message else {
+                    continue;
+                };
+                commands.push(c);
+                for &joint in self.topology.joints() {
+                    if self.silent.contains(&joint) {
+                        continue;
+                    }
+                    let leg = joint.leg();
+                    let feedback = DriveFeedbackRepr::from_state(
+                        JointState {
+                            angle_rad: angle_of(joint),
+                            velocity_rad_s: velocity_of(joint),
+                        },
+                        switch_drive(self.topology, leg) == joint && self.contacts[leg.index()],
+                        false,
+                    )
+                    .unwrap();
+                    bus.push(Message::DriveFeedback { joint, feedback }.emit());
+                }
+                if self.cycle.is_multiple_of(2) {
+                    let boom = BoomFeedbackRepr::from_hip(HIP).unwrap();
+                    bus.push(Message::BoomFeedback(boom).emit());
+                }
+                self.cycle += 1;
+            }
+            commands
+        }
+    }
+
+    fn at_ms(ms: u64) -> Instant {
+        Instant::from_ticks(ms * 1_000)
+    }
+
+    /// One controller tick at `ms`: poll, read, command, and the nodes answer.
+    fn tick(robot: &mut BusRobot<Loopback>, nodes: &mut Nodes, ms: u64) {
+        robot.poll(at_ms(ms)).unwrap();
+        robot
+            .set_torques(&JointTorques([0.5, -0.5, 0.25, -0.25]))
+            .unwrap();
+        nodes.answer(robot.can_mut());
+    }
+
+    #[test]
+    fn readings_arrive_with_the_poll_time_and_the_values_sent() {
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
+        let mut nodes = Nodes::new(Topology::HipsAndKnees);
+        for ms in 0..4 {
+            tick(&mut robot, &mut nodes, ms);
+        }
+        robot.poll(at_ms(4)).unwrap();
+        let s = read_sensors(&mut robot).unwrap();
+        assert_eq!(s.now, at_ms(4));
+        for joint in Joint::ALL {
+            let sample = s.joints[joint.index()];
+            assert_eq!(sample.stamp, at_ms(4), "{joint:?}");
+            // Within half a step of the wire's resolution.
+            assert!((sample.value.angle_rad - angle_of(joint)).abs() <= 0.5e-4 + 1e-6);
+            assert!((sample.value.velocity_rad_s - velocity_of(joint)).abs() <= 0.5e-2 + 1e-6);
+        }
+        assert!(s.contacts[0].value && !s.contacts[1].value);
+        assert_eq!(s.contacts[0].stamp, at_ms(4));
+        // The boom answers every second COMMAND: its last answer was to the one sent at 2 ms.
+        assert_eq!(s.hip.stamp, at_ms(3));
+        assert!(
+            (s.hip.value.x_m - HIP.x_m).abs() < 1e-5 && (s.hip.value.z_m - HIP.z_m).abs() < 1e-4
+        );
+        assert_eq!(robot.stats().malformed, 0);
+    }
+
+    #[test]
+    fn a_silent_drive_leaves_a_stale_stamp_and_the_others_stay_fresh() {
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
+        let mut nodes = Nodes::new(Topology::HipsAndKnees);
+        for ms in 0..5 {
+            tick(&mut robot, &mut nodes, ms);
+        }
+        nodes.silent.push(Joint::KneeR);
+        for ms in 5..20 {
+            tick(&mut robot, &mut nodes, ms);
+        }
+        robot.poll(at_ms(20)).unwrap();
+        let s = read_sensors(&mut robot).unwrap();
+        // The last KneeR answer was to the COMMAND of 4 ms, drained at 5 ms.
+        assert_eq!(s.joints[Joint::KneeR.index()].stamp, at_ms(5));
+        // The right foot's switch is on the KneeR drive: stale with it.
+        assert_eq!(s.contacts[Leg::Right.index()].stamp, at_ms(5));
+        assert_eq!(s.contacts[Leg::Left.index()].stamp, at_ms(20));
+        for joint in [Joint::HipL, Joint::KneeL, Joint::HipR] {
+            assert_eq!(s.joints[joint.index()].stamp, at_ms(20));
+        }
+        // The gate's stale test (firmware SafetyConfig: 5 ms) trips on KneeR only.
+        let stale_after = Duration::from_ticks(5_000);
+        let age = |st: Instant| s.now.checked_duration_since(st).unwrap();
+        assert!(age(s.joints[Joint::KneeR.index()].stamp) > stale_after);
+        assert!(age(s.joints[Joint::HipR.index()].stamp) <= stale_after);
+    }
+
+    #[test]
+    fn malformed_frames_are_counted_and_ignored() {
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
+        let mut nodes = Nodes::new(Topology::HipsAndKnees);
+        tick(&mut robot, &mut nodes, 0);
+        let bus = robot.can_mut();
+        // Unknown id, short COMMAND-range feedback, angle beyond π, an extended id, a remote
+        // frame, and a heartbeat with an unknown state.
+        bus.push(RawFrame::from_parts(0x123, &[1, 2, 3]).unwrap());
+        bus.push(RawFrame::from_parts(0x020, &[0, 0, 0]).unwrap());
+        bus.push(RawFrame::from_parts(0x021, &[0xFF, 0x7F, 0, 0]).unwrap());
+        bus.inbox.push_back(Ok(TestFrame::new(
+            ExtendedId::new(0x020).unwrap(),
+            &[0, 0, 0, 0],
+        )
+        .unwrap()));
+        bus.inbox.push_back(Ok(TestFrame::new_remote(
+            StandardId::new(0x020).unwrap(),
+            4,
+        )
+        .unwrap()));
+        bus.push(RawFrame::from_parts(0x702, &[9, 0, 0]).unwrap());
+        robot.poll(at_ms(1)).unwrap();
+        let stats = *robot.stats();
+        assert_eq!(stats.malformed, 6);
+        assert_eq!(stats.frames_received, 4 + 1 + 6);
+        assert_eq!(
+            stats.last_malformed,
+            Some(protocol::Error::OutOfRange {
+                signal: "State",
+                raw: 9
+            })
+        );
+        // The valid readings of the cycle are still there, unharmed.
+        let s = read_sensors(&mut robot).unwrap();
+        assert!((s.joint(Joint::KneeL).angle_rad - angle_of(Joint::KneeL)).abs() < 1e-4);
+        assert!(robot.heartbeat(Node::Drive(Joint::HipL)).is_none());
+    }
+
+    #[test]
+    fn set_torques_sends_one_packed_command() {
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
+        robot
+            .set_torques(&JointTorques([1.5, -2.25, 0.001, 8.9]))
+            .unwrap();
+        let sent = robot.can_mut().wire();
+        assert_eq!(sent.len(), 1);
+        let frame = &robot.can().sent[0];
+        assert_eq!(frame.id, Id::Standard(StandardId::new(0x010).unwrap()));
+        // Little-endian i16 in mN·m, decoded by hand.
+        let torque = |i: usize| i16::from_le_bytes([frame.data[2 * i], frame.data[2 * i + 1]]);
+        assert_eq!(
+            [torque(0), torque(1), torque(2), torque(3)],
+            [1_500, -2_250, 1, 8_900]
+        );
+    }
+
+    #[test]
+    fn the_three_link_robot_turns_the_knees_off_and_reads_contacts_from_the_hips() {
+        let config = BusConfig::new(Topology::HipsOnly);
+        let mut robot = BusRobot::new(Loopback::new(), config);
+        let mut nodes = Nodes::new(Topology::HipsOnly);
+        nodes.contacts = [false, true];
+        robot
+            .set_torques(&JointTorques([1.0, 5.0, 2.0, 5.0]))
+            .unwrap();
+        let commands = nodes.answer(robot.can_mut());
+        assert_eq!(commands[0].joint(Joint::KneeL), JointCommand::Off);
+        assert_eq!(commands[0].joint(Joint::KneeR), JointCommand::Off);
+        robot.poll(at_ms(1)).unwrap();
+        let s = read_sensors(&mut robot).unwrap();
+        assert!(!s.contact(Leg::Left) && s.contact(Leg::Right));
+        assert_eq!(s.contacts[1].stamp, at_ms(1));
+        assert_eq!(
+            robot.read_joint(Joint::KneeL).unwrap_err().kind(),
+            ErrorKind::Unsupported
+        );
+    }
+
+    #[test]
+    fn an_unencodable_torque_sends_torque_off_and_fails() {
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
+        let err = robot
+            .set_torques(&JointTorques([0.0, f32::NAN, 0.0, 0.0]))
+            .unwrap_err();
+        assert_eq!(err.kind(), ErrorKind::OutOfRange);
+        let err = robot
+            .set_torques(&JointTorques([40.0, 0.0, 0.0, 0.0]))
+            .unwrap_err();
+        assert_eq!(err.kind(), ErrorKind::OutOfRange);
+        let sent = robot.can_mut().wire();
+        assert_eq!(
+            sent,
+            [
+                Message::Command(CommandRepr::TORQUE_OFF),
+                Message::Command(CommandRepr::TORQUE_OFF)
+            ]
+        );
+    }
+
+    #[test]
+    fn an_emergency_stop_frame_latches_torque_off() {
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
+        let mut nodes = Nodes::new(Topology::HipsAndKnees);
+        tick(&mut robot, &mut nodes, 0);
+        let stop = EmergencyStopRepr {
+            source: Node::Tool,
+            reason: ErrorCode::EmergencyStop,
+        };
+        robot.can_mut().push(Message::EmergencyStop(stop).emit());
+        robot.poll(at_ms(1)).unwrap();
+        // Torque-off went out in the same poll, before any further command.
+        let sent = robot.can_mut().wire();
+        assert_eq!(sent[0], Message::Command(CommandRepr::TORQUE_OFF));
+        let err = robot.set_torques(&JointTorques::ZERO).unwrap_err();
+        assert_eq!(err, BusError::EmergencyStop(stop));
+        assert_eq!(err.kind(), ErrorKind::DeviceFault);
+        assert_eq!(
+            robot.can_mut().wire(),
+            [Message::Command(CommandRepr::TORQUE_OFF)]
+        );
+        assert_eq!(
+            read_sensors(&mut robot).unwrap_err().kind(),
+            ErrorKind::DeviceFault
+        );
+        // The controller's own heartbeat says so.
+        assert_eq!(robot.own_heartbeat().state, NodeState::EmergencyStop);
+        robot.clear_emergency_stop();
+        assert!(robot.set_torques(&JointTorques::ZERO).is_ok());
+    }
+
+    #[test]
+    fn a_drive_fault_bit_fails_reads_of_that_joint() {
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
+        let feedback = DriveFeedbackRepr::from_state(JointState::default(), false, true).unwrap();
+        let joint = Joint::HipR;
+        robot
+            .can_mut()
+            .push(Message::DriveFeedback { joint, feedback }.emit());
+        robot.poll(at_ms(1)).unwrap();
+        assert_eq!(
+            robot.read_joint(joint).unwrap_err(),
+            BusError::DriveFault(joint)
+        );
+        assert!(robot.read_joint(Joint::HipL).is_ok());
+    }
+
+    #[test]
+    fn heartbeats_go_out_every_100_ms_with_state_and_sequence() {
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
+        let mut beats = Vec::new();
+        for ms in 0..=250 {
+            robot.poll(at_ms(ms)).unwrap();
+            if ms == 120 {
+                robot.set_torques(&JointTorques::ZERO).unwrap();
+            }
+            if ms == 180 {
+                robot.set_fault(ErrorCode::Stale);
+            }
+            for m in robot.can_mut().wire() {
+                if let Message::Heartbeat { node, heartbeat } = m {
+                    assert_eq!(node, Node::Controller);
+                    beats.push((ms, heartbeat));
+                }
+            }
+        }
+        let times: Vec<u64> = beats.iter().map(|b| b.0).collect();
+        assert_eq!(times, [0, 100, 200]);
+        let states: Vec<(NodeState, ErrorCode, u8)> = beats
+            .iter()
+            .map(|(_, h)| (h.state, h.code, h.sequence))
+            .collect();
+        assert_eq!(
+            states,
+            [
+                (NodeState::Ready, ErrorCode::None, 0),
+                (NodeState::Ready, ErrorCode::None, 1),
+                (NodeState::Fault, ErrorCode::Stale, 2)
+            ]
+        );
+    }
+
+    #[test]
+    fn other_nodes_heartbeats_are_kept_with_their_stamps() {
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
+        let hb = HeartbeatRepr {
+            state: NodeState::Fault,
+            code: ErrorCode::OverTemperature,
+            sequence: 12,
+        };
+        robot.can_mut().push(
+            Message::Heartbeat {
+                node: Node::Drive(Joint::KneeL),
+                heartbeat: hb,
+            }
+            .emit(),
+        );
+        robot.poll(at_ms(7)).unwrap();
+        assert_eq!(
+            robot.heartbeat(Node::Drive(Joint::KneeL)),
+            Some(Sample {
+                value: hb,
+                stamp: at_ms(7)
+            })
+        );
+    }
+
+    #[test]
+    fn a_policy_blob_sent_over_the_bus_is_received_whole() {
+        let blob: Vec<u8> = (0..200u32).map(|i| (i * 7 + 3) as u8).collect();
+        let mut robot =
+            BusRobot::with_blob_storage(Loopback::new(), BusConfig::default(), [0u8; 256]);
+        let mut sender = Sender::new(BlobKind::LearnedState, &blob).unwrap();
+        let mut statuses = Vec::new();
+        let mut t_us = 0u64;
+        let period = u64::from(SEGMENT_PERIOD_US);
+        loop {
+            if let Some(frame) = sender.next() {
+                robot.can_mut().push(frame);
+            }
+            robot.poll(Instant::from_ticks(t_us)).unwrap();
+            for m in robot.can_mut().wire() {
+                if let Message::BlobStatus(s) = m {
+                    statuses.push((t_us, s.status));
+                }
+            }
+            if statuses.iter().any(|s| s.1 == TransferStatus::Complete) || t_us > 2_000_000 {
+                break;
+            }
+            t_us += period;
+        }
+        assert_eq!(robot.blob(), Some((BlobKind::LearnedState, &blob[..])));
+        assert_eq!(statuses[0], (0, TransferStatus::Ready));
+        assert_eq!(statuses.last().unwrap().1, TransferStatus::Complete);
+        // 1 + ⌈200/7⌉ = 30 segments at 10 ms: complete at 290 ms, reported then (the last
+        // status was ≥ 100 ms before).
+        assert_eq!(statuses.last().unwrap().0, 290_000);
+        // No status less than 100 ms after the previous one.
+        for pair in statuses.windows(2) {
+            assert!(pair[1].0 - pair[0].0 >= u64::from(STATUS_MIN_INTERVAL_US));
+        }
+    }
+
+    #[test]
+    fn without_storage_a_transfer_is_refused() {
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
+        let mut sender = Sender::new(BlobKind::LearnedState, &[1, 2, 3]).unwrap();
+        robot.can_mut().push(sender.next().unwrap());
+        robot.poll(at_ms(0)).unwrap();
+        let refused = robot.can_mut().wire().into_iter().any(|m| {
+            matches!(m, Message::BlobStatus(s)
+                if s.status == TransferStatus::Failed(crate::protocol::segmented::TransferError::TooLarge))
+        });
+        assert!(refused);
+    }
+
+    #[test]
+    fn a_receive_error_is_reported_and_the_frames_after_it_still_processed() {
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
+        let feedback = DriveFeedbackRepr::from_state(JointState::default(), false, false).unwrap();
+        let bus = robot.can_mut();
+        bus.inbox.push_back(Err(TestError));
+        bus.push(
+            Message::DriveFeedback {
+                joint: Joint::HipL,
+                feedback,
+            }
+            .emit(),
+        );
+        let err = robot.poll(at_ms(3)).unwrap_err();
+        assert_eq!(err.kind(), ErrorKind::Bus);
+        assert_eq!(robot.stats().receive_errors, 1);
+        assert_eq!(robot.read_joint(Joint::HipL).unwrap().stamp, at_ms(3));
+    }
+
+    #[test]
+    fn a_frame_displaced_from_the_mailboxes_is_sent_at_the_next_poll() {
+        let mut bus = Loopback::new();
+        bus.capacity = 1;
+        let mut robot = BusRobot::new(bus, BusConfig::default());
+        // The heartbeat takes the only mailbox; the COMMAND outranks it and displaces it.
+        robot.poll(at_ms(0)).unwrap();
+        robot.set_torques(&JointTorques::ZERO).unwrap();
+        let first = robot.can_mut().wire();
+        assert!(matches!(first[..], [Message::Command(_)]));
+        robot.poll(at_ms(1)).unwrap();
+        let second = robot.can_mut().wire();
+        assert!(matches!(second[..], [Message::Heartbeat { .. }]));
+        assert_eq!(robot.stats().transmit_dropped, 0);
+    }
+
+    #[test]
+    fn a_full_transmit_queue_is_a_bus_error() {
+        let mut bus = Loopback::new();
+        bus.capacity = 1;
+        let mut robot = BusRobot::new(bus, BusConfig::default());
+        robot.set_torques(&JointTorques::ZERO).unwrap();
+        // Same identifier: nothing to displace.
+        let err = robot.set_torques(&JointTorques::ZERO).unwrap_err();
+        assert_eq!(err, BusError::TransmitBusy);
+        assert_eq!(err.kind(), ErrorKind::Bus);
+    }
+}

@@ -1,0 +1,965 @@
+//! The cycle, heartbeat and e-stop messages: a `Packet` view over each data field, and a
+//! validated `Repr`.
+//!
+//! A `XPacket::new_checked(bytes)` checks the length once; after it, no accessor can panic.
+//! `XRepr::parse(&packet)` checks every value and returns the message in protocol units;
+//! `XRepr::emit(&self, &mut packet)` writes it back. Layouts (byte offsets, little-endian):
+//!
+//! ```text
+//! EMERGENCY_STOP  0x000  2 B  [0] source node id  [1] reason (ErrorCode, ≠ 0)
+//! COMMAND         0x010  8 B  [0..2] HipL  [2..4] KneeL  [4..6] HipR  [6..8] KneeR: i16 torque,
+//!                             1 mN·m; −32768 (0x8000) = torque off for that joint
+//! DRIVE_FEEDBACK  0x02j  4 B  [0..2] angle i16, 0.1 mrad, |raw| ≤ 31416
+//!                             [2..4] bits 0–13 velocity i14, 0.01 rad/s; bit 14 foot switch
+//!                             closed; bit 15 drive fault
+//! BOOM_FEEDBACK   0x028  6 B  [0..4] hip x i32, 10 µm  [4..6] hip z i16, 0.1 mm
+//! HEARTBEAT       0x70n  3 B  [0] NodeState  [1] ErrorCode  [2] sequence (wraps; 0 after boot)
+//! ```
+//!
+//! # Foot switches on the drives
+//!
+//! Each leg's foot switch is wired to the drive of its most distal joint — the knee on the
+//! 5-link robot, the hip on the 3-link one — and reported in that drive's feedback at 1 kHz.
+//! Other drives send the bit as 0. Reasons: the switch cable crosses one joint instead of
+//! running up the whole leg to the boom board; the touchdown edge is sampled at the same instant
+//! as the stance leg's angles; and it costs one bit of a frame that is sent anyway, which lets
+//! the boom board report at 500 Hz and keeps the 1 kHz cycle inside the 60 % bus budget.
+
+use super::signals::{Angle, HipX, HipZ, Torque, Velocity};
+use super::{Error, Node, check_len};
+use crate::types::{HipPosition, Joint, JointState, JointTorques, Topology};
+
+fn read_u16(b: &[u8], at: usize) -> u16 {
+    u16::from_le_bytes([b[at], b[at + 1]])
+}
+
+fn read_i32(b: &[u8], at: usize) -> i32 {
+    i32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]])
+}
+
+fn write_u16(b: &mut [u8], at: usize, v: u16) {
+    b[at..at + 2].copy_from_slice(&v.to_le_bytes());
+}
+
+/// The state a node reports in its heartbeat.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum NodeState {
+    /// Starting up; not yet ready to apply torque.
+    Boot = 0,
+    /// Ready, torque off.
+    Ready = 1,
+    /// Applying commanded torque (a drive), or running the control loop with torque on (the
+    /// controller).
+    Operational = 2,
+    /// Latched fault, torque off; the error code says why.
+    Fault = 3,
+    /// Latched emergency stop, torque off.
+    EmergencyStop = 4,
+}
+
+impl NodeState {
+    /// The state with wire code `code`.
+    pub const fn from_code(code: u8) -> Option<NodeState> {
+        Some(match code {
+            0 => NodeState::Boot,
+            1 => NodeState::Ready,
+            2 => NodeState::Operational,
+            3 => NodeState::Fault,
+            4 => NodeState::EmergencyStop,
+            _ => return None,
+        })
+    }
+
+    /// The wire code.
+    pub const fn code(self) -> u8 {
+        self as u8
+    }
+}
+
+/// A stable error code: in heartbeats, e-stops and logs. A number is never reused for another
+/// meaning.
+///
+/// Codes 1–7 are the controller's safety-gate faults and carry the numbers of
+/// `footfall_firmware::safety::FaultCode` one to one (`ErrorCode::from_code(fault.code())`);
+/// 8–15 are reserved for later gate faults; 16 and up are faults of a drive or the boom board.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum ErrorCode {
+    /// No error.
+    None = 0,
+    /// Gate: a reading was NaN or infinite.
+    NonFinite = 1,
+    /// Gate: a reading was outside what the sensor can report.
+    OutOfRange = 2,
+    /// Gate: a reading was older than the stale timeout (a node stopped answering).
+    Stale = 3,
+    /// Gate: a joint was beyond its mechanical limit.
+    JointLimit = 4,
+    /// Gate: the hip fell below the fall height.
+    Fall = 5,
+    /// Gate: the robot implementation returned an error.
+    RobotError = 6,
+    /// An operator or a node asked for an emergency stop.
+    EmergencyStop = 7,
+    /// Node: a motor or its power stage is too hot.
+    OverTemperature = 16,
+    /// Node: the motor current exceeded its limit.
+    OverCurrent = 17,
+    /// Node: the supply voltage is too low.
+    UnderVoltage = 18,
+    /// Node: a joint encoder, the boom encoders or a foot switch failed its self-check.
+    SensorFault = 19,
+    /// Node: a drive received no `COMMAND` within its watchdog time and removed torque.
+    CommandTimeout = 20,
+    /// Node: the CAN controller went bus-off or error-passive.
+    BusError = 21,
+    /// Node: an internal error (watchdog reset, failed self-test).
+    Internal = 22,
+}
+
+impl ErrorCode {
+    /// Every code.
+    pub const ALL: [ErrorCode; 15] = [
+        ErrorCode::None,
+        ErrorCode::NonFinite,
+        ErrorCode::OutOfRange,
+        ErrorCode::Stale,
+        ErrorCode::JointLimit,
+        ErrorCode::Fall,
+        ErrorCode::RobotError,
+        ErrorCode::EmergencyStop,
+        ErrorCode::OverTemperature,
+        ErrorCode::OverCurrent,
+        ErrorCode::UnderVoltage,
+        ErrorCode::SensorFault,
+        ErrorCode::CommandTimeout,
+        ErrorCode::BusError,
+        ErrorCode::Internal,
+    ];
+
+    /// The code with number `code`, if it is one.
+    pub const fn from_code(code: u8) -> Option<ErrorCode> {
+        Some(match code {
+            0 => ErrorCode::None,
+            1 => ErrorCode::NonFinite,
+            2 => ErrorCode::OutOfRange,
+            3 => ErrorCode::Stale,
+            4 => ErrorCode::JointLimit,
+            5 => ErrorCode::Fall,
+            6 => ErrorCode::RobotError,
+            7 => ErrorCode::EmergencyStop,
+            16 => ErrorCode::OverTemperature,
+            17 => ErrorCode::OverCurrent,
+            18 => ErrorCode::UnderVoltage,
+            19 => ErrorCode::SensorFault,
+            20 => ErrorCode::CommandTimeout,
+            21 => ErrorCode::BusError,
+            22 => ErrorCode::Internal,
+            _ => return None,
+        })
+    }
+
+    /// The number.
+    pub const fn code(self) -> u8 {
+        self as u8
+    }
+
+    /// A short description.
+    pub const fn description(self) -> &'static str {
+        match self {
+            ErrorCode::None => "no error",
+            ErrorCode::NonFinite => "a reading was NaN or infinite",
+            ErrorCode::OutOfRange => "a reading was outside the sensor's range",
+            ErrorCode::Stale => "a reading was stale",
+            ErrorCode::JointLimit => "a joint was beyond its limit",
+            ErrorCode::Fall => "the robot fell",
+            ErrorCode::RobotError => "the robot reported an error",
+            ErrorCode::EmergencyStop => "emergency stop",
+            ErrorCode::OverTemperature => "over-temperature",
+            ErrorCode::OverCurrent => "over-current",
+            ErrorCode::UnderVoltage => "under-voltage",
+            ErrorCode::SensorFault => "sensor fault",
+            ErrorCode::CommandTimeout => "no command within the watchdog time",
+            ErrorCode::BusError => "CAN bus-off or error-passive",
+            ErrorCode::Internal => "internal error",
+        }
+    }
+}
+
+impl core::fmt::Display for ErrorCode {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.description())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// EMERGENCY_STOP
+
+/// A view over the data of an `EMERGENCY_STOP` frame.
+#[derive(Debug, Clone)]
+pub struct EmergencyStopPacket<T: AsRef<[u8]>> {
+    buffer: T,
+}
+
+impl<T: AsRef<[u8]>> EmergencyStopPacket<T> {
+    /// The data length, bytes.
+    pub const LEN: usize = 2;
+
+    /// A view without a length check; accessors may panic on a short buffer.
+    pub const fn new_unchecked(buffer: T) -> Self {
+        EmergencyStopPacket { buffer }
+    }
+
+    /// A view whose accessors never panic: the length is checked here.
+    pub fn new_checked(buffer: T) -> Result<Self, Error> {
+        let packet = Self::new_unchecked(buffer);
+        packet.check_len()?;
+        Ok(packet)
+    }
+
+    /// Checks the length.
+    pub fn check_len(&self) -> Result<(), Error> {
+        check_len("EmergencyStop", self.buffer.as_ref().len(), 2, 2)
+    }
+
+    /// The buffer.
+    pub fn into_inner(self) -> T {
+        self.buffer
+    }
+
+    /// The raw source node id.
+    pub fn source(&self) -> u8 {
+        self.buffer.as_ref()[0]
+    }
+
+    /// The raw reason code.
+    pub fn reason(&self) -> u8 {
+        self.buffer.as_ref()[1]
+    }
+}
+
+impl<T: AsRef<[u8]> + AsMut<[u8]>> EmergencyStopPacket<T> {
+    /// Sets the raw source node id.
+    pub fn set_source(&mut self, v: u8) {
+        self.buffer.as_mut()[0] = v;
+    }
+
+    /// Sets the raw reason code.
+    pub fn set_reason(&mut self, v: u8) {
+        self.buffer.as_mut()[1] = v;
+    }
+}
+
+/// An emergency stop: every drive removes torque at once and latches until it is reset; the
+/// controller latches too. Sent by any node, repeated every 100 ms while the stop is active so
+/// that a node that starts later sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct EmergencyStopRepr {
+    /// Who asked for the stop.
+    pub source: Node,
+    /// Why (never [`ErrorCode::None`]).
+    pub reason: ErrorCode,
+}
+
+impl EmergencyStopRepr {
+    /// Decodes and validates.
+    pub fn parse<T: AsRef<[u8]>>(packet: &EmergencyStopPacket<T>) -> Result<Self, Error> {
+        let source = Node::from_id(packet.source()).ok_or(Error::OutOfRange {
+            signal: "Source",
+            raw: packet.source() as i64,
+        })?;
+        let reason = match ErrorCode::from_code(packet.reason()) {
+            Some(ErrorCode::None) | None => {
+                return Err(Error::OutOfRange {
+                    signal: "Reason",
+                    raw: packet.reason() as i64,
+                });
+            }
+            Some(code) => code,
+        };
+        Ok(EmergencyStopRepr { source, reason })
+    }
+
+    /// The data length, bytes.
+    pub const fn buffer_len(&self) -> usize {
+        2
+    }
+
+    /// Encodes into `packet`.
+    pub fn emit<T: AsRef<[u8]> + AsMut<[u8]>>(&self, packet: &mut EmergencyStopPacket<T>) {
+        packet.set_source(self.source.id());
+        packet.set_reason(self.reason.code());
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// COMMAND
+
+/// The raw torque that means "torque off" in a `COMMAND` slot.
+pub const TORQUE_OFF_RAW: i16 = i16::MIN;
+
+/// A view over the data of a `COMMAND` frame.
+#[derive(Debug, Clone)]
+pub struct CommandPacket<T: AsRef<[u8]>> {
+    buffer: T,
+}
+
+impl<T: AsRef<[u8]>> CommandPacket<T> {
+    /// The data length, bytes.
+    pub const LEN: usize = 8;
+
+    /// A view without a length check; accessors may panic on a short buffer.
+    pub const fn new_unchecked(buffer: T) -> Self {
+        CommandPacket { buffer }
+    }
+
+    /// A view whose accessors never panic: the length is checked here.
+    pub fn new_checked(buffer: T) -> Result<Self, Error> {
+        let packet = Self::new_unchecked(buffer);
+        packet.check_len()?;
+        Ok(packet)
+    }
+
+    /// Checks the length.
+    pub fn check_len(&self) -> Result<(), Error> {
+        check_len("Command", self.buffer.as_ref().len(), 8, 8)
+    }
+
+    /// The buffer.
+    pub fn into_inner(self) -> T {
+        self.buffer
+    }
+
+    /// The raw torque slot of `joint`.
+    pub fn torque_raw(&self, joint: Joint) -> i16 {
+        read_u16(self.buffer.as_ref(), 2 * joint.index()) as i16
+    }
+}
+
+impl<T: AsRef<[u8]> + AsMut<[u8]>> CommandPacket<T> {
+    /// Sets the raw torque slot of `joint`.
+    pub fn set_torque_raw(&mut self, joint: Joint, raw: i16) {
+        write_u16(self.buffer.as_mut(), 2 * joint.index(), raw as u16);
+    }
+}
+
+/// What one joint's drive is told to do this cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum JointCommand {
+    /// Remove torque (drive disabled, joint free).
+    Off,
+    /// Apply this torque.
+    Torque(Torque),
+}
+
+/// The command of one cycle: what each of the four drives does. Sent by the controller every
+/// millisecond; its arrival is the cycle's sync for every node.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct CommandRepr {
+    /// Per joint, in [`Joint::ALL`] order.
+    pub joints: [JointCommand; 4],
+}
+
+impl CommandRepr {
+    /// Every drive torque-off.
+    pub const TORQUE_OFF: CommandRepr = CommandRepr {
+        joints: [JointCommand::Off; 4],
+    };
+
+    /// Torques for the joints `topology` has; the others are off. A torque that is NaN,
+    /// infinite or beyond ±32.767 N·m is an error.
+    pub fn from_torques(torques: &JointTorques, topology: Topology) -> Result<Self, Error> {
+        let mut joints = [JointCommand::Off; 4];
+        for &joint in topology.joints() {
+            joints[joint.index()] = JointCommand::Torque(Torque::from_nm(torques.get(joint))?);
+        }
+        Ok(CommandRepr { joints })
+    }
+
+    /// The command of `joint`.
+    pub const fn joint(&self, joint: Joint) -> JointCommand {
+        self.joints[joint.index()]
+    }
+
+    /// Whether every drive is told to be torque-off.
+    pub fn is_torque_off(&self) -> bool {
+        self.joints.iter().all(|c| *c == JointCommand::Off)
+    }
+
+    /// Decodes. Every raw value is valid: −32768 is off, the rest are torques.
+    pub fn parse<T: AsRef<[u8]>>(packet: &CommandPacket<T>) -> Result<Self, Error> {
+        let mut joints = [JointCommand::Off; 4];
+        for joint in Joint::ALL {
+            let raw = packet.torque_raw(joint);
+            if raw != TORQUE_OFF_RAW {
+                joints[joint.index()] = JointCommand::Torque(Torque::from_raw(raw)?);
+            }
+        }
+        Ok(CommandRepr { joints })
+    }
+
+    /// The data length, bytes.
+    pub const fn buffer_len(&self) -> usize {
+        8
+    }
+
+    /// Encodes into `packet`.
+    pub fn emit<T: AsRef<[u8]> + AsMut<[u8]>>(&self, packet: &mut CommandPacket<T>) {
+        for joint in Joint::ALL {
+            let raw = match self.joints[joint.index()] {
+                JointCommand::Off => TORQUE_OFF_RAW,
+                JointCommand::Torque(t) => t.raw(),
+            };
+            packet.set_torque_raw(joint, raw);
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// DRIVE_FEEDBACK
+
+const VELOCITY_MASK: u16 = 0x3FFF;
+const FOOT_SWITCH_BIT: u16 = 1 << 14;
+const FAULT_BIT: u16 = 1 << 15;
+
+/// A view over the data of a `DRIVE_FEEDBACK` frame.
+#[derive(Debug, Clone)]
+pub struct DriveFeedbackPacket<T: AsRef<[u8]>> {
+    buffer: T,
+}
+
+impl<T: AsRef<[u8]>> DriveFeedbackPacket<T> {
+    /// The data length, bytes.
+    pub const LEN: usize = 4;
+
+    /// A view without a length check; accessors may panic on a short buffer.
+    pub const fn new_unchecked(buffer: T) -> Self {
+        DriveFeedbackPacket { buffer }
+    }
+
+    /// A view whose accessors never panic: the length is checked here.
+    pub fn new_checked(buffer: T) -> Result<Self, Error> {
+        let packet = Self::new_unchecked(buffer);
+        packet.check_len()?;
+        Ok(packet)
+    }
+
+    /// Checks the length.
+    pub fn check_len(&self) -> Result<(), Error> {
+        check_len("DriveFeedback", self.buffer.as_ref().len(), 4, 4)
+    }
+
+    /// The buffer.
+    pub fn into_inner(self) -> T {
+        self.buffer
+    }
+
+    /// The raw angle.
+    pub fn angle_raw(&self) -> i16 {
+        read_u16(self.buffer.as_ref(), 0) as i16
+    }
+
+    /// The raw velocity, sign-extended from 14 bits.
+    pub fn velocity_raw(&self) -> i16 {
+        let bits = read_u16(self.buffer.as_ref(), 2) & VELOCITY_MASK;
+        // Shift the 14-bit field to the top and back: an arithmetic shift sign-extends.
+        ((bits << 2) as i16) >> 2
+    }
+
+    /// Whether the foot switch is closed.
+    pub fn foot_switch(&self) -> bool {
+        read_u16(self.buffer.as_ref(), 2) & FOOT_SWITCH_BIT != 0
+    }
+
+    /// Whether the drive reports a fault.
+    pub fn fault(&self) -> bool {
+        read_u16(self.buffer.as_ref(), 2) & FAULT_BIT != 0
+    }
+}
+
+impl<T: AsRef<[u8]> + AsMut<[u8]>> DriveFeedbackPacket<T> {
+    /// Sets the raw angle.
+    pub fn set_angle_raw(&mut self, raw: i16) {
+        write_u16(self.buffer.as_mut(), 0, raw as u16);
+    }
+
+    /// Sets the velocity and the two flags (`velocity_raw` is truncated to 14 bits).
+    pub fn set_status(&mut self, velocity_raw: i16, foot_switch: bool, fault: bool) {
+        let mut word = velocity_raw as u16 & VELOCITY_MASK;
+        if foot_switch {
+            word |= FOOT_SWITCH_BIT;
+        }
+        if fault {
+            word |= FAULT_BIT;
+        }
+        write_u16(self.buffer.as_mut(), 2, word);
+    }
+}
+
+/// One drive's reading, sampled when the cycle's `COMMAND` arrived.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct DriveFeedbackRepr {
+    /// Joint angle.
+    pub angle: Angle,
+    /// Joint angular velocity.
+    pub velocity: Velocity,
+    /// The leg's foot switch is closed (only the leg's most distal drive reports it).
+    pub foot_switch: bool,
+    /// The drive has a fault and applies no torque; its heartbeat carries the code.
+    pub fault: bool,
+}
+
+impl DriveFeedbackRepr {
+    /// From a joint state in SI units.
+    pub fn from_state(state: JointState, foot_switch: bool, fault: bool) -> Result<Self, Error> {
+        Ok(DriveFeedbackRepr {
+            angle: Angle::from_rad(state.angle_rad)?,
+            velocity: Velocity::from_rad_s(state.velocity_rad_s)?,
+            foot_switch,
+            fault,
+        })
+    }
+
+    /// The joint state in SI units.
+    pub fn state(&self) -> JointState {
+        JointState {
+            angle_rad: self.angle.rad(),
+            velocity_rad_s: self.velocity.rad_s(),
+        }
+    }
+
+    /// Decodes and validates (the angle must be within ±π).
+    pub fn parse<T: AsRef<[u8]>>(packet: &DriveFeedbackPacket<T>) -> Result<Self, Error> {
+        Ok(DriveFeedbackRepr {
+            angle: Angle::from_raw(packet.angle_raw())?,
+            velocity: Velocity::from_raw(packet.velocity_raw())?,
+            foot_switch: packet.foot_switch(),
+            fault: packet.fault(),
+        })
+    }
+
+    /// The data length, bytes.
+    pub const fn buffer_len(&self) -> usize {
+        4
+    }
+
+    /// Encodes into `packet`.
+    pub fn emit<T: AsRef<[u8]> + AsMut<[u8]>>(&self, packet: &mut DriveFeedbackPacket<T>) {
+        packet.set_angle_raw(self.angle.raw());
+        packet.set_status(self.velocity.raw(), self.foot_switch, self.fault);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// BOOM_FEEDBACK
+
+/// A view over the data of a `BOOM_FEEDBACK` frame.
+#[derive(Debug, Clone)]
+pub struct BoomFeedbackPacket<T: AsRef<[u8]>> {
+    buffer: T,
+}
+
+impl<T: AsRef<[u8]>> BoomFeedbackPacket<T> {
+    /// The data length, bytes.
+    pub const LEN: usize = 6;
+
+    /// A view without a length check; accessors may panic on a short buffer.
+    pub const fn new_unchecked(buffer: T) -> Self {
+        BoomFeedbackPacket { buffer }
+    }
+
+    /// A view whose accessors never panic: the length is checked here.
+    pub fn new_checked(buffer: T) -> Result<Self, Error> {
+        let packet = Self::new_unchecked(buffer);
+        packet.check_len()?;
+        Ok(packet)
+    }
+
+    /// Checks the length.
+    pub fn check_len(&self) -> Result<(), Error> {
+        check_len("BoomFeedback", self.buffer.as_ref().len(), 6, 6)
+    }
+
+    /// The buffer.
+    pub fn into_inner(self) -> T {
+        self.buffer
+    }
+
+    /// The raw hip x.
+    pub fn x_raw(&self) -> i32 {
+        read_i32(self.buffer.as_ref(), 0)
+    }
+
+    /// The raw hip z.
+    pub fn z_raw(&self) -> i16 {
+        read_u16(self.buffer.as_ref(), 4) as i16
+    }
+}
+
+impl<T: AsRef<[u8]> + AsMut<[u8]>> BoomFeedbackPacket<T> {
+    /// Sets the raw hip x.
+    pub fn set_x_raw(&mut self, raw: i32) {
+        self.buffer.as_mut()[0..4].copy_from_slice(&raw.to_le_bytes());
+    }
+
+    /// Sets the raw hip z.
+    pub fn set_z_raw(&mut self, raw: i16) {
+        write_u16(self.buffer.as_mut(), 4, raw as u16);
+    }
+}
+
+/// The hip position measured by the boom board, sent on every second `COMMAND` (500 Hz).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct BoomFeedbackRepr {
+    /// Horizontal position, along the walking direction.
+    pub x: HipX,
+    /// Height above the ground below the hip.
+    pub z: HipZ,
+}
+
+impl BoomFeedbackRepr {
+    /// From a hip position in SI units.
+    pub fn from_hip(hip: HipPosition) -> Result<Self, Error> {
+        Ok(BoomFeedbackRepr {
+            x: HipX::from_m(hip.x_m)?,
+            z: HipZ::from_m(hip.z_m)?,
+        })
+    }
+
+    /// The hip position in SI units.
+    pub fn hip(&self) -> HipPosition {
+        HipPosition {
+            x_m: self.x.m(),
+            z_m: self.z.m(),
+        }
+    }
+
+    /// Decodes. Every raw value is a valid position.
+    pub fn parse<T: AsRef<[u8]>>(packet: &BoomFeedbackPacket<T>) -> Result<Self, Error> {
+        Ok(BoomFeedbackRepr {
+            x: HipX::from_raw(packet.x_raw())?,
+            z: HipZ::from_raw(packet.z_raw())?,
+        })
+    }
+
+    /// The data length, bytes.
+    pub const fn buffer_len(&self) -> usize {
+        6
+    }
+
+    /// Encodes into `packet`.
+    pub fn emit<T: AsRef<[u8]> + AsMut<[u8]>>(&self, packet: &mut BoomFeedbackPacket<T>) {
+        packet.set_x_raw(self.x.raw());
+        packet.set_z_raw(self.z.raw());
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// HEARTBEAT
+
+/// A view over the data of a `HEARTBEAT` frame.
+#[derive(Debug, Clone)]
+pub struct HeartbeatPacket<T: AsRef<[u8]>> {
+    buffer: T,
+}
+
+impl<T: AsRef<[u8]>> HeartbeatPacket<T> {
+    /// The data length, bytes.
+    pub const LEN: usize = 3;
+
+    /// A view without a length check; accessors may panic on a short buffer.
+    pub const fn new_unchecked(buffer: T) -> Self {
+        HeartbeatPacket { buffer }
+    }
+
+    /// A view whose accessors never panic: the length is checked here.
+    pub fn new_checked(buffer: T) -> Result<Self, Error> {
+        let packet = Self::new_unchecked(buffer);
+        packet.check_len()?;
+        Ok(packet)
+    }
+
+    /// Checks the length.
+    pub fn check_len(&self) -> Result<(), Error> {
+        check_len("Heartbeat", self.buffer.as_ref().len(), 3, 3)
+    }
+
+    /// The buffer.
+    pub fn into_inner(self) -> T {
+        self.buffer
+    }
+
+    /// The raw state.
+    pub fn state(&self) -> u8 {
+        self.buffer.as_ref()[0]
+    }
+
+    /// The raw error code.
+    pub fn code(&self) -> u8 {
+        self.buffer.as_ref()[1]
+    }
+
+    /// The sequence counter.
+    pub fn sequence(&self) -> u8 {
+        self.buffer.as_ref()[2]
+    }
+}
+
+impl<T: AsRef<[u8]> + AsMut<[u8]>> HeartbeatPacket<T> {
+    /// Sets the raw state.
+    pub fn set_state(&mut self, v: u8) {
+        self.buffer.as_mut()[0] = v;
+    }
+
+    /// Sets the raw error code.
+    pub fn set_code(&mut self, v: u8) {
+        self.buffer.as_mut()[1] = v;
+    }
+
+    /// Sets the sequence counter.
+    pub fn set_sequence(&mut self, v: u8) {
+        self.buffer.as_mut()[2] = v;
+    }
+}
+
+/// A node's heartbeat, every 100 ms: its state and error code, and a counter that wraps, so a
+/// reboot (the counter back at 0 with state `Boot`) and lost heartbeats can be told apart.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct HeartbeatRepr {
+    /// The node's state.
+    pub state: NodeState,
+    /// Why it is in `Fault` or `EmergencyStop` (else usually [`ErrorCode::None`]).
+    pub code: ErrorCode,
+    /// Heartbeats sent since boot, modulo 256.
+    pub sequence: u8,
+}
+
+impl HeartbeatRepr {
+    /// Decodes and validates the state and the code.
+    pub fn parse<T: AsRef<[u8]>>(packet: &HeartbeatPacket<T>) -> Result<Self, Error> {
+        Ok(HeartbeatRepr {
+            state: NodeState::from_code(packet.state()).ok_or(Error::OutOfRange {
+                signal: "State",
+                raw: packet.state() as i64,
+            })?,
+            code: ErrorCode::from_code(packet.code()).ok_or(Error::OutOfRange {
+                signal: "ErrorCode",
+                raw: packet.code() as i64,
+            })?,
+            sequence: packet.sequence(),
+        })
+    }
+
+    /// The data length, bytes.
+    pub const fn buffer_len(&self) -> usize {
+        3
+    }
+
+    /// Encodes into `packet`.
+    pub fn emit<T: AsRef<[u8]> + AsMut<[u8]>>(&self, packet: &mut HeartbeatPacket<T>) {
+        packet.set_state(self.state.code());
+        packet.set_code(self.code.code());
+        packet.set_sequence(self.sequence);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{Message, RawFrame};
+    use super::*;
+
+    fn frame(id: u16, data: &[u8]) -> RawFrame {
+        RawFrame::from_parts(id, data).unwrap()
+    }
+
+    // Fixtures: bytes written out by hand from the layout table in the module doc.
+
+    #[test]
+    fn command_fixture() {
+        // HipL +1.5 N·m = 1500 = 0x05DC, KneeL off, HipR −0.25 N·m = −250 = 0xFF06,
+        // KneeR +32.767 N·m = 0x7FFF.
+        let bytes = [0xDC, 0x05, 0x00, 0x80, 0x06, 0xFF, 0xFF, 0x7F];
+        let repr = CommandRepr {
+            joints: [
+                JointCommand::Torque(Torque::from_raw(1_500).unwrap()),
+                JointCommand::Off,
+                JointCommand::Torque(Torque::from_raw(-250).unwrap()),
+                JointCommand::Torque(Torque::MAX),
+            ],
+        };
+        assert_eq!(
+            Message::parse(&frame(0x010, &bytes)),
+            Ok(Message::Command(repr))
+        );
+        assert_eq!(Message::Command(repr).emit(), frame(0x010, &bytes));
+    }
+
+    #[test]
+    fn torque_off_is_all_slots_0x8000() {
+        let f = Message::Command(CommandRepr::TORQUE_OFF).emit();
+        assert_eq!(f.data(), &[0x00, 0x80, 0x00, 0x80, 0x00, 0x80, 0x00, 0x80]);
+        assert!(CommandRepr::TORQUE_OFF.is_torque_off());
+    }
+
+    #[test]
+    fn command_from_torques_turns_absent_joints_off_and_refuses_nan() {
+        let t = JointTorques([1.0, 2.0, -3.0, 4.0]);
+        let c = CommandRepr::from_torques(&t, Topology::HipsOnly).unwrap();
+        assert_eq!(c.joint(Joint::KneeL), JointCommand::Off);
+        assert_eq!(
+            c.joint(Joint::HipR),
+            JointCommand::Torque(Torque::from_raw(-3_000).unwrap())
+        );
+        let bad = JointTorques([0.0, f32::NAN, 0.0, 0.0]);
+        assert_eq!(
+            CommandRepr::from_torques(&bad, Topology::HipsAndKnees),
+            Err(Error::NonFinite { signal: "Torque" })
+        );
+        // The NaN sits on a knee, which the 3-link robot does not have: not sent, not an error.
+        assert!(CommandRepr::from_torques(&bad, Topology::HipsOnly).is_ok());
+    }
+
+    #[test]
+    fn drive_feedback_fixture() {
+        // KneeR (0x023): angle −1.0 rad = −10000 = 0xD8F0; velocity +12.34 rad/s = 1234 =
+        // 0x04D2, switch closed (bit 14), no fault: 0x44D2.
+        let bytes = [0xF0, 0xD8, 0xD2, 0x44];
+        let feedback = DriveFeedbackRepr {
+            angle: Angle::from_raw(-10_000).unwrap(),
+            velocity: Velocity::from_raw(1_234).unwrap(),
+            foot_switch: true,
+            fault: false,
+        };
+        let msg = Message::DriveFeedback {
+            joint: Joint::KneeR,
+            feedback,
+        };
+        assert_eq!(Message::parse(&frame(0x023, &bytes)), Ok(msg));
+        assert_eq!(msg.emit(), frame(0x023, &bytes));
+        let s = feedback.state();
+        assert!((s.angle_rad + 1.0).abs() < 1e-6 && (s.velocity_rad_s - 12.34).abs() < 1e-5);
+    }
+
+    #[test]
+    fn drive_feedback_negative_velocity_and_fault_fixture() {
+        // HipL: angle 0; velocity −0.01 rad/s = −1 = 14-bit 0x3FFF; fault (bit 15): 0xBFFF.
+        let bytes = [0x00, 0x00, 0xFF, 0xBF];
+        let Ok(Message::DriveFeedback { joint, feedback }) = Message::parse(&frame(0x020, &bytes))
+        else {
+            panic!("not a drive feedback")
+        };
+        assert_eq!(joint, Joint::HipL);
+        assert_eq!(feedback.velocity.raw(), -1);
+        assert!(feedback.fault && !feedback.foot_switch);
+    }
+
+    #[test]
+    fn an_angle_beyond_pi_is_rejected() {
+        // 31417 = 0x7AB9.
+        let err = Message::parse(&frame(0x021, &[0xB9, 0x7A, 0, 0])).unwrap_err();
+        assert_eq!(
+            err,
+            Error::OutOfRange {
+                signal: "Angle",
+                raw: 31_417
+            }
+        );
+    }
+
+    #[test]
+    fn boom_feedback_fixture() {
+        // x = 2.5 m = 250000 = 0x0003D090; z = 0.4 m = 4000 = 0x0FA0.
+        let bytes = [0x90, 0xD0, 0x03, 0x00, 0xA0, 0x0F];
+        let repr = BoomFeedbackRepr {
+            x: HipX::from_raw(250_000).unwrap(),
+            z: HipZ::from_raw(4_000).unwrap(),
+        };
+        assert_eq!(
+            Message::parse(&frame(0x028, &bytes)),
+            Ok(Message::BoomFeedback(repr))
+        );
+        assert_eq!(Message::BoomFeedback(repr).emit(), frame(0x028, &bytes));
+        let hip = repr.hip();
+        assert!((hip.x_m - 2.5).abs() < 1e-6 && (hip.z_m - 0.4).abs() < 1e-6);
+    }
+
+    #[test]
+    fn heartbeat_fixture() {
+        // Boom board (0x706): Fault, SensorFault (19), sequence 200.
+        let bytes = [3, 19, 200];
+        let msg = Message::Heartbeat {
+            node: Node::Boom,
+            heartbeat: HeartbeatRepr {
+                state: NodeState::Fault,
+                code: ErrorCode::SensorFault,
+                sequence: 200,
+            },
+        };
+        assert_eq!(Message::parse(&frame(0x706, &bytes)), Ok(msg));
+        assert_eq!(msg.emit(), frame(0x706, &bytes));
+    }
+
+    #[test]
+    fn heartbeat_with_unknown_state_or_code_is_rejected() {
+        assert_eq!(
+            Message::parse(&frame(0x701, &[5, 0, 0])),
+            Err(Error::OutOfRange {
+                signal: "State",
+                raw: 5
+            })
+        );
+        assert_eq!(
+            Message::parse(&frame(0x701, &[1, 8, 0])),
+            Err(Error::OutOfRange {
+                signal: "ErrorCode",
+                raw: 8
+            })
+        );
+        assert_eq!(
+            Message::parse(&frame(0x708, &[1, 0, 0])),
+            Err(Error::UnknownId(0x708))
+        );
+    }
+
+    #[test]
+    fn emergency_stop_fixture() {
+        // From the tool (7), reason EmergencyStop (7).
+        let msg = Message::EmergencyStop(EmergencyStopRepr {
+            source: Node::Tool,
+            reason: ErrorCode::EmergencyStop,
+        });
+        assert_eq!(Message::parse(&frame(0x000, &[7, 7])), Ok(msg));
+        assert_eq!(msg.emit(), frame(0x000, &[7, 7]));
+        // No reason, or no such node: refused.
+        assert!(Message::parse(&frame(0x000, &[7, 0])).is_err());
+        assert!(Message::parse(&frame(0x000, &[0, 7])).is_err());
+    }
+
+    #[test]
+    fn error_codes_are_stable_and_round_trip() {
+        for code in ErrorCode::ALL {
+            assert_eq!(ErrorCode::from_code(code.code()), Some(code));
+        }
+        // The numbers the firmware's FaultCode uses (firmware/src/safety.rs), which hal may not
+        // import: fixed here so that a renumbering on either side fails a test.
+        let gate = [
+            (ErrorCode::NonFinite, 1),
+            (ErrorCode::OutOfRange, 2),
+            (ErrorCode::Stale, 3),
+            (ErrorCode::JointLimit, 4),
+            (ErrorCode::Fall, 5),
+            (ErrorCode::RobotError, 6),
+            (ErrorCode::EmergencyStop, 7),
+        ];
+        for (code, number) in gate {
+            assert_eq!(code.code(), number);
+        }
+        assert_eq!(
+            (0..=255u8)
+                .filter(|&c| ErrorCode::from_code(c).is_some())
+                .count(),
+            ErrorCode::ALL.len()
+        );
+    }
+}

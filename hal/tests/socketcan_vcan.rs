@@ -1,0 +1,106 @@
+//! The bus client over a live SocketCAN interface (default `vcan0`, or `FOOTFALL_VCAN`).
+//!
+//! Needs a kernel with vcan and the interface up (`ip link add dev vcan0 type vcan && ip link
+//! set vcan0 up`), so it is behind the `vcan_tests` feature: `cargo test -p footfall-hal
+//! --features vcan_tests --test socketcan_vcan`. The HIL VM runs it.
+#![cfg(all(feature = "vcan_tests", target_os = "linux"))]
+
+use std::time::{Duration, Instant as WallClock};
+
+use footfall_hal::bus::{BusConfig, BusRobot};
+use footfall_hal::embedded_can::nb::Can;
+use footfall_hal::protocol::ids::Role;
+use footfall_hal::protocol::{DriveFeedbackRepr, Message, RawFrame};
+use footfall_hal::robot::JointEncoders;
+use footfall_hal::robot::JointMotors;
+use footfall_hal::socketcan::SocketBus;
+use footfall_hal::socketcan::socketcan_crate::CanFrame;
+use footfall_hal::types::{Instant, Joint, JointState, JointTorques};
+
+fn interface() -> String {
+    std::env::var("FOOTFALL_VCAN").unwrap_or_else(|_| "vcan0".to_owned())
+}
+
+/// Receives on `bus` until `want` accepts a message or a second passes.
+fn receive_until(bus: &mut SocketBus, mut want: impl FnMut(&Message) -> bool) -> Option<Message> {
+    let deadline = WallClock::now() + Duration::from_secs(1);
+    while WallClock::now() < deadline {
+        match bus.receive() {
+            Ok(frame) => {
+                let Ok(raw) = RawFrame::from_can(&frame) else {
+                    continue;
+                };
+                if let Ok(m) = Message::parse(&raw)
+                    && want(&m)
+                {
+                    return Some(m);
+                }
+            }
+            Err(nb::Error::WouldBlock) => std::thread::sleep(Duration::from_millis(1)),
+            Err(nb::Error::Other(e)) => panic!("receive: {e}"),
+        }
+    }
+    None
+}
+
+#[test]
+fn feedback_and_commands_cross_a_vcan_bus() {
+    let iface = interface();
+    let controller = SocketBus::open(&iface, Role::Controller).expect("open controller socket");
+    let mut node = SocketBus::open(&iface, Role::Node).expect("open node socket");
+    let mut robot = BusRobot::new(controller, BusConfig::default());
+
+    // A drive answers: the controller sees it, stamped with its poll time.
+    let feedback = DriveFeedbackRepr::from_state(
+        JointState {
+            angle_rad: 0.25,
+            velocity_rad_s: -1.5,
+        },
+        false,
+        false,
+    )
+    .unwrap();
+    let frame: CanFrame = Message::DriveFeedback {
+        joint: Joint::HipR,
+        feedback,
+    }
+    .emit()
+    .to_can()
+    .unwrap();
+    // An identifier the controller's filters refuse, and one they pass but the codec refuses.
+    let foreign: CanFrame = RawFrame::from_parts(0x123, &[1, 2, 3])
+        .unwrap()
+        .to_can()
+        .unwrap();
+    let short: CanFrame = RawFrame::from_parts(0x021, &[1, 2])
+        .unwrap()
+        .to_can()
+        .unwrap();
+    for f in [&foreign, &short, &frame] {
+        node.transmit(f).expect("transmit from the node");
+    }
+    let deadline = WallClock::now() + Duration::from_secs(1);
+    let mut t_us = 0;
+    while robot.stats().frames_received < 2 && WallClock::now() < deadline {
+        t_us += 1_000;
+        robot.poll(Instant::from_ticks(t_us)).expect("poll");
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let sample = robot.read_joint(Joint::HipR).unwrap();
+    assert_eq!(sample.stamp, Instant::from_ticks(t_us));
+    assert!((sample.value.angle_rad - 0.25).abs() < 1e-4);
+    assert!((sample.value.velocity_rad_s + 1.5).abs() < 1e-2);
+    // The kernel filtered 0x123 away; the short frame arrived and was counted.
+    assert_eq!(robot.stats().frames_received, 2);
+    assert_eq!(robot.stats().malformed, 1);
+
+    // The controller commands: the node receives one packed COMMAND.
+    robot
+        .set_torques(&JointTorques([0.5, -0.5, 1.0, -1.0]))
+        .unwrap();
+    let got = receive_until(&mut node, |m| matches!(m, Message::Command(_)));
+    let Some(Message::Command(command)) = got else {
+        panic!("no COMMAND on {iface}");
+    };
+    assert!(!command.is_torque_off());
+}
