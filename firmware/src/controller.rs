@@ -426,9 +426,9 @@ impl<P: FootPlacement> Controller<P> {
                     // learner is punished as for a fall. A sensor or bus fault is not the
                     // policy's doing: the option is dropped.
                     let end = if matches!(fault.code, FaultCode::Fall | FaultCode::JointLimit) {
-                        TrialEnd::Fell {
-                            reward: self.config.gait.fall_reward,
-                        }
+                        let reward = self.config.gait.fall_reward;
+                        self.total_reward += reward;
+                        TrialEnd::Fell { reward }
                     } else {
                         TrialEnd::Stopped
                     };
@@ -859,6 +859,15 @@ mod tests {
                 out.events[1],
                 Event::TrialEnded { outcome: Outcome::Fault(c), .. } if c == code
             ));
+            // A collapse is punished like a fall; a sensor fault is not the gait's doing. No
+            // section has paid yet at 100 ms (the first pays nothing anyway).
+            let punished = matches!(code, FaultCode::Fall | FaultCode::JointLimit);
+            let want = if punished { -1.0 } else { 0.0 };
+            assert!(
+                (c.total_reward() - want).abs() < 1e-6,
+                "{code:?}: {}",
+                c.total_reward()
+            );
             // Latched: healthy readings keep torque off, a trial cannot start.
             let s = script.sensors(t + 1_000);
             assert_eq!(
