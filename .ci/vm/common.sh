@@ -20,8 +20,11 @@ vm_target=x86_64-unknown-linux-gnu
 
 # cargo test for the VM: static binaries of $vm_target, run through run-vcan.sh.
 #   vm_cargo_test -p PKG --features F --test T [--no-run] ...
+# Line tables only: panics and backtraces keep file:line, while compiling, linking, the 9p reads
+# of the binary and symbolising a backtrace under TCG all get cheaper than with full debuginfo.
 vm_cargo_test() {
-	RUSTFLAGS="${RUSTFLAGS:+$RUSTFLAGS }-C target-feature=+crt-static" \
+	CARGO_PROFILE_TEST_DEBUG=${CARGO_PROFILE_TEST_DEBUG:-line-tables-only} \
+		RUSTFLAGS="${RUSTFLAGS:+$RUSTFLAGS }-C target-feature=+crt-static" \
 		CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER="$vm_here/run-vcan.sh" \
 		cargo test --locked --target "$vm_target" "$@"
 }

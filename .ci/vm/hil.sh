@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# The HIL stage of CI: every test target of the workspace that requires the feature `vcan` (or
-# another of $FOOTFALL_HIL_FEATURES), built static and run where vcan0 and vcan1 exist: directly
+# The HIL stage of CI: every test target of the workspace that requires the feature `vcan` or
+# `vcan_tests` (the names in $FOOTFALL_HIL_FEATURES), built static and run where vcan0 and vcan1 exist: directly
 # on a host whose kernel has vcan, else one QEMU VM boot per test binary (this machine, CI).
 #   bash .ci/vm/hil.sh
 # Steps: VM setup (cached in target/vm/), selftest.sh (a failing guest test must fail the run),
@@ -23,18 +23,28 @@ if [ "$mode" = vm ]; then
 	phase "VM setup" "$t"
 fi
 
-# The targets: "PACKAGE FEATURE TARGET" for each test target that requires a HIL feature.
+# The targets: "PACKAGE FEATURE TARGET" for each test target that requires a HIL feature, either in
+# Cargo.toml (required-features) or by a crate-level #![cfg(... feature = "F" ...)] in its source.
 t=$(vm_now)
-targets=$(cargo metadata --locked --no-deps --format-version 1 | FEATURES="${FOOTFALL_HIL_FEATURES:-vcan}" python3 -c '
-import json, os, sys
+targets=$(cargo metadata --locked --no-deps --format-version 1 |
+	FEATURES="${FOOTFALL_HIL_FEATURES:-vcan vcan_tests}" python3 -c '
+import json, os, re, sys
 features = os.environ["FEATURES"].split()
 for p in json.load(sys.stdin)["packages"]:
+    declared = [f for f in features if f in p["features"]]
     for t in p["targets"]:
-        hil = [f for f in t.get("required-features", []) if f in features]
-        if "test" in t["kind"] and hil:
+        if "test" not in t["kind"]:
+            continue
+        hil = [f for f in t.get("required-features", []) if f in declared]
+        if not hil:
+            with open(t["src_path"], encoding="utf-8") as src:
+                gates = " ".join(re.findall(r"^#!\[cfg\((.*)\)\]", src.read(), re.M))
+            hil = [f for f in declared if f"feature = \"{f}\"" in gates]
+        if hil:
             print(p["name"], hil[0], t["name"])
 ')
-[ -n "$targets" ] || vm_die "no test target requires any of: ${FOOTFALL_HIL_FEATURES:-vcan}"
+phase "discover test targets" "$t"
+[ -n "$targets" ] || vm_die "no test target requires any of: ${FOOTFALL_HIL_FEATURES:-vcan vcan_tests}"
 echo "hil: test targets:"
 sed 's/^/  /' <<<"$targets"
 

@@ -6,7 +6,7 @@
 #   RUSTFLAGS='-C target-feature=+crt-static' \
 #   cargo test -p footfall-tests --features vcan --target x86_64-unknown-linux-gnu
 # Usage: run-vcan.sh BINARY [ARGS...] | run-vcan.sh --mode (prints host or vm)
-# FOOTFALL_VCAN=host|vm forces the choice (default auto).
+# FOOTFALL_HIL_MODE=host|vm forces the choice (default auto). (FOOTFALL_VCAN is the hal test's interface name.)
 set -euo pipefail
 # shellcheck source=common.sh
 . "$(dirname "${BASH_SOURCE[0]}")/common.sh"
@@ -23,11 +23,11 @@ host_has_vcan() {
 	return 1
 }
 
-mode=${FOOTFALL_VCAN:-auto}
+mode=${FOOTFALL_HIL_MODE:-auto}
 if [ "$mode" = auto ]; then
 	if host_has_vcan; then mode=host; else mode=vm; fi
 fi
-case "$mode" in host | vm) ;; *) vm_die "FOOTFALL_VCAN must be auto, host or vm, not '$mode'" ;; esac
+case "$mode" in host | vm) ;; *) vm_die "FOOTFALL_HIL_MODE must be auto, host or vm, not '$mode'" ;; esac
 
 if [ "${1:-}" = --mode ]; then
 	echo "$mode"
