@@ -62,10 +62,12 @@ pub enum FootClearance {
     /// Feet touch the ground whenever they reach it.
     #[default]
     Off,
-    /// The compass-gait convention for straight legs: a foot that leaves the ground passes
-    /// through it until it is ahead of the other foot (along the slope) and clear of the surface;
-    /// from then on it lands normally. Knees and hip always touch. For the 3-link robot (issue 4);
-    /// a robot with knees lifts its swing foot and needs none.
+    /// The compass-gait convention for straight legs: a foot that is off the ground behind the
+    /// other, supporting foot passes through the ground until it is ahead of the other foot
+    /// (along the slope) and clear of the surface; from then on it lands normally. A robot with
+    /// both feet in the air (dropped, or in flight) keeps both feet able to land. Knees and hip
+    /// always touch. For the 3-link robot (issue 4), whose straight swing leg would scuff at
+    /// mid-swing; a robot with knees lifts its swing foot and needs none.
     CompassGait,
 }
 
@@ -596,27 +598,26 @@ impl Plant {
         DofVector::from(x)
     }
 
-    /// Compass-gait clearance: a foot that left the ground is disarmed until it is ahead of the
-    /// other foot along the slope and clear of the surface.
+    /// Compass-gait clearance: a foot clear of the ground behind the other, supporting foot is
+    /// disarmed (it swings through the ground) until it is ahead of the other foot along the slope
+    /// and clear of the surface.
     fn update_clearance(&self, kin: &Kinematics, book: &mut ContactBook) {
         let mut along = [0.0; 2];
         let mut clear = [false; 2];
-        let mut touching = [false; 2];
-        for k in 0..self.site_count {
-            let spec = self.sites[k];
+        for spec in &self.sites[..self.site_count] {
             if let Site::Foot(leg) = spec.site {
                 let centre = self.multibody.point_position(kin, spec.body, spec.local_m);
                 along[leg.index()] = self.ground.along_slope(centre);
                 clear[leg.index()] = self.ground.signed_distance(centre) >= spec.radius_m;
-                touching[leg.index()] = book.forces[k].active;
             }
         }
         for leg in Leg::BOTH {
-            let i = leg.index();
-            if book.armed[i] && touching[i] && clear[i] {
+            let (i, o) = (leg.index(), leg.other().index());
+            let other_supports = book.armed[o] && !clear[o];
+            if book.armed[i] && clear[i] && other_supports && along[i] < along[o] {
                 book.armed[i] = false;
             }
-            if !book.armed[i] && clear[i] && along[i] > along[leg.other().index()] {
+            if !book.armed[i] && clear[i] && along[i] > along[o] {
                 book.armed[i] = true;
             }
         }
@@ -905,6 +906,12 @@ impl World {
     /// Whether the ground pushed on `leg`'s foot at the end of the last sub-step.
     pub fn foot_in_contact(&self, leg: Leg) -> bool {
         self.contact_forces()[leg.index()].active
+    }
+
+    /// Whether `leg`'s foot may touch the ground: always, except under
+    /// [`FootClearance::CompassGait`] while it swings through behind the other foot.
+    pub fn foot_can_touch(&self, leg: Leg) -> bool {
+        self.book.armed[leg.index()]
     }
 
     /// Whether a knee or the hip has touched the ground since the start or the last
