@@ -58,12 +58,12 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use footfall_firmware::controller::{
-    Controller, ControllerConfig, Event, FixedPlacement, LegGeometry, TrialStart,
+    Controller, ControllerConfig, Event, FixedPlacement, LegGeometry, Pattern, TrialStart,
 };
 use footfall_firmware::learner::{
     Decision, FootPlacement, LearnerConfig, Policy, PolicyOnly, State as LearnerState, TrialEnd,
 };
-use footfall_firmware::oscillator::{Oscillator, OscillatorConfig};
+use footfall_firmware::oscillator::OscillatorConfig;
 use footfall_firmware::params;
 use footfall_firmware::servo::{PdGains, ServoConfig};
 use footfall_firmware::trajectory::ThreeLinkPattern;
@@ -1153,11 +1153,6 @@ impl Scenario {
     }
 }
 
-/// Consecutive ticks a foot switch must hold a new value before the sinusoid controller counts
-/// the edge: the firmware controller's default (3 ms, longer than switch bounce, short against a
-/// 0.31 s half cycle).
-pub const CONTACT_DEBOUNCE_TICKS: u8 = 3;
-
 /// The end of a run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunSummary {
@@ -1186,54 +1181,12 @@ pub enum RunError {
     Trace(#[from] crate::trace::TraceError),
 }
 
-// A debounced foot switch, as the firmware controller's.
-#[derive(Debug, Clone, Copy, Default)]
-struct Debounce {
-    initialised: bool,
-    state: bool,
-    run: u8,
-}
-
-impl Debounce {
-    // True on a debounced open → closed edge. The first reading only sets the state.
-    fn update(&mut self, raw: bool) -> bool {
-        if !self.initialised {
-            *self = Debounce {
-                initialised: true,
-                state: raw,
-                run: 0,
-            };
-            return false;
-        }
-        if raw == self.state {
-            self.run = 0;
-            return false;
-        }
-        self.run = self.run.saturating_add(1);
-        if self.run >= CONTACT_DEBOUNCE_TICKS {
-            self.state = raw;
-            self.run = 0;
-            return raw;
-        }
-        false
-    }
-}
-
 // The controller that runs a scenario, one tick at a time.
 enum Driver {
     Zero,
     Pd {
         servo: ServoConfig,
         targets_rad: [f32; 4],
-    },
-    Sinusoid {
-        pattern: ThreeLinkPattern,
-        oscillator: Oscillator,
-        servo: ServoConfig,
-        debounce: [Debounce; 2],
-        last_touchdown_s: Option<f64>,
-        control_period_s: f32,
-        touchdowns: u32,
     },
     Full(Box<FullDriver>),
 }
@@ -1412,21 +1365,42 @@ impl Driver {
                     config.adapt_frequency = true;
                     config.reset_phase = true;
                 }
-                let mut oscillator = Oscillator::try_new(config).map_err(|e| {
+                config.validate().map_err(|e| {
                     scenario.invalid("controller", format!("the oscillator refuses it: {e}"))
                 })?;
-                oscillator.restart(*initial_phase_rad as f32);
-                Ok(Driver::Sinusoid {
-                    pattern: ThreeLinkPattern {
-                        amplitude_rad: *amplitude_rad as f32,
-                    },
-                    oscillator,
-                    servo: uniform_servo(model, *k_nm_per_rad, *b_nm_s_per_rad),
-                    debounce: [Debounce::default(); 2],
-                    last_touchdown_s: None,
-                    control_period_s: world.control_period_s as f32,
+                // The firmware controller with the 3-link pattern (eqs. 5-6) runs it, as it
+                // runs on the robot: gait events, eqs. (1)-(4), the servo.
+                let mut controller_config = ControllerConfig::three_link();
+                controller_config.oscillator = config;
+                controller_config.pattern = Pattern::ThreeLink(ThreeLinkPattern {
+                    amplitude_rad: *amplitude_rad as f32,
+                });
+                controller_config.servo = uniform_servo(model, *k_nm_per_rad, *b_nm_s_per_rad);
+                controller_config.geometry = LegGeometry {
+                    thigh_m: model.legs.thigh.length_m as f32,
+                    shin_m: 0.0,
+                };
+                controller_config.control_period_s = world.control_period_s as f32;
+                controller_config.gait.steps_per_trial = None;
+                let mut controller = Controller::new(
+                    controller_config,
+                    Placement::Fixed(FixedPlacement { theta_act_rad: 0.0 }),
+                );
+                controller
+                    .start_trial(TrialStart {
+                        phase_rad: *initial_phase_rad as f32,
+                        theta_act_rad: [0.0; 2],
+                    })
+                    .map_err(|e| {
+                        scenario.invalid(
+                            "controller",
+                            format!("the controller refused to start: {e:?}"),
+                        )
+                    })?;
+                Ok(Driver::Full(Box::new(FullDriver {
+                    controller,
                     touchdowns: 0,
-                })
+                })))
             }
             ControllerSpec::Full {
                 policy,
@@ -1445,7 +1419,7 @@ impl Driver {
         }
     }
 
-    fn tick(&mut self, t_s: f64, sensors: &Sensors) -> Command {
+    fn tick(&mut self, sensors: &Sensors) -> Command {
         let joints = sensors.joints.map(|s| s.value);
         match self {
             Driver::Zero => Command::Torques(JointTorques::ZERO),
@@ -1454,29 +1428,6 @@ impl Driver {
                     .torques(*targets_rad, &joints, Leg::Right, sensors.topology)
                     .torques,
             ),
-            Driver::Sinusoid {
-                pattern,
-                oscillator,
-                servo,
-                debounce,
-                last_touchdown_s,
-                control_period_s,
-                touchdowns,
-            } => {
-                // Eqs. (1)-(4) at each debounced touchdown, then eqs. (5)-(6) at the phase.
-                for leg in Leg::BOTH {
-                    if debounce[leg.index()].update(sensors.contact(leg)) {
-                        let half_period_s = last_touchdown_s.map(|t0| (t_s - t0) as f32);
-                        oscillator.on_touchdown(leg, half_period_s);
-                        *last_touchdown_s = Some(t_s);
-                        *touchdowns += 1;
-                    }
-                }
-                let targets = pattern.desired(oscillator.phase_rad());
-                let out = servo.torques(targets, &joints, Leg::Right, sensors.topology);
-                oscillator.advance(*control_period_s);
-                Command::Torques(out.torques)
-            }
             Driver::Full(full) => {
                 let out = full.controller.tick(sensors.now, sensors);
                 full.touchdowns += out
@@ -1491,7 +1442,6 @@ impl Driver {
 
     fn touchdowns(&self) -> u32 {
         match self {
-            Driver::Sinusoid { touchdowns, .. } => *touchdowns,
             Driver::Full(full) => full.touchdowns,
             _ => 0,
         }
@@ -1536,7 +1486,7 @@ impl Scenario {
             let t_s = robot.time_s();
             let state = robot.world().state();
             let sensors = read_sensors(&mut robot)?;
-            let command = driver.tick(t_s, &sensors);
+            let command = driver.tick(&sensors);
             apply(&mut robot, &command)?;
             robot.step()?;
             if fell_at_s.is_none() && robot.world().fallen() {
@@ -1594,7 +1544,10 @@ kind = "zero"
         assert_eq!(s.sensors.config(), SensorConfig::default());
         let model = s.robot_model().unwrap();
         let state = s.initial_state(&model).unwrap();
-        assert!((state.q[1] - 0.6).abs() < 1e-15, "the hip is where the mode holds it");
+        assert!(
+            (state.q[1] - 0.6).abs() < 1e-15,
+            "the hip is where the mode holds it"
+        );
         assert!((state.q[2] - 0.3).abs() < 1e-15);
     }
 
