@@ -232,7 +232,8 @@ pub enum TrialOutcome {
     Success,
     /// The hip went below 0.35 m.
     Fell,
-    /// The safety gate latched a fault (a joint past its limit, …); the learner took it as a fall.
+    /// The safety gate latched a fault, named as `FaultCode` names it (`JointLimit`, …); the
+    /// learner took it as a fall.
     Fault(String),
     /// Neither within the trial's time limit.
     TimeLimit,
@@ -243,7 +244,7 @@ impl TrialOutcome {
         match outcome {
             Some(Outcome::Success) => TrialOutcome::Success,
             Some(Outcome::Fell) => TrialOutcome::Fell,
-            Some(Outcome::Fault(code)) => TrialOutcome::Fault(code.to_string()),
+            Some(Outcome::Fault(code)) => TrialOutcome::Fault(format!("{code:?}")),
             Some(Outcome::Stopped) | None => TrialOutcome::TimeLimit,
         }
     }
@@ -339,6 +340,42 @@ pub struct SeedResult {
     pub frames: Vec<TrialFrames>,
     /// Wall time spent learning, s (over all resumed runs).
     pub wall_s: f64,
+}
+
+impl SeedResult {
+    /// The blob of what was learned with `config`, holding `contents`.
+    pub fn encode(&self, config: &LearnConfig, contents: Contents) -> Result<Vec<u8>, ParamsError> {
+        encode_models(
+            config,
+            &self.models,
+            self.oscillator,
+            self.trials.len() as u32,
+            contents,
+        )
+    }
+}
+
+// The blob of `models` after `trials` trials with `config`.
+fn encode_models(
+    config: &LearnConfig,
+    models: &Models,
+    oscillator: OscillatorState,
+    trials: u32,
+    contents: Contents,
+) -> Result<Vec<u8>, ParamsError> {
+    let mut blob = vec![0u8; params::max_encoded_len(contents)];
+    let len = params::encode(
+        &Snapshot {
+            models,
+            contents,
+            oscillator,
+            trials,
+            fingerprint: config.fingerprint(),
+        },
+        &mut blob,
+    )?;
+    blob.truncate(len);
+    Ok(blob)
 }
 
 impl SeedRun {
@@ -463,19 +500,13 @@ impl SeedRun {
 
     /// The blob of everything learned so far: every model, so that learning can go on.
     pub fn encode(&self) -> Result<Vec<u8>, ParamsError> {
-        let mut blob = vec![0u8; params::max_encoded_len(Contents::ALL)];
-        let len = params::encode(
-            &Snapshot {
-                models: self.models(),
-                contents: Contents::ALL,
-                oscillator: self.controller.oscillator().state(),
-                trials: self.trials_done(),
-                fingerprint: self.config.fingerprint(),
-            },
-            &mut blob,
-        )?;
-        blob.truncate(len);
-        Ok(blob)
+        encode_models(
+            &self.config,
+            self.models(),
+            self.controller.oscillator().state(),
+            self.trials_done(),
+            Contents::ALL,
+        )
     }
 
     /// Writes the checkpoint to `dir`: the trial records (`trials-<seed>.json`), then the blob
@@ -890,7 +921,7 @@ pub fn summarize(
             trials,
             acquisition_run: ACQUISITION_RUN,
             config: config.identity(),
-            stability_method: "eq. (21) with the executed (clamped) action, at the fixed point of the learned map under the learned policy found by Newton from the mean section state of the trial if it lies within two grid steps of the trial's section states (at = fixed_point), else at that mean (at = mean_section_state)".into(),
+            stability_method: "eq. (21) with the executed (clamped) action, at the fixed point of the learned map under the learned policy found by Newton from the mean section state of the trial if it lies within two grid steps of the trial's section states (at = fixed_point), else at that mean (at = mean_section_state); null where less than half of the map's or the policy's activation comes from trained fields".into(),
         },
         aggregate: Aggregate {
             acquired: acquired.len() as u32,

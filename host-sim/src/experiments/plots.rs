@@ -23,7 +23,7 @@ use super::learn::{
     FIGURE_TRIALS, FIGURE_WINDOW_S, FrameSample, LearnConfig, POLICY_WALK_S, SeedResult,
     walk_policy,
 };
-use super::stability::EvaluatedAt;
+use super::stability::{EvaluatedAt, MIN_SUPPORT, trained_share};
 use crate::model::RobotModel;
 use crate::render::{self, Figure, LEFT_LEG_COLOR, RIGHT_LEG_COLOR, RenderOptions};
 
@@ -156,6 +156,7 @@ impl Chart for RewardPlot<'_> {
         chart
             .configure_mesh()
             .x_desc("trial")
+            .x_label_formatter(&|x| format!("{x:.0}"))
             .y_desc("accumulated reward")
             .light_line_style(WHITE.mix(0.0))
             .draw()
@@ -226,6 +227,7 @@ impl Chart for EigenvaluePlot<'_> {
         chart
             .configure_mesh()
             .x_desc("trial")
+            .x_label_formatter(&|x| format!("{x:.0}"))
             .y_desc("|λ| (eq. 21)")
             .light_line_style(WHITE.mix(0.0))
             .draw()
@@ -324,7 +326,8 @@ impl Chart for EigenvaluePlot<'_> {
 // ---------------------------------------------------------------------------------------------
 // Fig. 11: the value function
 
-/// Fig. 11: V̂(d, ḋ) over the state grid as a heat map with contour lines; the maximum and the
+/// Fig. 11: V̂(d, ḋ) over the state grid as a heat map with contour lines, grey where less than
+/// half the activation comes from trained fields (states never visited); the maximum and the
 /// learned fixed point marked.
 pub struct ValuePlot<'a> {
     /// The learned value function.
@@ -341,7 +344,7 @@ const VALUE_SAMPLES: usize = 80;
 const CONTOUR_LEVELS: usize = 8;
 
 impl ValuePlot<'_> {
-    // V̂ on the sample grid (rows: ḋ, columns: d); NaN where no field is near.
+    // V̂ on the sample grid (rows: ḋ, columns: d); NaN where the value is mostly untrained.
     fn sample(&self) -> (Vec<f64>, Vec<f64>, Vec<Vec<f64>>) {
         let axes = self.value.config().axes;
         let line = |a: footfall_firmware::rfwr::GridAxis| -> Vec<f64> {
@@ -359,6 +362,9 @@ impl ValuePlot<'_> {
                 ds.iter()
                     .map(|&d| {
                         let x = nalgebra::Vector2::new(d as f32, dd as f32);
+                        if trained_share(self.value, &x) < MIN_SUPPORT {
+                            return f64::NAN;
+                        }
                         self.value
                             .predict_checked(&x)
                             .map_or(f64::NAN, |v| f64::from(v[0]))
@@ -496,7 +502,7 @@ impl Chart for ValuePlot<'_> {
                 .draw_series([Cross::new(at, 7, RED.stroke_width(3))])
                 .map_err(err)?
                 .label(format!(
-                    "max V̂ = {v:.2} at d = {:.3} m, ḋ = {:.2} m/s",
+                    "max V = {v:.2} at d = {:.3} m, ḋ = {:.2} m/s",
                     at.0, at.1
                 ))
                 .legend(|(x, y)| Cross::new((x + 8, y), 5, RED.stroke_width(3)));
@@ -533,7 +539,9 @@ impl Chart for ValuePlot<'_> {
             .configure_mesh()
             .disable_mesh()
             .disable_x_axis()
-            .y_desc("V̂")
+            .y_desc("V")
+            .y_label_style((FONT, 13))
+            .axis_desc_style((FONT, 14))
             .draw()
             .map_err(err)?;
         let steps = 100;
@@ -753,6 +761,7 @@ pub fn stick_figures(
         ground: true,
         width_px: 1200,
         title: Some(title),
+        ..RenderOptions::default()
     };
     let mut written = Vec::new();
     for ext in FORMATS {
@@ -809,7 +818,7 @@ pub fn seed_figures(
             value: &result.models.value,
             fixed_point,
             title: format!(
-                "Learned value function V̂(d, ḋ) after {} trials, seed {seed} (Fig. 11)",
+                "Learned value function V(d, ḋ) after {} trials, seed {seed} (Fig. 11)",
                 result.trials.len()
             ),
         },

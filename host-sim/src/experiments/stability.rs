@@ -25,11 +25,12 @@ use anyhow::{Context, Result};
 use footfall_firmware::controller::ControllerConfig;
 use footfall_firmware::learner::{LearnerConfig, Models};
 use footfall_firmware::params::{self, Contents, Loaded, Target};
+use footfall_firmware::rfwr::Rfwr;
 use footfall_firmware::stability::{
     ActionLimits, FixedPointConfig, FixedPointReport, Jacobian, closed_loop_jacobian_with_limits,
     search_fixed_point,
 };
-use nalgebra::Vector2;
+use nalgebra::{SVector, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::model::RobotModel;
@@ -57,28 +58,59 @@ pub struct StabilityEstimate {
     pub moduli: [f32; 2],
     /// λ₁, λ₂ as (re, im), in the order of `moduli`.
     pub eigenvalues: [[f32; 2]; 2],
+    /// The share of the map's activation at (x, u) that comes from trained fields, in (0, 1]:
+    /// untrained fields predict 0 and pull f̂ and J towards 0.
+    pub map_support: f32,
 }
 
 impl StabilityEstimate {
-    fn from_jacobian(at: EvaluatedAt, j: &Jacobian) -> Option<Self> {
+    // `None` for a non-finite J or one taken where the models are mostly untrained.
+    fn from_jacobian(at: EvaluatedAt, j: &Jacobian, models: &Models) -> Option<Self> {
         let eigen = j.eigenvalues();
+        let map_support = trained_share(
+            &models.map,
+            &nalgebra::Vector3::new(j.state[0], j.state[1], j.action_rad),
+        );
+        let policy_support = trained_share(&models.policy, &j.state);
         let estimate = StabilityEstimate {
             at,
             state: [j.state[0], j.state[1]],
             action_rad: j.action_rad,
             moduli: j.moduli(),
             eigenvalues: eigen.map(|l| [l.re, l.im]),
+            map_support,
         };
         // A non-finite J says nothing about stability (and JSON has no NaN).
         let finite = estimate.moduli.iter().all(|m| m.is_finite())
             && estimate.eigenvalues.iter().flatten().all(|v| v.is_finite());
-        finite.then_some(estimate)
+        let supported = map_support >= MIN_SUPPORT && policy_support >= MIN_SUPPORT;
+        (finite && supported).then_some(estimate)
     }
 
     /// max |λ_i|.
     pub fn spectral_radius(&self) -> f32 {
         self.moduli[0].max(self.moduli[1])
     }
+}
+
+/// The least share of activation from trained fields at which an approximator's output counts:
+/// below half, the untrained fields' zeros dominate f̂ and J (an untrained map has the spurious
+/// fixed point x = 0 with J = 0, "stable").
+pub const MIN_SUPPORT: f32 = 0.5;
+
+/// The share of the activation at `x` that comes from trained fields (0 where none is active).
+pub fn trained_share<const N: usize, const NA: usize, const M: usize, const K: usize>(
+    rfwr: &Rfwr<N, NA, M, K>,
+    x: &SVector<f32, N>,
+) -> f32 {
+    let (mut all, mut trained) = (0.0f32, 0.0f32);
+    rfwr.for_each_active(x, |k, a| {
+        all += a;
+        if rfwr.fields().get(k).is_some_and(|f| f.trained) {
+            trained += a;
+        }
+    });
+    if all > 0.0 { trained / all } else { 0.0 }
 }
 
 /// The action range of `learner` as the controller clamps it.
@@ -93,9 +125,10 @@ pub fn action_limits(learner: &LearnerConfig) -> ActionLimits {
 const NEAR_GRID_STEPS: f32 = 2.0;
 
 /// Eq. (21) for a trial whose section states were `states`: at the fixed point Newton finds
-/// from their mean, if it converges inside their bounding box grown by two grid steps per axis;
-/// otherwise at the mean itself. `None` when there are no states or the models cannot be
-/// evaluated there (no trained field near them).
+/// from their mean, if it converges inside their bounding box grown by two grid steps per axis
+/// where the models are trained; otherwise at the mean itself. `None` when there are no states
+/// or the models are mostly untrained at the point (less than half the activation from trained
+/// fields), where J says nothing.
 pub fn estimate_near(
     models: &Models,
     learner: &LearnerConfig,
@@ -137,10 +170,11 @@ pub fn estimate_near(
         .and_then(|r| {
             closed_loop_jacobian_with_limits(&models.map, &models.policy, &r.state, &limits)
         })
-        .and_then(|j| StabilityEstimate::from_jacobian(EvaluatedAt::FixedPoint, &j));
+        .and_then(|j| StabilityEstimate::from_jacobian(EvaluatedAt::FixedPoint, &j, models));
     fixed.or_else(|| {
-        closed_loop_jacobian_with_limits(&models.map, &models.policy, &mean, &limits)
-            .and_then(|j| StabilityEstimate::from_jacobian(EvaluatedAt::MeanSectionState, &j))
+        closed_loop_jacobian_with_limits(&models.map, &models.policy, &mean, &limits).and_then(
+            |j| StabilityEstimate::from_jacobian(EvaluatedAt::MeanSectionState, &j, models),
+        )
     })
 }
 
@@ -155,6 +189,26 @@ pub struct FixedPointAnalysis {
     pub jacobian: Jacobian,
     /// V̂(x*): how the learned value rates the cycle.
     pub value: f32,
+    /// [`trained_share`] of the map at (x*, u*).
+    pub map_support: f32,
+}
+
+impl FixedPointAnalysis {
+    fn new(
+        models: &Models,
+        start: Vector2<f32>,
+        report: FixedPointReport,
+        jacobian: Jacobian,
+    ) -> Self {
+        let z = nalgebra::Vector3::new(report.state[0], report.state[1], jacobian.action_rad);
+        FixedPointAnalysis {
+            start,
+            report,
+            jacobian,
+            value: models.value.predict(&report.state)[0],
+            map_support: trained_share(&models.map, &z),
+        }
+    }
 }
 
 // Newton starts: the best-valued trained fields of V̂. Eight covers the ridge of a learned
@@ -163,8 +217,9 @@ const STARTS: usize = 8;
 
 /// The fixed point of the learned map under the learned policy that the robot walks on:
 /// Newton's method from the centres of the [`STARTS`] trained value fields with the highest V̂,
-/// keeping the converged fixed point of highest V̂(x*). `None` if no start converges (the map
-/// has no cycle where the value says walking goes on, e.g. an untrained policy).
+/// keeping the converged fixed point of highest V̂(x*) where the map and the policy are mostly
+/// trained. `None` if there is none (the map has no cycle where the value says walking goes on,
+/// e.g. an untrained policy).
 pub fn walking_fixed_point(models: &Models, learner: &LearnerConfig) -> Option<FixedPointAnalysis> {
     let value = &models.value;
     let mut ranked: Vec<(f32, Vector2<f32>)> = (0..value.fields().len())
@@ -191,14 +246,11 @@ pub fn walking_fixed_point(models: &Models, learner: &LearnerConfig) -> Option<F
         else {
             continue;
         };
-        let v = value.predict(&report.state)[0];
-        if best.as_ref().is_none_or(|b| v > b.value) {
-            best = Some(FixedPointAnalysis {
-                start,
-                report,
-                jacobian,
-                value: v,
-            });
+        let found = FixedPointAnalysis::new(models, start, report, jacobian);
+        let supported = found.map_support >= MIN_SUPPORT
+            && trained_share(&models.policy, &report.state) >= MIN_SUPPORT;
+        if supported && best.as_ref().is_none_or(|b| found.value > b.value) {
+            best = Some(found);
         }
     }
     best
@@ -331,12 +383,7 @@ pub fn run(args: &StabilityArgs) -> Result<()> {
                 &limits,
             )
             .context("the learned models cannot be evaluated at the fixed point")?;
-            FixedPointAnalysis {
-                start,
-                report,
-                jacobian,
-                value: models.value.predict(&report.state)[0],
-            }
+            FixedPointAnalysis::new(&models, start, report, jacobian)
         }
         None => walking_fixed_point(&models, &learner).context(
             "no fixed point of the learned map under the learned policy near the best-valued states (is the policy learned?); try --from D,DDOT",
@@ -359,7 +406,11 @@ pub fn describe(a: &FixedPointAnalysis) -> String {
         "fixed point x* = (d {:+.4} m, ḋ {:+.4} m/s): residual {:.1e} after {} Newton steps from ({:+.4}, {:+.4}); V̂(x*) = {:.3}",
         x[0], x[1], a.report.residual, a.report.iterations, a.start[0], a.start[1], a.value
     ));
-    line(format!("u* = clamp(A(x*)) = {:+.4} rad", j.action_rad));
+    line(format!(
+        "u* = clamp(A(x*)) = {:+.4} rad; {:.0} % of the map's activation at (x*, u*) from trained fields",
+        j.action_rad,
+        100.0 * a.map_support
+    ));
     line(format!(
         "∂f/∂x = [[{:+.4}, {:+.4}], [{:+.4}, {:+.4}]]   ∂f/∂u = [{:+.4}, {:+.4}]   ∂u/∂x = [{:+.4}, {:+.4}]",
         j.df_dx[(0, 0)],

@@ -1,0 +1,174 @@
+//! The learning run as a library: determinism, checkpoints and resuming.
+//!
+//! Few trials each (the learning itself is checked in `tests/tests/learning.rs`): what these
+//! check holds from the first trial on.
+
+use std::path::Path;
+
+use footfall_firmware::params::{self, Contents, Target};
+use footfall_sim::experiments::learn::{
+    LearnConfig, LearnError, SeedRun, TrialOutcome, TrialSummary, learn_seed, policy_path,
+    records_path,
+};
+
+fn records(run: &SeedRun) -> Vec<TrialSummary> {
+    run.trials().to_vec()
+}
+
+fn straight(config: &LearnConfig, seed: u64, trials: u32) -> SeedRun {
+    let mut run = SeedRun::new(config, seed).unwrap();
+    for _ in 0..trials {
+        run.run_trial().unwrap();
+    }
+    run
+}
+
+fn resumed(config: &LearnConfig, seed: u64, dir: &Path) -> SeedRun {
+    SeedRun::resume(config, seed, dir)
+        .unwrap()
+        .expect("a checkpoint is there")
+}
+
+#[test]
+fn the_same_seed_gives_bit_identical_trials_and_models() {
+    let config = LearnConfig::paper();
+    let mut calls = 0;
+    let a = learn_seed(&config, 7, 20, |_| calls += 1).unwrap();
+    let b = learn_seed(&config, 7, 20, |_| {}).unwrap();
+    assert_eq!(calls, 20, "on_trial runs once per trial");
+    assert_eq!(a.trials.len(), 20);
+    // Bit equality of every float in the records (PartialEq on f32 is exact) and of the models.
+    assert_eq!(a.trials, b.trials);
+    assert_eq!(
+        a.encode(&config, Contents::ALL).unwrap(),
+        b.encode(&config, Contents::ALL).unwrap()
+    );
+    // The check can fail: another seed explores otherwise.
+    let c = learn_seed(&config, 8, 20, |_| {}).unwrap();
+    assert_ne!(a.trials, c.trials);
+}
+
+#[test]
+fn a_resumed_run_equals_one_never_interrupted() {
+    let config = LearnConfig::paper();
+    let dir = tempfile::tempdir().unwrap();
+    let first = straight(&config, 3, 10);
+    first.save_checkpoint(dir.path()).unwrap();
+    drop(first);
+
+    let mut second = resumed(&config, 3, dir.path());
+    assert_eq!(second.trials_done(), 10);
+    for _ in 0..10 {
+        second.run_trial().unwrap();
+    }
+    let reference = straight(&config, 3, 20);
+    assert_eq!(records(&second), records(&reference));
+    assert_eq!(second.encode().unwrap(), reference.encode().unwrap());
+}
+
+#[test]
+fn a_checkpoint_holds_the_blob_with_every_model_and_the_records() {
+    let config = LearnConfig::paper();
+    let dir = tempfile::tempdir().unwrap();
+    let run = straight(&config, 5, 3);
+    run.save_checkpoint(dir.path()).unwrap();
+    let blob = std::fs::read(policy_path(dir.path(), 5)).unwrap();
+    let loaded = params::decode(&blob, config.fingerprint(), Target::None).unwrap();
+    assert_eq!(loaded.trials, 3);
+    assert_eq!(loaded.contents, Contents::ALL);
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(records_path(dir.path(), 5)).unwrap()).unwrap();
+    assert_eq!(json["trials"].as_array().unwrap().len(), 3);
+    // Trial 1 is a figure trial (Fig. 8): its frames are kept with the records.
+    assert_eq!(json["frames"][0]["trial"], 1);
+    // Nothing temporary is left behind.
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+#[test]
+fn records_a_trial_ahead_of_the_blob_are_dropped_on_resume() {
+    // A run killed between writing the records of trial 5 and the blob of trial 5.
+    let config = LearnConfig::paper();
+    let (ahead, behind) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let mut run = straight(&config, 2, 4);
+    run.save_checkpoint(behind.path()).unwrap();
+    run.run_trial().unwrap();
+    run.save_checkpoint(ahead.path()).unwrap();
+    std::fs::copy(
+        records_path(ahead.path(), 2),
+        records_path(behind.path(), 2),
+    )
+    .unwrap();
+
+    let mut resumed = resumed(&config, 2, behind.path());
+    assert_eq!(resumed.trials_done(), 4);
+    resumed.run_trial().unwrap();
+    assert_eq!(records(&resumed), records(&run));
+}
+
+#[test]
+fn a_checkpoint_of_other_settings_or_a_corrupt_blob_is_refused() {
+    let config = LearnConfig::paper();
+    let dir = tempfile::tempdir().unwrap();
+    straight(&config, 1, 2).save_checkpoint(dir.path()).unwrap();
+
+    let mut downhill = config.clone();
+    downhill.slope_rad = 1f64.to_radians();
+    let err = SeedRun::resume(&downhill, 1, dir.path()).err().unwrap();
+    assert!(
+        matches!(err, LearnError::Checkpoint { .. }) && err.to_string().contains("other settings"),
+        "{err}"
+    );
+    // Another seed's checkpoint is absent, not wrong.
+    assert!(SeedRun::resume(&config, 9, dir.path()).unwrap().is_none());
+
+    let path = policy_path(dir.path(), 1);
+    let mut blob = std::fs::read(&path).unwrap();
+    let mid = blob.len() / 2;
+    blob[mid] ^= 0x40;
+    std::fs::write(&path, &blob).unwrap();
+    let err = SeedRun::resume(&config, 1, dir.path()).err().unwrap();
+    assert!(err.to_string().contains("corrupted"), "{err}");
+
+    // A policy with no records beside it is not a checkpoint.
+    std::fs::remove_file(records_path(dir.path(), 1)).unwrap();
+    let err = SeedRun::resume(&config, 1, dir.path()).err().unwrap();
+    assert!(
+        err.to_string().contains("without its trial records"),
+        "{err}"
+    );
+}
+
+#[test]
+fn trials_are_numbered_and_explore_as_eq_14_says() {
+    let config = LearnConfig::paper();
+    let run = straight(&config, 4, 3);
+    for (i, t) in run.trials().iter().enumerate() {
+        let n = i as u32 + 1;
+        assert_eq!(t.trial, n);
+        // σ = (100 − N)/100 + 0.1.
+        let sigma = (100.0 - n as f32) / 100.0 + 0.1;
+        assert!((t.exploration_std_rad - sigma).abs() < 1e-6, "trial {n}");
+        assert!(t.duration_s > 0.0 && t.duration_s <= config.max_trial_duration_s);
+        // 0.1 per section after the first, −1 at a fall (and nothing else).
+        let fall = match t.outcome {
+            TrialOutcome::Fell => -1.0,
+            TrialOutcome::Success | TrialOutcome::TimeLimit => 0.0,
+            // The controller's accounting of a fault is its own (tested there).
+            TrialOutcome::Fault(_) => continue,
+        };
+        let paid = 0.1 * t.sections.saturating_sub(1) as f32;
+        assert!(
+            (t.reward - (paid + fall)).abs() < 1e-4,
+            "trial {n}: reward {} for {} sections and {:?}",
+            t.reward,
+            t.sections,
+            t.outcome
+        );
+    }
+}
