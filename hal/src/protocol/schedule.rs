@@ -36,10 +36,10 @@
 //!                                              ───────────  59.4 % ≤ 60 %
 //! ```
 //!
-//! The 3-link robot needs 40.2 %. [`cycle_response_bits`] checks the other half of the
-//! schedule: every feedback frame of a cycle is on the wire within 0.84 ms of the COMMAND being
-//! queued, even behind a segment already in transmission and an e-stop, so the controller's
-//! next tick has all of them.
+//! The 3-link robot needs 38.8 % (40.2 % with a transfer). [`cycle_response_bits`] checks the
+//! other half of the schedule: every feedback frame of a cycle is on the wire within 0.84 ms of
+//! the COMMAND being queued, even behind a segment already in transmission and an e-stop, so
+//! the controller's next tick has all of them.
 
 use super::RawFrame;
 use super::ids::{MessageId, Node};
