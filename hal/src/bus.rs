@@ -30,7 +30,7 @@ use core::fmt;
 use embedded_can::nb::Can;
 
 use crate::protocol::ids::Node;
-use crate::protocol::schedule::HEARTBEAT_PERIOD_US;
+use crate::protocol::schedule::{EMERGENCY_STOP_REPEAT_US, HEARTBEAT_PERIOD_US};
 use crate::protocol::segmented::{BlobKind, Reassembler, STATUS_MIN_INTERVAL_US};
 use crate::protocol::{
     self, CommandRepr, EmergencyStopRepr, ErrorCode, HeartbeatRepr, Message, NodeState, RawFrame,
@@ -154,6 +154,7 @@ pub struct BusRobot<C: Can, B = [u8; 0]> {
     hip: Sample<HipPosition>,
     heartbeats: [Option<Sample<HeartbeatRepr>>; 7],
     emergency_stop: Option<EmergencyStopRepr>,
+    last_emergency_stop: Option<Instant>,
     torque_on: bool,
     fault: ErrorCode,
     heartbeat_sequence: u8,
@@ -185,6 +186,7 @@ impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
             hip: Sample::default(),
             heartbeats: [None; 7],
             emergency_stop: None,
+            last_emergency_stop: None,
             torque_on: false,
             fault: ErrorCode::None,
             heartbeat_sequence: 0,
@@ -301,6 +303,18 @@ impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
                 }
             }
         }
+        // The controller's own e-stop is repeated while it is latched, for nodes that start
+        // later (another node's e-stop is that node's to repeat).
+        if let Some(stop) = self.emergency_stop
+            && stop.source == Node::Controller
+            && due(self.last_emergency_stop, now, EMERGENCY_STOP_REPEAT_US)
+        {
+            match self.transmit(Message::EmergencyStop(stop).emit()) {
+                Ok(()) => self.last_emergency_stop = Some(now),
+                Err(BusError::TransmitBusy) => {}
+                Err(e) => return Err(e),
+            }
+        }
         if due(self.last_heartbeat, now, self.config.heartbeat_period_us) {
             let heartbeat = Message::Heartbeat {
                 node: Node::Controller,
@@ -380,7 +394,9 @@ impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
         self.transmit(Message::Command(CommandRepr::TORQUE_OFF).emit())
     }
 
-    /// Sends an `EMERGENCY_STOP` from the controller, and latches it here too.
+    /// Sends an `EMERGENCY_STOP` from the controller and torque-off, and latches the stop here
+    /// too; [`BusRobot::poll`] repeats the frame every 100 ms while it is latched. If another
+    /// stop is already latched, that one is kept (and sent).
     pub fn send_emergency_stop(&mut self, reason: ErrorCode) -> Result<(), BusError<C::Error>> {
         let stop = EmergencyStopRepr {
             source: Node::Controller,
@@ -390,8 +406,9 @@ impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
                 r => r,
             },
         };
-        self.emergency_stop.get_or_insert(stop);
+        let stop = *self.emergency_stop.get_or_insert(stop);
         self.transmit(Message::EmergencyStop(stop).emit())?;
+        self.last_emergency_stop = Some(self.now);
         self.send_torque_off()
     }
 
@@ -404,6 +421,7 @@ impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
     /// next command.
     pub fn clear_emergency_stop(&mut self) {
         self.emergency_stop = None;
+        self.last_emergency_stop = None;
     }
 
     /// Sets the fault the controller's heartbeat reports ([`ErrorCode::None`] clears it).
@@ -963,6 +981,28 @@ mod tests {
         assert_eq!(robot.own_heartbeat().state, NodeState::EmergencyStop);
         robot.clear_emergency_stop();
         assert!(robot.set_torques(&JointTorques::ZERO).is_ok());
+    }
+
+    #[test]
+    fn the_controllers_own_emergency_stop_is_repeated_until_cleared() {
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
+        robot.poll(at_ms(0)).unwrap();
+        robot.send_emergency_stop(ErrorCode::Fall).unwrap();
+        let mut stops = Vec::new();
+        for ms in 0..=350 {
+            if ms == 250 {
+                robot.clear_emergency_stop();
+            }
+            robot.poll(at_ms(ms)).unwrap();
+            for m in robot.can_mut().wire() {
+                if let Message::EmergencyStop(e) = m {
+                    assert_eq!((e.source, e.reason), (Node::Controller, ErrorCode::Fall));
+                    stops.push(ms);
+                }
+            }
+        }
+        // Sent at 0 (by send_emergency_stop, wired at the first poll), repeated at 100 and 200.
+        assert_eq!(stops, [0, 100, 200]);
     }
 
     #[test]
