@@ -269,7 +269,17 @@ pub fn load_robot(reference: &str) -> Result<RobotModel> {
             crate::model::BUILTIN_NAMES.join(", ")
         )
     })?;
-    RobotModel::from_toml_str(&text).with_context(|| format!("robot file {}", path.display()))
+    // TOML errors quote the offending line over several lines; an error here is one line.
+    RobotModel::from_toml_str(&text)
+        .map_err(|e| {
+            anyhow::anyhow!(
+                e.to_string()
+                    .split_whitespace()
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            )
+        })
+        .with_context(|| format!("robot file {}", path.display()))
 }
 
 /// The 5-link learning controller for `model`: [`ControllerConfig::five_link`] with the link

@@ -1,0 +1,273 @@
+//! `footfall-sim learn` and `footfall-sim timing` end to end: the files they write, resuming,
+//! determinism of summary.json, and one-line errors for bad input.
+
+use std::path::Path;
+
+use assert_cmd::Command;
+use footfall_firmware::params::{self, Contents, Target};
+use footfall_sim::experiments::learn::{LearnConfig, Summary};
+use footfall_sim::experiments::timing::TimingSummary;
+
+fn sim() -> Command {
+    Command::cargo_bin("footfall-sim").unwrap()
+}
+
+fn learn(out: &Path, extra: &[&str]) -> std::process::Output {
+    sim()
+        .arg("learn")
+        .args(["--seeds", "2", "--out"])
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+fn summary(dir: &Path) -> Summary {
+    serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap()
+}
+
+// summary.json without its wall times.
+fn deterministic_part(dir: &Path) -> serde_json::Value {
+    let mut json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+    json.as_object_mut().unwrap().remove("wall_time");
+    json
+}
+
+fn files(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
+
+#[test]
+fn learn_writes_the_summary_policies_and_figures_and_resumes_bit_identically() {
+    let dir = tempfile::tempdir().unwrap();
+    let resumed = dir.path().join("resumed");
+    let out = learn(&resumed, &["--trials", "3", "--threads", "2"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let first = summary(&resumed);
+    assert_eq!(first.seeds.len(), 2);
+    assert_eq!(first.seeds[0].trials.len(), 3);
+
+    // Resume to 5 trials: the first 3 are kept, not re-run.
+    let out = learn(&resumed, &["--trials", "5", "--threads", "2"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("acquired:"), "a summary table: {stdout}");
+    let second = summary(&resumed);
+    assert_eq!(second.seeds[1].trials.len(), 5);
+    assert_eq!(second.seeds[1].trials[..3], first.seeds[1].trials[..]);
+
+    // A straight 5-trial run gives the same summary.json apart from the wall times.
+    let straight = dir.path().join("straight");
+    let out = learn(&straight, &["--trials", "5", "--threads", "1"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(deterministic_part(&resumed), deterministic_part(&straight));
+    // Byte-identical too, once the wall times are equal: same keys in the same order.
+    let mut a = summary(&resumed);
+    let mut b = summary(&straight);
+    a.wall_time = b.wall_time.clone();
+    b.wall_time = a.wall_time.clone();
+    assert_eq!(
+        serde_json::to_string_pretty(&a).unwrap(),
+        serde_json::to_string_pretty(&b).unwrap()
+    );
+
+    // The blobs hold every model after 5 trials and load for the paper's configuration.
+    for seed in [1, 2] {
+        let blob = std::fs::read(straight.join(format!("policy-{seed}.bin"))).unwrap();
+        let loaded =
+            params::decode(&blob, LearnConfig::paper().fingerprint(), Target::None).unwrap();
+        assert_eq!((loaded.trials, loaded.contents), (5, Contents::ALL));
+        assert_eq!(
+            blob,
+            std::fs::read(resumed.join(format!("policy-{seed}.bin"))).unwrap()
+        );
+    }
+    let names = files(&straight);
+    for want in [
+        "summary.json",
+        "trials-1.json",
+        "fig10-reward.svg",
+        "fig10-reward.png",
+        "fig13-eigenvalues.png",
+        "fig11-value-seed2.png",
+        "fig9-joints-seed1.svg",
+        "fig8-before-seed1.png",
+        "fig8-after-seed2.svg",
+    ] {
+        assert!(names.iter().any(|n| n == want), "{want} in {names:?}");
+    }
+    // Fewer than 31 trials: no "after 30 trials" figure; nothing temporary left.
+    assert!(
+        !names
+            .iter()
+            .any(|n| n.contains("after30") || n.contains(".tmp")),
+        "{names:?}"
+    );
+    for name in names.iter().filter(|n| n.ends_with(".png")) {
+        let bytes = std::fs::read(straight.join(name)).unwrap();
+        assert!(bytes.starts_with(b"\x89PNG"), "{name} is a PNG");
+    }
+}
+
+#[test]
+fn learn_refuses_bad_options_in_one_line_and_keeps_what_is_there() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("run");
+    let ok = learn(&out_dir, &["--trials", "2", "--no-plots"]);
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let before = std::fs::read(out_dir.join("policy-1.bin")).unwrap();
+    let robot_file = dir.path().join("broken.toml");
+    std::fs::write(&robot_file, "name = 3").unwrap();
+    let robot = robot_file.to_string_lossy().into_owned();
+    // (arguments, what the error says, whether clap reports it: its own multi-line format).
+    for (args, why, by_clap) in [
+        (vec!["--trials", "0"], "--trials", true),
+        (vec!["--seeds", "0"], "--seeds", true),
+        (vec!["--threads", "0"], "--threads", true),
+        (vec!["--slope", "abc"], "--slope", true),
+        (vec!["--slope", "45"], "slope", false),
+        (vec!["--robot", "three-link"], "no knees", false),
+        (
+            vec!["--robot", "nowhere.toml"],
+            "neither a built-in robot",
+            false,
+        ),
+        (vec!["--robot", robot.as_str()], "robot file", false),
+        // More trials on disk than asked for.
+        (
+            vec!["--trials", "1", "--no-plots"],
+            "more than --trials 1",
+            false,
+        ),
+        // Another slope than the checkpoints were learned on.
+        (
+            vec!["--trials", "3", "--slope", "1", "--no-plots"],
+            "other settings",
+            false,
+        ),
+    ] {
+        let out = learn(&out_dir, &args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?}");
+        assert!(stderr.contains(why), "{args:?}: `{why}` in {stderr}");
+        if !by_clap {
+            assert_eq!(stderr.lines().count(), 1, "{args:?}: one line: {stderr}");
+            assert!(
+                stderr.starts_with("footfall-sim: error:"),
+                "{args:?}: {stderr}"
+            );
+        }
+    }
+    assert_eq!(std::fs::read(out_dir.join("policy-1.bin")).unwrap(), before);
+}
+
+#[test]
+fn timing_runs_the_six_walks_of_figs_3_4_and_12() {
+    let dir = tempfile::tempdir().unwrap();
+    let policy_dir = dir.path().join("learn");
+    let ok = learn(&policy_dir, &["--trials", "2", "--no-plots"]);
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let out_dir = dir.path().join("timing");
+    let out = sim()
+        .arg("timing")
+        .arg("--policy")
+        .arg(policy_dir.join("policy-1.bin"))
+        .args(["--duration", "3", "--out"])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: TimingSummary =
+        serde_json::from_slice(&std::fs::read(out_dir.join("timing.json")).unwrap()).unwrap();
+    assert_eq!(summary.cases.len(), 6);
+    for case in &summary.cases {
+        assert!(case.duration_s <= 3.0 + 1e-9, "{case:?}");
+        // Walked to the end or fell before it, never both.
+        assert_eq!(
+            case.fell_at_s.is_some(),
+            case.outcome != "walked",
+            "{case:?}"
+        );
+        if let Some(t) = case.mean_step_period_s {
+            assert!(t > 0.05 && t < 3.0, "{case:?}");
+        }
+        // Without adaptation ω̂ stays at its initial value.
+        if !case.adaptive {
+            let omega = if case.name.starts_with("3-link") {
+                10.0
+            } else {
+                8.0
+            };
+            assert!((case.final_omega_rad_s - omega).abs() < 1e-6, "{case:?}");
+        }
+    }
+    let names = files(&out_dir);
+    for want in [
+        "fig3-fixed-1deg.png",
+        "fig3-fixed-4deg.svg",
+        "fig4-adaptive-4deg.png",
+        "fig12-adaptive-1deg.png",
+        "fig5-omega.png",
+        "fig5-omega.svg",
+    ] {
+        assert!(names.iter().any(|n| n == want), "{want} in {names:?}");
+    }
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(stdout.lines().count(), 7, "a header and six rows: {stdout}");
+
+    // A missing or corrupt policy: one line, naming it.
+    let mut corrupt = std::fs::read(policy_dir.join("policy-1.bin")).unwrap();
+    let mid = corrupt.len() / 2;
+    corrupt[mid] ^= 0x10;
+    std::fs::write(dir.path().join("corrupt.bin"), &corrupt).unwrap();
+    for (name, why) in [
+        ("absent.bin", "cannot read policy"),
+        ("corrupt.bin", "corrupted"),
+    ] {
+        let path = dir.path().join(name);
+        let out = sim()
+            .arg("timing")
+            .arg("--policy")
+            .arg(&path)
+            .arg("--out")
+            .arg(&out_dir)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success());
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+        assert!(stderr.contains(why) && stderr.contains(name), "{stderr}");
+    }
+    let out = sim().args(["timing", "--duration", "-1"]).output().unwrap();
+    assert!(!out.status.success());
+}
