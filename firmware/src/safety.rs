@@ -71,6 +71,15 @@ impl FaultCode {
     }
 }
 
+/// The wire code of a fault: the same number, carried in heartbeats and e-stops.
+impl From<FaultCode> for footfall_hal::protocol::ErrorCode {
+    fn from(code: FaultCode) -> Self {
+        // The protocol reserves 1-7 for the gate's faults, one to one; a test pins the names.
+        footfall_hal::protocol::ErrorCode::from_code(code.code())
+            .unwrap_or(footfall_hal::protocol::ErrorCode::Internal)
+    }
+}
+
 impl core::fmt::Display for FaultCode {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.write_str(self.description())
@@ -411,6 +420,29 @@ mod tests {
         assert_eq!(FaultCode::Stale.code(), 3);
         assert_eq!(FaultCode::from_code(0), None);
         assert_eq!(FaultCode::from_code(8), None);
+    }
+
+    #[test]
+    fn every_fault_has_the_wire_code_of_the_same_name() {
+        use footfall_hal::protocol::ErrorCode;
+        let pairs = [
+            (FaultCode::NonFinite, ErrorCode::NonFinite),
+            (FaultCode::OutOfRange, ErrorCode::OutOfRange),
+            (FaultCode::Stale, ErrorCode::Stale),
+            (FaultCode::JointLimit, ErrorCode::JointLimit),
+            (FaultCode::Fall, ErrorCode::Fall),
+            (FaultCode::RobotError, ErrorCode::RobotError),
+            (FaultCode::EmergencyStop, ErrorCode::EmergencyStop),
+        ];
+        for (fault, wire) in pairs {
+            assert_eq!(ErrorCode::from(fault), wire);
+        }
+        // And every gate code is one of them.
+        for code in 1..=255u8 {
+            if let Some(f) = FaultCode::from_code(code) {
+                assert!(pairs.iter().any(|(p, _)| *p == f));
+            }
+        }
     }
 
     #[test]

@@ -4,7 +4,7 @@
 //!
 //! A planar biped on a boom: two legs, each with a hip and (on the 5-link robot) a knee, a foot
 //! switch per leg, and the boom's measurement of the hip position. The controller reads one
-//! [`Sensors`] snapshot per tick and answers with one [`Command`]:
+//! [`Sensors`](types::Sensors) snapshot per tick and answers with one [`Command`](types::Command):
 //!
 //! ```text
 //!  robot ──read_sensors──► Sensors { joints, contacts, hip, each with its time stamp }

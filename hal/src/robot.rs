@@ -383,7 +383,11 @@ mod tests {
         }
         let mut robot = ScriptedRobot::new(Topology::HipsAndKnees);
         drive(&mut robot).unwrap();
-        assert_eq!(robot.torques().get(Joint::KneeR), 4.0);
+        // Passed through untouched: bit-equal.
+        assert_eq!(
+            robot.torques().get(Joint::KneeR).to_bits(),
+            4.0f32.to_bits()
+        );
         assert!(!robot.torque_is_off());
     }
 }
