@@ -24,8 +24,9 @@
 //!
 //! - Stiffness `k = 35 kN/m`: the whole weight on one foot compresses it by `W/k ≈ 1.0 mm`
 //!   (0.5 mm in double support): stiff enough that the leg geometry is that of a rigid floor,
-//!   soft enough for the explicit spring at the integration step (the robot bounces on it at
-//!   `√(k/m) ≈ 99 rad/s`, a light shin at most ~900 rad/s, inside explicit stability `ω h < 2`).
+//!   soft enough for the explicit spring at the 1 ms default step: the robot bounces on it at
+//!   `√(k/m) ≈ 99 rad/s`, and the lightest effective mass at a foot or knee (36 g, a shin swung
+//!   on a free thigh) at ~990 rad/s, `ω h ≈ 1`, inside explicit stability `ω h < 2`.
 //! - Dissipation `d = 20 s/m`: at the static penetration the damping `k d δ = W d ≈ 700 N·s/m`
 //!   is `2√(k m)`, critical for the whole robot on one foot, so a stance settles in ~20 ms; a
 //!   landing faster than `1/d = 5 cm/s` does not bounce (restitution ≈ 0, the inelastic foot

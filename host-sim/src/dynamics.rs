@@ -93,6 +93,9 @@ pub struct Multibody {
     /// Per body, the coordinates that move it (its ancestors' and its own), ascending.
     support: [[usize; MAX_DOF]; MAX_DOF],
     support_len: [usize; MAX_DOF],
+    /// Bodies `0..root_chain` form a chain of prismatic joints from the world (the boom's
+    /// carriage): they translate without turning.
+    root_chain: usize,
 }
 
 /// Where the bodies are at one configuration: the result of forward kinematics, shared by all
@@ -110,6 +113,17 @@ pub struct Kinematics {
     /// Each joint's motion subspace: the spatial velocity (about the reference point) of its body
     /// per unit rate of its coordinate.
     pub subspace: [Vector3<f64>; MAX_DOF],
+}
+
+impl Kinematics {
+    /// Every body at the world origin, unrotated: a buffer for [`Multibody::kinematics_into`].
+    pub const EMPTY: Kinematics = Kinematics {
+        reference_m: [0.0; 2],
+        rotation: [[1.0, 0.0]; MAX_DOF],
+        origin_m: [[0.0; 2]; MAX_DOF],
+        com_m: [[0.0; 2]; MAX_DOF],
+        subspace: [Vector3::new(0.0, 0.0, 0.0); MAX_DOF],
+    };
 }
 
 /// The errors of building a [`Multibody`] from a list of bodies.
@@ -195,11 +209,19 @@ impl Multibody {
             }
             support_len[i] = len;
         }
+        let mut root_chain = 0;
+        while root_chain < dof
+            && matches!(bodies[root_chain].joint, JointKind::Prismatic { .. })
+            && bodies[root_chain].parent == root_chain.checked_sub(1)
+        {
+            root_chain += 1;
+        }
         Multibody {
             bodies,
             dof,
             support,
             support_len,
+            root_chain,
         }
     }
 
@@ -221,13 +243,35 @@ impl Multibody {
 
     /// Forward kinematics at `q`, spatial quantities about `reference_m`.
     pub fn kinematics_about(&self, q: &DofVector, reference_m: [f64; 2]) -> Kinematics {
-        let mut kin = Kinematics {
-            reference_m,
-            rotation: [[1.0, 0.0]; MAX_DOF],
-            origin_m: [[0.0; 2]; MAX_DOF],
-            com_m: [[0.0; 2]; MAX_DOF],
-            subspace: [Vector3::zeros(); MAX_DOF],
-        };
+        let mut kin = Kinematics::EMPTY;
+        self.kinematics_into(q, reference_m, &mut kin);
+        kin
+    }
+
+    /// Forward kinematics at `q`, spatial quantities about the end of the root chain of
+    /// prismatic joints (the hip on the robots), so the numbers stay small wherever the robot is.
+    pub fn kinematics(&self, q: &DofVector) -> Kinematics {
+        let mut kin = Kinematics::EMPTY;
+        self.kinematics_into(q, self.reference_point(q), &mut kin);
+        kin
+    }
+
+    /// The reference point [`Multibody::kinematics`] uses: where the root chain of prismatic
+    /// joints (no rotation, no offsets) puts its last body.
+    pub fn reference_point(&self, q: &DofVector) -> [f64; 2] {
+        let mut origin = [0.0; 2];
+        for i in 0..self.root_chain {
+            if let JointKind::Prismatic { axis } = self.bodies[i].joint {
+                origin[0] += q[i] * axis[0];
+                origin[1] += q[i] * axis[1];
+            }
+        }
+        origin
+    }
+
+    /// Forward kinematics into `kin`, without allocating or copying a result.
+    pub fn kinematics_into(&self, q: &DofVector, reference_m: [f64; 2], kin: &mut Kinematics) {
+        kin.reference_m = reference_m;
         let mut angle = [0.0; MAX_DOF];
         for i in 0..self.dof {
             let body = &self.bodies[i];
@@ -241,7 +285,7 @@ impl Multibody {
                     parent_rot[1] * v[0] + parent_rot[0] * v[1],
                 ]
             };
-            match body.joint {
+            let (c, s) = match body.joint {
                 JointKind::Prismatic { axis } => {
                     let d = rotate(axis);
                     angle[i] = parent_angle;
@@ -251,6 +295,7 @@ impl Multibody {
                         parent_origin[1] + q[i] * d[1],
                     ];
                     kin.subspace[i] = Vector3::new(0.0, d[0], d[1]);
+                    (parent_rot[0], parent_rot[1])
                 }
                 JointKind::Revolute { offset_m } => {
                     let o = rotate(offset_m);
@@ -263,37 +308,15 @@ impl Multibody {
                     let r = [origin[0] - reference_m[0], origin[1] - reference_m[1]];
                     // ω = −1 about `origin`: the reference point moves at ω × (ref − origin).
                     kin.subspace[i] = Vector3::new(-1.0, -r[1], r[0]);
+                    (c, s)
                 }
-            }
-            let [c, s] = kin.rotation[i];
+            };
             let [cx, cy] = body.com_m;
             kin.com_m[i] = [
                 kin.origin_m[i][0] + c * cx - s * cy,
                 kin.origin_m[i][1] + s * cx + c * cy,
             ];
         }
-        kin
-    }
-
-    /// Forward kinematics at `q`, spatial quantities about the first revolute joint's parent
-    /// origin (the hip on the robots).
-    pub fn kinematics(&self, q: &DofVector) -> Kinematics {
-        // The reference must not move with q inside one evaluation; any point works, the hip keeps
-        // the numbers small.
-        let mut origin = [0.0; 2];
-        for i in 0..self.dof {
-            if let JointKind::Prismatic { axis } = self.bodies[i].joint {
-                // Carriage chains of the robots are axis-aligned at the root; general trees only
-                // lose a little precision far from the origin.
-                if self.bodies[i].parent.is_none_or(|p| p + 1 == i) {
-                    origin[0] += q[i] * axis[0];
-                    origin[1] += q[i] * axis[1];
-                    continue;
-                }
-            }
-            break;
-        }
-        self.kinematics_about(q, origin)
     }
 
     /// Body `i`'s spatial inertia about the reference point, world axes.
@@ -337,11 +360,24 @@ impl Multibody {
         qd: &DofVector,
         gravity_m_s2: f64,
     ) -> (DofMatrix, DofVector) {
+        let mut mass = DofMatrix::zeros();
+        let mut bias = DofVector::zeros();
+        self.mass_matrix_and_bias_into(kin, qd, gravity_m_s2, &mut mass, &mut bias);
+        (mass, bias)
+    }
+
+    /// [`Multibody::mass_matrix_and_bias`] into caller-owned buffers.
+    pub fn mass_matrix_and_bias_into(
+        &self,
+        kin: &Kinematics,
+        qd: &DofVector,
+        gravity_m_s2: f64,
+        mass: &mut DofMatrix,
+        bias: &mut DofVector,
+    ) {
         let inertia = self.spatial_inertias(kin);
-        (
-            self.composite_rigid_body(kin, &inertia),
-            self.newton_euler(kin, &inertia, qd, None, gravity_m_s2),
-        )
+        *mass = self.composite_rigid_body(kin, &inertia);
+        *bias = self.newton_euler(kin, &inertia, qd, None, gravity_m_s2);
     }
 
     fn spatial_inertias(&self, kin: &Kinematics) -> [PlanarInertia; MAX_DOF] {
@@ -367,13 +403,10 @@ impl Multibody {
             }
             // The force that accelerates body i's subtree by joint i, seen by each ancestor joint.
             let f = ci.apply(&kin.subspace[i]);
-            h[(i, i)] = kin.subspace[i].dot(&f);
-            let mut j = self.bodies[i].parent;
-            while let Some(jj) = j {
-                let hij = kin.subspace[jj].dot(&f);
-                h[(i, jj)] = hij;
-                h[(jj, i)] = hij;
-                j = self.bodies[jj].parent;
+            for &j in self.support(i) {
+                let hij = kin.subspace[j].dot(&f);
+                h[(i, j)] = hij;
+                h[(j, i)] = hij;
             }
         }
         h

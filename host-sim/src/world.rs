@@ -16,12 +16,13 @@
 //! at the end of one sub-step serve the first kick of the next: one dynamics evaluation and one
 //! Cholesky factorization per sub-step. The Coriolis forces at the end are evaluated at the
 //! velocity extrapolated to `2 q̇½ − q̇ₙ`, which keeps the scheme second order (with `q̇½`
-//! instead, it is first order and the undamped swing gains 1.5 % of its energy in 10 s at the
-//! default step; with the extrapolation, 1.6e-6).
+//! instead, it is first order: at 0.2 ms steps an undamped swing gained 1.5 % of its energy in
+//! 10 s; with the extrapolation, 1.6e-6).
 //!
 //! Taking the damping implicitly makes the stiff friction regularisation and the critically damped
 //! contact stable for any effective mass (as MuJoCo's implicit damping and Drake's TAMSI do), so
-//! the step is set by accuracy and the explicit contact spring (`ω h ≪ 2`).
+//! the step is set by accuracy and the explicit contact spring (`ω h < 2`), see
+//! [`DEFAULT_SUBSTEPS`].
 //!
 //! Modes: [`Mode::Ground`], the robot on the sloped ground, free in x and z; [`Mode::Stand`],
 //! the hip held fixed in the air (the robot hanging on its boom), the legs swinging freely with no
@@ -93,9 +94,14 @@ pub struct WorldConfig {
     pub foot_clearance: FootClearance,
 }
 
-/// Sub-steps per 1 ms tick: 0.2 ms steps (see the crate's physics tests and benchmark for the
-/// accuracy and speed measured at this step).
-pub const DEFAULT_SUBSTEPS: u32 = 5;
+/// Sub-steps per 1 ms tick: one, a 1 ms step. The scheme is second order in free motion and
+/// first order through contact; at 1 ms a landing stays within 0.1 mm and 1.4 mrad of a 100×
+/// finer solution, an undamped 10 s swing keeps its energy to 8e-5, and the lightest contact
+/// (a 36 g effective mass at the foot) has `ω h ≈ 1`, inside the explicit-spring limit of 2
+/// (`tests/physics_*.rs`). This is what lets the simulator run at over 1000× real time
+/// (`benches/sim_step.rs`); 2–5 sub-steps halve to fifth the contact error where a study needs
+/// it.
+pub const DEFAULT_SUBSTEPS: u32 = 1;
 
 impl Default for WorldConfig {
     fn default() -> Self {
@@ -405,6 +411,10 @@ struct Evaluation {
     force: [f64; MAX_DOF],
     active: [ActiveContact; MAX_SITES],
     active_count: usize,
+    /// Scratch for the evaluation: kinematics, mass matrix, bias forces.
+    kinematics: Kinematics,
+    mass: DofMatrix,
+    bias: DofVector,
 }
 
 impl Evaluation {
@@ -424,6 +434,9 @@ impl Evaluation {
             },
         }; MAX_SITES],
         active_count: 0,
+        kinematics: Kinematics::EMPTY,
+        mass: DofMatrix::from_array_storage(nalgebra::ArrayStorage([[0.0; MAX_DOF]; MAX_DOF])),
+        bias: DofVector::from_array_storage(nalgebra::ArrayStorage([[0.0; MAX_DOF]; 1])),
     };
 }
 
@@ -451,15 +464,18 @@ impl Plant {
         out: &mut Evaluation,
     ) -> bool {
         let mb = &self.multibody;
-        let kin = mb.kinematics(q);
+        let kin = &mut out.kinematics;
+        mb.kinematics_into(q, mb.reference_point(q), kin);
+        let kin = &out.kinematics;
         if self.ground_mode && self.compass_gait {
-            self.update_clearance(&kin, book);
+            self.update_clearance(kin, book);
         }
-        let (mass, bias) = mb.mass_matrix_and_bias(&kin, qd_bias, self.gravity_m_s2);
+        let (mass, bias) = (&mut out.mass, &mut out.bias);
+        mb.mass_matrix_and_bias_into(kin, qd_bias, self.gravity_m_s2, mass, bias);
         // Symmetric, so the column-major storage reads as rows.
-        let mut system = mass.data.0;
+        let mut system = out.mass.data.0;
         for i in 0..MAX_DOF {
-            out.force[i] = -bias[i];
+            out.force[i] = -out.bias[i];
         }
         let half_h = 0.5 * h;
         for i in 0..MAX_DOF {
@@ -473,7 +489,7 @@ impl Plant {
             let t = self.ground.tangent();
             for k in 0..self.site_count {
                 let spec = self.sites[k];
-                let centre = mb.point_position(&kin, spec.body, spec.local_m);
+                let centre = mb.point_position(kin, spec.body, spec.local_m);
                 let distance = self.ground.signed_distance(centre);
                 let penetration_m = spec.radius_m - distance;
                 let report = &mut book.forces[k];
@@ -495,7 +511,7 @@ impl Plant {
                     centre[0] - spec.radius_m * n[0],
                     centre[1] - spec.radius_m * n[1],
                 ];
-                let jac = mb.point_jacobian(&kin, spec.body, bottom);
+                let jac = mb.point_jacobian(kin, spec.body, bottom);
                 let support = mb.support(spec.body);
                 let mut jn = [0.0; MAX_DOF];
                 let mut jt = [0.0; MAX_DOF];
@@ -540,14 +556,15 @@ impl Plant {
             }
         }
         // (Only the lower triangle of `system` is read from here on.)
-        // L D Lᵀ (no square roots; one division per column).
+        // L D Lᵀ (no square roots; one division per column); w = L D row by row.
         let l = &mut out.factor;
         let d = &mut out.diagonal;
         let inv = &mut out.inverse_diagonal;
+        let mut w = [[0.0; MAX_DOF]; MAX_DOF];
         for j in 0..MAX_DOF {
             let mut dj = system[j][j];
             for k in 0..j {
-                dj -= l[j][k] * l[j][k] * d[k];
+                dj -= w[j][k] * l[j][k];
             }
             if dj.is_nan() || dj <= 0.0 {
                 return false;
@@ -557,8 +574,9 @@ impl Plant {
             for i in j + 1..MAX_DOF {
                 let mut s = system[i][j];
                 for k in 0..j {
-                    s -= l[i][k] * l[j][k] * d[k];
+                    s -= w[i][k] * l[j][k];
                 }
+                w[i][j] = s;
                 l[i][j] = s * inv[j];
             }
         }

@@ -243,3 +243,44 @@ fn a_straight_swing_leg_passes_through_the_ground_with_compass_gait_clearance() 
         }
     }
 }
+
+#[test]
+fn the_contact_spring_is_inside_the_explicit_stability_limit_at_the_default_step() {
+    // The spring force is explicit: stable while h √(k / m_eff) < 2, with m_eff the effective
+    // mass of the robot along the ground normal at the contact point. Scan configurations of
+    // the free robot for the lightest foot and knee.
+    use footfall_sim::dynamics::{DofVector, Multibody};
+    let config = WorldConfig::default();
+    let h = config.substep_s();
+    let k = config.contact.stiffness_n_per_m;
+    let model = RobotModel::five_link();
+    let mb = Multibody::from_model(&model);
+    let mut lightest_kg = f64::INFINITY;
+    let steps = 24;
+    for a in 0..steps {
+        for b in 0..steps {
+            let hip = -1.6 + 3.2 * f64::from(a) / f64::from(steps - 1);
+            let knee = -0.5 + 3.0 * f64::from(b) / f64::from(steps - 1);
+            let mut q = DofVector::zeros();
+            q[1] = 0.4;
+            q[2] = hip;
+            q[3] = knee;
+            let kin = mb.kinematics(&q);
+            let m = mb.mass_matrix(&kin);
+            let inverse = m.try_inverse().unwrap();
+            for (body, local) in [(3, [0.0, -0.2]), (3, [0.0, 0.0])] {
+                let p = mb.point_position(&kin, body, local);
+                let j = mb.point_jacobian(&kin, body, p);
+                // Ground normal straight up (flat ground): the z row.
+                let jn = j.row(1).into_owned();
+                let inverse_mass = (&jn * &inverse * jn.transpose())[0];
+                lightest_kg = lightest_kg.min(1.0 / inverse_mass);
+            }
+        }
+    }
+    let omega_h = h * (k / lightest_kg).sqrt();
+    eprintln!(
+        "lightest effective mass at a foot or knee {lightest_kg:.4} kg: ω h = {omega_h:.2} at h = {h} s (stable below 2)"
+    );
+    assert!(omega_h < 1.5, "ω h = {omega_h}");
+}

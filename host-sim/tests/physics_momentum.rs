@@ -53,7 +53,7 @@ fn momentum_is_conserved_in_the_air_without_gravity() {
         );
         // The velocity-form integrator conserves momentum to its O(h²) error, not exactly.
         for i in 0..2 {
-            assert!(default[i] < 1e-4, "{}: {default:?}", model.name);
+            assert!(default[i] < 5e-4, "{}: {default:?}", model.name);
             assert!(
                 fine[i] < default[i] / 10.0,
                 "{}: second order, {fine:?} vs {default:?}",

@@ -62,9 +62,9 @@ fn energy_is_conserved_without_torque_or_damping() {
             "{}: swing energy {scale:.4} J; after 10 s relative drift {drift:.2e}, largest excursion {excursion:.2e}",
             model.name
         );
-        // Semi-implicit Euler keeps the energy error bounded (O(h)) rather than growing.
-        assert!(drift < 1e-3, "{}: drift {drift:e}", model.name);
-        assert!(excursion < 2e-3, "{}: excursion {excursion:e}", model.name);
+        // Second order: at the default 1 ms step the error stays below 1e-4 of the swing energy.
+        assert!(drift < 2e-4, "{}: drift {drift:e}", model.name);
+        assert!(excursion < 2e-4, "{}: excursion {excursion:e}", model.name);
     }
 }
 
@@ -208,12 +208,10 @@ fn the_work_of_the_torques_is_the_change_in_energy() {
         let mut moved = 0.0;
         for tick in 0..3000 {
             let t = tick as f64 * 1e-3;
-            let tau = [
-                0.8 * (7.0 * t).sin(),
-                0.3 * (11.0 * t).cos(),
-                -0.6 * (5.0 * t).sin(),
-                0.2 * (3.0 * t).sin(),
-            ];
+            // Gait-like: the legs swing in anti-phase at the paper's ω = 10 rad/s, within what
+            // gravity can hold (the shin's m g l_c is 0.15 N·m).
+            let (s, c) = (10.0 * t).sin_cos();
+            let tau = [0.4 * s, 0.1 * c, -0.4 * s, -0.1 * c];
             let before = world.state().q;
             world.step_tick(&tau).unwrap();
             let after = world.state().q;
@@ -230,6 +228,6 @@ fn the_work_of_the_torques_is_the_change_in_energy() {
             "{}: work {work:.5} J, energy gained {gained:.5} J, error {error:.2e} of the work done",
             model.name
         );
-        assert!(error < 2e-3, "{}: {error:e}", model.name);
+        assert!(error < 3e-4, "{}: {error:e}", model.name);
     }
 }
