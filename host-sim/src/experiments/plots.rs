@@ -439,7 +439,7 @@ impl Chart for ValuePlot<'_> {
             .configure_mesh()
             .disable_mesh()
             .x_desc("d (m)")
-            .y_desc("ḋ (m/s)")
+            .y_desc("ḋ = dd/dt (m/s)")
             .draw()
             .map_err(err)?;
         let (hx, hy) = (
@@ -502,7 +502,7 @@ impl Chart for ValuePlot<'_> {
                 .draw_series([Cross::new(at, 7, RED.stroke_width(3))])
                 .map_err(err)?
                 .label(format!(
-                    "max V = {v:.2} at d = {:.3} m, ḋ = {:.2} m/s",
+                    "max V = {v:.2} at d = {:.3} m, dd/dt = {:.2} m/s",
                     at.0, at.1
                 ))
                 .legend(|(x, y)| Cross::new((x + 8, y), 5, RED.stroke_width(3)));
@@ -515,7 +515,7 @@ impl Chart for ValuePlot<'_> {
                     WHITE.stroke_width(3),
                 )])
                 .map_err(err)?
-                .label(format!("fixed point x* = ({d:.3} m, {dd:.2} m/s)"))
+                .label(format!("fixed point x* = (d {d:.3} m, dd/dt {dd:.2} m/s)"))
                 .legend(|(x, y)| Circle::new((x + 8, y), 5, BLACK.stroke_width(2)));
         }
         chart
@@ -540,6 +540,7 @@ impl Chart for ValuePlot<'_> {
             .disable_mesh()
             .disable_x_axis()
             .y_desc("V")
+            .y_label_formatter(&|v| format!("{v:.2}"))
             .y_label_style((FONT, 13))
             .axis_desc_style((FONT, 14))
             .draw()

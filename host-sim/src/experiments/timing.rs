@@ -407,6 +407,14 @@ pub struct TimingArgs {
     pub no_plots: bool,
 }
 
+fn steps(n: u32) -> String {
+    if n == 1 {
+        "1 step".into()
+    } else {
+        format!("{n} steps")
+    }
+}
+
 // The default policy: seed 1, the paper's 150 trials.
 const DEFAULT_SEED: u64 = 1;
 const DEFAULT_TRIALS: u32 = 150;
@@ -502,8 +510,8 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
                 Walker::LearnedFiveLink => learn.model.clone(),
             };
             let what = match run.result.fell_at_s {
-                Some(t) => format!("fell after {} steps at {t:.1} s", run.result.steps),
-                None => format!("{} steps in {:.0} s", run.result.steps, end_s),
+                Some(t) => format!("fell after {} at {t:.1} s", steps(run.result.steps)),
+                None => format!("{} in {:.0} s", steps(run.result.steps), end_s),
             };
             written += plots::stick_figures(
                 &args.out.join(case.figure),
@@ -529,8 +537,8 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
         written += plots::save_time_plot(
             &TimePlot {
                 series: &series,
-                title: "Estimated walking frequency ω̂ with timing adaptation (Fig. 5)".into(),
-                y_desc: "ω̂ (rad/s)".into(),
+                title: "Estimated walking frequency with timing adaptation (Fig. 5)".into(),
+                y_desc: "estimated ω (rad/s)".into(),
             },
             &args.out.join("fig5-omega"),
         )?

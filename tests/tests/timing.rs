@@ -1,0 +1,30 @@
+//! Timing adaptation (Section II-B) in closed loop: the 3-link robot with the sinusoidal hip
+//! pattern on the simulator, as `footfall-sim timing` runs it.
+
+use std::f64::consts::PI;
+
+use footfall_sim::experiments::timing::walk_three_link;
+
+#[test]
+// Today: 1 step on 4°, then the robot falls at 4.8 s (and backwards within 1 s on 1°).
+#[ignore = "awaiting learner tuning (lead)"]
+fn the_three_link_robot_with_timing_adaptation_walks_50_steps_on_4_degrees() {
+    let run = walk_three_link(4f64.to_radians(), true, 60.0).unwrap();
+    let r = &run.result;
+    assert!(
+        r.steps >= 50,
+        "{} steps, {} at {:?} s",
+        r.steps,
+        r.outcome,
+        r.fell_at_s
+    );
+    assert!(r.distance_m > 0.0, "walks downhill: {} m", r.distance_m);
+    // Eqs. (1)-(2) settle at ω̂ = π/T for the step (half) period T the robot walks with.
+    let period_s = r.mean_step_period_s.unwrap();
+    let settled = PI / period_s;
+    assert!(
+        (f64::from(r.final_omega_rad_s) - settled).abs() < 0.05 * settled,
+        "ω̂ {} rad/s against π/T = {settled} rad/s",
+        r.final_omega_rad_s
+    );
+}
