@@ -14,19 +14,26 @@ vm_die() { vm_log "error: $*"; exit 1; }
 vm_now() { local t=$EPOCHREALTIME; printf '%s' "${t%???}"; }
 vm_elapsed() { awk -v a="$1" -v b="$(vm_now)" 'BEGIN { printf "%.2f", b - a }'; }
 
-# The vcan tests are built for an explicit target so that crt-static reaches the test binaries
-# (which then run in a guest without a C library) but not the build scripts and proc-macros.
+# How the vcan test binaries are built (FOOTFALL_HIL_LINK):
+#   static (default): for the explicit target $vm_target with crt-static, so the guest needs no C
+#     library; the explicit target keeps crt-static away from build scripts and proc-macros, and
+#     line tables only make compiling, the guest's 9p reads and backtraces under TCG cheaper.
+#   dynamic: for the host, sharing the build of the test stage; run-in-vm.sh copies the host's C
+#     library into the guest.
 vm_target=x86_64-unknown-linux-gnu
 
-# cargo test for the VM: static binaries of $vm_target, run through run-vcan.sh.
-#   vm_cargo_test -p PKG --features F --test T [--no-run] ...
-# Line tables only: panics and backtraces keep file:line, while compiling, linking, the 9p reads
-# of the binary and symbolising a backtrace under TCG all get cheaper than with full debuginfo.
+# cargo test through run-vcan.sh:  vm_cargo_test ARGS...  (e.g. "${vm_sel_base[@]}" --test T)
 vm_cargo_test() {
-	CARGO_PROFILE_TEST_DEBUG=${CARGO_PROFILE_TEST_DEBUG:-line-tables-only} \
-		RUSTFLAGS="${RUSTFLAGS:+$RUSTFLAGS }-C target-feature=+crt-static" \
-		CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER="$vm_here/run-vcan.sh" \
-		cargo test --locked --target "$vm_target" "$@"
+	local runner=CARGO_TARGET_${vm_target^^}_RUNNER
+	runner=${runner//-/_}
+	if [ "${FOOTFALL_HIL_LINK:-static}" = dynamic ]; then
+		env "$runner=$vm_here/run-vcan.sh" cargo test --locked "$@"
+	else
+		env "$runner=$vm_here/run-vcan.sh" \
+			CARGO_PROFILE_TEST_DEBUG="${CARGO_PROFILE_TEST_DEBUG:-line-tables-only}" \
+			RUSTFLAGS="${RUSTFLAGS:+$RUSTFLAGS }-C target-feature=+crt-static" \
+			cargo test --locked --target "$vm_target" "$@"
+	fi
 }
 
 # Reads cargo's --message-format=json on stdin; prints "TARGET-NAME<TAB>EXECUTABLE" per test binary.
@@ -41,4 +48,38 @@ for line in sys.stdin:
     if m.get("reason") == "compiler-artifact" and m.get("executable") and m["profile"]["test"]:
         print(m["target"]["name"] + "\t" + m["executable"])
 '
+}
+
+# The vcan tests of the workspace: each test target of a package that declares a feature named in
+# FOOTFALL_HIL_FEATURES (default "vcan vcan_tests") and is gated on it, by required-features in
+# Cargo.toml or by a crate-level #![cfg(... feature = "F" ...)] in its source. Sets
+#   vm_sel_list: lines "PACKAGE FEATURE TARGET"
+#   vm_sel_base: --workspace --features P/F,...  (one feature set for all: one build, no churn)
+#   vm_sel_tests: --test T ...
+vm_select() {
+	vm_sel_list=$(cd "$vm_repo" && cargo metadata --locked --no-deps --format-version 1 |
+		FEATURES="${FOOTFALL_HIL_FEATURES:-vcan vcan_tests}" python3 -c '
+import json, os, re, sys
+features = os.environ["FEATURES"].split()
+for p in json.load(sys.stdin)["packages"]:
+    declared = [f for f in features if f in p["features"]]
+    for t in p["targets"]:
+        if "test" not in t["kind"]:
+            continue
+        hil = [f for f in t.get("required-features", []) if f in declared]
+        if not hil:
+            with open(t["src_path"], encoding="utf-8") as src:
+                gates = " ".join(re.findall(r"^#!\[cfg\((.*)\)\]", src.read(), re.M))
+            hil = [f for f in declared if f"feature = \"{f}\"" in gates]
+        if hil:
+            print(p["name"], hil[0], t["name"])
+') || vm_die "cargo metadata failed"
+	[ -n "$vm_sel_list" ] || vm_die "no test target is gated on any of: ${FOOTFALL_HIL_FEATURES:-vcan vcan_tests}"
+	local pkg feature name features=
+	vm_sel_tests=()
+	while read -r pkg feature name; do
+		case ",$features," in *",$pkg/$feature,"*) ;; *) features=${features:+$features,}$pkg/$feature ;; esac
+		vm_sel_tests+=(--test "$name")
+	done <<<"$vm_sel_list"
+	vm_sel_base=(--workspace --features "$features")
 }

@@ -56,7 +56,8 @@ mkdir -p "$tmp/extra/etc/footfall"
 virtfs=()
 for i in "${!shares[@]}"; do
 	printf 'host%d %s\n' "$i" "${shares[$i]}" >>"$tmp/extra/etc/footfall/mounts"
-	virtfs+=(-virtfs "local,path=${shares[$i]},mount_tag=host$i,security_model=none,id=host$i")
+	# QEMU option values escape a comma by doubling it.
+	virtfs+=(-virtfs "local,path=${shares[$i]//,/,,},mount_tag=host$i,security_model=none,id=host$i")
 done
 {
 	printf 'cd %s || exit 125\n' "$(q "$cwd")"
@@ -108,7 +109,8 @@ pids+=($!)
 : >"$tmp/rc"
 
 set +e
-timeout -k 10 "${FOOTFALL_VM_TIMEOUT:-600}" qemu-system-x86_64 \
+# --foreground: QEMU stays in our process group, so Ctrl-C reaches it.
+timeout --foreground -k 10 "${FOOTFALL_VM_TIMEOUT:-600}" qemu-system-x86_64 \
 	-nodefaults -display none -no-reboot -accel "$accel" \
 	-m "${FOOTFALL_VM_MEM:-512M}" -smp "${FOOTFALL_VM_SMP:-2}" \
 	-kernel "$vm/vmlinux" -initrd "$tmp/initrd" \

@@ -43,9 +43,11 @@ check() {
 	want=
 }
 
-# The smoke test, built static; its path from cargo's JSON messages.
-echo "selftest: building vm_smoke (static, $vm_target)"
-bin=$(vm_cargo_test -p footfall-tests --features vcan --test vm_smoke --no-run --message-format=json |
+# The smoke test, built as hil.sh builds it (same features: no second build); its path from
+# cargo's JSON messages.
+vm_select
+echo "selftest: building vm_smoke (${FOOTFALL_HIL_LINK:-static})"
+bin=$(vm_cargo_test "${vm_sel_base[@]}" --test vm_smoke --no-run --message-format=json |
 	vm_executables | awk -F'\t' '$1 == "vm_smoke" { print $2 }' | tail -n 1)
 [ -n "$bin" ] || vm_die "cargo built no vm_smoke executable"
 
@@ -56,7 +58,7 @@ check "vm_smoke with FOOTFALL_VM_SELFTEST_FAIL=1 fails ($mode)" nonzero \
 	env FOOTFALL_VM_SELFTEST_FAIL=1 "$vm_here/run-vcan.sh" "$bin"
 want='^test result: FAILED\.|error: test failed'
 check "cargo test with FOOTFALL_VM_SELFTEST_FAIL=1 fails ($mode)" nonzero \
-	env FOOTFALL_VM_SELFTEST_FAIL=1 bash -c '. "$1/common.sh" && vm_cargo_test -p footfall-tests --features vcan --test vm_smoke' _ "$vm_here"
+	env FOOTFALL_VM_SELFTEST_FAIL=1 bash -c '. "$1/common.sh" && vm_select && vm_cargo_test "${vm_sel_base[@]}" --test vm_smoke' _ "$vm_here"
 
 if [ "$mode" = vm ]; then
 	# busybox-static, a dependency of the VM anyway, is the one static program at hand.

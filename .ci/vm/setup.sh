@@ -54,7 +54,6 @@ if [ -f "$VM_DIR/current" ]; then
 	cur="$VM_DIR/$(cat "$VM_DIR/current")"
 	if [ -f "$cur/stamp" ] && [ "$(cat "$cur/stamp")" = "$stamp" ] &&
 		[ -f "$cur/vmlinux" ] && [ -f "$cur/initramfs.cpio" ]; then
-		vm_log "VM ready in $cur ($(vm_elapsed "$started") s)"
 		printf '%s\n' "$cur"
 		exit 0
 	fi
