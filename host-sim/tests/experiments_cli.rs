@@ -271,3 +271,68 @@ fn timing_runs_the_six_walks_of_figs_3_4_and_12() {
     let out = sim().args(["timing", "--duration", "-1"]).output().unwrap();
     assert!(!out.status.success());
 }
+
+#[test]
+fn a_killed_learn_leaves_whole_files_and_resumes_to_the_same_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    let killed = dir.path().join("killed");
+    let mut child = std::process::Command::new(assert_cmd::cargo::cargo_bin("footfall-sim"))
+        .args([
+            "learn",
+            "--seeds",
+            "1",
+            "--trials",
+            "40",
+            "--no-plots",
+            "--out",
+        ])
+        .arg(&killed)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill it once the first checkpoint is there (or let it finish, if it is that fast).
+    let started = std::time::Instant::now();
+    while !killed.join("policy-1.bin").exists() && started.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    // A few more trials, so that the kill lands in the middle of the run.
+    std::thread::sleep(std::time::Duration::from_millis(30));
+    let _ = child.kill();
+    child.wait().unwrap();
+    // What is there is whole: the blob decodes, the records parse, nothing temporary counts.
+    let blob = std::fs::read(killed.join("policy-1.bin")).unwrap();
+    let loaded = params::decode(&blob, LearnConfig::paper().fingerprint(), Target::None).unwrap();
+    let records: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(killed.join("trials-1.json")).unwrap()).unwrap();
+    assert!(records["trials"].as_array().unwrap().len() >= loaded.trials as usize);
+
+    let out = learn_one_seed(&killed, 40);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let straight = dir.path().join("straight");
+    let out = learn_one_seed(&straight, 40);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(deterministic_part(&killed), deterministic_part(&straight));
+    assert_eq!(
+        std::fs::read(killed.join("policy-1.bin")).unwrap(),
+        std::fs::read(straight.join("policy-1.bin")).unwrap()
+    );
+}
+
+fn learn_one_seed(out: &Path, trials: u32) -> std::process::Output {
+    sim()
+        .args(["learn", "--seeds", "1", "--no-plots", "--trials"])
+        .arg(trials.to_string())
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap()
+}

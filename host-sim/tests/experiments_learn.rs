@@ -7,8 +7,8 @@ use std::path::Path;
 
 use footfall_firmware::params::{self, Contents, Target};
 use footfall_sim::experiments::learn::{
-    LearnConfig, LearnError, SeedRun, TrialOutcome, TrialSummary, learn_seed, policy_path,
-    records_path,
+    CheckpointWriter, LearnConfig, LearnError, SeedRun, TrialOutcome, TrialSummary, learn_seed,
+    policy_path, records_path,
 };
 
 fn records(run: &SeedRun) -> Vec<TrialSummary> {
@@ -171,4 +171,36 @@ fn trials_are_numbered_and_explore_as_eq_14_says() {
             t.outcome
         );
     }
+}
+
+#[test]
+fn the_checkpoint_writer_lands_the_newest_checkpoint_and_reports_a_failed_write() {
+    let config = LearnConfig::paper();
+    let dir = tempfile::tempdir().unwrap();
+    let writer = CheckpointWriter::new(dir.path());
+    let mut run = SeedRun::new(&config, 6).unwrap();
+    std::thread::scope(|scope| {
+        scope.spawn(|| writer.run());
+        for _ in 0..3 {
+            run.run_trial().unwrap();
+            writer.submit(run.checkpoint().unwrap()).unwrap();
+        }
+        writer.flush(6, 3).unwrap();
+        writer.close();
+    });
+    assert!(!writer.is_busy(6));
+    let resumed = resumed(&config, 6, dir.path());
+    assert_eq!(records(&resumed), records(&run));
+
+    // Into a directory that is not there: the write fails, and the learner hears of it.
+    let missing = dir.path().join("not").join("there");
+    let writer = CheckpointWriter::new(&missing);
+    std::thread::scope(|scope| {
+        scope.spawn(|| writer.run());
+        writer.submit(run.checkpoint().unwrap()).unwrap();
+        let err = writer.flush(6, 3).unwrap_err();
+        assert!(err.to_string().contains("not"), "{err}");
+        assert!(writer.submit(run.checkpoint().unwrap()).is_err());
+        writer.close();
+    });
 }

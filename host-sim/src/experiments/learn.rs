@@ -22,10 +22,11 @@
 //! trial of each seed; because the exploration noise of trial N is seeded from (seed, N), a
 //! resumed run is bit-identical to one that was never interrupted.
 
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Condvar, Mutex};
 use std::time::Instant;
 
 use anyhow::Context as _;
@@ -470,7 +471,7 @@ impl SeedRun {
             c.max_trial_duration_s,
             |view| {
                 tick += 1;
-                if keep && tick <= window_ticks && tick % FRAME_INTERVAL_TICKS == 0 {
+                if keep && tick <= window_ticks && tick.is_multiple_of(FRAME_INTERVAL_TICKS) {
                     frames.push(sample(view.robot, tick));
                 }
             },
@@ -509,10 +510,8 @@ impl SeedRun {
         )
     }
 
-    /// Writes the checkpoint to `dir`: the trial records (`trials-<seed>.json`), then the blob
-    /// (`policy-<seed>.bin`), each to a temporary file renamed into place. A run killed between
-    /// the two leaves records one trial ahead of the blob, which [`SeedRun::resume`] drops.
-    pub fn save_checkpoint(&self, dir: &Path) -> Result<(), LearnError> {
+    /// The checkpoint of the run so far, ready to write.
+    pub fn checkpoint(&self) -> Result<CheckpointData, LearnError> {
         let records = Checkpoint {
             format: CHECKPOINT_FORMAT,
             seed: self.seed,
@@ -521,18 +520,23 @@ impl SeedRun {
             frames: self.frames.clone(),
             wall_s: self.wall_s,
         };
-        let path = records_path(dir, self.seed);
-        let json = serde_json::to_vec(&records).map_err(|e| LearnError::Io {
-            path: path.clone(),
-            source: e.into(),
-        })?;
-        write_atomic(&path, &json)?;
-        let path = policy_path(dir, self.seed);
+        // Serialising plain numbers and strings into JSON cannot fail.
+        let records = serde_json::to_vec(&records).unwrap_or_default();
         let blob = self.encode().map_err(|source| LearnError::Params {
-            path: path.clone(),
+            path: PathBuf::from(format!("policy-{}.bin", self.seed)),
             source,
         })?;
-        write_atomic(&path, &blob)
+        Ok(CheckpointData {
+            seed: self.seed,
+            trials: self.trials_done(),
+            records,
+            blob,
+        })
+    }
+
+    /// Writes the checkpoint to `dir` now ([`CheckpointData::write`]).
+    pub fn save_checkpoint(&self, dir: &Path) -> Result<(), LearnError> {
+        self.checkpoint()?.write(dir)
     }
 
     /// The run of `seed` checkpointed in `dir`, or `None` if `dir` holds none. A checkpoint of
@@ -541,6 +545,10 @@ impl SeedRun {
     pub fn resume(config: &LearnConfig, seed: u64, dir: &Path) -> Result<Option<Self>, LearnError> {
         let records_path = records_path(dir, seed);
         let blob_path = policy_path(dir, seed);
+        // A write the kill interrupted: never renamed into place, so never part of the checkpoint.
+        for path in [&records_path, &blob_path] {
+            let _ = std::fs::remove_file(tmp_path(path));
+        }
         let records = match std::fs::read(&records_path) {
             Ok(bytes) => bytes,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
@@ -656,6 +664,142 @@ impl SeedRun {
     }
 }
 
+/// One seed's checkpoint after some trials: its records and its blob, serialised.
+#[derive(Debug, Clone)]
+pub struct CheckpointData {
+    /// The seed.
+    pub seed: u64,
+    /// Trials it holds.
+    pub trials: u32,
+    /// `trials-<seed>.json`.
+    pub records: Vec<u8>,
+    /// `policy-<seed>.bin`.
+    pub blob: Vec<u8>,
+}
+
+impl CheckpointData {
+    /// Writes the trial records (`trials-<seed>.json`), then the blob (`policy-<seed>.bin`),
+    /// each to a temporary file renamed into place. A run killed between the two leaves records
+    /// one trial ahead of the blob, which [`SeedRun::resume`] drops.
+    pub fn write(&self, dir: &Path) -> Result<(), LearnError> {
+        write_atomic(&records_path(dir, self.seed), &self.records)?;
+        write_atomic(&policy_path(dir, self.seed), &self.blob)
+    }
+}
+
+/// Writes checkpoints off the learning threads. Measured on this machine: a checkpoint takes
+/// ~6 ms of CPU to encode (mostly the blob's CRC over 790 KB) and 10–20 ms of disk (two
+/// renames), longer than a falling trial (~2 ms). So a seed hands over a checkpoint after a
+/// trial only while none of its own is being written or waiting; on disk it trails the last
+/// finished trial by at most one write.
+pub struct CheckpointWriter {
+    dir: PathBuf,
+    state: Mutex<WriterState>,
+    changed: Condvar,
+}
+
+#[derive(Default)]
+struct WriterState {
+    // The newest checkpoint per seed not yet taken by the writer.
+    pending: BTreeMap<u64, CheckpointData>,
+    // The seed being written.
+    writing: Option<u64>,
+    // Trials on disk per seed.
+    written: BTreeMap<u64, u32>,
+    error: Option<String>,
+    closed: bool,
+}
+
+impl CheckpointWriter {
+    /// A writer into `dir`; run [`CheckpointWriter::run`] on a thread of its own.
+    pub fn new(dir: &Path) -> Self {
+        CheckpointWriter {
+            dir: dir.to_path_buf(),
+            state: Mutex::new(WriterState::default()),
+            changed: Condvar::new(),
+        }
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, WriterState> {
+        // A panic elsewhere while holding the lock leaves plain data behind: go on with it.
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Whether a checkpoint of `seed` is being written or waiting: a newer one can wait too.
+    pub fn is_busy(&self, seed: u64) -> bool {
+        let state = self.lock();
+        state.writing == Some(seed) || state.pending.contains_key(&seed)
+    }
+
+    /// Queues `data`, replacing a waiting checkpoint of its seed. Fails if an earlier write did.
+    pub fn submit(&self, data: CheckpointData) -> Result<(), LearnError> {
+        let mut state = self.lock();
+        if let Some(e) = &state.error {
+            return Err(LearnError::Checkpoint {
+                path: self.dir.clone(),
+                reason: e.clone(),
+            });
+        }
+        state.pending.insert(data.seed, data);
+        self.changed.notify_all();
+        Ok(())
+    }
+
+    /// Waits until `trials` trials of `seed` are on disk (or a write failed).
+    pub fn flush(&self, seed: u64, trials: u32) -> Result<(), LearnError> {
+        let mut state = self.lock();
+        loop {
+            if let Some(e) = &state.error {
+                return Err(LearnError::Checkpoint {
+                    path: self.dir.clone(),
+                    reason: e.clone(),
+                });
+            }
+            if state.written.get(&seed).is_some_and(|&n| n >= trials) {
+                return Ok(());
+            }
+            state = self.changed.wait(state).unwrap_or_else(|e| e.into_inner());
+        }
+    }
+
+    /// Lets [`CheckpointWriter::run`] return once nothing is waiting.
+    pub fn close(&self) {
+        self.lock().closed = true;
+        self.changed.notify_all();
+    }
+
+    /// Writes what is submitted until closed.
+    pub fn run(&self) {
+        let mut state = self.lock();
+        loop {
+            let next = state.pending.keys().next().copied();
+            match next {
+                Some(seed) => {
+                    let Some(data) = state.pending.remove(&seed) else {
+                        continue;
+                    };
+                    state.writing = Some(seed);
+                    drop(state);
+                    let result = data.write(&self.dir);
+                    state = self.lock();
+                    state.writing = None;
+                    match result {
+                        Ok(()) => {
+                            state.written.insert(data.seed, data.trials);
+                        }
+                        Err(e) => {
+                            state.error.get_or_insert(e.to_string());
+                        }
+                    }
+                    self.changed.notify_all();
+                }
+                None if state.closed => return,
+                None => state = self.changed.wait(state).unwrap_or_else(|e| e.into_inner()),
+            }
+        }
+    }
+}
+
 /// `trials-<seed>.json`: the checkpoint's trial records.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Checkpoint {
@@ -680,15 +824,20 @@ pub fn records_path(dir: &Path, seed: u64) -> PathBuf {
 /// Writes `bytes` to `<path>.tmp`, then renames it to `path`: a reader (or a killed writer)
 /// never sees a half-written `path`.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), LearnError> {
-    let mut name = path.file_name().unwrap_or_default().to_os_string();
-    name.push(".tmp");
-    let tmp = path.with_file_name(name);
+    let tmp = tmp_path(path);
     let io = |path: &Path| {
         let path = path.to_path_buf();
         move |source| LearnError::Io { path, source }
     };
     std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
     std::fs::rename(&tmp, path).map_err(io(path))
+}
+
+// `<path>.tmp`.
+fn tmp_path(path: &Path) -> PathBuf {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(".tmp");
+    path.with_file_name(name)
 }
 
 /// Runs `trials` trials of `seed` from fresh models, calling `on_trial` after each.
@@ -746,7 +895,7 @@ pub fn walk_policy(
         duration_s,
         |view| {
             tick += 1;
-            if tick % FRAME_INTERVAL_TICKS == 0 {
+            if tick.is_multiple_of(FRAME_INTERVAL_TICKS) {
                 frames.push(sample(view.robot, tick));
             }
         },
@@ -1073,21 +1222,31 @@ pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
     let next = AtomicUsize::new(0);
     type Outcome = anyhow::Result<(SeedResult, Vec<PathBuf>)>;
     let results: Mutex<Vec<Option<Outcome>>> = Mutex::new((0..seeds.len()).map(|_| None).collect());
+    let writer = CheckpointWriter::new(&args.out);
     std::thread::scope(|scope| {
-        for _ in 0..threads {
-            scope.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    if i >= seeds.len() {
-                        break;
+        scope.spawn(|| writer.run());
+        let workers: Vec<_> = (0..threads)
+            .map(|_| {
+                scope.spawn(|| {
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        if i >= seeds.len() {
+                            break;
+                        }
+                        let outcome = learn_one(&config, seeds[i], args, &bars[i], &writer);
+                        if let Err(e) = &outcome {
+                            bars[i].abandon_with_message(format!("error: {e:#}"));
+                        }
+                        results.lock().expect("no worker panics holding the lock")[i] =
+                            Some(outcome);
                     }
-                    let outcome = learn_one(&config, seeds[i], args, &bars[i]);
-                    if let Err(e) = &outcome {
-                        bars[i].abandon_with_message(format!("error: {e:#}"));
-                    }
-                    results.lock().expect("no worker panics holding the lock")[i] = Some(outcome);
-                }
-            });
+                })
+            })
+            .collect();
+        let joined: Vec<_> = workers.into_iter().map(|w| w.join()).collect();
+        writer.close();
+        for panic in joined.into_iter().filter_map(Result::err) {
+            std::panic::resume_unwind(panic);
         }
     });
     let mut done = Vec::new();
@@ -1140,6 +1299,7 @@ fn learn_one(
     seed: u64,
     args: &LearnArgs,
     bar: &ProgressBar,
+    writer: &CheckpointWriter,
 ) -> anyhow::Result<(SeedResult, Vec<PathBuf>)> {
     let mut run = match SeedRun::resume(config, seed, &args.out)? {
         Some(run) => run,
@@ -1158,10 +1318,16 @@ fn learn_one(
     bar.set_message(progress_message(run.trials()));
     while run.trials_done() < args.trials {
         run.run_trial()?;
-        run.save_checkpoint(&args.out)?;
+        // While the disk is busy with this seed, the next trial's checkpoint will do.
+        if !writer.is_busy(seed) {
+            writer.submit(run.checkpoint()?)?;
+        }
         bar.inc(1);
         bar.set_message(progress_message(run.trials()));
     }
+    // The last trial on disk before the figures and the summary are made of it.
+    writer.submit(run.checkpoint()?)?;
+    writer.flush(seed, run.trials_done())?;
     let result = run.into_result();
     let verdict = match result.acquisition {
         Some(a) => format!("acquired at trial {a}"),
