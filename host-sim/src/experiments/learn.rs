@@ -1350,7 +1350,7 @@ fn progress_message(trials: &[TrialSummary]) -> String {
     let acquisition = acquisition_trial(trials, ACQUISITION_RUN)
         .map_or(String::new(), |a| format!(", acquired at {a}"));
     format!(
-        "{} steps, reward {:+.1}{acquisition}",
+        "last trial {} steps, reward {:+.1}{acquisition}",
         last.steps, last.reward
     )
 }

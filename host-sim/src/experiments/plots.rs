@@ -762,7 +762,6 @@ pub fn stick_figures(
         ground: true,
         width_px: 1200,
         title: Some(title),
-        ..RenderOptions::default()
     };
     let mut written = Vec::new();
     for ext in FORMATS {

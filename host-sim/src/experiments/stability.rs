@@ -216,7 +216,7 @@ impl FixedPointAnalysis {
 const STARTS: usize = 8;
 
 /// The fixed point of the learned map under the learned policy that the robot walks on:
-/// Newton's method from the centres of the [`STARTS`] trained value fields with the highest V̂,
+/// Newton's method from the centres of the eight trained value fields with the highest V̂,
 /// keeping the converged fixed point of highest V̂(x*) where the map and the policy are mostly
 /// trained. `None` if there is none (the map has no cycle where the value says walking goes on,
 /// e.g. an untrained policy).
@@ -318,7 +318,7 @@ pub fn load_models(
 /// `footfall-sim stability`: the fixed point of a learned policy's Poincaré map and eq. (21).
 #[derive(Debug, clap::Args)]
 pub struct StabilityArgs {
-    /// The parameter blob written by `learn` (policy-<seed>.bin; it must hold the map).
+    /// The parameter blob written by `learn` (policy-SEED.bin; it must hold the map).
     pub policy: PathBuf,
     /// The robot it was learned on: "five-link" or a robot file.
     #[arg(long, default_value = "five-link")]

@@ -280,7 +280,7 @@ fn walk<P: FootPlacement>(
         max_duration_s,
         |view| {
             tick += 1;
-            if tick % FRAME_INTERVAL_TICKS == 0 {
+            if tick.is_multiple_of(FRAME_INTERVAL_TICKS) {
                 frames.push(sample(view.robot, tick));
                 omega.push((f64::from(tick) * 1e-3, f64::from(view.omega_hat_rad_s)));
             }
@@ -392,7 +392,7 @@ pub fn table(results: &[TimingResult]) -> String {
 /// `footfall-sim timing`: Sections II-B and IV-B.
 #[derive(Debug, clap::Args)]
 pub struct TimingArgs {
-    /// The learned 5-link policy (a blob written by `learn`) [default: <out>/policy-1.bin,
+    /// The learned 5-link policy (a blob written by `learn`) [default: DIR/policy-1.bin,
     /// learned first with seed 1 and 150 trials if absent].
     #[arg(long, value_name = "FILE")]
     pub policy: Option<PathBuf>,
