@@ -4,9 +4,11 @@
 //! driven by the paper's PD servo (eq. 8: k = 2, stance knee 8, b = 0.05) towards the Table III
 //! pattern with the phase advancing at 10 rad/s: contacts open and close as in walking. The
 //! throughput criterion prints is ticks per second; the real-time factor is that divided by
-//! 1000. `cargo bench -p footfall-sim --bench sim_step`.
+//! 1000. On a machine shared with other work the wall time includes waiting for a core, so the
+//! bench ends with the real-time factor measured on the process's CPU time as well.
+//! `cargo bench -p footfall-sim --bench sim_step`.
 
-use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, Throughput, criterion_group};
 use footfall_firmware::trajectory::{FiveLinkPattern, stance_leg};
 use footfall_hal::robot::{JointMotors, read_sensors};
 use footfall_hal::types::{Joint, JointTorques};
@@ -100,5 +102,55 @@ fn bench(c: &mut Criterion) {
     group.finish();
 }
 
+/// This process's CPU time (user + system), s, from `/proc/self/stat` (Linux; fields 14 and 15
+/// in the kernel's fixed USER_HZ = 100 ticks per second). `None` elsewhere.
+fn process_cpu_time_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name, which may itself hold spaces.
+    let rest = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: u64 = fields.get(11)?.parse::<u64>().ok()? + fields.get(12)?.parse::<u64>().ok()?;
+    Some(ticks as f64 / 100.0)
+}
+
+/// The real-time factor from CPU time rather than wall time: on a machine shared with other
+/// work, wall time counts the time this process waited for a core.
+fn cpu_time_real_time_factor() {
+    let pattern = FiveLinkPattern::default();
+    let simulated_s = 600.0;
+    let Some(start_s) = process_cpu_time_s() else {
+        return;
+    };
+    let wall = std::time::Instant::now();
+    let mut ticks = 0u64;
+    while (ticks as f64) * 1e-3 < simulated_s {
+        let (model, config, initial) = start();
+        let mut world = World::new(model, config, initial).unwrap();
+        for _ in 0..TICKS_PER_ITERATION {
+            let s = world.state();
+            let q = [s.q[2], s.q[3], s.q[4], s.q[5]];
+            let qd = [s.qd[2], s.qd[3], s.qd[4], s.qd[5]];
+            let tau = pd_torques(&pattern, world.time_s(), &q, &qd);
+            world.step_tick(&tau).unwrap();
+        }
+        black_box(world.state());
+        ticks += TICKS_PER_ITERATION;
+    }
+    let wall_s = wall.elapsed().as_secs_f64();
+    let cpu_s = process_cpu_time_s().unwrap_or(start_s) - start_s;
+    println!(
+        "five_link_walking_pattern/world_step_tick: {simulated_s} s simulated in {cpu_s:.2} s of CPU \
+         ({wall_s:.2} s wall): {:.0}× real time on CPU time, {:.0}× on wall time, {:.0} ns CPU per tick",
+        simulated_s / cpu_s,
+        simulated_s / wall_s,
+        cpu_s / ticks as f64 * 1e9
+    );
+}
+
 criterion_group!(benches, bench);
-criterion_main!(benches);
+
+fn main() {
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+    cpu_time_real_time_factor();
+}

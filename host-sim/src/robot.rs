@@ -139,6 +139,8 @@ struct Readings {
     joints: [JointState; 4],
     contacts: [bool; 2],
     hip: HipPosition,
+    /// When they were taken: the simulated time.
+    stamp: Instant,
 }
 
 /// The simulated robot.
@@ -170,6 +172,7 @@ impl SimRobot {
                 joints: [JointState::default(); 4],
                 contacts: [false; 2],
                 hip: HipPosition::default(),
+                stamp: Instant::from_ticks(0),
             },
         };
         robot.sample();
@@ -282,6 +285,7 @@ impl SimRobot {
             joints,
             contacts,
             hip,
+            stamp: self.stamp(),
         };
     }
 }
@@ -302,7 +306,7 @@ impl JointEncoders for SimRobot {
         }
         Ok(Sample {
             value: self.readings.joints[joint.index()],
-            stamp: self.stamp(),
+            stamp: self.readings.stamp,
         })
     }
 }
@@ -311,7 +315,7 @@ impl FootContacts for SimRobot {
     fn read_contact(&mut self, leg: Leg) -> Result<Sample<bool>, SimError> {
         Ok(Sample {
             value: self.readings.contacts[leg.index()],
-            stamp: self.stamp(),
+            stamp: self.readings.stamp,
         })
     }
 }
@@ -320,7 +324,7 @@ impl Boom for SimRobot {
     fn read_hip(&mut self) -> Result<Sample<HipPosition>, SimError> {
         Ok(Sample {
             value: self.readings.hip,
-            stamp: self.stamp(),
+            stamp: self.readings.stamp,
         })
     }
 }
@@ -328,7 +332,8 @@ impl Boom for SimRobot {
 impl JointMotors for SimRobot {
     fn set_torques(&mut self, torques: &JointTorques) -> Result<(), SimError> {
         let mut command = [0.0; 4];
-        for joint in Joint::ALL {
+        // The HAL ignores torques of absent joints (a 3-link robot's knees).
+        for &joint in self.world.model().topology().joints() {
             let t = f64::from(torques.get(joint));
             if !t.is_finite() {
                 self.commanded = None;
@@ -348,6 +353,6 @@ impl JointMotors for SimRobot {
 
 impl footfall_hal::robot::Robot for SimRobot {
     fn now(&self) -> Instant {
-        self.stamp()
+        self.readings.stamp
     }
 }
