@@ -4,9 +4,12 @@
 //! same `footfall-hal` traits the controller runs against on the real robot.
 //!
 //! - [`model`]: the robot description (Tables I and II built in, TOML files for others).
-//! - [`dynamics`]: equations of motion of a planar tree of rigid links (mass matrix and bias forces).
-//! - [`contact`]: the ground plane with slope, compliant normal force, regularised Coulomb friction.
-//! - [`world`]: the state, the fixed-step integrator with sub-steps per control tick, stand mode.
+//! - [`dynamics`]: equations of motion of a planar tree of rigid links: composite-rigid-body mass
+//!   matrix, Newton–Euler bias forces, point Jacobians.
+//! - [`contact`]: the ground plane with slope, Hunt–Crossley normal force, regularised Coulomb
+//!   friction, and why the parameters are what they are.
+//! - [`world`]: the state, the kick–drift–kick integrator with implicit damping (fixed step,
+//!   torques held over each 1 ms tick), stand mode, swing-foot clearance, energy and momentum.
 //! - [`robot`]: the simulated robot behind the HAL traits: torque limits, encoders, foot switches, boom.
 //! - [`scenario`]: scenario files (robot, mode, slope, initial state, controller, sensors).
 //! - [`trace`]: the CSV trajectory log.
