@@ -83,13 +83,12 @@ fn the_fixed_point_and_eq_21_match_the_taught_linear_closed_loop() {
     assert!((f64::from(x[0]) - X_STAR[0]).abs() < 1e-3, "x* = {x:?}");
     assert!((f64::from(x[1]) - X_STAR[1]).abs() < 5e-3, "x* = {x:?}");
     let (j, moduli) = reference();
-    for r in 0..2 {
-        for c in 0..2 {
+    for (r, row) in j.iter().enumerate() {
+        for (c, taught) in row.iter().enumerate() {
             let got = f64::from(found.jacobian.j[(r, c)]);
             assert!(
-                (got - j[r][c]).abs() < 0.02,
-                "J[{r}][{c}] = {got}, taught {}",
-                j[r][c]
+                (got - taught).abs() < 0.02,
+                "J[{r}][{c}] = {got}, taught {taught}"
             );
         }
     }

@@ -1245,7 +1245,7 @@ pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
             .collect();
         let joined: Vec<_> = workers.into_iter().map(|w| w.join()).collect();
         writer.close();
-        for panic in joined.into_iter().filter_map(Result::err) {
+        if let Some(panic) = joined.into_iter().find_map(Result::err) {
             std::panic::resume_unwind(panic);
         }
     });
