@@ -191,9 +191,10 @@ impl Chart for RewardPlot<'_> {
 // ---------------------------------------------------------------------------------------------
 // Fig. 13: |λ| per trial
 
-/// Fig. 13: per trial, the eigenvalue moduli of eq. (21), averaged over the seeds (thick), and
-/// every seed's largest modulus (thin; a filled dot where J was taken at a fixed point, an open
-/// one at the mean section state).
+/// Fig. 13: per trial, the eigenvalue moduli of eq. (21) averaged over the seeds, each seed at
+/// its latest estimate (thick; from the first trial every seed has one), and every seed's
+/// largest modulus (thin; a filled dot where J was taken at a fixed point, an open one at the
+/// mean section state).
 pub struct EigenvaluePlot<'a> {
     /// The seeds' runs.
     pub results: &'a [SeedResult],
@@ -264,7 +265,9 @@ impl Chart for EigenvaluePlot<'_> {
                 }))
                 .map_err(err)?;
         }
-        // Means over the seeds that have an estimate at that trial.
+        // Means over the seeds, each at its latest estimate: a trial without one (a fall far
+        // from the learned states) leaves the seed's map as the previous estimate saw it. A
+        // mean over whichever seeds happen to have one would jump with the subset.
         for (k, (color, name)) in [
             (BLACK, "mean |λ₁|"),
             (RGBColor(0x80, 0x80, 0x80), "mean |λ₂|"),
@@ -272,19 +275,19 @@ impl Chart for EigenvaluePlot<'_> {
         .into_iter()
         .enumerate()
         {
+            let mut latest: Vec<Option<f64>> = vec![None; self.results.len()];
             let mean: Vec<(f64, f64)> = (0..trials)
                 .filter_map(|n| {
-                    let vals: Vec<f64> = self
-                        .results
-                        .iter()
-                        .filter_map(|r| r.trials.get(n).and_then(|t| t.stability))
-                        .map(|s| f64::from(s.moduli[k]))
-                        .filter(|v| v.is_finite())
-                        .collect();
-                    (!vals.is_empty()).then(|| {
+                    for (slot, r) in latest.iter_mut().zip(self.results) {
+                        if let Some(s) = r.trials.get(n).and_then(|t| t.stability) {
+                            *slot = Some(f64::from(s.moduli[k]));
+                        }
+                    }
+                    let all: Option<Vec<f64>> = latest.iter().copied().collect();
+                    all.filter(|v| !v.is_empty()).map(|v| {
                         (
                             (n + 1) as f64,
-                            (vals.iter().sum::<f64>() / vals.len() as f64).min(LAMBDA_AXIS_MAX),
+                            (v.iter().sum::<f64>() / v.len() as f64).min(LAMBDA_AXIS_MAX),
                         )
                     })
                 })
