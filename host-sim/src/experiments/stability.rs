@@ -417,9 +417,14 @@ pub fn describe(a: &FixedPointAnalysis) -> String {
         x[0], x[1], a.report.residual, a.report.iterations, a.start[0], a.start[1], a.value
     ));
     line(format!(
-        "u* = clamp(A(x*)) = {:+.4} rad; {:.0} % of the map's activation at (x*, u*) from trained fields",
+        "u* = clamp(A(x*)) = {:+.4} rad; {:.0} % of the map's activation at (x*, u*) from trained fields{}",
         j.action_rad,
-        100.0 * a.map_support
+        100.0 * a.map_support,
+        if a.map_support < MIN_SUPPORT {
+            " (mostly untrained: J there says little)"
+        } else {
+            ""
+        }
     ));
     line(format!(
         "∂f/∂x = [[{:+.4}, {:+.4}], [{:+.4}, {:+.4}]]   ∂f/∂u = [{:+.4}, {:+.4}]   ∂u/∂x = [{:+.4}, {:+.4}]",
