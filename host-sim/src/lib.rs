@@ -3,6 +3,7 @@
 //! The simulator of the paper's 3-link and 5-link bipeds on a boom (f64 physics), behind the
 //! same `footfall-hal` traits the controller runs against on the real robot.
 //!
+//! - [`can_node`]: the simulator on a CAN bus as the drives and the boom board (`docs/protocol.md`).
 //! - [`model`]: the robot description (Tables I and II built in, TOML files for others).
 //! - [`dynamics`]: equations of motion of a planar tree of rigid links: composite-rigid-body mass
 //!   matrix, Newton–Euler bias forces, point Jacobians.
@@ -16,6 +17,7 @@
 //! - [`experiments`]: closed-loop trials of the firmware controller, learning, timing, stability.
 //! - [`render`]: stick figures on the slope (the paper's Figs. 3, 4, 8, 12).
 
+pub mod can_node;
 pub mod contact;
 pub mod dynamics;
 pub mod experiments;

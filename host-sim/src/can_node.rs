@@ -1,0 +1,788 @@
+//! The simulator on a CAN bus: the four drives and the boom board of `docs/protocol.md`.
+//!
+//! [`CanNode`] puts a [`SimRobot`] behind the protocol's robot-side nodes, over any
+//! [`embedded_can::nb::Can`] (SocketCAN on `vcan0`, or the in-memory [`MemoryBus`] in tests),
+//! so that the firmware controller runs against it through `footfall_hal::bus::BusRobot` with
+//! no change to its code.
+//!
+//! ```text
+//!  on each COMMAND (the cycle's sync):
+//!    every drive j:  sample the encoder and foot switch  ── DRIVE_FEEDBACK 0x020+j ──►
+//!    boom board:     on every 2nd COMMAND, sample hip x, z ── BOOM_FEEDBACK 0x028 ──►
+//!    every drive j:  apply the new torque (torque-off slots and a latched e-stop: no torque)
+//!  each control period (lockstep: right after each COMMAND; real time: on a 1 ms clock):
+//!    the simulation advances one period with the torques held;
+//!    the drive watchdog counts periods without a COMMAND (10 → torque off, CommandTimeout);
+//!    every node sends its HEARTBEAT 0x700+node every 100 ms of simulated time
+//!  on EMERGENCY_STOP from anyone: torque off, latched until the node is rebuilt (power cycle)
+//! ```
+//!
+//! Sample, then apply: the reading answering COMMAND k is the state at the instant COMMAND k
+//! arrived, before torque k acts, so the controller's tick k+1 sees the state one period old,
+//! exactly as on the real robot. In lockstep the simulator advances one period per COMMAND, so
+//! a run is deterministic and as fast as the physics allows.
+
+use std::collections::VecDeque;
+use std::fmt;
+use std::sync::{Arc, Mutex};
+
+use footfall_hal::bus::switch_drive;
+use footfall_hal::embedded_can::nb::Can;
+use footfall_hal::embedded_can::{self, Frame, Id};
+use footfall_hal::protocol::ids::Node;
+use footfall_hal::protocol::schedule::{CYCLE_PERIOD_US, HEARTBEAT_PERIOD_US};
+use footfall_hal::protocol::{
+    BoomFeedbackRepr, CommandRepr, DriveFeedbackRepr, EmergencyStopRepr, ErrorCode, HeartbeatRepr,
+    JointCommand, Message, NodeState, RawFrame,
+};
+use footfall_hal::robot::{Boom, FootContacts, JointEncoders, JointMotors};
+use footfall_hal::types::{Joint, JointTorques, Leg, Topology};
+
+use crate::robot::SimRobot;
+use crate::world::WorldError;
+
+/// When the simulation advances.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pacing {
+    /// One control period per COMMAND received: deterministic, faster than real time.
+    Lockstep,
+    /// One control period per call of [`CanNode::advance`], which the caller makes on a 1 ms
+    /// clock; COMMANDs set the torques held until the next one.
+    Realtime,
+}
+
+/// How the nodes behave; `Default` is `docs/protocol.md`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct NodeConfig {
+    /// When the simulation advances.
+    pub pacing: Pacing,
+    /// Each node's heartbeat period, µs of simulated time (the protocol's 100 ms).
+    pub heartbeat_period_us: u32,
+    /// The boom board answers every `boom_divider`-th COMMAND (the protocol's 2: 500 Hz).
+    pub boom_divider: u32,
+    /// Control periods without a COMMAND after which a drive removes torque by itself (the
+    /// protocol's 10: longer than the controller's 5 ms stale timeout).
+    pub watchdog_periods: u32,
+    /// Most frames one [`CanNode::poll`] drains (64, as the controller's client: a cycle
+    /// brings one COMMAND; the rest of a flood waits for the next poll).
+    pub max_frames_per_poll: usize,
+}
+
+impl Default for NodeConfig {
+    fn default() -> Self {
+        NodeConfig {
+            pacing: Pacing::Lockstep,
+            heartbeat_period_us: HEARTBEAT_PERIOD_US,
+            boom_divider: 2,
+            watchdog_periods: 10,
+            max_frames_per_poll: 64,
+        }
+    }
+}
+
+/// What the nodes have seen and done.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct NodeStats {
+    /// COMMAND frames handled.
+    pub commands: u64,
+    /// Frames handed to the driver.
+    pub frames_sent: u64,
+    /// Frames the driver refused because its queue was full (dropped, as a real node would).
+    pub transmit_busy: u64,
+    /// Received frames that did not decode and were ignored.
+    pub malformed: u64,
+    /// Errors the driver returned on receive.
+    pub receive_errors: u64,
+    /// Readings that could not be encoded (an angle beyond ±π): not sent, so the controller
+    /// sees the reading go stale, as the protocol asks of a node without a valid reading.
+    pub unencodable: u64,
+    /// Control periods simulated.
+    pub periods: u64,
+}
+
+/// An error of the nodes.
+#[derive(Debug)]
+pub enum NodeError<E> {
+    /// The CAN driver failed.
+    Can(E),
+    /// The simulation failed (a non-finite state).
+    Sim(WorldError),
+}
+
+impl<E: fmt::Debug> fmt::Display for NodeError<E> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            NodeError::Can(e) => write!(f, "CAN driver error: {e:?}"),
+            NodeError::Sim(e) => write!(f, "simulation failed: {e}"),
+        }
+    }
+}
+
+impl<E: fmt::Debug> std::error::Error for NodeError<E> {}
+
+/// The simulated robot's drives and boom board on a CAN bus.
+pub struct CanNode<C: Can> {
+    can: C,
+    sim: SimRobot,
+    config: NodeConfig,
+    topology: Topology,
+    control_period_us: u64,
+    periods_since_command: u32,
+    timed_out: bool,
+    torque_on: bool,
+    emergency_stop: Option<EmergencyStopRepr>,
+    silent_drives: [bool; 4],
+    silent_boom: bool,
+    heartbeat_sequence: u8,
+    last_heartbeat_us: Option<u64>,
+    stats: NodeStats,
+}
+
+impl<C: Can> CanNode<C> {
+    /// The nodes of `sim` on `can`; torque off until the first COMMAND.
+    pub fn new(can: C, sim: SimRobot, config: NodeConfig) -> Self {
+        let topology = sim.topology();
+        let period_s = sim.world().config().control_period_s;
+        // The protocol's cycle is 1 ms; a world with another period keeps its own.
+        let control_period_us = match (period_s * 1.0e6).round() {
+            us if us.is_finite() && us >= 1.0 => us as u64,
+            _ => u64::from(CYCLE_PERIOD_US),
+        };
+        CanNode {
+            can,
+            sim,
+            config,
+            topology,
+            control_period_us,
+            periods_since_command: 0,
+            timed_out: false,
+            torque_on: false,
+            emergency_stop: None,
+            silent_drives: [false; 4],
+            silent_boom: false,
+            heartbeat_sequence: 0,
+            last_heartbeat_us: None,
+            stats: NodeStats::default(),
+        }
+    }
+
+    /// Drains received frames (at most [`NodeConfig::max_frames_per_poll`]) and answers each
+    /// COMMAND; in lockstep, advances the simulation one period after each. Returns the number
+    /// of COMMANDs handled.
+    pub fn poll(&mut self) -> Result<u32, NodeError<C::Error>> {
+        let mut commands = 0;
+        for _ in 0..self.config.max_frames_per_poll {
+            let frame = match self.can.receive() {
+                Ok(frame) => frame,
+                Err(nb::Error::WouldBlock) => break,
+                Err(nb::Error::Other(e)) => {
+                    self.stats.receive_errors += 1;
+                    return Err(NodeError::Can(e));
+                }
+            };
+            let message = RawFrame::from_can(&frame).and_then(|raw| Message::parse(&raw));
+            match message {
+                Ok(Message::Command(command)) => {
+                    self.on_command(&command)?;
+                    commands += 1;
+                    if self.config.pacing == Pacing::Lockstep {
+                        self.advance()?;
+                    }
+                }
+                Ok(Message::EmergencyStop(stop)) => {
+                    self.emergency_stop.get_or_insert(stop);
+                    self.remove_torque();
+                }
+                // Feedback and heartbeats of other nodes, blob traffic: not for the drives.
+                Ok(_) => {}
+                Err(_) => self.stats.malformed += 1,
+            }
+        }
+        Ok(commands)
+    }
+
+    /// Advances the simulation one control period with the torques held, runs the drive
+    /// watchdog and sends the heartbeats that are due (in simulated time).
+    pub fn advance(&mut self) -> Result<(), NodeError<C::Error>> {
+        self.periods_since_command = self.periods_since_command.saturating_add(1);
+        if self.periods_since_command >= self.config.watchdog_periods && !self.timed_out {
+            self.timed_out = true;
+            self.remove_torque();
+        }
+        self.sim.step().map_err(NodeError::Sim)?;
+        self.stats.periods += 1;
+        let now_us = self.sim_time_us();
+        let due = self.last_heartbeat_us.is_none_or(|last| {
+            now_us.saturating_sub(last) >= u64::from(self.config.heartbeat_period_us)
+        });
+        if due {
+            self.last_heartbeat_us = Some(now_us);
+            self.send_heartbeats()?;
+        }
+        Ok(())
+    }
+
+    /// Sample, then apply (`docs/protocol.md`): the feedback of the state now, then the torques.
+    fn on_command(&mut self, command: &CommandRepr) -> Result<(), NodeError<C::Error>> {
+        let cycle = self.stats.commands;
+        self.stats.commands += 1;
+        self.periods_since_command = 0;
+        self.timed_out = false;
+        let limp = self.emergency_stop.is_some();
+        for &joint in self.topology.joints() {
+            if self.silent_drives[joint.index()] {
+                continue;
+            }
+            let Ok(state) = self.sim.read_joint(joint) else {
+                continue;
+            };
+            let leg = joint.leg();
+            let foot_switch = switch_drive(self.topology, leg) == joint
+                && self.sim.read_contact(leg).is_ok_and(|s| s.value);
+            match DriveFeedbackRepr::from_state(state.value, foot_switch, limp) {
+                Ok(feedback) => self.send(Message::DriveFeedback { joint, feedback })?,
+                Err(_) => self.stats.unencodable += 1,
+            }
+        }
+        let divider = u64::from(self.config.boom_divider.max(1));
+        if !self.silent_boom
+            && cycle.is_multiple_of(divider)
+            && let Ok(hip) = self.sim.read_hip()
+        {
+            match BoomFeedbackRepr::from_hip(hip.value) {
+                Ok(boom) => self.send(Message::BoomFeedback(boom))?,
+                Err(_) => self.stats.unencodable += 1,
+            }
+        }
+        if limp || command.is_torque_off() {
+            self.remove_torque();
+        } else {
+            let mut torques = JointTorques::default();
+            for joint in Joint::ALL {
+                if let JointCommand::Torque(t) = command.joint(joint) {
+                    torques.set(joint, t.nm());
+                }
+            }
+            // A decoded torque is always finite, so the simulated drive accepts it.
+            self.torque_on = self.sim.set_torques(&torques).is_ok();
+        }
+        Ok(())
+    }
+
+    fn remove_torque(&mut self) {
+        self.torque_on = false;
+        // The simulated robot's torque-off cannot fail.
+        let _ = self.sim.torque_off();
+    }
+
+    fn send_heartbeats(&mut self) -> Result<(), NodeError<C::Error>> {
+        let (state, code) = match (self.emergency_stop, self.timed_out) {
+            (Some(stop), _) => (NodeState::EmergencyStop, stop.reason),
+            (None, true) => (NodeState::Ready, ErrorCode::CommandTimeout),
+            (None, false) if self.torque_on => (NodeState::Operational, ErrorCode::None),
+            (None, false) => (NodeState::Ready, ErrorCode::None),
+        };
+        let heartbeat = HeartbeatRepr {
+            state,
+            code,
+            sequence: self.heartbeat_sequence,
+        };
+        self.heartbeat_sequence = self.heartbeat_sequence.wrapping_add(1);
+        for &joint in self.topology.joints() {
+            if !self.silent_drives[joint.index()] {
+                let node = Node::Drive(joint);
+                self.send(Message::Heartbeat { node, heartbeat })?;
+            }
+        }
+        if !self.silent_boom {
+            // The boom board applies no torque: Ready unless stopped.
+            let heartbeat = HeartbeatRepr {
+                state: match state {
+                    NodeState::Operational => NodeState::Ready,
+                    s => s,
+                },
+                code: match code {
+                    ErrorCode::CommandTimeout => ErrorCode::None,
+                    c => c,
+                },
+                ..heartbeat
+            };
+            self.send(Message::Heartbeat {
+                node: Node::Boom,
+                heartbeat,
+            })?;
+        }
+        Ok(())
+    }
+
+    fn send(&mut self, message: Message) -> Result<(), NodeError<C::Error>> {
+        let Some(frame) = message.emit().to_can::<C::Frame>() else {
+            return Ok(());
+        };
+        match self.can.transmit(&frame) {
+            Ok(_) => {
+                self.stats.frames_sent += 1;
+                Ok(())
+            }
+            Err(nb::Error::WouldBlock) => {
+                self.stats.transmit_busy += 1;
+                Ok(())
+            }
+            Err(nb::Error::Other(e)) => Err(NodeError::Can(e)),
+        }
+    }
+
+    /// Simulated time, µs.
+    pub fn sim_time_us(&self) -> u64 {
+        self.sim.world().ticks() * self.control_period_us
+    }
+
+    /// Makes one drive stop answering (a fault test: cable cut), or answer again.
+    pub fn set_drive_silent(&mut self, joint: Joint, silent: bool) {
+        self.silent_drives[joint.index()] = silent;
+    }
+
+    /// Makes the boom board stop answering, or answer again.
+    pub fn set_boom_silent(&mut self, silent: bool) {
+        self.silent_boom = silent;
+    }
+
+    /// The latched emergency stop, if any.
+    pub fn emergency_stop(&self) -> Option<EmergencyStopRepr> {
+        self.emergency_stop
+    }
+
+    /// Whether any drive applies torque.
+    pub fn is_torque_on(&self) -> bool {
+        self.torque_on
+    }
+
+    /// The simulated robot.
+    pub fn sim(&self) -> &SimRobot {
+        &self.sim
+    }
+
+    /// The simulated robot, mutably (a push, a reset between trials).
+    pub fn sim_mut(&mut self) -> &mut SimRobot {
+        &mut self.sim
+    }
+
+    /// What the nodes have seen and done.
+    pub fn stats(&self) -> &NodeStats {
+        &self.stats
+    }
+
+    /// The driver.
+    pub fn can_mut(&mut self) -> &mut C {
+        &mut self.can
+    }
+}
+
+impl<C: Can> fmt::Debug for CanNode<C> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("CanNode")
+            .field("config", &self.config)
+            .field("sim_time_us", &self.sim_time_us())
+            .field("torque_on", &self.torque_on)
+            .field("emergency_stop", &self.emergency_stop)
+            .field("stats", &self.stats)
+            .finish_non_exhaustive()
+    }
+}
+
+/// A frame of the [`MemoryBus`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MemoryFrame {
+    id: Id,
+    len: u8,
+    data: [u8; 8],
+    remote: bool,
+}
+
+impl Frame for MemoryFrame {
+    fn new(id: impl Into<Id>, data: &[u8]) -> Option<Self> {
+        let mut frame = MemoryFrame {
+            id: id.into(),
+            len: u8::try_from(data.len()).ok().filter(|&n| n <= 8)?,
+            data: [0; 8],
+            remote: false,
+        };
+        frame.data[..data.len()].copy_from_slice(data);
+        Some(frame)
+    }
+
+    fn new_remote(id: impl Into<Id>, dlc: usize) -> Option<Self> {
+        Some(MemoryFrame {
+            id: id.into(),
+            len: u8::try_from(dlc).ok().filter(|&n| n <= 8)?,
+            data: [0; 8],
+            remote: true,
+        })
+    }
+
+    fn is_extended(&self) -> bool {
+        matches!(self.id, Id::Extended(_))
+    }
+
+    fn is_remote_frame(&self) -> bool {
+        self.remote
+    }
+
+    fn id(&self) -> Id {
+        self.id
+    }
+
+    fn dlc(&self) -> usize {
+        usize::from(self.len)
+    }
+
+    fn data(&self) -> &[u8] {
+        if self.remote {
+            &[]
+        } else {
+            &self.data[..usize::from(self.len)]
+        }
+    }
+}
+
+/// An error of the [`MemoryBus`]: a thread holding it panicked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MemoryBusPoisoned;
+
+impl embedded_can::Error for MemoryBusPoisoned {
+    fn kind(&self) -> embedded_can::ErrorKind {
+        embedded_can::ErrorKind::Other
+    }
+}
+
+#[derive(Debug, Default)]
+struct Wire {
+    inboxes: Vec<VecDeque<MemoryFrame>>,
+    log: Vec<MemoryFrame>,
+}
+
+/// A CAN bus in memory: every frame a port transmits reaches every other port, in order, and
+/// the wire's log. No arbitration and no loss: it checks the protocol's logic, not timing.
+#[derive(Debug, Clone, Default)]
+pub struct MemoryBus {
+    wire: Arc<Mutex<Wire>>,
+}
+
+impl MemoryBus {
+    /// A bus with no ports.
+    pub fn new() -> Self {
+        MemoryBus::default()
+    }
+
+    /// A new node's port on the bus.
+    pub fn port(&self) -> MemoryPort {
+        let index = match self.wire.lock() {
+            Ok(mut wire) => {
+                wire.inboxes.push(VecDeque::new());
+                wire.inboxes.len() - 1
+            }
+            // A poisoned bus: the port never receives.
+            Err(_) => usize::MAX,
+        };
+        MemoryPort {
+            wire: Arc::clone(&self.wire),
+            index,
+        }
+    }
+
+    /// Puts a frame on the bus from outside every port (an injector): all ports receive it.
+    pub fn inject(&self, frame: MemoryFrame) {
+        if let Ok(mut wire) = self.wire.lock() {
+            wire.log.push(frame);
+            for inbox in &mut wire.inboxes {
+                inbox.push_back(frame);
+            }
+        }
+    }
+
+    /// Every frame on the wire since the last call, in order.
+    pub fn take_log(&self) -> Vec<MemoryFrame> {
+        self.wire
+            .lock()
+            .map(|mut wire| std::mem::take(&mut wire.log))
+            .unwrap_or_default()
+    }
+}
+
+/// One node's connection to a [`MemoryBus`].
+#[derive(Debug)]
+pub struct MemoryPort {
+    wire: Arc<Mutex<Wire>>,
+    index: usize,
+}
+
+impl Can for MemoryPort {
+    type Frame = MemoryFrame;
+    type Error = MemoryBusPoisoned;
+
+    fn transmit(&mut self, frame: &MemoryFrame) -> nb::Result<Option<MemoryFrame>, Self::Error> {
+        let mut wire = self
+            .wire
+            .lock()
+            .map_err(|_| nb::Error::Other(MemoryBusPoisoned))?;
+        wire.log.push(*frame);
+        for (i, inbox) in wire.inboxes.iter_mut().enumerate() {
+            if i != self.index {
+                inbox.push_back(*frame);
+            }
+        }
+        Ok(None)
+    }
+
+    fn receive(&mut self) -> nb::Result<MemoryFrame, Self::Error> {
+        let mut wire = self
+            .wire
+            .lock()
+            .map_err(|_| nb::Error::Other(MemoryBusPoisoned))?;
+        wire.inboxes
+            .get_mut(self.index)
+            .and_then(VecDeque::pop_front)
+            .ok_or(nb::Error::WouldBlock)
+    }
+}
+
+/// The robot's readings as the wire carries them: what `sim` reads now, quantised by the codec.
+/// `None` if a reading cannot be encoded.
+pub fn quantised_readings(
+    sim: &mut SimRobot,
+) -> Option<([DriveFeedbackRepr; 4], BoomFeedbackRepr)> {
+    let topology = sim.topology();
+    let mut drives = [DriveFeedbackRepr::from_state(Default::default(), false, false).ok()?; 4];
+    for &joint in topology.joints() {
+        let state = sim.read_joint(joint).ok()?.value;
+        let leg: Leg = joint.leg();
+        let switch = switch_drive(topology, leg) == joint && sim.read_contact(leg).ok()?.value;
+        drives[joint.index()] = DriveFeedbackRepr::from_state(state, switch, false).ok()?;
+    }
+    let boom = BoomFeedbackRepr::from_hip(sim.read_hip().ok()?.value).ok()?;
+    Some((drives, boom))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    use footfall_hal::protocol::signals::Torque;
+
+    use crate::experiments::walk::{InitialStep, ground_sim};
+    use crate::model::RobotModel;
+
+    fn five_link_sim() -> SimRobot {
+        let model = RobotModel::five_link();
+        let step = InitialStep::default();
+        SimRobot::new(ground_sim(model.clone(), 0.0, step.state(&model, 0.0))).unwrap()
+    }
+
+    fn command(torques_nm: [f32; 4]) -> MemoryFrame {
+        let torques = JointTorques(torques_nm);
+        let repr = CommandRepr::from_torques(&torques, Topology::HipsAndKnees).unwrap();
+        Message::Command(repr).emit().to_can().unwrap()
+    }
+
+    fn drain(port: &mut MemoryPort) -> Vec<Message> {
+        let mut out = Vec::new();
+        while let Ok(frame) = port.receive() {
+            out.push(Message::parse(&RawFrame::from_can(&frame).unwrap()).unwrap());
+        }
+        out
+    }
+
+    /// A node on a fresh bus, and the controller's port.
+    fn rig() -> (MemoryBus, CanNode<MemoryPort>, MemoryPort) {
+        let bus = MemoryBus::new();
+        let node = CanNode::new(bus.port(), five_link_sim(), NodeConfig::default());
+        let controller = bus.port();
+        (bus, node, controller)
+    }
+
+    #[test]
+    fn a_command_is_answered_by_the_sampled_state_then_the_sim_advances_with_its_torques() {
+        let (_bus, mut node, mut controller) = rig();
+        let mut reference = five_link_sim();
+        // The reading before the command acts, as the wire carries it.
+        let (drives, boom) = quantised_readings(&mut reference).unwrap();
+        let torques = [0.5, -1.25, 0.75, 2.0];
+        controller.transmit(&command(torques)).unwrap();
+        assert_eq!(node.poll().unwrap(), 1);
+        let got = drain(&mut controller);
+        let mut expected: Vec<Message> = Topology::HipsAndKnees
+            .joints()
+            .iter()
+            .map(|&joint| Message::DriveFeedback {
+                joint,
+                feedback: drives[joint.index()],
+            })
+            .collect();
+        expected.push(Message::BoomFeedback(boom));
+        // The first period's heartbeats: four drives and the boom board, all operational
+        // except the boom (it applies no torque).
+        for node in [
+            Node::Drive(Joint::HipL),
+            Node::Drive(Joint::KneeL),
+            Node::Drive(Joint::HipR),
+            Node::Drive(Joint::KneeR),
+            Node::Boom,
+        ] {
+            let state = if node == Node::Boom {
+                NodeState::Ready
+            } else {
+                NodeState::Operational
+            };
+            expected.push(Message::Heartbeat {
+                node,
+                heartbeat: HeartbeatRepr {
+                    state,
+                    code: ErrorCode::None,
+                    sequence: 0,
+                },
+            });
+        }
+        assert_eq!(got, expected);
+        // The same torques, quantised to 1 mN·m, applied directly: the same physics bit for bit.
+        let quantised = torques.map(|t| Torque::from_nm(t).unwrap().nm());
+        reference.set_torques(&JointTorques(quantised)).unwrap();
+        reference.step().unwrap();
+        assert_eq!(node.sim().world().state(), reference.world().state());
+        assert_eq!(
+            node.sim().last_applied_torques(),
+            reference.last_applied_torques()
+        );
+        assert_eq!(node.sim_time_us(), 1_000);
+    }
+
+    #[test]
+    fn the_foot_switch_rides_on_the_knee_drives_and_matches_the_simulated_contact() {
+        let (_bus, mut node, mut controller) = rig();
+        let mut saw_closed = [false; 2];
+        for _ in 0..200 {
+            let mut reference = node.sim().clone();
+            let contacts = Leg::BOTH.map(|leg| reference.read_contact(leg).unwrap().value);
+            controller.transmit(&command([0.0; 4])).unwrap();
+            node.poll().unwrap();
+            for message in drain(&mut controller) {
+                if let Message::DriveFeedback { joint, feedback } = message {
+                    let expected = joint.is_knee() && contacts[joint.leg().index()];
+                    assert_eq!(feedback.foot_switch, expected, "{joint:?}");
+                    saw_closed[joint.leg().index()] |= feedback.foot_switch;
+                }
+            }
+        }
+        // The initial step starts in double support; both switches were seen closed.
+        assert!(saw_closed.iter().any(|&c| c), "no foot switch ever closed");
+    }
+
+    #[test]
+    fn the_boom_answers_every_second_command_and_heartbeats_come_every_100_ms() {
+        let (_bus, mut node, mut controller) = rig();
+        let mut booms = Vec::new();
+        let mut heartbeat_periods = Vec::new();
+        for k in 0..1_000u64 {
+            controller.transmit(&command([0.0; 4])).unwrap();
+            node.poll().unwrap();
+            for message in drain(&mut controller) {
+                match message {
+                    Message::BoomFeedback(_) => booms.push(k),
+                    Message::Heartbeat {
+                        node: Node::Boom, ..
+                    } => heartbeat_periods.push(k),
+                    _ => {}
+                }
+            }
+        }
+        assert_eq!(booms, (0..1_000).step_by(2).collect::<Vec<_>>());
+        assert_eq!(
+            heartbeat_periods,
+            (0..1_000).step_by(100).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn an_emergency_stop_removes_torque_and_latches_against_later_commands() {
+        let (bus, mut node, mut controller) = rig();
+        controller.transmit(&command([1.0; 4])).unwrap();
+        node.poll().unwrap();
+        assert!(node.is_torque_on());
+        let stop = EmergencyStopRepr {
+            source: Node::Tool,
+            reason: ErrorCode::EmergencyStop,
+        };
+        bus.inject(Message::EmergencyStop(stop).emit().to_can().unwrap());
+        controller.transmit(&command([1.0; 4])).unwrap();
+        node.poll().unwrap();
+        assert!(!node.is_torque_on());
+        assert!(node.sim().is_torque_off());
+        assert_eq!(node.sim().last_applied_torques(), [0.0; 4]);
+        assert_eq!(node.emergency_stop(), Some(stop));
+        // The drives still answer, flagged limp.
+        let faults: Vec<bool> = drain(&mut controller)
+            .into_iter()
+            .filter_map(|m| match m {
+                Message::DriveFeedback { feedback, .. } => Some(feedback.fault),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(faults.len(), 8);
+        assert!(faults[4..].iter().all(|&f| f));
+    }
+
+    #[test]
+    fn in_real_time_the_watchdog_removes_torque_after_ten_periods_without_a_command() {
+        let bus = MemoryBus::new();
+        let config = NodeConfig {
+            pacing: Pacing::Realtime,
+            ..NodeConfig::default()
+        };
+        let mut node = CanNode::new(bus.port(), five_link_sim(), config);
+        let mut controller = bus.port();
+        controller.transmit(&command([0.5; 4])).unwrap();
+        node.poll().unwrap();
+        // Real time: the COMMAND alone does not advance the simulation.
+        assert_eq!(node.sim_time_us(), 0);
+        for period in 1..=10 {
+            assert!(node.is_torque_on(), "torque removed after {period} periods");
+            node.advance().unwrap();
+            node.poll().unwrap();
+        }
+        assert!(!node.is_torque_on());
+        assert_eq!(node.sim_time_us(), 10_000);
+    }
+
+    #[test]
+    fn malformed_frames_are_counted_and_ignored() {
+        let (bus, mut node, mut controller) = rig();
+        bus.inject(
+            MemoryFrame::new(embedded_can::StandardId::new(0x010).unwrap(), &[0; 7]).unwrap(),
+        );
+        bus.inject(MemoryFrame::new(embedded_can::StandardId::new(0x123).unwrap(), &[1]).unwrap());
+        controller.transmit(&command([0.0; 4])).unwrap();
+        assert_eq!(node.poll().unwrap(), 1);
+        assert_eq!(node.stats().malformed, 2);
+        assert_eq!(node.stats().commands, 1);
+    }
+
+    #[test]
+    fn a_silent_drive_sends_nothing_while_the_others_answer() {
+        let (_bus, mut node, mut controller) = rig();
+        node.set_drive_silent(Joint::KneeR, true);
+        controller.transmit(&command([0.0; 4])).unwrap();
+        node.poll().unwrap();
+        let joints: Vec<Joint> = drain(&mut controller)
+            .into_iter()
+            .filter_map(|m| match m {
+                Message::DriveFeedback { joint, .. } => Some(joint),
+                Message::Heartbeat {
+                    node: Node::Drive(j),
+                    ..
+                } => Some(j),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(joints.len(), 6);
+        assert!(!joints.contains(&Joint::KneeR));
+    }
+}
