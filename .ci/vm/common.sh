@@ -15,25 +15,32 @@ vm_now() { local t=$EPOCHREALTIME; printf '%s' "${t%???}"; }
 vm_elapsed() { awk -v a="$1" -v b="$(vm_now)" 'BEGIN { printf "%.2f", b - a }'; }
 
 # How the vcan test binaries are built (FOOTFALL_HIL_LINK):
-#   static (default): for the explicit target $vm_target with crt-static, so the guest needs no C
-#     library; the explicit target keeps crt-static away from build scripts and proc-macros, and
-#     line tables only make compiling, the guest's 9p reads and backtraces under TCG cheaper.
-#   dynamic: for the host, sharing the build of the test stage; run-in-vm.sh copies the host's C
-#     library into the guest.
+#   dynamic (default): for the host, like the test stage, so after `cargo test --workspace` only
+#     the workspace crates are rebuilt for the vcan features (measured: 47 s of CPU, against ~8 min
+#     for a static build, which shares nothing with the test stage); run-in-vm.sh copies the
+#     host's loader and C library into the guest.
+#   static: for the explicit target $vm_target with crt-static (DESIGN.md's recipe), so the guest
+#     needs no C library; the explicit target keeps crt-static away from build scripts and
+#     proc-macros; line tables only make compiling, the guest's 9p reads and backtraces under TCG
+#     cheaper.
 vm_target=x86_64-unknown-linux-gnu
 
 # cargo test through run-vcan.sh:  vm_cargo_test ARGS...  (e.g. "${vm_sel_base[@]}" --test T)
 vm_cargo_test() {
 	local runner=CARGO_TARGET_${vm_target^^}_RUNNER
 	runner=${runner//-/_}
-	if [ "${FOOTFALL_HIL_LINK:-static}" = dynamic ]; then
+	case "${FOOTFALL_HIL_LINK:=dynamic}" in
+	dynamic)
 		env "$runner=$vm_here/run-vcan.sh" cargo test --locked "$@"
-	else
+		;;
+	static)
 		env "$runner=$vm_here/run-vcan.sh" \
 			CARGO_PROFILE_TEST_DEBUG="${CARGO_PROFILE_TEST_DEBUG:-line-tables-only}" \
 			RUSTFLAGS="${RUSTFLAGS:+$RUSTFLAGS }-C target-feature=+crt-static" \
 			cargo test --locked --target "$vm_target" "$@"
-	fi
+		;;
+	*) vm_die "FOOTFALL_HIL_LINK must be dynamic or static, not '$FOOTFALL_HIL_LINK'" ;;
+	esac
 }
 
 # Reads cargo's --message-format=json on stdin; prints "TARGET-NAME<TAB>EXECUTABLE" per test binary.

@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # The HIL stage of CI: every test target of the workspace gated on the feature `vcan` or
-# `vcan_tests` (common.sh, vm_select), built static and run where vcan0 and vcan1 exist: directly
+# `vcan_tests` (common.sh, vm_select), built and run where vcan0 and vcan1 exist: directly
 # on a host whose kernel has vcan, else in a QEMU VM booted per test binary (this machine, CI).
 #   bash .ci/vm/hil.sh
 # Steps: VM setup (cached in target/vm/), one build of all vcan tests, selftest.sh (a failing guest
 # test must fail the run), then cargo test of them all with run-vcan.sh as the runner; prints
 # timings; fails if any test fails. A new vcan test needs only its [[test]] entry with
-# required-features = ["vcan"]. FOOTFALL_HIL_LINK=dynamic builds for the host instead (common.sh).
+# required-features = ["vcan"]. FOOTFALL_HIL_LINK=static builds them static instead (common.sh).
 set -euo pipefail
 # shellcheck source=common.sh
 . "$(dirname "${BASH_SOURCE[0]}")/common.sh"
@@ -34,7 +34,7 @@ sed 's/^/  /' <<<"$vm_sel_list"
 # test with --no-fail-fast, so one failing binary does not hide the others.
 t=$(vm_now)
 vm_cargo_test "${vm_sel_base[@]}" "${vm_sel_tests[@]}" --no-run
-phase "build (${FOOTFALL_HIL_LINK:-static})" "$t"
+phase "build (${FOOTFALL_HIL_LINK:-dynamic})" "$t"
 
 t=$(vm_now)
 "$vm_here/selftest.sh"

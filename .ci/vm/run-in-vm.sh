@@ -3,8 +3,8 @@
 # status. Its stdout and stderr come through as they are written, kept apart.
 #   bash .ci/vm/run-in-vm.sh BINARY [ARGS...]
 # Usable as a cargo runner: CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUNNER=$PWD/.ci/vm/run-in-vm.sh
-# BINARY is best statically linked (RUSTFLAGS='-C target-feature=+crt-static' with an explicit
-# --target x86_64-unknown-linux-gnu); a dynamically linked one gets the host's C library copied in.
+# BINARY may be static (RUSTFLAGS='-C target-feature=+crt-static' with an explicit --target
+# x86_64-unknown-linux-gnu) or dynamically linked: then the host's loader and libraries are copied in.
 #
 # The repository, and the binary's directory when it lies outside, are shared over 9p at the same
 # paths as on the host, so absolute paths (CARGO_MANIFEST_DIR, target/) work unchanged, and the

@@ -46,7 +46,7 @@ check() {
 # The smoke test, built as hil.sh builds it (same features: no second build); its path from
 # cargo's JSON messages.
 vm_select
-echo "selftest: building vm_smoke (${FOOTFALL_HIL_LINK:-static})"
+echo "selftest: building vm_smoke (${FOOTFALL_HIL_LINK:-dynamic})"
 bin=$(vm_cargo_test "${vm_sel_base[@]}" --test vm_smoke --no-run --message-format=json |
 	vm_executables | awk -F'\t' '$1 == "vm_smoke" { print $2 }' | tail -n 1)
 [ -n "$bin" ] || vm_die "cargo built no vm_smoke executable"
