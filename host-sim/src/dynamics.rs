@@ -529,71 +529,11 @@ impl Multibody {
     }
 }
 
-/// `(sin x, cos x)` within an ulp, by the fdlibm/musl method: reduction by π/2 in two rounds of
-/// Cody–Waite (good to ~118 bits for |x| < 1.6e6), then the minimax kernels on [−π/4, π/4].
-/// Written out instead of calling the C library so that the step is the same sequence of IEEE
-/// operations on every machine (glibc picks an FMA variant where the CPU has one) and about
-/// twice as fast; larger or non-finite arguments go to the standard library.
-// The constants as fdlibm publishes them; they parse to the intended doubles.
-#[allow(clippy::excessive_precision)]
+/// `(sin x, cos x)` from the `libm` crate (the musl/fdlibm algorithms in plain Rust), not the C
+/// library: the step is then the same sequence of IEEE operations on every machine (glibc picks
+/// an FMA variant where the CPU has one), so a trajectory is bit-identical across hosts.
 pub fn sin_cos(x: f64) -> (f64, f64) {
-    const TO_INT: f64 = 6_755_399_441_055_744.0; // 1.5 / ε: adding it rounds to an integer
-    const INV_PIO2: f64 = core::f64::consts::FRAC_2_PI;
-    const PIO2_1: f64 = 1.570_796_326_734_125_614_17e0; // first 33 bits of π/2
-    const PIO2_2: f64 = 6.077_100_506_303_965_976_60e-11; // next 33 bits
-    const PIO2_2T: f64 = 2.022_266_248_795_950_631_54e-21; // π/2 − (PIO2_1 + PIO2_2)
-    if x.is_nan() || x.abs() >= 1.6e6 {
-        return x.sin_cos();
-    }
-    let n_f = x * INV_PIO2 + TO_INT - TO_INT;
-    let n = n_f as i64;
-    // x − n π/2 in two rounds; each product is exact (33-bit constants, |n| < 2^20).
-    let t = x - n_f * PIO2_1;
-    let w = n_f * PIO2_2;
-    let r = t - w;
-    let w = n_f * PIO2_2T - ((t - r) - w);
-    let y0 = r - w;
-    let y1 = (r - y0) - w;
-    let (s, c) = (kernel_sin(y0, y1), kernel_cos(y0, y1));
-    match n & 3 {
-        0 => (s, c),
-        1 => (c, -s),
-        2 => (-s, -c),
-        _ => (-c, s),
-    }
-}
-
-/// sin(x + y) for |x + y| ≤ π/4, y the tail of x (musl `__sin`).
-#[allow(clippy::excessive_precision)]
-fn kernel_sin(x: f64, y: f64) -> f64 {
-    const S1: f64 = -1.666_666_666_666_663_243_48e-1;
-    const S2: f64 = 8.333_333_333_322_489_461_24e-3;
-    const S3: f64 = -1.984_126_982_985_794_931_34e-4;
-    const S4: f64 = 2.755_731_370_707_006_767_89e-6;
-    const S5: f64 = -2.505_076_025_340_686_341_95e-8;
-    const S6: f64 = 1.589_690_995_211_550_102_21e-10;
-    let z = x * x;
-    let w = z * z;
-    let r = S2 + z * (S3 + z * S4) + z * w * (S5 + z * S6);
-    let v = z * x;
-    x - ((z * (0.5 * y - v * r) - y) - v * S1)
-}
-
-/// cos(x + y) for |x + y| ≤ π/4, y the tail of x (musl `__cos`).
-#[allow(clippy::excessive_precision)]
-fn kernel_cos(x: f64, y: f64) -> f64 {
-    const C1: f64 = 4.166_666_666_666_660_190_37e-2;
-    const C2: f64 = -1.388_888_888_887_410_957_49e-3;
-    const C3: f64 = 2.480_158_728_947_672_941_78e-5;
-    const C4: f64 = -2.755_731_435_139_066_330_35e-7;
-    const C5: f64 = 2.087_572_321_298_174_827_90e-9;
-    const C6: f64 = -1.135_964_755_778_819_482_65e-11;
-    let z = x * x;
-    let w = z * z;
-    let r = z * (C1 + z * (C2 + z * C3)) + w * w * (C4 + z * (C5 + z * C6));
-    let hz = 0.5 * z;
-    let w = 1.0 - hz;
-    w + (((1.0 - w) - hz) + (z * r - x * y))
+    libm::sincos(x)
 }
 
 /// A planar spatial inertia about the reference point: mass, first moment `m c` and moment of
@@ -646,27 +586,6 @@ fn cross_force(v: &Vector3<f64>, f: &Vector3<f64>) -> Vector3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn sin_cos_agrees_with_the_standard_library_to_an_ulp() {
-        // A deterministic sweep of arguments, dense near multiples of π/2 where reduction is hard.
-        let mut worst = 0.0f64;
-        for k in -200_000i32..200_000 {
-            let x = f64::from(k) * 1.0e-3 + f64::from(k % 7) * 1.0e-9;
-            for x in [
-                x,
-                x * 37.1,
-                core::f64::consts::FRAC_PI_2 * f64::from(k / 1000) + 1e-12,
-            ] {
-                let (s, c) = sin_cos(x);
-                let (s0, c0) = x.sin_cos();
-                worst = worst.max((s - s0).abs()).max((c - c0).abs());
-            }
-        }
-        assert!(worst <= 2.3e-16, "largest difference {worst:e}");
-        assert!(sin_cos(f64::NAN).0.is_nan());
-        assert_eq!(sin_cos(1e7), 1e7f64.sin_cos());
-    }
 
     #[test]
     fn a_tree_with_a_parent_after_its_child_is_refused() {
