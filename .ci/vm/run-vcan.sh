@@ -40,7 +40,7 @@ if [ "$mode" = vm ]; then
 fi
 for i in vcan0 vcan1; do
 	if ! is_vcan $i; then
-		ip link add dev $i type vcan || vm_die "cannot create $i (root needed)"
+		ip link add dev $i type vcan || vm_die "cannot create $i (needs root and a kernel with vcan)"
 	fi
 	# IFF_UP in flags; vcan's operstate stays "unknown". Bringing it up needs root.
 	(($(cat "/sys/class/net/$i/flags") & 1)) ||
