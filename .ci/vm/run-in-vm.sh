@@ -42,16 +42,26 @@ trap cleanup EXIT
 # Single-quote a word for the guest's sh.
 q() { local s=${1//\'/\'\\\'\'}; printf "'%s'" "$s"; }
 
-# Shared folders, each mounted in the guest at its host path.
+# Shared folders, each mounted in the guest at its host path. A program outside the repository
+# whose folder the guest itself needs (/bin, /etc, ...) is copied in instead of shared over it.
 shares=("$vm_repo")
-case "$bin" in "$vm_repo"/*) ;; *) shares+=("$(dirname "$bin")") ;; esac
-cwd=$(dirname "$bin")
+mkdir -p "$tmp/extra/etc/footfall"
+guest_bin=$bin
+case "$bin" in
+"$vm_repo"/*) ;;
+/*/*/* | /usr/*) shares+=("$(dirname "$bin")") ;;
+*)
+	mkdir -p "$tmp/extra/opt/footfall"
+	cp "$bin" "$tmp/extra/opt/footfall/"
+	guest_bin=/opt/footfall/${bin##*/}
+	;;
+esac
+cwd=$(dirname "$guest_bin")
 for d in "${shares[@]}"; do
 	case "$PWD/" in "$d"/*) cwd=$PWD ;; esac
 done
 
 # What the guest runs, delivered as a second initramfs archive appended to the first.
-mkdir -p "$tmp/extra/etc/footfall"
 : >"$tmp/extra/etc/footfall/mounts"
 virtfs=()
 for i in "${!shares[@]}"; do
@@ -69,7 +79,7 @@ done
 	for name in ${FOOTFALL_VM_ENV:-}; do
 		[ -n "${!name+x}" ] && printf 'export %s=%s\n' "$name" "$(q "${!name}")"
 	done
-	printf 'exec %s' "$(q "$bin")"
+	printf 'exec %s' "$(q "$guest_bin")"
 	for a in "$@"; do printf ' %s' "$(q "$a")"; done
 	printf '\n'
 } >"$tmp/extra/etc/footfall/cmd"

@@ -71,7 +71,7 @@ fn main() {
                 (p, s, x)
             })
             .collect();
-        pop.sort_by(|a, b| (b.1, b.2 as i64).cmp(&(a.1, a.2 as i64)));
+        pop.sort_by_key(|p| std::cmp::Reverse((p.1, p.2 as i64)));
         let elite = &pop[..10];
         for i in 0..6 {
             mean[i] = elite.iter().map(|e| e.0[i]).sum::<f32>() / 10.0;

@@ -648,9 +648,10 @@ mod tests {
         reference.set_torques(&JointTorques(quantised)).unwrap();
         reference.step().unwrap();
         assert_eq!(node.sim().world().state(), reference.world().state());
+        // Bit-equal: the same inputs through the same code.
         assert_eq!(
-            node.sim().last_applied_torques(),
-            reference.last_applied_torques()
+            node.sim().last_applied_torques().map(f64::to_bits),
+            reference.last_applied_torques().map(f64::to_bits)
         );
         assert_eq!(node.sim_time_us(), 1_000);
     }
@@ -716,7 +717,10 @@ mod tests {
         node.poll().unwrap();
         assert!(!node.is_torque_on());
         assert!(node.sim().is_torque_off());
-        assert_eq!(node.sim().last_applied_torques(), [0.0; 4]);
+        assert_eq!(
+            node.sim().last_applied_torques().map(f64::to_bits),
+            [0.0f64.to_bits(); 4]
+        );
         assert_eq!(node.emergency_stop(), Some(stop));
         // The drives still answer, flagged limp.
         let faults: Vec<bool> = drain(&mut controller)

@@ -273,7 +273,7 @@ fn the_contact_spring_is_inside_the_explicit_stability_limit_at_the_default_step
                 let j = mb.point_jacobian(&kin, body, p);
                 // Ground normal straight up (flat ground): the z row.
                 let jn = j.row(1).into_owned();
-                let inverse_mass = (&jn * &inverse * jn.transpose())[0];
+                let inverse_mass = (jn * inverse * jn.transpose())[0];
                 lightest_kg = lightest_kg.min(1.0 / inverse_mass);
             }
         }

@@ -52,7 +52,10 @@ fn torque_off_leaves_the_joints_free_and_a_nan_command_switches_off() {
     robot.set_torques(&JointTorques([1.0; 4])).unwrap();
     robot.torque_off().unwrap();
     robot.step().unwrap();
-    assert_eq!(robot.last_applied_torques(), [0.0; 4]);
+    assert_eq!(
+        robot.last_applied_torques().map(f64::to_bits),
+        [0.0f64.to_bits(); 4]
+    );
     assert!(robot.is_torque_off());
     robot.set_torques(&JointTorques([1.0; 4])).unwrap();
     let err = robot
