@@ -1,5 +1,8 @@
 //! Simulated control ticks per second for the 5-link robot walking-ish on the ground.
 //!
+//! Three cases: the world alone, the world through the HAL with noisy sensors, and the firmware
+//! controller in the loop (`firmware_controller_in_the_loop`, the figure the README reports).
+//!
 //! One iteration is one simulated second (1000 ticks at 1 kHz) from a double-support start,
 //! driven by the paper's PD servo (eq. 8: k = 2, stance knee 8, b = 0.05) towards the Table III
 //! pattern with the phase advancing at 10 rad/s: contacts open and close as in walking. The
@@ -9,9 +12,11 @@
 //! `cargo bench -p footfall-sim --bench sim_step`.
 
 use criterion::{BatchSize, Criterion, Throughput, criterion_group};
+use footfall_firmware::controller::{Controller, ControllerConfig, FixedPlacement, Mode};
 use footfall_firmware::trajectory::{FiveLinkPattern, stance_leg};
-use footfall_hal::robot::{JointMotors, read_sensors};
+use footfall_hal::robot::{JointMotors, apply, read_sensors};
 use footfall_hal::types::{Joint, JointTorques};
+use footfall_sim::experiments::walk::{InitialStep, ground_sim};
 use footfall_sim::model::RobotModel;
 use footfall_sim::robot::{SensorConfig, SimConfig, SimRobot};
 use footfall_sim::world::{State, World, WorldConfig};
@@ -92,6 +97,38 @@ fn bench(c: &mut Criterion) {
                     robot
                         .set_torques(&JointTorques(tau.map(|t| t as f32)))
                         .unwrap();
+                    robot.step().unwrap();
+                }
+                black_box(robot.world().state())
+            },
+            BatchSize::SmallInput,
+        )
+    });
+    // The case: the firmware controller itself in the loop (safety gate, gait events,
+    // oscillator, sections, Table III, servo), walking from the learning runs' initial step and
+    // put back there whenever a trial ends, as `learn` does between trials.
+    group.bench_function("firmware_controller_in_the_loop", |b| {
+        let model = RobotModel::five_link();
+        let step = InitialStep::default();
+        let initial = step.state(&model, 0.0);
+        let mut config = ControllerConfig::five_link();
+        config.gait.steps_per_trial = None;
+        b.iter_batched(
+            || {
+                let robot = SimRobot::new(ground_sim(model.clone(), 0.0, initial)).unwrap();
+                let controller = Controller::new(config, FixedPlacement { theta_act_rad: 0.2 });
+                (robot, controller)
+            },
+            |(mut robot, mut controller)| {
+                for _ in 0..TICKS_PER_ITERATION {
+                    if controller.mode() != Mode::Walking {
+                        robot.set_state(initial).unwrap();
+                        controller.reset_fault();
+                        controller.start_trial(step.trial_start()).unwrap();
+                    }
+                    let sensors = read_sensors(&mut robot).unwrap();
+                    let out = controller.tick(sensors.now, &sensors);
+                    apply(&mut robot, &out.command).unwrap();
                     robot.step().unwrap();
                 }
                 black_box(robot.world().state())
