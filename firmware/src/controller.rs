@@ -514,13 +514,7 @@ impl<P: FootPlacement> Controller<P> {
                     self.theta_act_rad[section.swing_leg().index()] = d.theta_act_rad;
                     d
                 }
-                Pattern::ThreeLink(_) => Decision {
-                    theta_act_rad: 0.0,
-                    nominal_rad: 0.0,
-                    exploration_std_rad: 0.0,
-                    value: 0.0,
-                    td_error: None,
-                },
+                Pattern::ThreeLink(_) => Decision::fixed(0.0),
             };
             self.sections_in_trial += 1;
             let _ = events.push(Event::Section {
@@ -605,13 +599,7 @@ pub struct FixedPlacement {
 impl FootPlacement for FixedPlacement {
     fn start_trial(&mut self) {}
     fn section(&mut self, _x: State, _reward: Option<f32>) -> Decision {
-        Decision {
-            theta_act_rad: self.theta_act_rad,
-            nominal_rad: self.theta_act_rad,
-            exploration_std_rad: 0.0,
-            value: 0.0,
-            td_error: None,
-        }
+        Decision::fixed(self.theta_act_rad)
     }
     fn end_trial(&mut self, _end: TrialEnd) {}
     fn policy_mean(&self, _x: State) -> f32 {

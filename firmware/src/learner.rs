@@ -169,6 +169,20 @@ pub struct Decision {
     pub td_error: Option<f32>,
 }
 
+impl Decision {
+    /// A decision that applies `theta_act_rad` as it is: no exploration, no value, no learning
+    /// (a fixed policy, or a robot with nothing to place).
+    pub const fn fixed(theta_act_rad: f32) -> Decision {
+        Decision {
+            theta_act_rad,
+            nominal_rad: theta_act_rad,
+            exploration_std_rad: 0.0,
+            value: 0.0,
+            td_error: None,
+        }
+    }
+}
+
 /// How a trial ended, as the learner sees it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum TrialEnd {
@@ -395,14 +409,7 @@ impl<P: Borrow<Policy>> FootPlacement for PolicyOnly<P> {
     fn start_trial(&mut self) {}
 
     fn section(&mut self, x: State, _reward: Option<f32>) -> Decision {
-        let u = self.policy_mean(x);
-        Decision {
-            theta_act_rad: u,
-            nominal_rad: u,
-            exploration_std_rad: 0.0,
-            value: 0.0,
-            td_error: None,
-        }
+        Decision::fixed(self.policy_mean(x))
     }
 
     fn end_trial(&mut self, _end: TrialEnd) {}

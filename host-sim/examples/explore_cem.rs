@@ -13,14 +13,7 @@ struct Lin([f32; 6]);
 impl FootPlacement for Lin {
     fn start_trial(&mut self) {}
     fn section(&mut self, x: State, _r: Option<f32>) -> Decision {
-        let u = self.policy_mean(x);
-        Decision {
-            theta_act_rad: u,
-            nominal_rad: u,
-            exploration_std_rad: 0.0,
-            value: 0.0,
-            td_error: None,
-        }
+        Decision::fixed(self.policy_mean(x))
     }
     fn end_trial(&mut self, _e: TrialEnd) {}
     fn policy_mean(&self, x: State) -> f32 {
