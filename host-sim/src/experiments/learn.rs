@@ -289,6 +289,20 @@ pub struct FrameSample {
     pub q: Vec<f32>,
 }
 
+impl FrameSample {
+    /// The robot's true coordinates at `t_ms` into the trial.
+    pub fn of(robot: &SimRobot, t_ms: u32) -> FrameSample {
+        let dof = robot.world().model().dof();
+        FrameSample {
+            t_ms,
+            q: robot.world().state().q[..dof]
+                .iter()
+                .map(|v| *v as f32)
+                .collect(),
+        }
+    }
+}
+
 /// The kept frames of one trial ([`FIGURE_TRIALS`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrialFrames {
@@ -450,14 +464,7 @@ impl SeedRun {
         self.controller.placement_mut().set_trials(trial - 1);
 
         let keep = FIGURE_TRIALS.contains(&trial);
-        let dof = c.model.dof();
-        let sample = |robot: &SimRobot, t_ms: u32| FrameSample {
-            t_ms,
-            q: robot.world().state().q[..dof]
-                .iter()
-                .map(|v| *v as f32)
-                .collect(),
-        };
+        let sample = FrameSample::of;
         let mut frames = Vec::new();
         if keep {
             frames.push(sample(&self.robot, 0));
@@ -878,14 +885,7 @@ pub fn walk_policy(
     controller_config.gait.steps_per_trial = None;
     let policy = PolicyOnly::new(&models.policy, config.learner.action_range_rad());
     let mut controller = Controller::new(controller_config, policy);
-    let dof = config.model.dof();
-    let sample = |robot: &SimRobot, t_ms: u32| FrameSample {
-        t_ms,
-        q: robot.world().state().q[..dof]
-            .iter()
-            .map(|v| *v as f32)
-            .collect(),
-    };
+    let sample = FrameSample::of;
     let mut frames = vec![sample(&robot, 0)];
     let mut tick = 0u32;
     let record = walk::run_trial(

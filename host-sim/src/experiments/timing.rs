@@ -258,18 +258,11 @@ fn walk<P: FootPlacement>(
     start: &InitialStep,
     max_duration_s: f64,
 ) -> Result<TimingRun, TrialError> {
-    let dof = model.dof();
     let initial = start.state(&model, slope_rad);
     let mut robot = SimRobot::new(ground_sim(model, slope_rad, initial))?;
     let x0_m = robot.world().state().q[0];
     let mut controller = Controller::new(config, placement);
-    let sample = |robot: &SimRobot, t_ms: u32| FrameSample {
-        t_ms,
-        q: robot.world().state().q[..dof]
-            .iter()
-            .map(|v| *v as f32)
-            .collect(),
-    };
+    let sample = FrameSample::of;
     let mut frames = vec![sample(&robot, 0)];
     let mut omega = vec![(0.0, f64::from(config.oscillator.omega_init_rad_s))];
     let mut tick = 0u32;
