@@ -1,7 +1,9 @@
 //! Probe: cross-entropy search over linear foot-placement policies and the initial speed.
 //!
 //! `cargo run --release -p footfall-sim --example explore_cem -- GAIN_SCALE [OMEGA_RAD_S]`
-//! prints, per generation, the most half cycles survived and the distance walked.
+//! prints, per generation, the most half cycles survived and the distance walked. `NOISE=σ` adds
+//! the exploration noise σ·n of eq. (14) to every action and scores a policy by its mean over 8
+//! noisy runs.
 use footfall_firmware::controller::ControllerConfig;
 use footfall_firmware::learner::{Decision, FootPlacement, State, TrialEnd};
 use footfall_sim::experiments::walk::{InitialStep, walk_once};
@@ -9,11 +11,12 @@ use footfall_sim::model::RobotModel;
 use rand_core::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 
-struct Lin([f32; 6]);
+struct Lin([f32; 6], f32, rand_xoshiro::Xoshiro256PlusPlus);
 impl FootPlacement for Lin {
     fn start_trial(&mut self) {}
     fn section(&mut self, x: State, _r: Option<f32>) -> Decision {
-        Decision::fixed(self.policy_mean(x))
+        let n: f32 = StandardNormal.sample(&mut self.2);
+        Decision::fixed((self.policy_mean(x) + self.1 * n).clamp(-0.7, 0.7))
     }
     fn end_trial(&mut self, _e: TrialEnd) {}
     fn policy_mean(&self, x: State) -> f32 {
@@ -38,9 +41,25 @@ fn score(p: &[f32; 6], scale: f32, omega: f32) -> (u32, f64) {
     cfg.servo.swing_knee.b_nm_s_per_rad *= scale.sqrt();
     cfg.servo.stance_knee.b_nm_s_per_rad *= scale.sqrt();
     cfg.servo.torque_limit_nm = [50.0; 4];
-    let (rec, _, robot) =
-        walk_once(RobotModel::five_link(), 0.0, cfg, Lin(*p), &step, 60.0).unwrap();
-    (rec.sections.len() as u32, robot.world().state().q[0])
+    // NOISE: mean half cycles over 8 noisy runs (exploration σ), else one clean run.
+    let noise: f32 = std::env::var("NOISE")
+        .ok()
+        .map(|v| v.parse().unwrap())
+        .unwrap_or(0.0);
+    let runs: u32 = if noise > 0.0 { 8 } else { 1 };
+    let (mut n, mut x) = (0, 0.0);
+    for r in 0..runs {
+        let lin = Lin(
+            *p,
+            noise,
+            rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(u64::from(r)),
+        );
+        let (rec, _, robot) =
+            walk_once(RobotModel::five_link(), 0.0, cfg, lin, &step, 60.0).unwrap();
+        n += rec.sections.len() as u32;
+        x += robot.world().state().q[0];
+    }
+    (n / runs, x / f64::from(runs))
 }
 
 fn main() {

@@ -30,9 +30,17 @@ fn main() {
     cfg.servo.hip.k_nm_per_rad *= sh;
     cfg.servo.swing_knee.k_nm_per_rad *= ss;
     cfg.servo.stance_knee.k_nm_per_rad *= st;
-    cfg.servo.hip.b_nm_s_per_rad *= sh.sqrt();
-    cfg.servo.swing_knee.b_nm_s_per_rad *= ss.sqrt();
-    cfg.servo.stance_knee.b_nm_s_per_rad *= st.sqrt();
+    // BLIN: damping scaled like the stiffness (gains read per degree), else by its square root.
+    let bs = |s: f32| {
+        if std::env::var("BLIN").is_ok() {
+            s
+        } else {
+            s.sqrt()
+        }
+    };
+    cfg.servo.hip.b_nm_s_per_rad *= bs(sh);
+    cfg.servo.swing_knee.b_nm_s_per_rad *= bs(ss);
+    cfg.servo.stance_knee.b_nm_s_per_rad *= bs(st);
     cfg.servo.torque_limit_nm = [50.0; 4];
     if std::env::var("ADAPT").is_ok() {
         cfg.oscillator = footfall_firmware::oscillator::OscillatorConfig::five_link_adaptive();
