@@ -1,0 +1,70 @@
+//! The replay of `footfall-qemu-replay` with `footfall_marker(1)` before and
+//! `footfall_marker(2)` after every `Controller::tick`, so that QEMU's execution log
+//! (`-singlestep -d exec,nochain`) gives each tick's instruction count. After the last tick it
+//! prints what each tick was (`kinds policy …`, `kinds learner …`, one letter a tick, see
+//! `replay::tick_kind`), outside the marked spans.
+#![no_std]
+#![no_main]
+
+use core::ptr::addr_of_mut;
+
+use cortex_m_rt::entry;
+use cortex_m_semihosting::hio;
+use footfall_firmware::controller::Controller;
+use footfall_firmware::learner::{FootPlacement, Models};
+use footfall_qemu::replay::{self, Log};
+use footfall_qemu::{POLICY, SENSOR_LOG, exit, footfall_marker};
+
+#[allow(unsafe_code, reason = "a zeroed static too large for the stack")]
+static mut MODELS: Models = unsafe { core::mem::zeroed() };
+
+// One letter per tick; the fixture has at most this many ticks.
+const MAX_TICKS: usize = 4096;
+
+fn run<P: FootPlacement>(log: &Log<'_>, controller: &mut Controller<P>, kinds: &mut [u8]) -> usize {
+    let _ = controller.start_trial(log.start);
+    let n = log.len().min(kinds.len());
+    for (i, kind) in kinds.iter_mut().enumerate().take(n) {
+        let Some(sensors) = log.sensors(i) else {
+            break;
+        };
+        footfall_marker(1);
+        let out = controller.tick(sensors.now, &sensors);
+        footfall_marker(2);
+        *kind = replay::tick_kind(&out);
+    }
+    n
+}
+
+#[entry]
+fn main() -> ! {
+    #[allow(unsafe_code, reason = "the only reference to MODELS, taken once")]
+    let models: &'static mut Models = unsafe { &mut *addr_of_mut!(MODELS) };
+    let Ok(log) = Log::parse(SENSOR_LOG) else {
+        exit(false)
+    };
+    let mut kinds = [[0u8; MAX_TICKS]; 2];
+
+    if replay::load_policy(POLICY, &mut models.policy).is_err() {
+        exit(false)
+    }
+    let n_policy = run(
+        &log,
+        &mut replay::policy_controller(&models.policy),
+        &mut kinds[0],
+    );
+    let Ok(mut controller) = replay::learner_controller(&mut *models) else {
+        exit(false)
+    };
+    let n_learner = run(&log, &mut controller, &mut kinds[1]);
+
+    let Ok(mut out) = hio::hstdout() else {
+        exit(false)
+    };
+    let _ = out.write_all(b"kinds policy ");
+    let _ = out.write_all(&kinds[0][..n_policy]);
+    let _ = out.write_all(b"\nkinds learner ");
+    let _ = out.write_all(&kinds[1][..n_learner]);
+    let _ = out.write_all(b"\n");
+    exit(true)
+}

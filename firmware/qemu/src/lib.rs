@@ -1,0 +1,65 @@
+//! # footfall-qemu
+//!
+//! The portable controller (`footfall-firmware`) on a Cortex-M4F: QEMU's `mps2-an386`, with
+//! output over semihosting. Two programs:
+//!
+//! - `footfall-qemu-replay` replays [`SENSOR_LOG`], a sensor log recorded from the simulator
+//!   (`host-sim/examples/record_sensor_log.rs`), through the policy-only controller
+//!   ([`POLICY`]) and through the learning controller (fresh models, 0.8 MB, in this machine's
+//!   4 MiB of data RAM), and prints every tick's torques as bits ([`replay::format_line`]).
+//!   `tests/tests/qemu_replay.rs` replays the same log on the host and checks that the two
+//!   agree bit for bit.
+//! - `footfall-qemu-count` runs the same ticks between calls of [`footfall_marker`], so that
+//!   `count.sh` can count the instructions of each tick in QEMU's execution log.
+//!
+//! ```text
+//! fixtures/sensor_log.ffsl ─► replay::Log ─► Controller::tick (policy only | learner) ─► torques
+//! fixtures/policy.fflp     ─► params::decode ─┘                                          │
+//!                                                  semihosting stdout ◄─ format_line ◄───┘
+//! ```
+#![no_std]
+
+use core::sync::atomic::{AtomicU32, Ordering};
+
+use cortex_m_semihosting::debug;
+
+#[path = "replay.rs"]
+pub mod replay;
+
+/// The sensor log (format in [`replay`]).
+pub static SENSOR_LOG: &[u8] = include_bytes!("../fixtures/sensor_log.ffsl");
+/// The policy the policy-only case runs (an FFLP blob, policy only).
+pub static POLICY: &[u8] = include_bytes!("../fixtures/policy.fflp");
+
+static LAST_MARK: AtomicU32 = AtomicU32::new(0);
+
+/// Marks a point in the execution log: `count.sh` finds this function's address and counts
+/// the instructions between its calls. Not inlined and with a store, so calls are not merged.
+#[allow(
+    unsafe_code,
+    reason = "no_mangle: count.sh looks the symbol up by name"
+)]
+#[unsafe(no_mangle)]
+#[inline(never)]
+pub extern "C" fn footfall_marker(id: u32) {
+    LAST_MARK.store(id, Ordering::Relaxed);
+}
+
+/// Ends the program with QEMU's exit status: success or failure.
+pub fn exit(success: bool) -> ! {
+    debug::exit(if success {
+        debug::EXIT_SUCCESS
+    } else {
+        debug::EXIT_FAILURE
+    });
+    // Not under a debugger or QEMU: stay here.
+    loop {
+        cortex_m::asm::wfi();
+    }
+}
+
+#[panic_handler]
+fn panic(info: &core::panic::PanicInfo<'_>) -> ! {
+    cortex_m_semihosting::hprintln!("panic: {}", info);
+    exit(false)
+}

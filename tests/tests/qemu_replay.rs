@@ -1,0 +1,157 @@
+//! The controller on a Cortex-M4F computes, bit for bit, what the host build computes.
+//!
+//! `firmware/qemu/` replays a sensor log recorded from the simulator (its `fixtures/`) through
+//! the policy-only and the learning controller on QEMU's `mps2-an386` and prints every tick's
+//! torques as `f32` bit patterns. This test replays the same log through the same code built
+//! for the host and compares the two outputs line by line.
+//!
+//! QEMU runs when `FOOTFALL_QEMU_ELF` names the built `footfall-qemu-replay` (the `qemu` stage
+//! of `.ci/run` builds it and sets it, with `FOOTFALL_QEMU_REQUIRED=1` so that a missing QEMU
+//! fails rather than skips). `FOOTFALL_QEMU_PERTURB=1` flips one bit of one expected torque, to
+//! see the comparison fail.
+
+use std::process::Command;
+
+use footfall_firmware::controller::TickOutput;
+use footfall_firmware::learner::Models;
+use footfall_hal::types::Command as MotorCommand;
+
+#[path = "../../firmware/qemu/src/replay.rs"]
+#[allow(dead_code, reason = "the recorder's writers are not used here")]
+mod replay;
+
+static SENSOR_LOG: &[u8] = include_bytes!("../../firmware/qemu/fixtures/sensor_log.ffsl");
+static POLICY: &[u8] = include_bytes!("../../firmware/qemu/fixtures/policy.fflp");
+
+fn push_line(text: &mut String, i: usize, out: &TickOutput) {
+    let mut line = [0u8; replay::LINE_MAX];
+    let n = replay::format_line(i, out, &mut line);
+    text.push_str(std::str::from_utf8(&line[..n]).unwrap());
+}
+
+/// What the target prints, computed on the host; with `perturb`, the second section's first
+/// torque of the learner case has its lowest bit flipped.
+fn host_output(perturb: bool) -> String {
+    let log = replay::Log::parse(SENSOR_LOG).expect("the fixture log parses");
+    let mut models = Models::new_boxed(&replay::learner_config()).unwrap();
+    let mut text = String::from("case policy\n");
+    replay::load_policy(POLICY, &mut models.policy).expect("the fixture policy loads");
+    replay::replay(
+        &log,
+        &mut replay::policy_controller(&models.policy),
+        |i, o| push_line(&mut text, i, o),
+    );
+
+    text.push_str("case learner\n");
+    let mut controller = replay::learner_controller(models).unwrap();
+    let mut sections = 0;
+    replay::replay(&log, &mut controller, |i, o| {
+        let mut o = o.clone();
+        if replay::tick_kind(&o) == b'S' {
+            sections += 1;
+            if let (true, 2, MotorCommand::Torques(t)) = (perturb, sections, &mut o.command) {
+                t.0[0] = f32::from_bits(t.0[0].to_bits() ^ 1);
+            }
+        }
+        push_line(&mut text, i, &o);
+    });
+    text.push_str("end\n");
+    text
+}
+
+fn kinds(text: &str, case: &str) -> Vec<u8> {
+    let body = text
+        .split(&format!("case {case}\n"))
+        .nth(1)
+        .expect("the case is in the output");
+    body.lines()
+        .take_while(|l| !l.starts_with("case") && *l != "end")
+        .map(|l| l.split(' ').nth(1).unwrap().as_bytes()[0])
+        .collect()
+}
+
+#[test]
+fn fixture_log_covers_touchdowns_sections_and_learning_updates() {
+    let text = host_output(false);
+    let learner = kinds(&text, "learner");
+    let count = |k: u8| learner.iter().filter(|&&c| c == k).count();
+    // Touchdowns reset the oscillator; sections after the first carry a reward and update the
+    // map, value and policy (and the fall at the end updates the value once more).
+    assert!(count(b'T') >= 3, "touchdowns: {}", count(b'T'));
+    assert!(count(b'S') >= 3, "sections: {}", count(b'S'));
+    assert!(
+        learner.len() > 1000,
+        "ticks: {}: too short a log",
+        learner.len()
+    );
+    // The two cases differ (different θ_act), so each checks something the other does not.
+    let policy_part = text.split("case learner\n").next().unwrap();
+    let learner_part = text.split("case learner\n").nth(1).unwrap();
+    assert_ne!(
+        policy_part.lines().skip(1).collect::<Vec<_>>(),
+        learner_part
+            .lines()
+            .take_while(|l| *l != "end")
+            .collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn cortex_m4f_torques_equal_the_host_builds_bit_for_bit() {
+    let required = std::env::var_os("FOOTFALL_QEMU_REQUIRED").is_some_and(|v| v == "1");
+    let Some(elf) = std::env::var_os("FOOTFALL_QEMU_ELF") else {
+        assert!(
+            !required,
+            "FOOTFALL_QEMU_REQUIRED=1 but FOOTFALL_QEMU_ELF is not set"
+        );
+        eprintln!("skipped: FOOTFALL_QEMU_ELF is not set (bash .ci/run qemu runs this)");
+        return;
+    };
+    let perturb = std::env::var_os("FOOTFALL_QEMU_PERTURB").is_some_and(|v| v == "1");
+    let expected = host_output(perturb);
+    // `timeout`: a target that hangs fails the test instead of stalling it.
+    let run = Command::new("timeout")
+        .args([
+            "120",
+            "qemu-system-arm",
+            "-cpu",
+            "cortex-m4",
+            "-machine",
+            "mps2-an386",
+        ])
+        .args([
+            "-nographic",
+            "-semihosting-config",
+            "enable=on,target=native",
+            "-kernel",
+        ])
+        .arg(&elf)
+        .output();
+    let run = match run {
+        Ok(run) => run,
+        Err(e) => {
+            assert!(!required, "qemu-system-arm did not start: {e}");
+            eprintln!("skipped: qemu-system-arm did not start: {e}");
+            return;
+        }
+    };
+    assert!(
+        run.status.success(),
+        "the target failed ({}): {}{}",
+        run.status,
+        String::from_utf8_lossy(&run.stdout),
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let actual = String::from_utf8_lossy(&run.stdout);
+    for (n, (a, e)) in actual.lines().zip(expected.lines()).enumerate() {
+        assert_eq!(
+            a, e,
+            "line {n} (tick index, kind, torque bits HipL KneeL HipR KneeR): Cortex-M4F left, host right"
+        );
+    }
+    assert_eq!(
+        actual.lines().count(),
+        expected.lines().count(),
+        "the target printed a different number of lines"
+    );
+}
