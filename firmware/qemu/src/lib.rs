@@ -19,8 +19,6 @@
 //! ```
 #![no_std]
 
-use core::sync::atomic::{AtomicU32, Ordering};
-
 use cortex_m_semihosting::debug;
 
 #[path = "replay.rs"]
@@ -31,10 +29,9 @@ pub static SENSOR_LOG: &[u8] = include_bytes!("../fixtures/sensor_log.ffsl");
 /// The policy the policy-only case runs (an FFLP blob, policy only).
 pub static POLICY: &[u8] = include_bytes!("../fixtures/policy.fflp");
 
-static LAST_MARK: AtomicU32 = AtomicU32::new(0);
-
 /// Marks a point in the execution log: `count.sh` finds this function's address and counts
-/// the instructions between its calls. Not inlined and with a store, so calls are not merged.
+/// the instructions between its calls. Not inlined, and with an instruction the optimiser must
+/// keep (a `nop` in inline assembly), so that its calls are neither removed nor merged.
 #[allow(
     unsafe_code,
     reason = "no_mangle: count.sh looks the symbol up by name"
@@ -42,7 +39,8 @@ static LAST_MARK: AtomicU32 = AtomicU32::new(0);
 #[unsafe(no_mangle)]
 #[inline(never)]
 pub extern "C" fn footfall_marker(id: u32) {
-    LAST_MARK.store(id, Ordering::Relaxed);
+    core::hint::black_box(id);
+    cortex_m::asm::nop();
 }
 
 /// Ends the program with QEMU's exit status: success or failure.

@@ -1,5 +1,6 @@
 //! The replay of `footfall-qemu-replay` with `footfall_marker(1)` before and
-//! `footfall_marker(2)` after every `Controller::tick`, so that QEMU's execution log
+//! `footfall_marker(2)` after every `Controller::tick` (and one empty pair first, to measure
+//! the markers themselves), so that QEMU's execution log
 //! (`-singlestep -d exec,nochain`) gives each tick's instruction count. After the last tick it
 //! prints what each tick was (`kinds policy …`, `kinds learner …`, one letter a tick, see
 //! `replay::tick_kind`), outside the marked spans.
@@ -44,6 +45,9 @@ fn main() -> ! {
         exit(false)
     };
     let mut kinds = [[0u8; MAX_TICKS]; 2];
+    // An empty span first: the markers' own cost, which count.sh subtracts.
+    footfall_marker(1);
+    footfall_marker(2);
 
     if replay::load_policy(POLICY, &mut models.policy).is_err() {
         exit(false)
