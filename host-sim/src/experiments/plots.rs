@@ -13,9 +13,11 @@
 //! Stick figures are drawn by [`crate::render`]. Every file is drawn to a temporary name and
 //! renamed into place, so a killed run never leaves half an image.
 
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::colors::colormaps::ViridisRGB;
 
@@ -121,6 +123,69 @@ fn padded_range(values: impl Iterator<Item = f64>, fallback: (f64, f64)) -> (f64
     (lo - pad, hi + pad)
 }
 
+// A chart with f64 axes, as every figure here draws.
+type Chart2d<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+// The axes of a line chart.
+struct Axes<'s> {
+    x: Range<f64>,
+    y: Range<f64>,
+    x_desc: &'s str,
+    y_desc: &'s str,
+    // Label x with whole numbers (trial counts).
+    whole_x: bool,
+}
+
+// A line chart on `area`: the caption (if any), the axes, and a mesh without the light lines.
+fn line_chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: Option<&str>,
+    axes: Axes<'_>,
+) -> Result<Chart2d<'a, DB>, String> {
+    let mut builder = ChartBuilder::on(area);
+    if let Some(caption) = caption {
+        builder.caption(caption, (FONT, 20));
+    }
+    let mut chart = builder
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(56)
+        .build_cartesian_2d(axes.x, axes.y)
+        .map_err(err)?;
+    let whole = |x: &f64| format!("{x:.0}");
+    let mut mesh = chart.configure_mesh();
+    if axes.whole_x {
+        mesh.x_label_formatter(&whole);
+    }
+    mesh.x_desc(axes.x_desc)
+        .y_desc(axes.y_desc)
+        .light_line_style(WHITE.mix(0.0))
+        .draw()
+        .map_err(err)?;
+    Ok(chart)
+}
+
+// The legend of `chart`'s labelled series, boxed, at `position`.
+fn draw_legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart2d<'a, DB>,
+    position: SeriesLabelPosition,
+    font_px: u32,
+) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, font_px))
+        .draw()
+        .map_err(err)
+}
+
+// A legend entry: a short line in the series' style.
+fn legend_line(style: ShapeStyle) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style)
+}
+
 // ---------------------------------------------------------------------------------------------
 // Fig. 10: accumulated reward per trial
 
@@ -146,21 +211,17 @@ impl Chart for RewardPlot<'_> {
                 .flat_map(|(_, r)| r.iter().map(|v| f64::from(*v))),
             (-1.0, 1.0),
         );
-        let mut chart = ChartBuilder::on(root)
-            .caption("Accumulated reward at each trial (Fig. 10)", (FONT, 20))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(56)
-            .build_cartesian_2d(1f64..trials as f64, lo..hi)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("trial")
-            .x_label_formatter(&|x| format!("{x:.0}"))
-            .y_desc("accumulated reward")
-            .light_line_style(WHITE.mix(0.0))
-            .draw()
-            .map_err(err)?;
+        let mut chart = line_chart(
+            root,
+            Some("Accumulated reward at each trial (Fig. 10)"),
+            Axes {
+                x: 1f64..trials as f64,
+                y: lo..hi,
+                x_desc: "trial",
+                y_desc: "accumulated reward",
+                whole_x: true,
+            },
+        )?;
         for (i, (seed, rewards)) in self.seeds.iter().enumerate() {
             let color = seed_color(i);
             chart
@@ -173,18 +234,9 @@ impl Chart for RewardPlot<'_> {
                 ))
                 .map_err(err)?
                 .label(format!("seed {seed}"))
-                .legend(move |(x, y)| {
-                    PathElement::new([(x, y), (x + 20, y)], color.stroke_width(2))
-                });
+                .legend(legend_line(color.stroke_width(2)));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 14))
-            .draw()
-            .map_err(err)
+        draw_legend(&mut chart, SeriesLabelPosition::LowerRight, 14)
     }
 }
 
@@ -215,24 +267,17 @@ impl Chart for EigenvaluePlot<'_> {
             .unwrap_or(1)
             .max(2);
         let clip = |v: f32| f64::from(v).min(LAMBDA_AXIS_MAX);
-        let mut chart = ChartBuilder::on(root)
-            .caption(
-                "Eigenvalues of the learned Poincaré map's Jacobian (Fig. 13)",
-                (FONT, 20),
-            )
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(56)
-            .build_cartesian_2d(1f64..trials as f64, 0f64..LAMBDA_AXIS_MAX)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("trial")
-            .x_label_formatter(&|x| format!("{x:.0}"))
-            .y_desc("|λ| (eq. 21)")
-            .light_line_style(WHITE.mix(0.0))
-            .draw()
-            .map_err(err)?;
+        let mut chart = line_chart(
+            root,
+            Some("Eigenvalues of the learned Poincaré map's Jacobian (Fig. 13)"),
+            Axes {
+                x: 1f64..trials as f64,
+                y: 0f64..LAMBDA_AXIS_MAX,
+                x_desc: "trial",
+                y_desc: "|λ| (eq. 21)",
+                whole_x: true,
+            },
+        )?;
         for (i, r) in self.results.iter().enumerate() {
             let color = seed_color(i).mix(0.45);
             let points: Vec<(f64, f64, bool)> = r
@@ -296,9 +341,7 @@ impl Chart for EigenvaluePlot<'_> {
                 .draw_series(LineSeries::new(mean, color.stroke_width(3)))
                 .map_err(err)?
                 .label(name)
-                .legend(move |(x, y)| {
-                    PathElement::new([(x, y), (x + 20, y)], color.stroke_width(3))
-                });
+                .legend(legend_line(color.stroke_width(3)));
         }
         chart
             .draw_series(DashedLineSeries::new(
@@ -309,20 +352,8 @@ impl Chart for EigenvaluePlot<'_> {
             ))
             .map_err(err)?
             .label("|λ| = 1")
-            .legend(|(x, y)| {
-                PathElement::new(
-                    [(x, y), (x + 20, y)],
-                    RGBColor(0xd6, 0x27, 0x28).stroke_width(2),
-                )
-            });
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 14))
-            .draw()
-            .map_err(err)
+            .legend(legend_line(RGBColor(0xd6, 0x27, 0x28).stroke_width(2)));
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 14)
     }
 }
 
@@ -521,14 +552,7 @@ impl Chart for ValuePlot<'_> {
                 .label(format!("fixed point x* = (d {d:.3} m, dd/dt {dd:.2} m/s)"))
                 .legend(|(x, y)| Circle::new((x + 8, y), 5, BLACK.stroke_width(2)));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 13))
-            .draw()
-            .map_err(err)?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 13)?;
 
         // The colour bar.
         let mut bar_chart = ChartBuilder::on(&bar)
@@ -622,19 +646,17 @@ impl Chart for JointPlot<'_> {
                 series.iter().flat_map(|(_, s)| s.iter().map(|p| p.1)),
                 (-10.0, 10.0),
             );
-            let mut chart = ChartBuilder::on(panel)
-                .margin(10)
-                .x_label_area_size(36)
-                .y_label_area_size(56)
-                .build_cartesian_2d(0f64..t_end, lo..hi)
-                .map_err(err)?;
-            chart
-                .configure_mesh()
-                .x_desc("time (s)")
-                .y_desc(name)
-                .light_line_style(WHITE.mix(0.0))
-                .draw()
-                .map_err(err)?;
+            let mut chart = line_chart(
+                panel,
+                None,
+                Axes {
+                    x: 0f64..t_end,
+                    y: lo..hi,
+                    x_desc: "time (s)",
+                    y_desc: name,
+                    whole_x: false,
+                },
+            )?;
             for (leg, points) in series {
                 let (color, label) = match leg {
                     Leg::Left => (LEFT_LEG_COLOR, "left"),
@@ -644,18 +666,9 @@ impl Chart for JointPlot<'_> {
                     .draw_series(LineSeries::new(points, color.stroke_width(2)))
                     .map_err(err)?
                     .label(label)
-                    .legend(move |(x, y)| {
-                        PathElement::new([(x, y), (x + 20, y)], color.stroke_width(2))
-                    });
+                    .legend(legend_line(color.stroke_width(2)));
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font((FONT, 13))
-                .draw()
-                .map_err(err)?;
+            draw_legend(&mut chart, SeriesLabelPosition::UpperRight, 13)?;
         }
         Ok(())
     }
@@ -686,20 +699,17 @@ impl Chart for TimePlot<'_> {
             self.series.iter().flat_map(|(_, s)| s.iter().map(|p| p.1)),
             (0.0, 1.0),
         );
-        let mut chart = ChartBuilder::on(root)
-            .caption(&self.title, (FONT, 20))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(56)
-            .build_cartesian_2d(0f64..t_end, lo..hi)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("time (s)")
-            .y_desc(self.y_desc.as_str())
-            .light_line_style(WHITE.mix(0.0))
-            .draw()
-            .map_err(err)?;
+        let mut chart = line_chart(
+            root,
+            Some(&self.title),
+            Axes {
+                x: 0f64..t_end,
+                y: lo..hi,
+                x_desc: "time (s)",
+                y_desc: &self.y_desc,
+                whole_x: false,
+            },
+        )?;
         for (i, (label, points)) in self.series.iter().enumerate() {
             let color = seed_color(i);
             chart
@@ -709,18 +719,9 @@ impl Chart for TimePlot<'_> {
                 ))
                 .map_err(err)?
                 .label(label.as_str())
-                .legend(move |(x, y)| {
-                    PathElement::new([(x, y), (x + 20, y)], color.stroke_width(2))
-                });
+                .legend(legend_line(color.stroke_width(2)));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 14))
-            .draw()
-            .map_err(err)
+        draw_legend(&mut chart, SeriesLabelPosition::LowerRight, 14)
     }
 }
 
