@@ -22,6 +22,8 @@
 //! - [`safety`]: the gate that latches torque-off on bad or stale readings, joint limits, falls.
 //! - [`controller`]: the tick that joins them for the 3-link and the 5-link robot.
 //! - [`params`]: the learned state as a versioned, checksummed postcard blob.
+//! - `linux` (feature `linux`, std): the Linux runner of the `footfall-controller` binary — the
+//!   tick on a 1 kHz absolute-deadline loop over SocketCAN, learning on the bus.
 #![no_std]
 
 #[cfg(any(feature = "std", test))]
@@ -29,6 +31,8 @@ extern crate std;
 
 pub mod controller;
 pub mod learner;
+#[cfg(all(feature = "linux", target_os = "linux"))]
+pub mod linux;
 pub mod oscillator;
 pub mod params;
 pub mod rfwr;
@@ -36,3 +40,6 @@ pub mod safety;
 pub mod servo;
 pub mod stability;
 pub mod trajectory;
+
+#[cfg(all(feature = "linux", not(target_os = "linux")))]
+compile_error!("the `linux` feature needs Linux (SocketCAN, clock_nanosleep, SCHED_FIFO)");

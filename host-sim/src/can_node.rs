@@ -15,12 +15,23 @@
 //!    the drive watchdog counts periods without a COMMAND (10 → torque off, CommandTimeout);
 //!    every node sends its HEARTBEAT 0x700+node every 100 ms of simulated time
 //!  on EMERGENCY_STOP from anyone: torque off, latched until the node is rebuilt (power cycle)
+//!  with a trial reset (`CanNode::with_trial_reset`): after N periods of torque off, the robot
+//!    is put back on its initial step and held there (not simulated) until the next torque COMMAND
 //! ```
 //!
 //! Sample, then apply: the reading answering COMMAND k is the state at the instant COMMAND k
 //! arrived, before torque k acts, so the controller's tick k+1 sees the state one period old,
 //! exactly as on the real robot. In lockstep the simulator advances one period per COMMAND, so
 //! a run is deterministic and as fast as the physics allows.
+//!
+//! Trials restart without a protocol message: a controller that ends a trial sends torque-off, and
+//! after [`TrialReset::after_torque_off_periods`] of it the node does what the operator of the real
+//! boom robot does — puts the robot back in the initial posture and holds it still — until the
+//! controller starts the next trial with a torque COMMAND (docs/protocol.md, "Trials").
+//!
+//! [`serve`] runs a node until a stop flag is set: in lockstep it answers COMMANDs as they come, in
+//! real time it advances on a 1 ms absolute-deadline clock. `footfall-sim can-node` ([`cli`],
+//! feature `socketcan`) is that loop on a SocketCAN interface.
 
 use std::collections::VecDeque;
 use std::fmt;
@@ -39,7 +50,10 @@ use footfall_hal::robot::{Boom, FootContacts, JointEncoders, JointMotors};
 use footfall_hal::types::{Joint, JointTorques, Leg, Topology};
 
 use crate::robot::SimRobot;
-use crate::world::WorldError;
+use crate::world::{State, WorldError};
+
+#[cfg(all(feature = "socketcan", target_os = "linux"))]
+pub mod cli;
 
 /// When the simulation advances.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -96,8 +110,21 @@ pub struct NodeStats {
     /// Readings that could not be encoded (an angle beyond ±π): not sent, so the controller
     /// sees the reading go stale, as the protocol asks of a node without a valid reading.
     pub unencodable: u64,
-    /// Control periods simulated.
+    /// Control periods the nodes went through (held ones included).
     pub periods: u64,
+    /// Times the robot was put back on its initial step ([`TrialReset`]).
+    pub resets: u64,
+}
+
+/// How the node restarts trials: what the operator of the real robot does between trials.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrialReset {
+    /// The initial step the robot is put back on (the trial's start state).
+    pub initial: State,
+    /// Consecutive control periods of torque off after which the robot is put back and held.
+    /// 100 (0.1 s): far longer than the torque-off of a single lost command, far shorter than the
+    /// runner's rest between trials (0.5 s by default).
+    pub after_torque_off_periods: u32,
 }
 
 /// An error of the nodes.
@@ -135,6 +162,9 @@ pub struct CanNode<C: Can> {
     silent_boom: bool,
     heartbeat_sequence: u8,
     last_heartbeat_us: Option<u64>,
+    reset: Option<TrialReset>,
+    holding: bool,
+    torque_off_periods: u32,
     stats: NodeStats,
 }
 
@@ -162,8 +192,25 @@ impl<C: Can> CanNode<C> {
             silent_boom: false,
             heartbeat_sequence: 0,
             last_heartbeat_us: None,
+            reset: None,
+            holding: false,
+            torque_off_periods: 0,
             stats: NodeStats::default(),
         }
+    }
+
+    /// Restarts trials as `reset` says; the robot starts on its initial step, held until the
+    /// first torque COMMAND.
+    pub fn with_trial_reset(mut self, reset: TrialReset) -> Result<Self, WorldError> {
+        self.sim.set_state(reset.initial)?;
+        self.holding = true;
+        self.reset = Some(reset);
+        Ok(self)
+    }
+
+    /// Whether the robot is held on its initial step, waiting for a trial to start.
+    pub fn is_holding(&self) -> bool {
+        self.holding
     }
 
     /// Drains received frames (at most [`NodeConfig::max_frames_per_poll`]) and answers each
@@ -209,9 +256,24 @@ impl<C: Can> CanNode<C> {
             self.timed_out = true;
             self.remove_torque();
         }
-        self.sim.step().map_err(NodeError::Sim)?;
+        if !self.holding {
+            self.sim.step().map_err(NodeError::Sim)?;
+        }
         self.stats.periods += 1;
-        let now_us = self.sim_time_us();
+        self.torque_off_periods = if self.torque_on {
+            0
+        } else {
+            self.torque_off_periods.saturating_add(1)
+        };
+        if let Some(reset) = &self.reset
+            && !self.holding
+            && self.torque_off_periods >= reset.after_torque_off_periods
+        {
+            self.sim.set_state(reset.initial).map_err(NodeError::Sim)?;
+            self.holding = true;
+            self.stats.resets += 1;
+        }
+        let now_us = self.node_time_us();
         let due = self.last_heartbeat_us.is_none_or(|last| {
             now_us.saturating_sub(last) >= u64::from(self.config.heartbeat_period_us)
         });
@@ -265,6 +327,8 @@ impl<C: Can> CanNode<C> {
             }
             // A decoded torque is always finite, so the simulated drive accepts it.
             self.torque_on = self.sim.set_torques(&torques).is_ok();
+            // A torque command starts the trial: the robot is let go.
+            self.holding &= !self.torque_on;
         }
         Ok(())
     }
@@ -337,6 +401,22 @@ impl<C: Can> CanNode<C> {
         self.sim.world().ticks() * self.control_period_us
     }
 
+    /// The nodes' own time, µs: control periods gone through, held ones included (the clock of
+    /// the heartbeats). Equal to [`CanNode::sim_time_us`] without a [`TrialReset`].
+    pub fn node_time_us(&self) -> u64 {
+        self.stats.periods * self.control_period_us
+    }
+
+    /// The control period, µs.
+    pub fn control_period_us(&self) -> u64 {
+        self.control_period_us
+    }
+
+    /// The pacing.
+    pub fn pacing(&self) -> Pacing {
+        self.config.pacing
+    }
+
     /// Makes one drive stop answering (a fault test: cable cut), or answer again.
     pub fn set_drive_silent(&mut self, joint: Joint, silent: bool) {
         self.silent_drives[joint.index()] = silent;
@@ -388,6 +468,66 @@ impl<C: Can> fmt::Debug for CanNode<C> {
             .field("stats", &self.stats)
             .finish_non_exhaustive()
     }
+}
+
+/// What [`serve`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ServeReport {
+    /// The nodes' counters at the end.
+    pub stats: NodeStats,
+    /// Real-time pacing: periods whose deadline had passed by more than a period when the loop
+    /// woke (the simulation fell behind the wall clock).
+    pub overruns: u64,
+}
+
+/// Runs `node` until `stop` is set (a signal handler's flag) or, if given, `max_periods` control
+/// periods have gone by.
+///
+/// - [`Pacing::Lockstep`]: answers COMMANDs as they arrive, one period each; sleeps `idle` when
+///   the bus is quiet, so a waiting node does not spin.
+/// - [`Pacing::Realtime`]: one period per tick of a 1 ms clock on absolute deadlines
+///   (`start + k · period`, so sleep errors do not add up); COMMANDs that arrived in between set
+///   the torques. A tick woken more than a period late is an overrun; the periods it missed are
+///   simulated at once, so simulated time keeps to wall time.
+pub fn serve<C: Can>(
+    node: &mut CanNode<C>,
+    stop: &std::sync::atomic::AtomicBool,
+    max_periods: Option<u64>,
+    idle: std::time::Duration,
+) -> Result<ServeReport, NodeError<C::Error>> {
+    use std::sync::atomic::Ordering;
+    use std::time::{Duration, Instant};
+
+    let mut report = ServeReport::default();
+    let done = |node: &CanNode<C>| max_periods.is_some_and(|n| node.stats().periods >= n);
+    match node.pacing() {
+        Pacing::Lockstep => {
+            while !stop.load(Ordering::Relaxed) && !done(node) {
+                if node.poll()? == 0 {
+                    std::thread::sleep(idle);
+                }
+            }
+        }
+        Pacing::Realtime => {
+            let period = Duration::from_micros(node.control_period_us());
+            let start = Instant::now();
+            let mut k: u32 = 0;
+            while !stop.load(Ordering::Relaxed) && !done(node) {
+                k = k.saturating_add(1);
+                let deadline = start + period * k;
+                let now = Instant::now();
+                if let Some(wait) = deadline.checked_duration_since(now) {
+                    std::thread::sleep(wait);
+                } else if now - deadline > period {
+                    report.overruns += 1;
+                }
+                node.poll()?;
+                node.advance()?;
+            }
+        }
+    }
+    report.stats = *node.stats();
+    Ok(report)
 }
 
 /// A frame of the [`MemoryBus`].
@@ -767,6 +907,66 @@ mod tests {
         assert_eq!(node.poll().unwrap(), 1);
         assert_eq!(node.stats().malformed, 2);
         assert_eq!(node.stats().commands, 1);
+    }
+
+    #[test]
+    fn a_trial_reset_holds_the_initial_step_until_torque_and_puts_the_robot_back_after_torque_off()
+    {
+        let bus = MemoryBus::new();
+        let model = RobotModel::five_link();
+        let initial = InitialStep::default().state(&model, 0.0);
+        let reset = TrialReset {
+            initial,
+            after_torque_off_periods: 100,
+        };
+        let mut node = CanNode::new(bus.port(), five_link_sim(), NodeConfig::default())
+            .with_trial_reset(reset)
+            .unwrap();
+        let mut controller = bus.port();
+        let off = Message::Command(CommandRepr::TORQUE_OFF)
+            .emit()
+            .to_can()
+            .unwrap();
+        // Held: torque-off COMMANDs are answered, time goes on, the robot does not move.
+        for _ in 0..150 {
+            controller.transmit(&off).unwrap();
+            node.poll().unwrap();
+        }
+        assert!(node.is_holding());
+        assert_eq!(node.sim().world().state(), initial);
+        assert_eq!((node.sim_time_us(), node.node_time_us()), (0, 150_000));
+        let heartbeats = drain(&mut controller)
+            .into_iter()
+            .filter(|m| {
+                matches!(
+                    m,
+                    Message::Heartbeat {
+                        node: Node::Boom,
+                        ..
+                    }
+                )
+            })
+            .count();
+        assert_eq!(heartbeats, 2, "heartbeats at 0 and 100 ms of node time");
+        // The first torque COMMAND lets go: the trial's physics starts from the initial step.
+        for _ in 0..300 {
+            controller.transmit(&command([0.2; 4])).unwrap();
+            node.poll().unwrap();
+        }
+        assert!(!node.is_holding());
+        assert_eq!(node.sim_time_us(), 300_000);
+        assert_ne!(node.sim().world().state(), initial);
+        // 99 periods of torque-off: not yet; the 100th puts it back, exactly.
+        for _ in 0..99 {
+            controller.transmit(&off).unwrap();
+            node.poll().unwrap();
+        }
+        assert!(!node.is_holding());
+        controller.transmit(&off).unwrap();
+        node.poll().unwrap();
+        assert!(node.is_holding());
+        assert_eq!(node.sim().world().state(), initial);
+        assert_eq!(node.stats().resets, 1);
     }
 
     #[test]

@@ -3,6 +3,7 @@
 //! ```text
 //! footfall-sim simulate SCENARIO.toml --out traj.csv     run a scenario, write the CSV trace
 //! footfall-sim render traj.csv --out walk.svg            draw it as stick figures (.svg or .png)
+//! footfall-sim can-node --iface vcan0 --robot five-link  the robot as CAN nodes (feature socketcan)
 //! ```
 //!
 //! Each subcommand is one function taking its parsed arguments; a new subcommand is a variant
@@ -53,6 +54,10 @@ enum Command {
     Timing(footfall_sim::experiments::timing::TimingArgs),
     /// The learned cycle's fixed point, its Jacobian (eq. 21) and eigenvalues (Section IV-C).
     Stability(footfall_sim::experiments::stability::StabilityArgs),
+    /// The simulated robot as the drives and boom board on a CAN bus (docs/protocol.md), until
+    /// SIGINT or SIGTERM.
+    #[cfg(all(feature = "socketcan", target_os = "linux"))]
+    CanNode(footfall_sim::can_node::cli::CanNodeArgs),
 }
 
 #[derive(Debug, Args)]
@@ -131,6 +136,8 @@ fn main() -> ExitCode {
         Command::Learn(args) => footfall_sim::experiments::learn::run(args),
         Command::Timing(args) => footfall_sim::experiments::timing::run(args),
         Command::Stability(args) => footfall_sim::experiments::stability::run(args),
+        #[cfg(all(feature = "socketcan", target_os = "linux"))]
+        Command::CanNode(args) => can_node(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -140,6 +147,36 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// `can-node`: serves until a signal, then says what it did.
+#[cfg(all(feature = "socketcan", target_os = "linux"))]
+fn can_node(args: &footfall_sim::can_node::cli::CanNodeArgs) -> Result<()> {
+    use footfall_sim::can_node::cli;
+    let stop = cli::stop_on_signals()?;
+    eprintln!(
+        "footfall-sim: {} on {} ({}), Ctrl-C to stop",
+        args.robot,
+        args.iface,
+        if args.realtime {
+            "real time"
+        } else {
+            "lockstep"
+        }
+    );
+    let report = cli::run(args, &stop)?;
+    let s = report.stats;
+    eprintln!(
+        "footfall-sim: {} COMMANDs, {} periods ({:.3} s), {} frames sent, {} malformed received, {} resets, {} overruns",
+        s.commands,
+        s.periods,
+        s.periods as f64 * 1e-3,
+        s.frames_sent,
+        s.malformed,
+        s.resets,
+        report.overruns
+    );
+    Ok(())
 }
 
 /// `simulate`: runs the scenario and writes the trace and its metadata.

@@ -1,0 +1,30 @@
+//! `footfall-controller`: the firmware controller on a CAN bus at 1 kHz (feature `linux`).
+//!
+//! The logic is `footfall_firmware::linux` (so tests run it in a thread); this is the process:
+//! arguments, signals, the report, the exit status.
+
+use std::process::ExitCode;
+
+use clap::Parser;
+use footfall_firmware::linux::cli::{self, Cli};
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let stop = match cli::stop_on_signals() {
+        Ok(stop) => stop,
+        Err(e) => {
+            eprintln!("footfall-controller: error: installing the signal handlers: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match cli::run(&cli.args, &stop) {
+        Ok(report) => {
+            eprintln!("footfall-controller: {}", cli::summary(&report));
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("footfall-controller: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

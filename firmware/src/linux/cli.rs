@@ -1,0 +1,409 @@
+//! `footfall-controller`: the runner's command line.
+//!
+//! ```text
+//! footfall-controller --iface can0 --policy policy.bin [--learn] [--out DIR]
+//!                     [--rt-priority N] [--lock-memory] [--cycles N | --steps N] [--trials N]
+//!                     [--robot five-link|three-link] [--lockstep] [--rest-ms 500] …
+//! ```
+//!
+//! SIGINT and SIGTERM set a flag (signal-hook); the loop sees it within a cycle, sends
+//! torque-off and returns, and the report is printed (and written to `DIR/report.json`). With
+//! `--learn`, the learned state (policy, value, map: `footfall-sim learn`'s format, so it can be
+//! given back with `--policy` to go on) is saved to `DIR/policy.bin` after every trial, by a
+//! writer thread, as a temporary file renamed over the old one: a crash never leaves half a file.
+
+// A no_std crate: this std module names its prelude and macros itself.
+use std::prelude::rust_2024::*;
+#[allow(unused_imports)]
+use std::{format, vec};
+
+use std::fs;
+use std::io::{self, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::sync::mpsc;
+use std::thread;
+use std::time::Duration;
+
+use clap::{Args, Parser};
+use footfall_hal::protocol::ids::Role;
+use footfall_hal::socketcan::{SocketBus, SocketError};
+
+use super::realtime::{lock_memory, set_fifo_priority};
+use super::runner::{Limits, Pacing, Placement, RunReport, Runner, RunnerConfig, TrialRecord};
+use crate::controller::{Controller, ControllerConfig};
+use crate::learner::LearnerConfig;
+use crate::params::{self, Contents, Snapshot};
+
+/// The boxed error of the command line.
+pub type CliError = Box<dyn std::error::Error + Send + Sync>;
+
+/// The firmware controller on a CAN bus, at 1 kHz.
+#[derive(Debug, Clone, Parser)]
+#[command(name = "footfall-controller", version, about, long_about = None)]
+pub struct Cli {
+    /// What to run.
+    #[command(flatten)]
+    pub args: ControllerArgs,
+}
+
+/// `footfall-controller`'s arguments.
+#[derive(Debug, Clone, Args)]
+pub struct ControllerArgs {
+    /// The SocketCAN interface: can0 on the robot (`ip link set can0 type can bitrate 1000000 &&
+    /// ip link set up can0`), vcan0 against `footfall-sim can-node`.
+    #[arg(long, default_value = "can0")]
+    pub iface: String,
+    /// A policy blob (`footfall-sim learn`'s policy-N.bin, or this runner's policy.bin) to walk
+    /// with, or to go on learning from with --learn.
+    #[arg(long)]
+    pub policy: Option<PathBuf>,
+    /// Learn on the bus (Section III, the simulator's learner) instead of only walking.
+    #[arg(long)]
+    pub learn: bool,
+    /// Where to write report.json (and, with --learn, policy.bin after every trial).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// The robot: five-link or three-link.
+    #[arg(long, default_value = "five-link")]
+    pub robot: String,
+    /// Run the loop under SCHED_FIFO at this priority (1-99; needs root or CAP_SYS_NICE).
+    #[arg(long)]
+    pub rt_priority: Option<i32>,
+    /// Lock all memory (mlockall), so no page fault reaches the loop.
+    #[arg(long)]
+    pub lock_memory: bool,
+    /// Stop after this many control cycles.
+    #[arg(long, conflicts_with = "steps")]
+    pub cycles: Option<u64>,
+    /// Stop after this many steps, over all trials.
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Stop after this many trials.
+    #[arg(long)]
+    pub trials: Option<u32>,
+    /// Steps after which a trial succeeds (the paper: 50); 0 walks on.
+    #[arg(long, default_value_t = 50)]
+    pub steps_per_trial: u32,
+    /// Torque-off time before the first trial and between trials, ms (the simulator node puts the
+    /// robot back after 100 ms of it; on the real robot, the operator's time).
+    #[arg(long, default_value_t = 500)]
+    pub rest_ms: u32,
+    /// Lockstep with a simulator node (`footfall-sim can-node --lockstep`): each tick waits for
+    /// the answers to the last COMMAND; deterministic, no deadlines.
+    #[arg(long)]
+    pub lockstep: bool,
+    /// Lockstep: the longest wait for one cycle's answers, ms.
+    #[arg(long, default_value_t = 100)]
+    pub feedback_timeout_ms: u64,
+    /// The learner's seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Multiply every servo stiffness by this and every damping by its square root (1: the
+    /// paper's gains; docs/choices.md, "Open": with ×10 a constant θ_act walks 50 steps).
+    #[arg(long, default_value_t = 1.0)]
+    pub servo_gain_scale: f32,
+}
+
+/// The torque limit of a servo with scaled gains, N·m: the most a COMMAND can carry (±32.767 N·m)
+/// less a margin; the drives' own limit binds first.
+pub const SCALED_TORQUE_LIMIT_NM: f32 = 30.0;
+
+/// Scales the servo's stiffnesses by `scale` and dampings by √`scale` (the damping ratio stays),
+/// as the probes of docs/choices.md do; the torque limits become [`SCALED_TORQUE_LIMIT_NM`].
+pub fn scale_servo_gains(controller: &mut ControllerConfig, scale: f32) {
+    let servo = &mut controller.servo;
+    for gains in [
+        &mut servo.hip,
+        &mut servo.swing_knee,
+        &mut servo.stance_knee,
+    ] {
+        gains.k_nm_per_rad *= scale;
+        gains.b_nm_s_per_rad *= scale.sqrt();
+    }
+    servo.torque_limit_nm = [SCALED_TORQUE_LIMIT_NM; 4];
+}
+
+impl ControllerArgs {
+    /// The runner's configuration for these arguments.
+    pub fn config(&self) -> Result<RunnerConfig, CliError> {
+        let mut controller = match self.robot.as_str() {
+            "five-link" => ControllerConfig::five_link(),
+            "three-link" => ControllerConfig::three_link(),
+            other => return Err(format!("--robot {other}: five-link or three-link").into()),
+        };
+        controller.gait.steps_per_trial =
+            (self.steps_per_trial > 0).then_some(self.steps_per_trial);
+        if !(self.servo_gain_scale.is_finite() && self.servo_gain_scale > 0.0) {
+            return Err(
+                format!("--servo-gain-scale {}: must be > 0", self.servo_gain_scale).into(),
+            );
+        }
+        if self.servo_gain_scale.to_bits() != 1.0f32.to_bits() {
+            scale_servo_gains(&mut controller, self.servo_gain_scale);
+        }
+        let mut config = RunnerConfig::new(controller);
+        config.learner = LearnerConfig {
+            seed: self.seed,
+            ..LearnerConfig::default()
+        };
+        let period_ms = config.period_us() as f64 / 1000.0;
+        config.rest_cycles = (f64::from(self.rest_ms) / period_ms).round() as u32;
+        config.pacing = if self.lockstep {
+            Pacing::Lockstep {
+                feedback_timeout: Duration::from_millis(self.feedback_timeout_ms.max(1)),
+            }
+        } else {
+            Pacing::Deadlines
+        };
+        config.limits = Limits {
+            cycles: self.cycles,
+            trials: self.trials,
+            steps: self.steps,
+        };
+        Ok(config)
+    }
+
+    /// The foot placement: a learner or a policy, loaded from `--policy` if given.
+    pub fn placement(&self, config: &RunnerConfig) -> Result<Placement, CliError> {
+        let mut placement = if self.learn {
+            Placement::learner(config.learner)
+        } else {
+            Placement::policy_only(&config.learner)
+        }
+        .map_err(|e| format!("the learner's grids: {e:?}"))?;
+        match &self.policy {
+            Some(path) => {
+                let blob = fs::read(path)
+                    .map_err(|e| format!("cannot read policy {}: {e}", path.display()))?;
+                placement
+                    .load(&blob, config.fingerprint())
+                    .map_err(|e| format!("policy {}: {e}", path.display()))?;
+            }
+            None if !self.learn => {
+                return Err("give --policy FILE to walk a policy, or --learn to learn".into());
+            }
+            None => {}
+        }
+        Ok(placement)
+    }
+}
+
+/// Opens `iface` for the controller, saying what to do when that fails.
+pub fn open(iface: &str) -> Result<SocketBus, CliError> {
+    SocketBus::open(iface, Role::Controller).map_err(|e| -> CliError {
+        match &e {
+            SocketError::Io(io) if io.raw_os_error() == Some(libc::ENODEV) => format!(
+                "no CAN interface `{iface}` ({io}): on the robot `ip link set {iface} type can bitrate 1000000 && ip link set up {iface}`; for tests `ip link add dev {iface} type vcan && ip link set up {iface}`"
+            )
+            .into(),
+            SocketError::Io(io) if io.raw_os_error() == Some(libc::EAFNOSUPPORT) => format!(
+                "this kernel has no SocketCAN ({io}); the vcan tests run in a VM: bash .ci/vm/hil.sh"
+            )
+            .into(),
+            _ => format!("cannot open CAN interface `{iface}`: {e}").into(),
+        }
+    })
+}
+
+/// The stop flag, set by SIGINT and SIGTERM.
+pub fn stop_on_signals() -> io::Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, Arc::clone(&stop))?;
+    }
+    Ok(stop)
+}
+
+/// Writes `bytes` to `path` atomically: a temporary file in the same folder, synced, renamed
+/// over `path`.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    {
+        let mut file = fs::File::create(&tmp)?;
+        file.write_all(bytes)?;
+        file.sync_all()?;
+    }
+    fs::rename(&tmp, path)
+}
+
+/// Saves the learned state after each trial: encoded in the loop into a buffer taken from a
+/// pool of two, written by a thread. With both buffers at the writer, a save is skipped (the
+/// next one carries it).
+pub struct PolicySaver {
+    full: Option<mpsc::SyncSender<Vec<u8>>>,
+    empty: mpsc::Receiver<Vec<u8>>,
+    writer: Option<thread::JoinHandle<io::Result<u32>>>,
+    fingerprint: u32,
+    /// Saves skipped because the writer was behind.
+    pub skipped: u32,
+}
+
+impl PolicySaver {
+    /// A saver writing `dir/policy.bin` for blobs with `fingerprint`.
+    pub fn new(dir: &Path, fingerprint: u32) -> PolicySaver {
+        let path = dir.join("policy.bin");
+        let (full_tx, full_rx) = mpsc::sync_channel::<Vec<u8>>(2);
+        let (empty_tx, empty_rx) = mpsc::sync_channel::<Vec<u8>>(2);
+        for _ in 0..2 {
+            let _ = empty_tx.send(vec![0u8; params::max_encoded_len(Contents::ALL)]);
+        }
+        let writer = thread::spawn(move || {
+            let mut written = 0;
+            for blob in full_rx {
+                write_atomic(&path, &blob)?;
+                written += 1;
+                // The loop may be gone; then the buffer is simply dropped.
+                let _ = empty_tx.send(blob);
+            }
+            Ok(written)
+        });
+        PolicySaver {
+            full: Some(full_tx),
+            empty: empty_rx,
+            writer: Some(writer),
+            fingerprint,
+            skipped: 0,
+        }
+    }
+
+    /// Encodes what `controller` has learned and hands it to the writer.
+    pub fn save(&mut self, controller: &Controller<Placement>) {
+        let Some(models) = controller.placement().models() else {
+            return;
+        };
+        let Ok(mut buffer) = self.empty.try_recv() else {
+            self.skipped += 1;
+            return;
+        };
+        buffer.resize(params::max_encoded_len(Contents::ALL), 0);
+        let snapshot = Snapshot {
+            models,
+            contents: Contents::ALL,
+            oscillator: controller.oscillator().state(),
+            trials: controller.placement().trials(),
+            fingerprint: self.fingerprint,
+        };
+        match params::encode(&snapshot, &mut buffer) {
+            Ok(len) => {
+                buffer.truncate(len);
+                if let Some(full) = &self.full {
+                    let _ = full.send(buffer);
+                }
+            }
+            Err(_) => self.skipped += 1,
+        }
+    }
+
+    /// Waits for the writer; returns how many blobs it wrote.
+    pub fn finish(mut self) -> io::Result<u32> {
+        self.full = None;
+        match self.writer.take().map(thread::JoinHandle::join) {
+            Some(Ok(result)) => result,
+            Some(Err(_)) => Err(io::Error::other("the policy writer panicked")),
+            None => Ok(0),
+        }
+    }
+}
+
+/// Runs the controller as `args` say until `stop` is set or a limit is reached.
+pub fn run(args: &ControllerArgs, stop: &AtomicBool) -> Result<RunReport, CliError> {
+    let config = args.config()?;
+    let placement = args.placement(&config)?;
+    if let Some(dir) = &args.out {
+        fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    }
+    let can = open(&args.iface)?;
+    if args.lock_memory {
+        lock_memory().map_err(|e| format!("--lock-memory: mlockall failed: {e}"))?;
+    }
+    if let Some(priority) = args.rt_priority {
+        set_fifo_priority(priority)
+            .map_err(|e| format!("--rt-priority {priority}: SCHED_FIFO refused: {e}"))?;
+    }
+    let mut saver = match (&args.out, args.learn) {
+        (Some(dir), true) => Some(PolicySaver::new(dir, config.fingerprint())),
+        _ => None,
+    };
+    let mut runner = Runner::new(can, config, placement);
+    let report = runner.run(stop, |_: &TrialRecord, controller| {
+        if let Some(saver) = saver.as_mut() {
+            saver.save(controller);
+        }
+    })?;
+    if let Some(saver) = saver {
+        saver
+            .finish()
+            .map_err(|e| format!("saving the policy: {e}"))?;
+    }
+    if let Some(dir) = &args.out {
+        let json = serde_json::to_vec_pretty(&report)?;
+        write_atomic(&dir.join("report.json"), &json)
+            .map_err(|e| format!("writing {}: {e}", dir.join("report.json").display()))?;
+    }
+    Ok(report)
+}
+
+/// The report in a few lines, for the terminal.
+pub fn summary(report: &RunReport) -> String {
+    let mut s = format!(
+        "{} cycles ({}), {} trials, {} steps; bus: {} frames in, {} out, {} malformed",
+        report.cycles,
+        report.pacing,
+        report.trials_ended,
+        report.total_steps,
+        report.bus.frames_received,
+        report.bus.frames_sent,
+        report.bus.malformed
+    );
+    if let Some(j) = &report.jitter {
+        let us = |v: Option<u64>| v.map_or("-".to_string(), |v| format!("{v} µs"));
+        s.push_str(&format!(
+            "\nloop jitter: p50 {}, p99 {}, max {}; {} overruns in {} ticks",
+            us(j.p50_us),
+            us(j.p99_us),
+            us(j.max_us),
+            j.overruns,
+            j.ticks
+        ));
+    }
+    if let Some(code) = report.fault {
+        s.push_str(&format!("\nfault latched: code {code}"));
+    }
+    if report.emergency_stop {
+        s.push_str("\nemergency stop latched");
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_atomic_write_replaces_the_whole_file_and_leaves_no_temporary() {
+        let dir = std::env::temp_dir().join(format!("footfall-cli-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("policy.bin");
+        write_atomic(&path, &[1; 100]).unwrap();
+        write_atomic(&path, &[2; 10]).unwrap();
+        assert_eq!(fs::read(&path).unwrap(), [2; 10]);
+        assert!(!dir.join("policy.bin.tmp").exists());
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn the_command_line_is_consistent_and_walking_needs_a_policy() {
+        use clap::CommandFactory;
+        Cli::command().debug_assert();
+        let cli = Cli::parse_from(["footfall-controller", "--iface", "vcan0"]);
+        let config = cli.args.config().unwrap();
+        assert_eq!(config.rest_cycles, 500);
+        assert!(cli.args.placement(&config).is_err());
+        let bad = Cli::parse_from(["footfall-controller", "--robot", "seven-link"]);
+        assert!(bad.args.config().is_err());
+    }
+}

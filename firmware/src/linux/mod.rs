@@ -1,0 +1,24 @@
+//! The Linux controller runner (feature `linux`): the firmware controller on a real-time loop
+//! over SocketCAN — `can0` on the boom robot, `vcan0` against the simulator's bus nodes.
+//!
+//! ```text
+//!  footfall-controller (cli) ── Runner (runner) ── BusRobot<SocketBus> ── can0 ── drives, boom board
+//!                                   │
+//!                      1 kHz on absolute deadlines (realtime), jitter histogram (jitter)
+//! ```
+//!
+//! - [`runner`]: the loop — pacing, the bus client, the controller, trials, blob loading, the
+//!   report. Generic over `embedded_can::nb::Can`, so tests run it on an in-memory bus too.
+//! - [`realtime`]: CLOCK_MONOTONIC, `clock_nanosleep` to an absolute deadline, SCHED_FIFO,
+//!   `mlockall`.
+//! - [`jitter`]: wake-up lateness in a fixed histogram: p50, p99, max, overruns.
+//! - [`cli`]: `footfall-controller`'s arguments, policy files, signals, `--out` (report.json,
+//!   policy.bin saved atomically as learning goes).
+//!
+//! This is the only std part of the firmware crate; the controller itself is the same no_std
+//! code that runs on a board.
+
+pub mod cli;
+pub mod jitter;
+pub mod realtime;
+pub mod runner;

@@ -1,0 +1,907 @@
+//! The runner: the firmware controller's 1 kHz loop over a CAN bus, trial after trial.
+//!
+//! ```text
+//!  every cycle k:
+//!    wait      deadlines: sleep until t0 + k·period (CLOCK_MONOTONIC, absolute), log the lateness
+//!              lockstep:  wait until the answers to COMMAND k−1 are in (a simulator node)
+//!    poll      bus.poll(now): feedback, heartbeats, e-stops, blob segments
+//!    blob?     a complete blob is checked now and loaded at the next trial's start
+//!    tick      read_sensors → Controller::tick(now, …) → apply: one COMMAND
+//!    trials    start-up: torque-off until every node answered; then rest (torque-off) → trial
+//!              → trial end → rest → trial …; a fault that is not the gait's halts the trials
+//!  on stop:    torque-off COMMAND (SIGINT, SIGTERM, a limit)
+//! ```
+//!
+//! The controller's clock starts at one period: `now` = (wake − t0) + period with deadlines,
+//! k·period + period in lockstep, so a reading's stamp is never 0 and a stamp of 0 means "never
+//! received".
+//!
+//! Between trials the runner holds torque-off for [`RunnerConfig::rest_cycles`]; the simulator
+//! node puts the robot back on its initial step during that rest, as the operator of the real
+//! robot would (docs/protocol.md, "Trials"). A latched Fall or JointLimit fault — the robot lying
+//! on the ground at the end of a trial — is cleared when the next trial starts; any other fault
+//! (stale or bad readings, a bus error, an e-stop) halts the trials with torque off until the
+//! runner is restarted.
+//!
+//! Nothing in the loop allocates: the bus client's blob storage, the jitter histogram and the
+//! record buffers are sized at start; a record that does not fit is counted, not stored.
+
+// A no_std crate: this std module names its prelude and macros itself.
+use std::prelude::rust_2024::*;
+#[allow(unused_imports)]
+use std::{format, vec};
+
+use std::io;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration as StdDuration;
+
+use footfall_hal::bus::{BusConfig, BusRobot, BusStats};
+use footfall_hal::embedded_can::nb::Can;
+use footfall_hal::protocol::ErrorCode;
+use footfall_hal::protocol::segmented::BlobKind;
+use footfall_hal::robot::{Boom, JointEncoders, JointMotors, apply, read_sensors};
+use footfall_hal::types::{Command, Instant};
+use serde::Serialize;
+
+use crate::controller::{Controller, ControllerConfig, Event, Mode, Outcome, TrialStart};
+use crate::learner::{
+    Decision, FootPlacement, Learner, LearnerConfig, Models, Policy, PolicyOnly, State, TrialEnd,
+};
+use crate::params::{self, Contents, Loaded, ParamsError, Target};
+use crate::rfwr::ConfigError;
+use crate::safety::FaultCode;
+
+use super::jitter::{JitterHistogram, JitterReport};
+use super::realtime::{monotonic_us, sleep_until_us};
+
+/// How the loop keeps time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pacing {
+    /// The real thing: tick k at t0 + k·period on CLOCK_MONOTONIC (absolute deadlines); `now`
+    /// is the measured wake-up. A tick that wakes more than a period late is an overrun; the
+    /// deadlines it missed are skipped, not made up in a burst.
+    Deadlines,
+    /// Against a simulator node in lockstep: tick k has the time (k + 1)·period and starts when
+    /// the answers to the previous COMMAND are in (every drive each cycle, the boom every second,
+    /// as the schedule says), or after `feedback_timeout` of wall time — then the readings
+    /// missing are stale, as they would be on a real bus. Deterministic: the same run on any
+    /// machine, however loaded.
+    Lockstep {
+        /// The longest wait for one cycle's answers.
+        feedback_timeout: StdDuration,
+    },
+}
+
+/// When a run ends by itself (it always ends on the stop flag).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Limits {
+    /// After this many control cycles.
+    pub cycles: Option<u64>,
+    /// After this many trials have ended.
+    pub trials: Option<u32>,
+    /// After this many steps (touchdowns), summed over the trials.
+    pub steps: Option<u64>,
+}
+
+/// How the runner runs; `RunnerConfig::five_link` is the paper's robot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunnerConfig {
+    /// The controller (its `control_period_s` is the loop's period).
+    pub controller: ControllerConfig,
+    /// The learner (also the grids that a policy blob's fingerprint must match).
+    pub learner: LearnerConfig,
+    /// How each trial starts (the initial step of Section IV-A: φ = 0, straight knees).
+    pub trial_start: TrialStart,
+    /// How the loop keeps time.
+    pub pacing: Pacing,
+    /// Torque-off cycles before the first trial and between trials. 500 (0.5 s): the simulator
+    /// node puts the robot back after 100.
+    pub rest_cycles: u32,
+    /// When the run ends by itself.
+    pub limits: Limits,
+    /// Trials kept in the report; later ones are counted only.
+    pub max_trial_records: usize,
+    /// Poincaré sections kept in the report (x and θ_act of each); later ones are counted only.
+    pub max_section_records: usize,
+}
+
+impl RunnerConfig {
+    /// The 5-link robot learning (or walking a policy) on real deadlines.
+    pub fn five_link() -> Self {
+        RunnerConfig::new(ControllerConfig::five_link())
+    }
+
+    /// The runner of `controller`, with the defaults for everything else.
+    pub fn new(controller: ControllerConfig) -> Self {
+        RunnerConfig {
+            controller,
+            learner: LearnerConfig::default(),
+            trial_start: TrialStart {
+                phase_rad: 0.0,
+                theta_act_rad: [0.0; 2],
+            },
+            pacing: Pacing::Deadlines,
+            rest_cycles: 500,
+            limits: Limits::default(),
+            max_trial_records: 4096,
+            max_section_records: 1 << 16,
+        }
+    }
+
+    /// The loop's period, µs (the controller's control period, at least 1 µs).
+    pub fn period_us(&self) -> u64 {
+        ((self.controller.control_period_s * 1.0e6).round() as u64).max(1)
+    }
+
+    /// The fingerprint a blob must carry to be loaded (`params::fingerprint`).
+    pub fn fingerprint(&self) -> u32 {
+        params::fingerprint(&self.controller, &self.learner)
+    }
+}
+
+/// What places the feet: the learner (learning on the bus) or a learned policy run as it is.
+pub enum Placement {
+    /// Learns as it walks (Section III), the same code as the simulator's `learn`.
+    Learner(Learner<Box<Models>>),
+    /// A(x) without exploration or learning.
+    Policy {
+        /// The policy.
+        policy: Box<Policy>,
+        /// The action range its output is clamped to, rad.
+        action_range_rad: (f32, f32),
+    },
+}
+
+impl Placement {
+    /// A fresh learner with `config`.
+    pub fn learner(config: LearnerConfig) -> Result<Placement, ConfigError> {
+        let models = Models::new_boxed(&config)?;
+        Ok(Placement::Learner(Learner::new(config, models)?))
+    }
+
+    /// An untrained policy on `config`'s grid (A(x) = 0 until a blob is loaded).
+    pub fn policy_only(config: &LearnerConfig) -> Result<Placement, ConfigError> {
+        let mut policy: Box<Policy> = bytemuck::zeroed_box();
+        policy.reset(config.state_grid)?;
+        Ok(Placement::Policy {
+            policy,
+            action_range_rad: config.action_range_rad(),
+        })
+    }
+
+    /// Loads a blob (checked first: on any error nothing changes). A learner takes every model
+    /// in it, and the trial count too if it holds the map (a checkpoint); a policy takes the
+    /// policy.
+    pub fn load(&mut self, blob: &[u8], fingerprint: u32) -> Result<Loaded, ParamsError> {
+        match self {
+            Placement::Learner(learner) => {
+                let loaded =
+                    params::decode(blob, fingerprint, Target::Models(learner.models_mut()))?;
+                if loaded.contents.has_map() {
+                    learner.set_trials(loaded.trials);
+                }
+                Ok(loaded)
+            }
+            Placement::Policy { policy, .. } => {
+                params::decode(blob, fingerprint, Target::Policy(policy))
+            }
+        }
+    }
+
+    /// The learner's models, if it is one.
+    pub fn models(&self) -> Option<&Models> {
+        match self {
+            Placement::Learner(learner) => Some(learner.models()),
+            Placement::Policy { .. } => None,
+        }
+    }
+
+    /// The policy in use.
+    pub fn policy(&self) -> &Policy {
+        match self {
+            Placement::Learner(learner) => &learner.models().policy,
+            Placement::Policy { policy, .. } => policy,
+        }
+    }
+
+    /// Trials the learner has run (0 for a policy).
+    pub fn trials(&self) -> u32 {
+        match self {
+            Placement::Learner(learner) => learner.trials(),
+            Placement::Policy { .. } => 0,
+        }
+    }
+}
+
+impl FootPlacement for Placement {
+    fn start_trial(&mut self) {
+        if let Placement::Learner(l) = self {
+            l.start_trial();
+        }
+    }
+
+    fn section(&mut self, x: State, reward: Option<f32>) -> Decision {
+        match self {
+            Placement::Learner(l) => l.section(x, reward),
+            Placement::Policy {
+                policy,
+                action_range_rad,
+            } => PolicyOnly::new(&**policy, *action_range_rad).section(x, reward),
+        }
+    }
+
+    fn end_trial(&mut self, end: TrialEnd) {
+        if let Placement::Learner(l) = self {
+            l.end_trial(end);
+        }
+    }
+
+    fn policy_mean(&self, x: State) -> f32 {
+        match self {
+            Placement::Learner(l) => l.policy_mean(x),
+            Placement::Policy {
+                policy,
+                action_range_rad,
+            } => PolicyOnly::new(&**policy, *action_range_rad).policy_mean(x),
+        }
+    }
+}
+
+/// How a trial ended, for the report.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum TrialOutcome {
+    /// Still walking when the run ended.
+    Running,
+    /// The step limit was reached.
+    Success,
+    /// The hip went below the trial's minimum height.
+    Fell,
+    /// The safety gate latched this fault (`FaultCode` number).
+    Fault(u8),
+    /// Stopped by the runner (a limit, a signal).
+    Stopped,
+}
+
+impl TrialOutcome {
+    fn of(outcome: Outcome) -> TrialOutcome {
+        match outcome {
+            Outcome::Success => TrialOutcome::Success,
+            Outcome::Fell => TrialOutcome::Fell,
+            Outcome::Fault(code) => TrialOutcome::Fault(code.code()),
+            Outcome::Stopped => TrialOutcome::Stopped,
+        }
+    }
+
+    /// Whether the next trial may follow: the gait's own endings, not a fault of the robot.
+    pub fn allows_next_trial(self) -> bool {
+        match self {
+            TrialOutcome::Success | TrialOutcome::Fell => true,
+            TrialOutcome::Fault(code) => {
+                code == FaultCode::Fall.code() || code == FaultCode::JointLimit.code()
+            }
+            TrialOutcome::Running | TrialOutcome::Stopped => false,
+        }
+    }
+}
+
+/// One trial.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TrialRecord {
+    /// 1 for the first trial of the run.
+    pub trial: u32,
+    /// The cycle of its first tick.
+    pub start_cycle: u64,
+    /// The cycle it ended in.
+    pub end_cycle: Option<u64>,
+    /// How it ended.
+    pub outcome: TrialOutcome,
+    /// Steps (touchdowns).
+    pub steps: u32,
+    /// Reward collected.
+    pub total_reward: f32,
+    /// Poincaré sections crossed.
+    pub sections: u32,
+    /// θ_act of its first section, rad.
+    pub first_theta_act_rad: Option<f32>,
+    /// Blobs loaded so far (this trial uses the policy of the last one).
+    pub blobs_loaded: u32,
+}
+
+/// One Poincaré section.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SectionRecord {
+    /// The cycle.
+    pub cycle: u64,
+    /// The trial.
+    pub trial: u32,
+    /// x = (d, ḋ), m and m/s.
+    pub x: [f32; 2],
+    /// The action chosen, rad.
+    pub theta_act_rad: f32,
+}
+
+/// A blob that came over the bus.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BlobRecord {
+    /// The cycle it arrived complete in.
+    pub cycle: u64,
+    /// Its length, bytes.
+    pub len: usize,
+    /// Why it was refused, if it was.
+    pub refused: Option<String>,
+    /// The trial that first used it.
+    pub loaded_at_trial: Option<u32>,
+}
+
+/// Why the run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum StopReason {
+    /// The stop flag (SIGINT, SIGTERM).
+    Signal,
+    /// [`Limits::cycles`].
+    Cycles,
+    /// [`Limits::trials`].
+    Trials,
+    /// [`Limits::steps`].
+    Steps,
+}
+
+/// What the bus client saw and did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct BusReport {
+    /// Frames received.
+    pub frames_received: u32,
+    /// Frames sent.
+    pub frames_sent: u32,
+    /// Received frames that did not decode and were ignored.
+    pub malformed: u32,
+    /// Driver receive errors (error frames, bus-off).
+    pub receive_errors: u32,
+    /// Frames the driver could not send.
+    pub transmit_dropped: u32,
+}
+
+impl From<&BusStats> for BusReport {
+    fn from(s: &BusStats) -> Self {
+        BusReport {
+            frames_received: s.frames_received,
+            frames_sent: s.frames_sent,
+            malformed: s.malformed,
+            receive_errors: s.receive_errors,
+            transmit_dropped: s.transmit_dropped,
+        }
+    }
+}
+
+/// What a run did (`report.json` of `footfall-controller --out`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunReport {
+    /// "deadlines" or "lockstep".
+    pub pacing: &'static str,
+    /// The loop's period, µs.
+    pub period_us: u64,
+    /// Control cycles run.
+    pub cycles: u64,
+    /// Wake-up lateness (deadline pacing only).
+    pub jitter: Option<JitterReport>,
+    /// Lockstep cycles whose answers did not all come within the timeout.
+    pub feedback_timeouts: u64,
+    /// COMMANDs with torques.
+    pub torque_commands: u64,
+    /// COMMANDs with torque off.
+    pub torque_off_commands: u64,
+    /// COMMANDs the bus client refused to send or sent as torque-off (an error).
+    pub command_errors: u64,
+    /// Cycles before every node had answered.
+    pub startup_cycles: u64,
+    /// Steps over all trials.
+    pub total_steps: u64,
+    /// The trials (at most [`RunnerConfig::max_trial_records`]).
+    pub trials: Vec<TrialRecord>,
+    /// Trials that ended (stored or not).
+    pub trials_ended: u32,
+    /// The sections (at most [`RunnerConfig::max_section_records`]).
+    pub sections: Vec<SectionRecord>,
+    /// Sections crossed (stored or not).
+    pub sections_total: u64,
+    /// Blobs received over the bus.
+    pub blobs: Vec<BlobRecord>,
+    /// The fault latched at the end (`FaultCode` number).
+    pub fault: Option<u8>,
+    /// Whether trials were halted by a fault that is not the gait's.
+    pub halted: bool,
+    /// Whether an e-stop is latched.
+    pub emergency_stop: bool,
+    /// The bus client's counters.
+    pub bus: BusReport,
+    /// Why the run ended.
+    pub stopped_by: Option<StopReason>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Phase {
+    // Torque-off, no tick, until every node has answered once.
+    Startup,
+    // Torque-off ticks until this cycle, then a trial.
+    Rest { until: u64 },
+    Trial,
+    // A fault that is not the gait's: torque-off ticks until the run ends.
+    Halted,
+}
+
+/// The runner: the bus client, the controller and the loop.
+pub struct Runner<C: Can> {
+    robot: BusRobot<C, Vec<u8>>,
+    controller: Controller<Placement>,
+    config: RunnerConfig,
+    phase: Phase,
+    cycle: u64,
+    boom_fresh_last_cycle: Option<bool>,
+    blob_pending: bool,
+    jitter: JitterHistogram,
+    overruns: u64,
+    report: RunReport,
+}
+
+impl<C: Can> Runner<C> {
+    /// A runner on `can` with `placement`. Allocates everything the loop needs.
+    pub fn new(can: C, config: RunnerConfig, placement: Placement) -> Self {
+        let storage = vec![0u8; params::max_encoded_len(Contents::ALL)];
+        let robot =
+            BusRobot::with_blob_storage(can, BusConfig::new(config.controller.topology), storage);
+        let report = RunReport {
+            pacing: match config.pacing {
+                Pacing::Deadlines => "deadlines",
+                Pacing::Lockstep { .. } => "lockstep",
+            },
+            period_us: config.period_us(),
+            cycles: 0,
+            jitter: None,
+            feedback_timeouts: 0,
+            torque_commands: 0,
+            torque_off_commands: 0,
+            command_errors: 0,
+            startup_cycles: 0,
+            total_steps: 0,
+            trials: Vec::with_capacity(config.max_trial_records),
+            trials_ended: 0,
+            sections: Vec::with_capacity(config.max_section_records),
+            sections_total: 0,
+            blobs: Vec::with_capacity(64),
+            fault: None,
+            halted: false,
+            emergency_stop: false,
+            bus: BusReport::from(&BusStats::default()),
+            stopped_by: None,
+        };
+        Runner {
+            robot,
+            controller: Controller::new(config.controller, placement),
+            config,
+            phase: Phase::Startup,
+            cycle: 0,
+            boom_fresh_last_cycle: None,
+            blob_pending: false,
+            jitter: JitterHistogram::new(),
+            overruns: 0,
+            report,
+        }
+    }
+
+    /// The controller.
+    pub fn controller(&self) -> &Controller<Placement> {
+        &self.controller
+    }
+
+    /// The bus client.
+    pub fn robot(&self) -> &BusRobot<C, Vec<u8>> {
+        &self.robot
+    }
+
+    /// The report so far.
+    pub fn report(&self) -> RunReport {
+        let mut report = self.report.clone();
+        report.cycles = self.cycle;
+        report.jitter =
+            (self.config.pacing == Pacing::Deadlines).then(|| self.jitter.report(self.overruns));
+        report.fault = self.controller.fault().map(|f| f.code.code());
+        report.halted = self.phase == Phase::Halted;
+        report.emergency_stop = self.robot.emergency_stop().is_some();
+        report.bus = BusReport::from(self.robot.stats());
+        report
+    }
+
+    /// Runs until `stop` is set or a limit is reached; sends torque-off before it returns.
+    /// `on_trial_end` sees each trial as it ends, with the controller (to save what was
+    /// learned); it runs in the loop, between trials, with torque off.
+    pub fn run(
+        &mut self,
+        stop: &AtomicBool,
+        mut on_trial_end: impl FnMut(&TrialRecord, &Controller<Placement>),
+    ) -> io::Result<RunReport> {
+        let period_us = self.config.period_us();
+        let t0_us = match self.config.pacing {
+            Pacing::Deadlines => monotonic_us()?,
+            Pacing::Lockstep { .. } => 0,
+        };
+        let mut k: u64 = 0;
+        let stopped_by = loop {
+            if stop.load(Ordering::Relaxed) {
+                break StopReason::Signal;
+            }
+            if let Some(reason) = self.limit_reached() {
+                break reason;
+            }
+            let now = match self.config.pacing {
+                Pacing::Deadlines => {
+                    let deadline_us = t0_us + k * period_us;
+                    sleep_until_us(deadline_us, || stop.load(Ordering::Relaxed))?;
+                    let wake_us = monotonic_us()?;
+                    let late_us = wake_us.saturating_sub(deadline_us);
+                    self.jitter.record(late_us);
+                    if late_us > period_us {
+                        // Skip the deadlines already missed: this tick takes the latest one.
+                        self.overruns += 1;
+                        k = (wake_us - t0_us) / period_us;
+                    }
+                    let now = Instant::from_ticks(wake_us - t0_us + period_us);
+                    let _ = self.robot.poll(now);
+                    now
+                }
+                Pacing::Lockstep { feedback_timeout } => {
+                    let now = Instant::from_ticks((self.cycle + 1) * period_us);
+                    self.wait_for_answers(now, feedback_timeout);
+                    now
+                }
+            };
+            self.cycle_at(now, &mut on_trial_end);
+            self.cycle += 1;
+            k += 1;
+        };
+        // Torque off before anything else, then the report.
+        if self.controller.mode() == Mode::Walking {
+            self.controller.stop_trial();
+            self.end_trial(TrialOutcome::Stopped, &mut on_trial_end);
+        }
+        if self.robot.torque_off().is_ok() {
+            self.report.torque_off_commands += 1;
+        } else {
+            self.report.command_errors += 1;
+        }
+        let now = Instant::from_ticks((self.cycle + 1) * period_us);
+        let _ = self.robot.poll(now);
+        self.report.stopped_by = Some(stopped_by);
+        Ok(self.report())
+    }
+
+    fn limit_reached(&self) -> Option<StopReason> {
+        let limits = &self.config.limits;
+        if limits.cycles.is_some_and(|n| self.cycle >= n) {
+            return Some(StopReason::Cycles);
+        }
+        if limits.steps.is_some_and(|n| self.total_steps() >= n) {
+            return Some(StopReason::Steps);
+        }
+        if limits.trials.is_some_and(|n| self.report.trials_ended >= n)
+            && self.phase != Phase::Trial
+        {
+            return Some(StopReason::Trials);
+        }
+        None
+    }
+
+    fn total_steps(&self) -> u64 {
+        let running = if self.phase == Phase::Trial {
+            u64::from(self.controller.steps())
+        } else {
+            0
+        };
+        self.report.total_steps + running
+    }
+
+    // Lockstep: polls until every drive has answered the last COMMAND (stamped `now`), and the
+    // boom if this is its cycle, or the timeout passes.
+    fn wait_for_answers(&mut self, now: Instant, timeout: StdDuration) {
+        let started = std::time::Instant::now();
+        loop {
+            let _ = self.robot.poll(now);
+            if self.cycle == 0 || self.answers_in(now) {
+                break;
+            }
+            if started.elapsed() >= timeout {
+                self.report.feedback_timeouts += 1;
+                break;
+            }
+            std::thread::sleep(StdDuration::from_micros(10));
+        }
+        let boom = self.robot.read_hip().is_ok_and(|s| s.stamp == now);
+        self.boom_fresh_last_cycle = match self.boom_fresh_last_cycle {
+            // Until the boom has answered once, its phase is unknown.
+            None if !boom => None,
+            _ => Some(boom),
+        };
+    }
+
+    fn answers_in(&mut self, now: Instant) -> bool {
+        for &joint in self.config.controller.topology.joints() {
+            match self.robot.read_joint(joint) {
+                Ok(s) if s.stamp == now => {}
+                // A fault or an e-stop: nothing more will come; the tick handles it.
+                Err(_) => return true,
+                Ok(_) => return false,
+            }
+        }
+        // The boom answers every second COMMAND: expected if it did not answer last cycle.
+        match self.boom_fresh_last_cycle {
+            Some(false) => self.robot.read_hip().is_ok_and(|s| s.stamp == now),
+            Some(true) | None => true,
+        }
+    }
+
+    fn every_node_answered(&mut self) -> bool {
+        let joints = self.config.controller.topology.joints();
+        let drives = joints.iter().all(|&j| {
+            self.robot
+                .read_joint(j)
+                .is_ok_and(|s| s.stamp.as_ticks() > 0)
+        });
+        drives && self.robot.read_hip().is_ok_and(|s| s.stamp.as_ticks() > 0)
+    }
+
+    fn cycle_at(
+        &mut self,
+        now: Instant,
+        on_trial_end: &mut impl FnMut(&TrialRecord, &Controller<Placement>),
+    ) {
+        self.check_blob();
+        if self.phase == Phase::Startup {
+            if self.every_node_answered() {
+                self.phase = Phase::Rest {
+                    until: self.cycle + u64::from(self.config.rest_cycles),
+                };
+            } else {
+                self.report.startup_cycles += 1;
+                self.send(&Command::TorqueOff);
+                return;
+            }
+        }
+        if let Phase::Rest { until } = self.phase
+            && self.cycle >= until
+        {
+            self.start_trial();
+        }
+        let command = match read_sensors(&mut self.robot) {
+            Ok(sensors) => {
+                let out = self.controller.tick(now, &sensors);
+                for event in &out.events {
+                    match *event {
+                        Event::Section { x, decision, .. } => self.on_section(x, decision),
+                        Event::TrialEnded { outcome, .. } => {
+                            self.end_trial(TrialOutcome::of(outcome), on_trial_end);
+                        }
+                        Event::Touchdown { .. } | Event::Fault(_) => {}
+                    }
+                }
+                out.command
+            }
+            Err(_) => {
+                // No readings to tick with: an e-stop on the bus, or a drive's fault bit.
+                if self.robot.emergency_stop().is_some() {
+                    self.controller.emergency_stop(now);
+                } else {
+                    self.controller.robot_error(now);
+                }
+                if self.controller.mode() == Mode::Walking {
+                    self.controller.stop_trial();
+                    let code = self.controller.fault().map_or(0, |f| f.code.code());
+                    self.end_trial(TrialOutcome::Fault(code), on_trial_end);
+                }
+                Command::TorqueOff
+            }
+        };
+        let code = self.controller.fault().map_or(ErrorCode::None, |f| {
+            ErrorCode::from_code(f.code.code()).unwrap_or(ErrorCode::Internal)
+        });
+        self.robot.set_fault(code);
+        self.send(&command);
+    }
+
+    fn send(&mut self, command: &Command) {
+        match (apply(&mut self.robot, command), command) {
+            (Ok(()), Command::Torques(_)) => self.report.torque_commands += 1,
+            (Ok(()), Command::TorqueOff) => self.report.torque_off_commands += 1,
+            (Err(_), _) => self.report.command_errors += 1,
+        }
+    }
+
+    fn on_section(&mut self, x: [f32; 2], decision: Decision) {
+        self.report.sections_total += 1;
+        let trial = self.report.trials_ended + 1;
+        if let Some(t) = self.report.trials.last_mut()
+            && t.trial == trial
+        {
+            t.sections += 1;
+            t.first_theta_act_rad.get_or_insert(decision.theta_act_rad);
+        }
+        if self.report.sections.len() < self.config.max_section_records {
+            self.report.sections.push(SectionRecord {
+                cycle: self.cycle,
+                trial,
+                x,
+                theta_act_rad: decision.theta_act_rad,
+            });
+        }
+    }
+
+    // A blob that came complete is checked at once and loaded at the next trial's start.
+    fn check_blob(&mut self) {
+        if self.blob_pending {
+            return;
+        }
+        let Some((kind, bytes)) = self.robot.blob() else {
+            return;
+        };
+        let refused = match kind {
+            BlobKind::LearnedState => {
+                params::decode(bytes, self.config.fingerprint(), Target::None)
+                    .err()
+                    .map(|e| e.to_string())
+            }
+            other => Some(format!(
+                "a {other:?} blob: the runner loads learned state only"
+            )),
+        };
+        let len = bytes.len();
+        if refused.is_some() {
+            self.robot.release_blob();
+        } else {
+            self.blob_pending = true;
+        }
+        if self.report.blobs.len() < self.report.blobs.capacity() {
+            self.report.blobs.push(BlobRecord {
+                cycle: self.cycle,
+                len,
+                refused,
+                loaded_at_trial: None,
+            });
+        }
+    }
+
+    fn start_trial(&mut self) {
+        if self
+            .config
+            .limits
+            .trials
+            .is_some_and(|n| self.report.trials_ended >= n)
+        {
+            // Rest on until the loop sees the limit.
+            return;
+        }
+        let trial = self.report.trials_ended + 1;
+        if self.blob_pending {
+            let fingerprint = self.config.fingerprint();
+            if let Some((_, bytes)) = self.robot.blob() {
+                let result = self.controller.placement_mut().load(bytes, fingerprint);
+                if let Some(record) = self.report.blobs.last_mut() {
+                    match result {
+                        Ok(_) => record.loaded_at_trial = Some(trial),
+                        Err(e) => record.refused = Some(e.to_string()),
+                    }
+                }
+            }
+            self.robot.release_blob();
+            self.blob_pending = false;
+        }
+        // The robot lying where the last trial left it tripped these; it has been put back.
+        if let Some(fault) = self.controller.fault() {
+            match fault.code {
+                FaultCode::Fall | FaultCode::JointLimit => self.controller.reset_fault(),
+                _ => {
+                    self.phase = Phase::Halted;
+                    return;
+                }
+            }
+        }
+        if self
+            .controller
+            .start_trial(self.config.trial_start)
+            .is_err()
+        {
+            self.phase = Phase::Halted;
+            return;
+        }
+        self.phase = Phase::Trial;
+        let blobs_loaded = self
+            .report
+            .blobs
+            .iter()
+            .filter(|b| b.loaded_at_trial.is_some())
+            .count() as u32;
+        if self.report.trials.len() < self.config.max_trial_records {
+            self.report.trials.push(TrialRecord {
+                trial,
+                start_cycle: self.cycle,
+                end_cycle: None,
+                outcome: TrialOutcome::Running,
+                steps: 0,
+                total_reward: 0.0,
+                sections: 0,
+                first_theta_act_rad: None,
+                blobs_loaded,
+            });
+        }
+    }
+
+    fn end_trial(
+        &mut self,
+        outcome: TrialOutcome,
+        on_trial_end: &mut impl FnMut(&TrialRecord, &Controller<Placement>),
+    ) {
+        if self.phase != Phase::Trial {
+            return;
+        }
+        let trial = self.report.trials_ended + 1;
+        self.report.trials_ended = trial;
+        self.report.total_steps += u64::from(self.controller.steps());
+        let record = match self.report.trials.last_mut() {
+            Some(t) if t.trial == trial => {
+                t.end_cycle = Some(self.cycle);
+                t.outcome = outcome;
+                t.steps = self.controller.steps();
+                t.total_reward = self.controller.total_reward();
+                *t
+            }
+            _ => TrialRecord {
+                trial,
+                start_cycle: 0,
+                end_cycle: Some(self.cycle),
+                outcome,
+                steps: self.controller.steps(),
+                total_reward: self.controller.total_reward(),
+                sections: 0,
+                first_theta_act_rad: None,
+                blobs_loaded: 0,
+            },
+        };
+        self.phase = if outcome.allows_next_trial() {
+            Phase::Rest {
+                until: self.cycle + u64::from(self.config.rest_cycles),
+            }
+        } else {
+            Phase::Halted
+        };
+        on_trial_end(&record, &self.controller);
+    }
+}
+
+/// A policy blob whose A(x) is `theta_act_rad` everywhere on the grid (every field trained, no
+/// slope): a fixed foot placement in the shape of a learned policy, for tests and for a first
+/// walk on the real robot.
+pub fn constant_policy_blob(
+    config: &RunnerConfig,
+    theta_act_rad: f32,
+) -> Result<Vec<u8>, ParamsError> {
+    let mut models: Box<Models> = bytemuck::zeroed_box();
+    models
+        .reset(&config.learner)
+        .map_err(|_| ParamsError::Malformed)?;
+    for field in models.policy.fields_mut() {
+        field.w = nalgebra::SMatrix::zeros();
+        field.w[(2, 0)] = theta_act_rad;
+        field.p = nalgebra::SMatrix::identity();
+        field.trained = true;
+    }
+    let mut blob = vec![0u8; params::max_encoded_len(Contents::POLICY)];
+    let len = params::encode(
+        &params::Snapshot {
+            models: &models,
+            contents: Contents::POLICY,
+            oscillator: crate::oscillator::Oscillator::new(config.controller.oscillator).state(),
+            trials: 0,
+            fingerprint: config.fingerprint(),
+        },
+        &mut blob,
+    )?;
+    blob.truncate(len);
+    Ok(blob)
+}

@@ -1,0 +1,147 @@
+//! `footfall-sim can-node`: the simulated robot's drives and boom board on a SocketCAN interface.
+//!
+//! ```text
+//! footfall-sim can-node --iface vcan0 --robot five-link [--lockstep | --realtime] [--slope DEG]
+//!                       [--reset-after-ms 100 | --no-reset] [--duration-s S]
+//! ```
+//!
+//! Opens the interface with the nodes' filters (`Role::Node`: e-stops, COMMANDs, the
+//! controller's heartbeat), builds the robot on its initial step and [`serve`]s until SIGINT or
+//! SIGTERM (or `--duration-s` of node time), then prints what it did.
+
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+
+use footfall_hal::protocol::ids::Role;
+use footfall_hal::socketcan::{SocketBus, SocketError};
+
+use super::{CanNode, NodeConfig, Pacing, TrialReset, serve};
+use crate::experiments::walk::{InitialStep, ground_sim};
+use crate::model::{BUILTIN_NAMES, RobotModel};
+use crate::robot::SimRobot;
+
+/// `footfall-sim can-node`'s arguments.
+#[derive(Debug, Clone, Args)]
+pub struct CanNodeArgs {
+    /// The SocketCAN interface (vcan0 for tests; `ip link add dev vcan0 type vcan && ip link set
+    /// up vcan0` as root creates one).
+    #[arg(long, default_value = "vcan0")]
+    pub iface: String,
+    /// The robot: "five-link", "three-link" or a robot file (TOML).
+    #[arg(long, default_value = "five-link")]
+    pub robot: String,
+    /// One control period per COMMAND received (deterministic, as fast as the controller): the
+    /// default.
+    #[arg(long, conflicts_with = "realtime")]
+    pub lockstep: bool,
+    /// One control period per millisecond of wall time, on absolute deadlines.
+    #[arg(long)]
+    pub realtime: bool,
+    /// Ground slope, degrees, positive downhill.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub slope: f64,
+    /// Put the robot back on its initial step after this much torque-off, ms (docs/protocol.md,
+    /// "Trials").
+    #[arg(long, default_value_t = 100)]
+    pub reset_after_ms: u32,
+    /// Never put the robot back: it lies where it fell.
+    #[arg(long, conflicts_with = "reset_after_ms")]
+    pub no_reset: bool,
+    /// Stop after this much node time, s [default: run until SIGINT or SIGTERM].
+    #[arg(long)]
+    pub duration_s: Option<f64>,
+}
+
+/// A robot named on the command line: a built-in name or a robot file.
+pub fn load_robot(reference: &str) -> Result<RobotModel> {
+    if let Some(model) = RobotModel::builtin(reference) {
+        return Ok(model);
+    }
+    let path = std::path::Path::new(reference);
+    if !path.exists() {
+        bail!(
+            "robot `{reference}` is neither a built-in robot ({}) nor a robot file",
+            BUILTIN_NAMES.join(", ")
+        );
+    }
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read robot file {}", path.display()))?;
+    RobotModel::from_toml_str(&text).with_context(|| format!("robot file {}", path.display()))
+}
+
+/// Opens `iface` for the nodes, with an error that says what to do when it is missing.
+pub fn open(iface: &str) -> Result<SocketBus> {
+    SocketBus::open(iface, Role::Node).map_err(|e| match &e {
+        SocketError::Io(io) if io.kind() == std::io::ErrorKind::NotFound || io.raw_os_error() == Some(19) => {
+            anyhow::anyhow!(
+                "no CAN interface `{iface}` ({io}): create it (as root: `ip link add dev {iface} type vcan && ip link set up {iface}`) or, for the real robot, bring up can0"
+            )
+        }
+        SocketError::Io(io) if io.raw_os_error() == Some(97) => anyhow::anyhow!(
+            "this kernel has no SocketCAN ({io}); the vcan tests run in a VM: bash .ci/vm/hil.sh"
+        ),
+        _ => anyhow::Error::new(e).context(format!("cannot open CAN interface `{iface}`")),
+    })
+}
+
+/// Builds the node for `args` on `can`.
+pub fn node_for<C: footfall_hal::embedded_can::nb::Can>(
+    args: &CanNodeArgs,
+    can: C,
+) -> Result<CanNode<C>> {
+    let model = load_robot(&args.robot)?;
+    if !(args.slope.is_finite() && args.slope.abs() <= 20.0) {
+        bail!("--slope {}: must be degrees in [-20, 20]", args.slope);
+    }
+    let slope_rad = args.slope.to_radians();
+    let initial = InitialStep::default().state(&model, slope_rad);
+    let sim = SimRobot::new(ground_sim(model, slope_rad, initial))
+        .context("building the simulated robot")?;
+    let config = NodeConfig {
+        pacing: if args.realtime {
+            Pacing::Realtime
+        } else {
+            Pacing::Lockstep
+        },
+        ..NodeConfig::default()
+    };
+    let node = CanNode::new(can, sim, config);
+    if args.no_reset {
+        return Ok(node);
+    }
+    node.with_trial_reset(TrialReset {
+        initial,
+        after_torque_off_periods: args.reset_after_ms.max(1),
+    })
+    .context("putting the robot on its initial step")
+}
+
+/// Runs the node on `args.iface` until `stop` is set or `--duration-s` has passed.
+pub fn run(args: &CanNodeArgs, stop: &AtomicBool) -> Result<super::ServeReport> {
+    let can = open(&args.iface)?;
+    let mut node = node_for(args, can)?;
+    let max_periods = match args.duration_s {
+        Some(s) if s.is_finite() && s > 0.0 => {
+            Some((s * 1.0e6 / node.control_period_us() as f64).round() as u64)
+        }
+        Some(s) => bail!("--duration-s {s}: must be > 0"),
+        None => None,
+    };
+    serve(&mut node, stop, max_periods, Duration::from_micros(20))
+        .map_err(|e| anyhow::anyhow!("{e}"))
+        .with_context(|| format!("serving on {}", args.iface))
+}
+
+/// The stop flag, set by SIGINT and SIGTERM.
+pub fn stop_on_signals() -> Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, Arc::clone(&stop))
+            .context("installing the signal handler")?;
+    }
+    Ok(stop)
+}
