@@ -61,3 +61,38 @@ fn panic(info: &core::panic::PanicInfo<'_>) -> ! {
     cortex_m_semihosting::hprintln!("panic: {}", info);
     exit(false)
 }
+
+/// Stack depth by painting: fill the free stack below the caller with a pattern, run, and find
+/// the deepest word overwritten.
+pub mod stack {
+    const PAINT: u32 = 0x5afe_57ac;
+    /// Bytes below the caller's stack pointer painted (the target has MiBs; a tick needs KiBs).
+    const DEPTH: usize = 64 * 1024;
+    // Left alone just below the stack pointer: paint's own frame.
+    const GAP: usize = 256;
+
+    /// Paints the stack below the current stack pointer; returns that stack pointer.
+    #[inline(never)]
+    pub fn paint() -> usize {
+        let sp = cortex_m::register::msp::read() as usize;
+        for addr in (sp - DEPTH..sp - GAP).step_by(4) {
+            #[allow(unsafe_code, reason = "free stack below sp, word aligned, in data RAM")]
+            unsafe {
+                core::ptr::write_volatile(addr as *mut u32, PAINT)
+            };
+        }
+        sp
+    }
+
+    /// Bytes of stack below `sp` (from [`paint`]) that have been written since.
+    #[inline(never)]
+    pub fn used(sp: usize) -> usize {
+        for addr in (sp - DEPTH..sp - GAP).step_by(4) {
+            #[allow(unsafe_code, reason = "the region paint() wrote")]
+            if unsafe { core::ptr::read_volatile(addr as *const u32) } != PAINT {
+                return sp - addr;
+            }
+        }
+        0
+    }
+}

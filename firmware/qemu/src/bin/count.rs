@@ -3,18 +3,21 @@
 //! the markers themselves), so that QEMU's execution log
 //! (`-singlestep -d exec,nochain`) gives each tick's instruction count. After the last tick it
 //! prints what each tick was (`kinds policy …`, `kinds learner …`, one letter a tick, see
-//! `replay::tick_kind`), outside the marked spans.
+//! `replay::tick_kind`), outside the marked spans, and the stack each case used below the replay
+//! loop (`stack policy …`, `stack learner …`, bytes, by painting).
 #![no_std]
 #![no_main]
 
 use core::ptr::addr_of_mut;
 
+use core::fmt::Write;
 use cortex_m_rt::entry;
 use cortex_m_semihosting::hio;
 use footfall_firmware::controller::Controller;
 use footfall_firmware::learner::{FootPlacement, Models};
 use footfall_qemu::replay::{self, Log};
-use footfall_qemu::{POLICY, SENSOR_LOG, exit, footfall_marker};
+
+use footfall_qemu::{POLICY, SENSOR_LOG, exit, footfall_marker, stack};
 
 #[allow(unsafe_code, reason = "a zeroed static too large for the stack")]
 static mut MODELS: Models = unsafe { core::mem::zeroed() };
@@ -22,6 +25,8 @@ static mut MODELS: Models = unsafe { core::mem::zeroed() };
 // One letter per tick; the fixture has at most this many ticks.
 const MAX_TICKS: usize = 4096;
 
+// Not inlined: its frame (with the tick inlined into it) lies below the painted stack pointer.
+#[inline(never)]
 fn run<P: FootPlacement>(log: &Log<'_>, controller: &mut Controller<P>, kinds: &mut [u8]) -> usize {
     let _ = controller.start_trial(log.start);
     let n = log.len().min(kinds.len());
@@ -52,15 +57,19 @@ fn main() -> ! {
     if replay::load_policy(POLICY, &mut models.policy).is_err() {
         exit(false)
     }
+    let sp = stack::paint();
     let n_policy = run(
         &log,
         &mut replay::policy_controller(&models.policy),
         &mut kinds[0],
     );
+    let stack_policy = stack::used(sp);
     let Ok(mut controller) = replay::learner_controller(&mut *models) else {
         exit(false)
     };
+    let sp = stack::paint();
     let n_learner = run(&log, &mut controller, &mut kinds[1]);
+    let stack_learner = stack::used(sp);
 
     let Ok(mut out) = hio::hstdout() else {
         exit(false)
@@ -70,5 +79,7 @@ fn main() -> ! {
     let _ = out.write_all(b"\nkinds learner ");
     let _ = out.write_all(&kinds[1][..n_learner]);
     let _ = out.write_all(b"\n");
+    let _ = writeln!(out, "stack policy {stack_policy}");
+    let _ = writeln!(out, "stack learner {stack_learner}");
     exit(true)
 }
