@@ -1,0 +1,171 @@
+//! The rig the runner tests share (`runner_memory.rs` on the in-memory bus, `hil_runner.rs` on
+//! vcan): the firmware runner and the simulated 5-link robot as bus nodes, walking a policy.
+//!
+//! The policy: a constant θ_act in the shape of a learned policy blob
+//! (`runner::constant_policy_blob`), with the servo gains ×10. The learner does not reproduce
+//! the paper yet (docs/choices.md, "Open"); with the gains ×10 a constant θ_act in
+//! [−0.3, 0.4] rad walks 50 steps, which each test checks in process before it relies on it.
+#![allow(dead_code)]
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use footfall_firmware::controller::{ControllerConfig, FixedPlacement, Outcome};
+use footfall_firmware::linux::cli::scale_servo_gains;
+use footfall_firmware::linux::runner::{
+    Limits, Pacing, Placement, RunReport, Runner, RunnerConfig, constant_policy_blob,
+};
+use footfall_hal::embedded_can::nb::Can;
+use footfall_hal::protocol::{CommandRepr, Message, RawFrame};
+use footfall_sim::can_node::{CanNode, NodeConfig, NodeError, TrialReset};
+use footfall_sim::experiments::walk::{InitialStep, ground_sim, walk_once};
+use footfall_sim::model::RobotModel;
+use footfall_sim::robot::SimRobot;
+
+/// The servo gain scale that makes a constant θ_act walk (docs/choices.md, "Open").
+pub const GAIN_SCALE: f32 = 10.0;
+/// The policy the runner starts with, rad (the value docs/choices.md measures).
+pub const THETA_A_RAD: f32 = 0.2;
+/// The policy sent over the bus, rad.
+pub const THETA_B_RAD: f32 = 0.0;
+/// How close a constant policy's A(x) is to its constant: the RFWR's weighted mean of equal
+/// offsets, in f32.
+pub const POLICY_TOLERANCE_RAD: f32 = 1e-5;
+/// Torque-off periods after which the node puts the robot back (the CLI's default, 100 ms).
+pub const RESET_AFTER_PERIODS: u32 = 100;
+
+/// The 5-link controller with the gains ×10.
+pub fn controller_config() -> ControllerConfig {
+    let mut config = ControllerConfig::five_link();
+    scale_servo_gains(&mut config, GAIN_SCALE);
+    config
+}
+
+/// The runner in lockstep with `limits`. The feedback timeout is long: a lockstep run must not
+/// depend on how the machine schedules the node's thread (a silent node waits it out).
+pub fn runner_config(limits: Limits, feedback_timeout: Duration) -> RunnerConfig {
+    let mut config = RunnerConfig::new(controller_config());
+    config.pacing = Pacing::Lockstep { feedback_timeout };
+    config.limits = limits;
+    config
+}
+
+/// The blob of the constant policy `theta_act_rad`.
+pub fn policy_blob(theta_act_rad: f32) -> Vec<u8> {
+    let config = RunnerConfig::new(controller_config());
+    constant_policy_blob(&config, theta_act_rad).unwrap()
+}
+
+/// A policy-only placement loaded from [`policy_blob`].
+pub fn placement(config: &RunnerConfig, theta_act_rad: f32) -> Placement {
+    let mut placement = Placement::policy_only(&config.learner).unwrap();
+    placement
+        .load(&policy_blob(theta_act_rad), config.fingerprint())
+        .unwrap();
+    placement
+}
+
+/// The simulated robot on its initial step as bus nodes in lockstep, with trial resets.
+pub fn node<C: Can>(can: C) -> CanNode<C> {
+    let model = RobotModel::five_link();
+    let initial = InitialStep::default().state(&model, 0.0);
+    let sim = SimRobot::new(ground_sim(model, 0.0, initial)).unwrap();
+    CanNode::new(can, sim, NodeConfig::default())
+        .with_trial_reset(TrialReset {
+            initial,
+            after_torque_off_periods: RESET_AFTER_PERIODS,
+        })
+        .unwrap()
+}
+
+/// The same trial in process, no bus: the constant placement from the initial step, gains ×10.
+/// Returns the steps and the outcome.
+pub fn in_process_steps(theta_act_rad: f32) -> (u32, Option<Outcome>) {
+    let model = RobotModel::five_link();
+    let (record, _, _) = walk_once(
+        model,
+        0.0,
+        controller_config(),
+        FixedPlacement { theta_act_rad },
+        &InitialStep::default(),
+        60.0,
+    )
+    .unwrap();
+    (record.steps, record.outcome)
+}
+
+/// A node loop in a thread: polls until stopped, calling `after_command` after every poll that
+/// handled a COMMAND (to silence a drive, inject a frame, …).
+pub struct NodeThread<C: Can> {
+    stop: Arc<AtomicBool>,
+    handle: JoinHandle<Result<CanNode<C>, String>>,
+}
+
+impl<C: Can + Send + 'static> NodeThread<C>
+where
+    C::Error: std::fmt::Debug,
+{
+    /// Starts `node`.
+    pub fn spawn(
+        mut node: CanNode<C>,
+        mut after_command: impl FnMut(&mut CanNode<C>) + Send + 'static,
+    ) -> Self {
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = Arc::clone(&stop);
+        let handle = std::thread::spawn(move || {
+            while !flag.load(Ordering::Relaxed) {
+                match node.poll() {
+                    Ok(0) => std::thread::sleep(Duration::from_micros(20)),
+                    Ok(_) => after_command(&mut node),
+                    Err(NodeError::Can(e)) => return Err(format!("node: CAN error {e:?}")),
+                    Err(e) => return Err(format!("node: {e}")),
+                }
+            }
+            Ok(node)
+        });
+        NodeThread { stop, handle }
+    }
+
+    /// Stops the loop and gives the node back.
+    pub fn finish(self) -> CanNode<C> {
+        self.stop.store(true, Ordering::Relaxed);
+        self.handle.join().expect("node thread").expect("node loop")
+    }
+}
+
+/// Runs the runner to its limit in this thread.
+pub fn run<C: Can>(can: C, config: RunnerConfig, placement: Placement) -> RunReport {
+    let mut runner = Runner::new(can, config, placement);
+    runner
+        .run(&AtomicBool::new(false), |_, _| {})
+        .expect("runner")
+}
+
+/// What a COMMAND frame says, if the frame is one.
+pub fn command_of(frame: &RawFrame) -> Option<CommandRepr> {
+    match Message::parse(frame) {
+        Ok(Message::Command(c)) => Some(c),
+        _ => None,
+    }
+}
+
+/// Asserts that every section of `report` chose `theta_act_rad` in the trials `trials`.
+pub fn assert_policy(report: &RunReport, trials: std::ops::RangeInclusive<u32>, theta: f32) {
+    let sections: Vec<_> = report
+        .sections
+        .iter()
+        .filter(|s| trials.contains(&s.trial))
+        .collect();
+    assert!(!sections.is_empty(), "no sections in trials {trials:?}");
+    for s in sections {
+        assert!(
+            (s.theta_act_rad - theta).abs() <= POLICY_TOLERANCE_RAD,
+            "trial {} cycle {}: θ_act {} rad, the policy says {theta}",
+            s.trial,
+            s.cycle,
+            s.theta_act_rad
+        );
+    }
+}
