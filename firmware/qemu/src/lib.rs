@@ -10,7 +10,9 @@
 //!   `tests/tests/qemu_replay.rs` replays the same log on the host and checks that the two
 //!   agree bit for bit.
 //! - `footfall-qemu-count` runs the same ticks between calls of [`footfall_marker`], so that
-//!   `count.sh` can count the instructions of each tick in QEMU's execution log.
+//!   `count.sh` can count the instructions of each tick in QEMU's execution log; and a third
+//!   time as the board runs them, the policy-only controller behind footfall-hal's bus client
+//!   over an in-memory CAN ([`memory_can`]) fed the log's readings as drive and boom frames.
 //!
 //! ```text
 //! fixtures/sensor_log.ffsl ─► replay::Log ─► Controller::tick (policy only | learner) ─► torques
@@ -21,6 +23,7 @@
 
 use cortex_m_semihosting::debug;
 
+pub mod memory_can;
 #[path = "replay.rs"]
 pub mod replay;
 

@@ -11,10 +11,15 @@
 use core::ptr::addr_of_mut;
 
 use core::fmt::Write;
+
 use cortex_m_rt::entry;
 use cortex_m_semihosting::hio;
 use footfall_firmware::controller::Controller;
 use footfall_firmware::learner::{FootPlacement, Models};
+use footfall_hal::bus::{BusConfig, BusRobot, switch_drive};
+use footfall_hal::protocol::{BoomFeedbackRepr, DriveFeedbackRepr, Message};
+use footfall_hal::robot::{apply, read_sensors};
+use footfall_qemu::memory_can::{Frame, MemoryCan};
 use footfall_qemu::replay::{self, Log};
 
 use footfall_qemu::{POLICY, SENSOR_LOG, exit, footfall_marker, stack};
@@ -42,6 +47,58 @@ fn run<P: FootPlacement>(log: &Log<'_>, controller: &mut Controller<P>, kinds: &
     n
 }
 
+// The frames the drives and the boom board send for `sensors` (values the wire cannot carry are
+// left out: that reading goes stale).
+fn feed(can: &mut MemoryCan, sensors: &footfall_hal::types::Sensors) {
+    let topology = sensors.topology;
+    for &joint in topology.joints() {
+        let leg = joint.leg();
+        let switch = joint == switch_drive(topology, leg) && sensors.contact(leg);
+        if let Ok(feedback) = DriveFeedbackRepr::from_state(sensors.joint(joint), switch, false) {
+            let message = Message::DriveFeedback { joint, feedback };
+            if let Some(f) = message.emit().to_can::<Frame>() {
+                can.push(f);
+            }
+        }
+    }
+    if let Ok(boom) = BoomFeedbackRepr::from_hip(sensors.hip.value)
+        && let Some(f) = Message::BoomFeedback(boom).emit().to_can::<Frame>()
+    {
+        can.push(f);
+    }
+}
+
+// The board's tick (firmware/boards/*/src/main.rs) without its hardware: poll the bus, read,
+// tick, command.
+#[inline(never)]
+fn run_board<P: FootPlacement>(
+    log: &Log<'_>,
+    bus: &mut BusRobot<MemoryCan>,
+    controller: &mut Controller<P>,
+    kinds: &mut [u8],
+) -> usize {
+    let _ = controller.start_trial(log.start);
+    let n = log.len().min(kinds.len());
+    for (i, kind) in kinds.iter_mut().enumerate().take(n) {
+        let Some(sensors) = log.sensors(i) else {
+            break;
+        };
+        feed(bus.can_mut(), &sensors);
+        footfall_marker(1);
+        let _ = bus.poll(sensors.now);
+        *kind = match read_sensors(bus) {
+            Ok(read) => {
+                let out = controller.tick(sensors.now, &read);
+                let _ = apply(bus, &out.command);
+                replay::tick_kind(&out)
+            }
+            Err(_) => b'x',
+        };
+        footfall_marker(2);
+    }
+    n
+}
+
 #[entry]
 fn main() -> ! {
     #[allow(unsafe_code, reason = "the only reference to MODELS, taken once")]
@@ -49,7 +106,7 @@ fn main() -> ! {
     let Ok(log) = Log::parse(SENSOR_LOG) else {
         exit(false)
     };
-    let mut kinds = [[0u8; MAX_TICKS]; 2];
+    let mut kinds = [[0u8; MAX_TICKS]; 3];
     // An empty span first: the markers' own cost, which count.sh subtracts.
     footfall_marker(1);
     footfall_marker(2);
@@ -71,6 +128,21 @@ fn main() -> ! {
     let n_learner = run(&log, &mut controller, &mut kinds[1]);
     let stack_learner = stack::used(sp);
 
+    // The policy again, behind the bus client (the policy was loaded into the models' slot,
+    // which the learner has since reset: load it again).
+    if replay::load_policy(POLICY, &mut models.policy).is_err() {
+        exit(false)
+    }
+    let mut bus = BusRobot::new(MemoryCan::default(), BusConfig::new(log.topology));
+    let sp = stack::paint();
+    let n_board = run_board(
+        &log,
+        &mut bus,
+        &mut replay::policy_controller(&models.policy),
+        &mut kinds[2],
+    );
+    let stack_board = stack::used(sp);
+
     let Ok(mut out) = hio::hstdout() else {
         exit(false)
     };
@@ -78,8 +150,11 @@ fn main() -> ! {
     let _ = out.write_all(&kinds[0][..n_policy]);
     let _ = out.write_all(b"\nkinds learner ");
     let _ = out.write_all(&kinds[1][..n_learner]);
+    let _ = out.write_all(b"\nkinds board ");
+    let _ = out.write_all(&kinds[2][..n_board]);
     let _ = out.write_all(b"\n");
     let _ = writeln!(out, "stack policy {stack_policy}");
     let _ = writeln!(out, "stack learner {stack_learner}");
+    let _ = writeln!(out, "stack board {stack_board}");
     exit(true)
 }
