@@ -97,6 +97,40 @@ fn fixture_log_covers_touchdowns_sections_and_learning_updates() {
 }
 
 #[test]
+fn sensor_log_parser_refuses_damaged_logs_without_panicking() {
+    use replay::{HEADER_LEN, Log, LogError, TICK_LEN};
+    let log = Log::parse(SENSOR_LOG).unwrap();
+    assert_eq!(SENSOR_LOG.len(), HEADER_LEN + log.len() * TICK_LEN);
+    // Every truncation is refused (none is a whole log of fewer ticks: the count says).
+    for len in 0..SENSOR_LOG.len() {
+        assert!(
+            Log::parse(&SENSOR_LOG[..len]).is_err(),
+            "truncated to {len}"
+        );
+    }
+    let mut longer = SENSOR_LOG.to_vec();
+    longer.push(0);
+    assert_eq!(Log::parse(&longer).unwrap_err(), LogError::TrailingBytes);
+    let mut bad = SENSOR_LOG.to_vec();
+    bad[0] ^= 0x20;
+    assert_eq!(Log::parse(&bad).unwrap_err(), LogError::BadMagic);
+    let mut bad = SENSOR_LOG.to_vec();
+    bad[4] = 9;
+    assert_eq!(
+        Log::parse(&bad).unwrap_err(),
+        LogError::UnsupportedVersion(9)
+    );
+    let mut bad = SENSOR_LOG.to_vec();
+    bad[6] = 7;
+    assert_eq!(Log::parse(&bad).unwrap_err(), LogError::BadTopology(7));
+    // A tick count that overflows the length computation is refused, not wrapped.
+    let mut bad = SENSOR_LOG.to_vec();
+    bad[8..12].copy_from_slice(&u32::MAX.to_le_bytes());
+    assert_eq!(Log::parse(&bad).unwrap_err(), LogError::Truncated);
+    assert!(log.sensors(log.len()).is_none());
+}
+
+#[test]
 fn cortex_m4f_torques_equal_the_host_builds_bit_for_bit() {
     let required = std::env::var_os("FOOTFALL_QEMU_REQUIRED").is_some_and(|v| v == "1");
     let Some(elf) = std::env::var_os("FOOTFALL_QEMU_ELF") else {
