@@ -384,7 +384,7 @@ pub struct RunReport {
     pub cycles: u64,
     /// Wake-up lateness (deadline pacing only).
     pub jitter: Option<JitterReport>,
-    /// Lockstep cycles whose answers did not all come within the timeout.
+    /// Lockstep cycles after start-up whose answers did not all come within the timeout.
     pub feedback_timeouts: u64,
     /// COMMANDs with torques.
     pub torque_commands: u64,
@@ -609,7 +609,10 @@ impl<C: Can> Runner<C> {
                 break;
             }
             if started.elapsed() >= timeout {
-                self.report.feedback_timeouts += 1;
+                // At start-up the nodes may not be there yet: that is what start-up waits for.
+                if self.phase != Phase::Startup {
+                    self.report.feedback_timeouts += 1;
+                }
                 break;
             }
             std::thread::sleep(StdDuration::from_micros(10));

@@ -15,7 +15,8 @@ use std::time::Duration;
 use footfall_firmware::controller::{ControllerConfig, FixedPlacement, Outcome};
 use footfall_firmware::linux::cli::scale_servo_gains;
 use footfall_firmware::linux::runner::{
-    Limits, Pacing, Placement, RunReport, Runner, RunnerConfig, constant_policy_blob,
+    Limits, Pacing, Placement, RunReport, Runner, RunnerConfig, SectionRecord, TrialRecord,
+    constant_policy_blob,
 };
 use footfall_hal::embedded_can::nb::Can;
 use footfall_hal::protocol::{CommandRepr, Message, RawFrame};
@@ -168,4 +169,28 @@ pub fn assert_policy(report: &RunReport, trials: std::ops::RangeInclusive<u32>, 
             s.theta_act_rad
         );
     }
+}
+
+/// A run as its trials and sections, with cycles counted from each trial's start: what two runs
+/// that waited differently long for their nodes at start-up have in common.
+pub fn trials_and_sections(report: &RunReport) -> (Vec<TrialRecord>, Vec<SectionRecord>) {
+    let start = |trial: u32| report.trials[trial as usize - 1].start_cycle;
+    let trials = report
+        .trials
+        .iter()
+        .map(|t| TrialRecord {
+            start_cycle: 0,
+            end_cycle: t.end_cycle.map(|e| e - t.start_cycle),
+            ..*t
+        })
+        .collect();
+    let sections = report
+        .sections
+        .iter()
+        .map(|s| SectionRecord {
+            cycle: s.cycle - start(s.trial),
+            ..*s
+        })
+        .collect();
+    (trials, sections)
 }
