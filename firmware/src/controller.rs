@@ -10,7 +10,8 @@
 //!   2. gait events          debounced contact edge → touchdown: oscillator eqs. (1)–(4), step count
 //!   3. oscillator           φ += ω̂·dt
 //!   4. trial termination    hip below 0.35 m → reward −1, trial over; step limit → success
-//!   5. Poincaré section     φ crosses π/2 or 3π/2 → x = (d, ḋ), reward, learner, θ_act of the swing leg
+//!   5. Poincaré section     φ crosses π/2 or 3π/2 → x = (d, ḋ), reward, learner, θ_act of the swing leg;
+//!                           other ticks: a slice of the learner's deferred updates
 //!   6. trajectory           θ_d(φ; θ_act), Table III or eqs. (5)–(6)
 //!   7. servo                τ = k(θ_d − θ) − bθ̇, saturated, eq. (8)
 //! ```
@@ -498,7 +499,7 @@ impl<P: FootPlacement> Controller<P> {
             return self.torque_off(events);
         }
 
-        // 5. Poincaré section: learn, and choose θ_act for the swing leg.
+        // 5. Poincaré section: choose θ_act for the swing leg, queue the transition to learn.
         if let Some(section) = section {
             let x = self.mid_step_state(sensors, section.stance_leg());
             let decision = match self.config.pattern {
@@ -522,6 +523,9 @@ impl<P: FootPlacement> Controller<P> {
                 x: [x[0], x[1]],
                 decision,
             });
+        } else {
+            // A tick without a section: a bounded slice of the learner's deferred updates.
+            self.placement.work();
         }
 
         // 6. Trajectory.

@@ -33,7 +33,7 @@ use rand_core::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_xoshiro::Xoshiro128PlusPlus;
 
-use crate::rfwr::{ConfigError, GridAxis, Rfwr, RfwrConfig};
+use crate::rfwr::{ConfigError, FieldSlice, GridAxis, Rfwr, RfwrConfig, UpdateStats};
 
 /// Fields of the value function and of the policy (20 × 20).
 pub const STATE_FIELDS: usize = 400;
@@ -210,6 +210,10 @@ pub trait FootPlacement {
 
     /// The policy mean A(x), rad, without exploration or learning.
     fn policy_mean(&self, x: State) -> f32;
+
+    /// A control tick without a section: time for a bounded slice of deferred work (a
+    /// learner's updates); nothing by default.
+    fn work(&mut self) {}
 }
 
 impl<T: FootPlacement + ?Sized> FootPlacement for &mut T {
@@ -225,6 +229,9 @@ impl<T: FootPlacement + ?Sized> FootPlacement for &mut T {
     fn policy_mean(&self, x: State) -> f32 {
         T::policy_mean(self, x)
     }
+    fn work(&mut self) {
+        T::work(self)
+    }
 }
 
 // An option under way: started at `x` with action `u`.
@@ -234,13 +241,48 @@ struct Pending {
     u: f32,
 }
 
-/// What one learned transition changed, for logs and tests.
+/// Receptive fields one [`FootPlacement::work`] call updates at most: 16 map fields cost about
+/// 6,000 Cortex-M4F instructions (measured with `firmware/qemu/count.sh`), a few per cent of
+/// the 1 ms period, and the map's ≈ 113 fields of a transition take 8 ticks of the ≈ 390
+/// between sections.
+pub const FIELDS_PER_WORK: usize = 16;
+
+// A transition being learned (Section III, eqs. 7, 11–12, 15), one stage after another, a
+// bounded slice of fields per `work` call.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TransitionReport {
-    /// TD error δ (eq. 11).
-    pub td_error: f32,
-    /// The policy step α ∂V/∂x · ∂f/∂u applied at x (eq. 15), rad; 0 on a fall.
-    pub policy_step_rad: f32,
+struct Job {
+    // The option's start and action.
+    from: Pending,
+    // Where it ended; `None`: the robot fell.
+    to: Option<State>,
+    // V̂(x) + βδ for the value update (eq. 12), fixed when the transition was observed.
+    value_target: f32,
+    stage: Stage,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Stage {
+    // Eq. (7): the map learns (x, u) → x'.
+    Map(FieldSlice),
+    // Eq. (12): the value learns its TD target at x.
+    Value(FieldSlice),
+    // Eq. (15): ∂V̂/∂x at x' and ∂f̂/∂u at (x, A(x)), both from the models just updated.
+    PolicyStep,
+    // The policy learns A(x) + α ∂V/∂x · ∂f/∂u.
+    Policy(FieldSlice, f32),
+}
+
+const FIRST_SLICE: FieldSlice = FieldSlice {
+    skip: 0,
+    take: FIELDS_PER_WORK,
+};
+
+// The slice after `slice`, or `None` when `stats` says the sample has no more fields.
+fn next_slice(slice: FieldSlice, stats: UpdateStats) -> Option<FieldSlice> {
+    slice.has_more(stats.fields_active).then_some(FieldSlice {
+        skip: slice.skip + slice.take,
+        take: slice.take,
+    })
 }
 
 /// The learner of Section III, over models stored in `S` (`Box<Models>`, `&mut Models`).
@@ -251,6 +293,8 @@ pub struct Learner<S> {
     // Trials started so far; the current trial's number N_trial.
     trial: u32,
     pending: Option<Pending>,
+    // The last transition, while its updates are under way.
+    job: Option<Job>,
 }
 
 impl<S: BorrowMut<Models>> Learner<S> {
@@ -268,6 +312,7 @@ impl<S: BorrowMut<Models>> Learner<S> {
             rng: Xoshiro128PlusPlus::seed_from_u64(config.seed ^ u64::from(trials_done)),
             trial: trials_done,
             pending: None,
+            job: None,
         }
     }
 
@@ -281,9 +326,22 @@ impl<S: BorrowMut<Models>> Learner<S> {
         self.models.borrow()
     }
 
-    /// The models, mutably (loading parameters).
+    /// The models, mutably (loading parameters): the updates under way are finished first.
     pub fn models_mut(&mut self) -> &mut Models {
+        self.finish_work();
         self.models.borrow_mut()
+    }
+
+    /// Whether a transition's updates are still under way ([`FootPlacement::work`]).
+    pub fn is_working(&self) -> bool {
+        self.job.is_some()
+    }
+
+    /// Finishes the updates under way at once.
+    pub fn finish_work(&mut self) {
+        while self.job.is_some() {
+            self.step_job();
+        }
     }
 
     /// Trials started so far (the current trial's N_trial).
@@ -297,43 +355,78 @@ impl<S: BorrowMut<Models>> Learner<S> {
         self.trial = trials_done;
         self.rng = Xoshiro128PlusPlus::seed_from_u64(self.config.seed ^ u64::from(trials_done));
         self.pending = None;
+        self.job = None;
     }
 
-    /// Learns one transition from `prev` with reward `reward` to `next` (`None`: the robot fell).
-    fn learn(&mut self, prev: Pending, reward: f32, next: Option<State>) -> TransitionReport {
+    // Observes one transition from `from` with reward `reward` to `to` (`None`: the robot
+    // fell): the TD error (eq. 11) now, from the value as it is; the updates as a job for
+    // `work`. Returns δ.
+    fn observe(&mut self, from: Pending, reward: f32, to: Option<State>) -> f32 {
+        // One transition at a time: finish the last one's updates first.
+        self.finish_work();
+        let config = self.config;
+        let value = &self.models.borrow().value;
+        let v = value.predict(&from.x)[0];
+        let v_next = to.map_or(0.0, |x| value.predict(&x)[0]);
+        let td_error = reward + config.gamma * v_next - v;
+        self.job = Some(Job {
+            from,
+            to,
+            value_target: v + config.beta * td_error,
+            stage: if to.is_some() {
+                Stage::Map(FIRST_SLICE)
+            } else {
+                // A fall has no successor: no sample of the map, no policy step.
+                Stage::Value(FIRST_SLICE)
+            },
+        });
+        td_error
+    }
+
+    // One bounded step of the job: a slice of one model's fields, or the policy step.
+    fn step_job(&mut self) {
+        let Some(mut job) = self.job else {
+            return;
+        };
         let config = self.config;
         let models = self.models.borrow_mut();
-        let x = prev.x;
-        // 1. The map (eq. 7): only a real successor state is a sample of it.
-        if let Some(x_next) = next {
-            models
-                .map
-                .update(&Vector3::new(x[0], x[1], prev.u), &x_next);
-        }
-        // 2.–3. TD error (eq. 11) and value update (eq. 12).
-        let v = models.value.predict(&x)[0];
-        let v_next = next.map_or(0.0, |xn| models.value.predict(&xn)[0]);
-        let td_error = reward + config.gamma * v_next - v;
-        models
-            .value
-            .update(&x, &Vector1::new(v + config.beta * td_error));
-        // 4. Policy (eq. 15): ∂V/∂x at the new state, ∂f/∂u at the old state and nominal action.
-        let mut policy_step_rad = 0.0;
-        if let Some(x_next) = next {
-            let (_, dv_dx) = models.value.predict_with_jacobian(&x_next);
-            let a = models.policy.predict(&x)[0];
-            let (_, df) = models
-                .map
-                .predict_with_jacobian(&Vector3::new(x[0], x[1], a));
-            let df_du = Vector2::new(df[(0, 2)], df[(1, 2)]);
-            policy_step_rad = config.alpha * (dv_dx.row(0) * df_du)[0];
-            let target = config.clamp_action(a + policy_step_rad);
-            models.policy.update(&x, &Vector1::new(target));
-        }
-        TransitionReport {
-            td_error,
-            policy_step_rad,
-        }
+        let x = job.from.x;
+        let next = match job.stage {
+            Stage::Map(slice) => {
+                let (x_next, u) = (job.to.unwrap_or(x), job.from.u);
+                let stats = models
+                    .map
+                    .update_slice(&Vector3::new(x[0], x[1], u), &x_next, slice);
+                Some(next_slice(slice, stats).map_or(Stage::Value(FIRST_SLICE), Stage::Map))
+            }
+            Stage::Value(slice) => {
+                let target = Vector1::new(job.value_target);
+                let stats = models.value.update_slice(&x, &target, slice);
+                match (next_slice(slice, stats), job.to) {
+                    (Some(slice), _) => Some(Stage::Value(slice)),
+                    (None, Some(_)) => Some(Stage::PolicyStep),
+                    (None, None) => None,
+                }
+            }
+            Stage::PolicyStep => job.to.map(|x_next| {
+                let (_, dv_dx) = models.value.predict_with_jacobian(&x_next);
+                let a = models.policy.predict(&x)[0];
+                let (_, df) = models
+                    .map
+                    .predict_with_jacobian(&Vector3::new(x[0], x[1], a));
+                let df_du = Vector2::new(df[(0, 2)], df[(1, 2)]);
+                let step_rad = config.alpha * (dv_dx.row(0) * df_du)[0];
+                Stage::Policy(FIRST_SLICE, config.clamp_action(a + step_rad))
+            }),
+            Stage::Policy(slice, target) => {
+                let stats = models.policy.update_slice(&x, &Vector1::new(target), slice);
+                next_slice(slice, stats).map(|slice| Stage::Policy(slice, target))
+            }
+        };
+        self.job = next.map(|stage| {
+            job.stage = stage;
+            job
+        });
     }
 
     fn decide(&mut self, x: State, td_error: Option<f32>) -> Decision {
@@ -359,8 +452,12 @@ impl<S: BorrowMut<Models>> FootPlacement for Learner<S> {
     }
 
     fn section(&mut self, x: State, reward: Option<f32>) -> Decision {
+        // The transition that ends here is queued, and the action chosen with the models as
+        // the last one left them; the queued updates run over the next ticks (`work`;
+        // docs/choices.md, "Order of the updates").
+        self.finish_work();
         let td_error = match (self.pending.take(), reward) {
-            (Some(prev), Some(r)) => Some(self.learn(prev, r, Some(x)).td_error),
+            (Some(prev), Some(r)) => Some(self.observe(prev, r, Some(x))),
             _ => None,
         };
         let decision = self.decide(x, td_error);
@@ -373,8 +470,14 @@ impl<S: BorrowMut<Models>> FootPlacement for Learner<S> {
 
     fn end_trial(&mut self, end: TrialEnd) {
         if let (Some(prev), TrialEnd::Fell { reward }) = (self.pending.take(), end) {
-            self.learn(prev, reward, None);
+            self.observe(prev, reward, None);
         }
+        // Between trials there is time: the models are complete when a trial has ended.
+        self.finish_work();
+    }
+
+    fn work(&mut self) {
+        self.step_job();
     }
 
     fn policy_mean(&self, x: State) -> f32 {

@@ -317,7 +317,7 @@ pub enum UpdateStatus {
     NotConfigured,
 }
 
-/// Result of one [`Rfwr::update`].
+/// Result of one [`Rfwr::update`] or [`Rfwr::update_slice`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct UpdateStats {
     /// What happened to the sample.
@@ -326,8 +326,10 @@ pub struct UpdateStats {
     pub fields_updated: usize,
     /// Fields above the cutoff whose update would not have been finite; left unchanged.
     pub fields_rejected: usize,
-    /// Sum of the activations of the fields above the cutoff.
+    /// Sum of the activations of the fields above the cutoff (of the slice's fields only).
     pub activation_sum: f32,
+    /// Fields above the cutoff at x in all, whatever the slice.
+    pub fields_active: usize,
 }
 
 impl UpdateStats {
@@ -337,7 +339,33 @@ impl UpdateStats {
             fields_updated: 0,
             fields_rejected: 0,
             activation_sum: 0.0,
+            fields_active: 0,
         }
+    }
+}
+
+/// A run of a sample's fields: the `take` fields from the `skip`-th on, counted in the order
+/// the neighbourhood visits them (increasing k). Fields learn independently (eqs. 19–20 touch
+/// only their own w and P), so updating every slice of a sample in turn equals one
+/// [`Rfwr::update`] bit for bit: a learner can spread an update over several control ticks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FieldSlice {
+    /// Fields above the cutoff to pass over first.
+    pub skip: usize,
+    /// Fields to update after them, at most.
+    pub take: usize,
+}
+
+impl FieldSlice {
+    /// Every field.
+    pub const ALL: FieldSlice = FieldSlice {
+        skip: 0,
+        take: usize::MAX,
+    };
+
+    /// Whether fields remain after this slice, of `fields_active` in all.
+    pub const fn has_more(&self, fields_active: usize) -> bool {
+        fields_active.saturating_sub(self.skip) > self.take
     }
 }
 
@@ -491,13 +519,22 @@ impl<const N: usize, const NA: usize, const M: usize, const K: usize> Rfwr<N, NA
         (self.grid.configured && k < K).then(|| grid_index_of(&self.config, k))
     }
 
+    // `visit(k, a_k, x − c_k)` for every field above the cutoff at x; returns how many.
+    fn visit_active(
+        &self,
+        x: &SVector<f32, N>,
+        visit: impl FnMut(usize, f32, &SVector<f32, N>),
+    ) -> usize {
+        visit_neighbourhood(&self.config, &self.grid, x, FieldSlice::ALL, visit)
+    }
+
     /// Calls `visit(k, a_k)` for every field with activation at or above the cutoff, found by
     /// indexing the grid around x; returns how many there were (0 for non-finite x).
     pub fn for_each_active(&self, x: &SVector<f32, N>, mut visit: impl FnMut(usize, f32)) -> usize {
         if !all_finite(x.as_slice()) {
             return 0;
         }
-        visit_neighbourhood(&self.config, &self.grid, x, |k, a, _| visit(k, a))
+        self.visit_active(x, |k, a, _| visit(k, a))
     }
 
     /// Eq. (16): the prediction at x, or `None` when x is not finite, no field is above the
@@ -509,7 +546,7 @@ impl<const N: usize, const NA: usize, const M: usize, const K: usize> Rfwr<N, NA
         }
         let mut sum_a = 0.0f32;
         let mut sum_ah = SVector::<f32, M>::zeros();
-        visit_neighbourhood(&self.config, &self.grid, x, |k, a, delta| {
+        self.visit_active(x, |k, a, delta| {
             sum_a += a;
             if let Some(field) = self.fields.get(k).filter(|f| f.trained) {
                 sum_ah += local_model(field, delta) * a;
@@ -544,7 +581,7 @@ impl<const N: usize, const NA: usize, const M: usize, const K: usize> Rfwr<N, NA
         let mut sum_a_slope = SMatrix::<f32, M, N>::zeros();
         let mut sum_a_h_g = SMatrix::<f32, M, N>::zeros();
         let mut sum_a_g = SVector::<f32, N>::zeros();
-        visit_neighbourhood(&self.config, &self.grid, x, |k, a, delta| {
+        self.visit_active(x, |k, a, delta| {
             let mut g = SVector::<f32, N>::zeros();
             for i in 0..N {
                 g[i] = -metric[i] * delta[i];
@@ -606,6 +643,18 @@ impl<const N: usize, const NA: usize, const M: usize, const K: usize> Rfwr<N, NA
 
     /// Eqs. (19)–(20) for every field above the cutoff with the sample (x, target).
     pub fn update(&mut self, x: &SVector<f32, N>, target: &SVector<f32, M>) -> UpdateStats {
+        self.update_slice(x, target, FieldSlice::ALL)
+    }
+
+    /// Eqs. (19)–(20) for the fields of `slice` among those above the cutoff with the sample
+    /// (x, target); [`UpdateStats::fields_active`] tells whether more remain
+    /// ([`FieldSlice::has_more`]).
+    pub fn update_slice(
+        &mut self,
+        x: &SVector<f32, N>,
+        target: &SVector<f32, M>,
+        slice: FieldSlice,
+    ) -> UpdateStats {
         Self::check_shape();
         if !self.grid.configured {
             return UpdateStats::nothing(UpdateStatus::NotConfigured);
@@ -616,7 +665,7 @@ impl<const N: usize, const NA: usize, const M: usize, const K: usize> Rfwr<N, NA
         let config = &self.config;
         let fields = &mut self.fields;
         let mut stats = UpdateStats::nothing(UpdateStatus::Updated);
-        visit_neighbourhood(config, &self.grid, x, |k, a, delta| {
+        stats.fields_active = visit_neighbourhood(config, &self.grid, x, slice, |k, a, delta| {
             stats.activation_sum += a;
             let Some(field) = fields.get_mut(k) else {
                 return;
@@ -627,7 +676,7 @@ impl<const N: usize, const NA: usize, const M: usize, const K: usize> Rfwr<N, NA
                 stats.fields_rejected += 1;
             }
         });
-        if stats.fields_updated + stats.fields_rejected == 0 {
+        if stats.fields_active == 0 {
             stats.status = UpdateStatus::NoActiveField;
         }
         stats
@@ -661,10 +710,11 @@ fn centre_on_axis<const N: usize>(
     config.axes[axis].min + index as f32 * grid.spacing[axis]
 }
 
-// Eq. (18) for the field at grid indices `idx`: `Some((a, x − c))` when the field is at or above
-// the cutoff (q ≤ −2 ln a_min), else `None`. The one activation predicate of the module.
+// The exponent of eq. (18) for the field at grid indices `idx`: `Some((q, x − c))` with
+// q = (x − c)ᵀ D (x − c) when the field is at or above the cutoff (q ≤ −2 ln a_min), else
+// `None`. The one activation predicate of the module.
 #[inline(always)]
-fn activation<const N: usize>(
+fn exponent<const N: usize>(
     config: &RfwrConfig<N>,
     grid: &Grid<N>,
     idx: &[usize; N],
@@ -677,7 +727,18 @@ fn activation<const N: usize>(
         delta[i] = d;
         q += config.metric_diag[i] * d * d;
     }
-    (q <= grid.q_cut).then(|| (libm::expf(-0.5 * q), delta))
+    (q <= grid.q_cut).then_some((q, delta))
+}
+
+// Eq. (18): `Some((a, x − c))` for a field at or above the cutoff, else `None`.
+#[inline(always)]
+fn activation<const N: usize>(
+    config: &RfwrConfig<N>,
+    grid: &Grid<N>,
+    idx: &[usize; N],
+    x: &SVector<f32, N>,
+) -> Option<(f32, SVector<f32, N>)> {
+    exponent(config, grid, idx, x).map(|(q, delta)| (libm::expf(-0.5 * q), delta))
 }
 
 // Eq. (17): h = wᵀ x̃ with x̃ = (δᵀ, 1)ᵀ, written without building x̃.
@@ -699,11 +760,13 @@ fn local_model<const N: usize, const NA: usize, const M: usize>(
 
 // Walks the grid indices whose per-axis distance to x is within the cutoff radius (an odometer
 // over per-axis ranges, last axis fastest, so fields come in increasing k as in a full scan) and
-// calls `visit(k, a_k, x − c_k)` for those passing the full activation check.
+// calls `visit(k, a_k, x − c_k)` for those of `slice` among the fields passing the full
+// activation check; returns how many passed it. Fields outside the slice cost no exponential.
 fn visit_neighbourhood<const N: usize>(
     config: &RfwrConfig<N>,
     grid: &Grid<N>,
     x: &SVector<f32, N>,
+    slice: FieldSlice,
     mut visit: impl FnMut(usize, f32, &SVector<f32, N>),
 ) -> usize {
     if !grid.configured {
@@ -727,9 +790,11 @@ fn visit_neighbourhood<const N: usize>(
     let mut idx = lo;
     let mut visited = 0;
     loop {
-        if let Some((a, delta)) = activation(config, grid, &idx, x) {
-            let k = idx.iter().zip(&grid.strides).map(|(i, s)| i * s).sum();
-            visit(k, a, &delta);
+        if let Some((q, delta)) = exponent(config, grid, &idx, x) {
+            if visited >= slice.skip && visited - slice.skip < slice.take {
+                let k = idx.iter().zip(&grid.strides).map(|(i, s)| i * s).sum();
+                visit(k, libm::expf(-0.5 * q), &delta);
+            }
             visited += 1;
         }
         // Advance the odometer, last axis fastest.
@@ -1295,6 +1360,45 @@ mod tests {
         map.reset(RfwrConfig::paper_poincare_map()).unwrap();
         assert_eq!(map.trained_count(), 0);
         assert_eq!(map.predict(&u), Vector2::zeros());
+    }
+
+    #[test]
+    fn an_update_in_slices_equals_one_update_bit_for_bit() {
+        let mut whole: Box<Map> = bytemuck::zeroed_box();
+        whole.reset(RfwrConfig::paper_poincare_map()).unwrap();
+        let mut sliced: Box<Map> = bytemuck::zeroed_box();
+        sliced.reset(RfwrConfig::paper_poincare_map()).unwrap();
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
+        let mut unit = || (rng.next_u32() as f32 / u32::MAX as f32) * 2.0 - 1.0;
+        for n in 0..40 {
+            let x = Vector3::new(0.15 * unit(), 0.8 * unit(), 0.6 * unit());
+            let y = Vector2::new(unit(), unit());
+            let full = whole.update(&x, &y);
+            // Slices of 1 to 17 fields, the sizes rotating with the sample.
+            let take = 1 + n % 17;
+            let mut slice = FieldSlice { skip: 0, take };
+            let mut updated = 0;
+            loop {
+                let stats = sliced.update_slice(&x, &y, slice);
+                assert_eq!(stats.fields_active, full.fields_active);
+                updated += stats.fields_updated;
+                if !slice.has_more(stats.fields_active) {
+                    break;
+                }
+                slice.skip += take;
+            }
+            assert_eq!(updated, full.fields_updated, "sample {n}");
+        }
+        for (k, (a, b)) in whole.fields().iter().zip(sliced.fields()).enumerate() {
+            assert_eq!(a.trained, b.trained, "field {k}");
+            let bits = |f: &Field<4, 2>| {
+                let mut v: Vec<u32> = f.w.iter().map(|x| x.to_bits()).collect();
+                v.extend(f.p.iter().map(|x| x.to_bits()));
+                v
+            };
+            assert_eq!(bits(a), bits(b), "field {k}");
+        }
+        assert!(whole.trained_count() > 100);
     }
 
     #[test]

@@ -145,7 +145,7 @@ fn the_learner_acquires_a_stabilising_feedback() {
             );
         }
     }
-    // Measured: 6 of 8 seeds, at trials 85–121: the σ schedule keeps the noise kick B·σ above
-    // what a feedback absorbs until σ ≈ 0.2 (trial 90). Two seeds lose what they learned.
+    // Measured: 7 of 8 seeds, at trials 97–137: the σ schedule keeps the noise kick B·σ above
+    // what a feedback absorbs until σ ≈ 0.2 (trial 90). One seed loses what it learned.
     assert!(acquired >= 5, "only {acquired} of 8 seeds acquired");
 }
