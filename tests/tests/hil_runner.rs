@@ -32,8 +32,9 @@ use footfall_hal::socketcan::SocketBus;
 use footfall_hal::types::Joint;
 use footfall_sim::can_node::MemoryBus;
 use footfall_sim::can_node::cli::{self as node_cli, CanNodeArgs};
-use socketcan::{CanFrame, CanInterface, CanSocket, Socket};
+use socketcan::{CanFrame, CanSocket, Socket};
 
+use runner_rig::vcan::{Monitor, Vcan};
 use runner_rig::*;
 
 /// The lockstep wait for a cycle's answers when every node answers: long, so that a guest under
@@ -45,72 +46,6 @@ const IMPATIENT: Duration = Duration::from_millis(30);
 const WALK_BEFORE_FAULT: u64 = 500;
 
 const DBC_TEXT: &str = include_str!("../../hal/footfall.dbc");
-
-/// A vcan interface of this test's own, deleted at the end.
-struct Vcan(String);
-
-impl Vcan {
-    fn new(name: &str) -> Vcan {
-        // A leftover from an aborted run.
-        if let Ok(old) = CanInterface::open(name) {
-            let _ = old.delete();
-        }
-        let iface = CanInterface::create_vcan(name, None).unwrap_or_else(|e| {
-            panic!("cannot create vcan {name} ({e}): run as root under .ci/vm/run-vcan.sh")
-        });
-        iface.bring_up().expect("bring the vcan interface up");
-        Vcan(name.to_string())
-    }
-
-    fn name(&self) -> &str {
-        &self.0
-    }
-}
-
-impl Drop for Vcan {
-    fn drop(&mut self) {
-        if let Ok(iface) = CanInterface::open(&self.0) {
-            let _ = iface.delete();
-        }
-    }
-}
-
-/// Every frame on the bus, in order, from a socket of its own.
-struct Monitor {
-    stop: Arc<AtomicBool>,
-    handle: JoinHandle<Vec<RawFrame>>,
-}
-
-impl Monitor {
-    fn start(iface: &str) -> Monitor {
-        let socket = CanSocket::open(iface).expect("monitor socket");
-        socket
-            .set_read_timeout(Duration::from_millis(50))
-            .expect("read timeout");
-        let stop = Arc::new(AtomicBool::new(false));
-        let flag = Arc::clone(&stop);
-        let handle = std::thread::spawn(move || {
-            let mut log = Vec::new();
-            while !flag.load(Ordering::Relaxed) {
-                if let Ok(frame) = socket.read_frame() {
-                    log.push(RawFrame::from_can(&frame).expect("a classic data frame"));
-                }
-            }
-            // What is still queued.
-            while let Ok(frame) = socket.read_frame() {
-                log.push(RawFrame::from_can(&frame).expect("a classic data frame"));
-            }
-            log
-        });
-        Monitor { stop, handle }
-    }
-
-    fn finish(self) -> Vec<RawFrame> {
-        std::thread::sleep(Duration::from_millis(100));
-        self.stop.store(true, Ordering::Relaxed);
-        self.handle.join().expect("monitor thread")
-    }
-}
 
 fn frame(raw: RawFrame) -> CanFrame {
     raw.to_can().expect("a classic frame")

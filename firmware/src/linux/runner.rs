@@ -142,7 +142,7 @@ impl RunnerConfig {
 /// What places the feet: the learner (learning on the bus) or a learned policy run as it is.
 pub enum Placement {
     /// Learns as it walks (Section III), the same code as the simulator's `learn`.
-    Learner(Learner<Box<Models>>),
+    Learner(Box<Learner<Box<Models>>>),
     /// A(x) without exploration or learning.
     Policy {
         /// The policy.
@@ -156,7 +156,7 @@ impl Placement {
     /// A fresh learner with `config`.
     pub fn learner(config: LearnerConfig) -> Result<Placement, ConfigError> {
         let models = Models::new_boxed(&config)?;
-        Ok(Placement::Learner(Learner::new(config, models)?))
+        Ok(Placement::Learner(Box::new(Learner::new(config, models)?)))
     }
 
     /// An untrained policy on `config`'s grid (A(x) = 0 until a blob is loaded).

@@ -7,6 +7,9 @@
 //! [−0.3, 0.4] rad walks 50 steps, which each test checks in process before it relies on it.
 #![allow(dead_code)]
 
+#[cfg(feature = "vcan")]
+pub mod vcan;
+
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
