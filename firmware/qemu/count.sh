@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Instructions and modelled cycles per controller tick on a Cortex-M4F.
 #
-# QEMU mps2-an386 runs footfall-qemu-count (the fixture replayed three times: the policy-only
-# controller, the learning controller, and the policy-only controller behind the bus client as
-# the board runs it) with -singlestep -d exec,nochain, so that its execution log has one line per
+# QEMU mps2-an386 runs footfall-qemu-count (loading the fixture policy, then the fixture replayed
+# three times: the policy-only controller, the learning controller, and the policy-only
+# controller behind the bus client as the board runs it) with -singlestep -d exec,nochain, so that its execution log has one line per
 # instruction; the instructions between the calls of footfall_marker around each tick are that
 # tick's count (the method of DESIGN.md, "Cortex-M4F under QEMU"). The log is ~1 GB of text: it
 # is streamed through awk, never written.
@@ -15,7 +15,8 @@
 # flash wait states taken as hidden by the ART accelerator. A model, not a measurement.
 #   bash firmware/qemu/count.sh            # the table (one to two minutes)
 #   MHZ=180 bash firmware/qemu/count.sh    # another core clock
-#   PROFILE=1 bash firmware/qemu/count.sh  # instead: where the learning sections' time goes
+#   PROFILE=1 bash firmware/qemu/count.sh  # instead: where the longest ticks' time goes
+#   PROFILE=1 SPAN_MIN=25000 SPAN_MAX=30000 bash firmware/qemu/count.sh  # ... of ticks that long
 set -euo pipefail
 cd "$(dirname "$0")"
 mhz=${MHZ:-168}
@@ -45,15 +46,16 @@ trap 'rm -rf "$tmp"' EXIT
     END { print prev, "-", pm, pc_ }' >"$tmp/cost"
 
 mkfifo "$tmp/exec.log"
-# Per marked span: instructions, modelled cycles; and, over the spans of more than 50,000
-# instructions (the learner's updates), cycles by mnemonic and instructions by function.
-awk -v profile="${PROFILE:-0}" '
+# Per marked span: instructions, modelled cycles; and, over the spans of SPAN_MIN to SPAN_MAX
+# instructions (default: the longest, the policy blob's load excluded), cycles by mnemonic and
+# instructions by function.
+awk -v profile="${PROFILE:-0}" -v lo="${SPAN_MIN:-20000}" -v hi="${SPAN_MAX:-100000}" '
   FNR == NR { next_of[$1] = $2; mn[$1] = $3; cost[$1] = $4; next }
   { split($4, f, "/"); pc = f[2]; s = $NF }
   s == "footfall_marker" && prev != s {
     if (on) {
       print "span", n, cyc
-      if (n > 50000) { big++; for (k in bm) bym[k] += bm[k]; for (k in bf) byf[k] += bf[k] }
+      if (n >= lo && n <= hi) { big++; for (k in bm) bym[k] += bm[k]; for (k in bf) byf[k] += bf[k] }
     }
     on = !on; n = 0; cyc = 0; last = ""; delete bm; delete bf
   }
@@ -74,9 +76,9 @@ timeout 600 qemu-system-arm -cpu cortex-m4 -machine mps2-an386 -nographic \
 wait "$awk_pid"
 
 if [ "${PROFILE:-0}" = 1 ]; then
-  echo "learning sections (spans over 50,000 instructions), modelled cycles by instruction:"
+  echo "ticks of ${SPAN_MIN:-20000} to ${SPAN_MAX:-100000} instructions, mean modelled cycles by instruction:"
   awk '$1 == "cycles" { print $2, $3 }' "$tmp/spans" | sort -rn | head -12
-  echo "and instructions by function (code inlined into a function counts to it):"
+  echo "and mean instructions by function (code inlined into a function counts to it):"
   awk '$1 == "insns" { print $2, $3 }' "$tmp/spans" | sort -rn | head -12
   exit 0
 fi
@@ -89,7 +91,7 @@ awk -v mhz="$mhz" '
     # Span 1 is an empty pair of calls: the markers themselves, subtracted from every span.
     # Then the ticks of each case, in the order the target ran them.
     oi = ins[1]; oc = cyc[1]
-    ncases = split("policy learner board", cases, " ")
+    ncases = split("load policy learner board", cases, " ")
     total = 0
     for (j = 1; j <= ncases; j++) total += length(kinds[cases[j]])
     if (spans - 1 != total) { print "count.sh: " spans - 1 " spans for " total " ticks" > "/dev/stderr"; exit 1 }
@@ -110,15 +112,17 @@ awk -v mhz="$mhz" '
     period = mhz * 1000
     printf "| tick (fixture: %d ticks, replayed in each case) | ticks | instructions mean / max | modelled cycles max (CPI) | share of 1 ms at %d MHz | at CPI 1 |\n", length(kinds["policy"]), mhz
     print "| --- | ---: | ---: | ---: | ---: | ---: |"
-    nrows = split("policy -,policy T,policy S,policy E,learner -,learner T,learner S,learner U,learner E,board -,board T,board S,board E,board x", rows, ",")
+    nrows = split("load L,policy -,policy T,policy S,policy E,learner -,learner W,learner T,learner S,learner U,learner E,board -,board T,board S,board E,board x", rows, ",")
+    names["load L"] = "loading a policy blob (19.6 kB: params::decode checks, then writes)"
     names["policy -"] = "ordinary, policy only"
     names["policy T"] = "touchdown (oscillator reset), policy only"
     names["policy S"] = "Poincaré section, policy only"
     names["policy E"] = "fall (trial end), policy only"
     names["learner -"] = "ordinary, learner"
+    names["learner W"] = "ordinary + a slice of deferred learning updates"
     names["learner T"] = "touchdown, learner"
     names["learner S"] = "section, learner, first of the trial (no update)"
-    names["learner U"] = "section, learner, with map/value/policy updates"
+    names["learner U"] = "section, learner, a transition observed (its updates queued)"
     names["learner E"] = "fall, learner (value update, trial end)"
     names["board -"] = "board tick (bus poll + read + tick + command), ordinary"
     names["board T"] = "board tick, touchdown"

@@ -1,10 +1,11 @@
 //! The replay of `footfall-qemu-replay` with `footfall_marker(1)` before and
-//! `footfall_marker(2)` after every `Controller::tick` (and one empty pair first, to measure
-//! the markers themselves), so that QEMU's execution log
-//! (`-singlestep -d exec,nochain`) gives each tick's instruction count. After the last tick it
-//! prints what each tick was (`kinds policy …`, `kinds learner …`, one letter a tick, see
-//! `replay::tick_kind`), outside the marked spans, and the stack each case used below the replay
-//! loop (`stack policy …`, `stack learner …`, bytes, by painting).
+//! `footfall_marker(2)` after every `Controller::tick`, so that QEMU's execution log
+//! (`-singlestep -d exec,nochain`) gives each tick's instruction count (`count.sh`). The spans,
+//! in order: an empty pair (the markers' own cost), loading the policy blob, the policy-only
+//! replay, the learning replay, and the board's tick (the bus client over an in-memory CAN).
+//! After the last it prints what each span was (`kinds <case> …`, one letter a tick, see
+//! `replay::tick_kind`) and the stack each case used below its loop (`stack <case> …`, bytes,
+//! by painting), outside the marked spans.
 #![no_std]
 #![no_main]
 
@@ -32,17 +33,27 @@ const MAX_TICKS: usize = 4096;
 
 // Not inlined: its frame (with the tick inlined into it) lies below the painted stack pointer.
 #[inline(never)]
-fn run<P: FootPlacement>(log: &Log<'_>, controller: &mut Controller<P>, kinds: &mut [u8]) -> usize {
+fn run<P: FootPlacement>(
+    log: &Log<'_>,
+    controller: &mut Controller<P>,
+    kinds: &mut [u8],
+    learning: impl Fn(&P) -> bool,
+) -> usize {
     let _ = controller.start_trial(log.start);
     let n = log.len().min(kinds.len());
     for (i, kind) in kinds.iter_mut().enumerate().take(n) {
         let Some(sensors) = log.sensors(i) else {
             break;
         };
+        // Updates still under way when a tick starts: it does a slice of them (`W`).
+        let busy = learning(controller.placement());
         footfall_marker(1);
         let out = controller.tick(sensors.now, &sensors);
         footfall_marker(2);
-        *kind = replay::tick_kind(&out);
+        *kind = match replay::tick_kind(&out) {
+            b'-' if busy => b'W',
+            k => k,
+        };
     }
     n
 }
@@ -111,7 +122,11 @@ fn main() -> ! {
     footfall_marker(1);
     footfall_marker(2);
 
-    if replay::load_policy(POLICY, &mut models.policy).is_err() {
+    // Loading the policy blob (what the board does with one from the bus): one span.
+    footfall_marker(1);
+    let loaded = replay::load_policy(POLICY, &mut models.policy);
+    footfall_marker(2);
+    if loaded.is_err() {
         exit(false)
     }
     let sp = stack::paint();
@@ -119,13 +134,14 @@ fn main() -> ! {
         &log,
         &mut replay::policy_controller(&models.policy),
         &mut kinds[0],
+        |_| false,
     );
     let stack_policy = stack::used(sp);
     let Ok(mut controller) = replay::learner_controller(&mut *models) else {
         exit(false)
     };
     let sp = stack::paint();
-    let n_learner = run(&log, &mut controller, &mut kinds[1]);
+    let n_learner = run(&log, &mut controller, &mut kinds[1], |l| l.is_working());
     let stack_learner = stack::used(sp);
 
     // The policy again, behind the bus client (the policy was loaded into the models' slot,
@@ -146,7 +162,7 @@ fn main() -> ! {
     let Ok(mut out) = hio::hstdout() else {
         exit(false)
     };
-    let _ = out.write_all(b"kinds policy ");
+    let _ = out.write_all(b"kinds load L\nkinds policy ");
     let _ = out.write_all(&kinds[0][..n_policy]);
     let _ = out.write_all(b"\nkinds learner ");
     let _ = out.write_all(&kinds[1][..n_learner]);
