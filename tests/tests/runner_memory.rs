@@ -213,3 +213,56 @@ fn a_stop_request_ends_the_trial_with_torque_off_as_the_last_command() {
     node.poll().unwrap();
     assert!(!node.is_torque_on());
 }
+
+#[test]
+fn learning_on_the_bus_saves_the_learned_state_after_every_trial() {
+    use footfall_firmware::learner::Models;
+    use footfall_firmware::linux::cli::PolicySaver;
+    use footfall_firmware::linux::runner::Placement;
+    use footfall_firmware::params::{self, Contents, Target};
+
+    let dir = std::env::temp_dir().join(format!("footfall-learn-bus-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bus = MemoryBus::new();
+    let node = NodeThread::spawn(node(bus.port()), |_| {});
+    let mut config = runner_config(
+        Limits {
+            trials: Some(3),
+            ..Limits::default()
+        },
+        TIMEOUT,
+    );
+    config.controller.gait.steps_per_trial = Some(6);
+    let mut saver = PolicySaver::new(&dir, config.fingerprint());
+    let mut runner = Runner::new(
+        bus.port(),
+        config,
+        Placement::learner(config.learner).unwrap(),
+    );
+    let mut ended = Vec::new();
+    let report = runner
+        .run(&AtomicBool::new(false), |record, controller| {
+            ended.push(record.trial);
+            saver.save(controller);
+        })
+        .unwrap();
+    node.finish();
+    let skipped = saver.skipped;
+    let written = saver.finish().unwrap();
+    assert_eq!(ended, [1, 2, 3]);
+    assert_eq!(written + skipped, 3);
+    assert!(written >= 1);
+    // The file is the learner's state after its last save: every model, its trial count, and
+    // the very numbers the runner holds.
+    let blob = std::fs::read(dir.join("policy.bin")).unwrap();
+    let mut models = Models::new_boxed(&config.learner).unwrap();
+    let loaded = params::decode(&blob, config.fingerprint(), Target::Models(&mut models)).unwrap();
+    assert_eq!(loaded.contents, Contents::ALL);
+    assert_eq!(loaded.trials, 3);
+    let learned = runner.controller().placement().models().unwrap();
+    assert!(learned.value.trained_count() > 0, "nothing was learned");
+    assert_eq!(models.value.trained_count(), learned.value.trained_count());
+    // Explored: the actions are not all the untrained policy's 0.
+    assert!(report.sections.iter().any(|s| s.theta_act_rad.abs() > 1e-3));
+    let _ = std::fs::remove_dir_all(&dir);
+}
