@@ -23,8 +23,8 @@
 //! version, fingerprint, values) leaves the running policy as it was. Logging is defmt over
 //! RTT; `cargo run --release` flashes through probe-rs.
 //!
-//! Wiring: CAN1 on PA12 (TX) and PA11 (RX), Arduino-header pins D2/D10 are free; a 3.3 V CAN
-//! transceiver (e.g. SN65HVD230) between them and the bus, 120 Ω at each end of the bus.
+//! Wiring: CAN1 on PA12 (TX) and PA11 (RX), on the ST morpho header; a 3.3 V CAN transceiver
+//! (e.g. SN65HVD230) between them and the bus, 120 Ω at each end of the bus.
 #![no_std]
 #![no_main]
 
