@@ -842,10 +842,11 @@ fn rls_update<const N: usize, const NA: usize, const M: usize>(
     if !(denom.is_finite() && denom > 0.0) {
         return false;
     }
-    let gain = p_xt / denom;
+    // Reciprocals once, products after: a division is 14 cycles on the Cortex-M4F, a product 1.
+    let gain = p_xt * (1.0 / denom);
     let error = target - w.transpose() * xt;
     let new_w = w + gain * error.transpose();
-    let mut new_p = (p - gain * p_xt.transpose()) / lambda;
+    let mut new_p = (p - gain * p_xt.transpose()) * (1.0 / lambda);
     // Keep P symmetric against f32 rounding.
     new_p = (new_p + new_p.transpose()) * 0.5;
     // Anti-windup: forgetting must not make a field less certain than its prior (trace P₀);
