@@ -241,10 +241,10 @@ struct Pending {
     u: f32,
 }
 
-/// Receptive fields one [`FootPlacement::work`] call updates at most: 16 map fields cost about
-/// 6,000 Cortex-M4F instructions (measured with `firmware/qemu/count.sh`), a few per cent of
-/// the 1 ms period, and the map's ≈ 113 fields of a transition take 8 ticks of the ≈ 390
-/// between sections.
+/// Receptive fields one [`FootPlacement::work`] call updates at most. Measured with
+/// `firmware/qemu/count.sh`: a transition's updates take 10 ticks of the ≈ 390 between
+/// sections, 11.7 k Cortex-M4F instructions a tick on average; the heaviest, the policy step
+/// with the map's and the value's Jacobians, 28 k, 27 % of the 1 ms period at 168 MHz.
 pub const FIELDS_PER_WORK: usize = 16;
 
 // A transition being learned (Section III, eqs. 7, 11–12, 15), one stage after another, a
