@@ -181,7 +181,13 @@ impl ControllerArgs {
                     .load(&blob, config.fingerprint())
                     .map_err(|e| format!("policy {}: {e}", path.display()))?;
             }
-            None if !self.learn => {
+            // The 3-link robot places no feet: its controller needs no policy.
+            None if !self.learn
+                && config
+                    .controller
+                    .topology
+                    .has(footfall_hal::types::Joint::KneeL) =>
+            {
                 return Err("give --policy FILE to walk a policy, or --learn to learn".into());
             }
             None => {}
@@ -403,6 +409,9 @@ mod tests {
         let config = cli.args.config().unwrap();
         assert_eq!(config.rest_cycles, 500);
         assert!(cli.args.placement(&config).is_err());
+        let three = Cli::parse_from(["footfall-controller", "--robot", "three-link"]);
+        let config = three.args.config().unwrap();
+        assert!(three.args.placement(&config).is_ok());
         let bad = Cli::parse_from(["footfall-controller", "--robot", "seven-link"]);
         assert!(bad.args.config().is_err());
     }
