@@ -48,6 +48,11 @@ fn open_filtered(iface: &str, id: Id) -> CanSocket {
         Id::Extended(id) => CanFilter::new(id.as_raw() | CAN_EFF_FLAG, 0x1fff_ffff | CAN_EFF_FLAG),
     };
     socket.set_filters(&[filter]).expect("set CAN filter");
+    // Frames that arrived between opening and filtering passed the default accept-all filter
+    // (the other tests of this binary send in parallel): drop them.
+    socket.set_nonblocking(true).expect("non-blocking");
+    while socket.read_frame().is_ok() {}
+    socket.set_nonblocking(false).expect("blocking again");
     socket
 }
 
