@@ -64,7 +64,27 @@ pub struct ServoConfig {
     pub torque_limit_nm: [f32; 4],
 }
 
+/// The torque limit of a servo with scaled gains ([`ServoConfig::with_gains_scaled`]), N·m: the
+/// most a COMMAND frame carries (±32.767 N·m) less a margin; the drives' own limits bind first.
+pub const SCALED_TORQUE_LIMIT_NM: f32 = 30.0;
+
 impl ServoConfig {
+    /// Every stiffness × `scale` and every damping × √`scale`, so that each joint's damping
+    /// ratio stays, with the torque limits [`SCALED_TORQUE_LIMIT_NM`]: the stiffer readings of
+    /// eq. (8) that docs/choices.md ("Open") measures. `scale` = 1 gives `self` unchanged.
+    pub fn with_gains_scaled(mut self, scale: f32) -> Self {
+        if scale.to_bits() == 1.0f32.to_bits() {
+            return self;
+        }
+        let damping_scale = libm::sqrtf(scale);
+        for gains in [&mut self.hip, &mut self.swing_knee, &mut self.stance_knee] {
+            gains.k_nm_per_rad *= scale;
+            gains.b_nm_s_per_rad *= damping_scale;
+        }
+        self.torque_limit_nm = [SCALED_TORQUE_LIMIT_NM; 4];
+        self
+    }
+
     /// The 5-link robot (Section III-A.2): k = 2.0, stance knee k = 8.0, b = 0.05; limits
     /// 3.0 N·m at the hips and 9.0 N·m at the knees.
     pub const fn five_link() -> Self {
@@ -220,6 +240,30 @@ impl ServoOutput {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn scaled_gains_keep_each_damping_ratio() {
+        // ζ = b / (2 √(k I)): with k × s and b × √s it is the same for any inertia I.
+        let paper = ServoConfig::five_link();
+        let scaled = paper.with_gains_scaled(10.0);
+        let zeta = |g: PdGains| g.b_nm_s_per_rad / (2.0 * libm::sqrtf(g.k_nm_per_rad * 0.021));
+        for (a, b) in [
+            (paper.hip, scaled.hip),
+            (paper.swing_knee, scaled.swing_knee),
+            (paper.stance_knee, scaled.stance_knee),
+        ] {
+            assert!((b.k_nm_per_rad - 10.0 * a.k_nm_per_rad).abs() < 1e-5);
+            assert!((zeta(a) - zeta(b)).abs() < 1e-6 * zeta(a));
+        }
+        assert!(
+            scaled
+                .torque_limit_nm
+                .iter()
+                .all(|l| l.to_bits() == SCALED_TORQUE_LIMIT_NM.to_bits())
+        );
+        assert_eq!(paper.with_gains_scaled(1.0), paper);
+        assert!(scaled.validate().is_ok());
+    }
 
     const HL: usize = Joint::HipL.index();
     const KL: usize = Joint::KneeL.index();

@@ -336,3 +336,35 @@ fn learn_one_seed(out: &Path, trials: u32) -> std::process::Output {
         .output()
         .unwrap()
 }
+
+#[test]
+fn learn_scales_the_servo_gains_on_request_and_refuses_a_scale_that_is_not_positive() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = learn(
+        dir.path(),
+        &["--trials", "2", "--no-plots", "--servo-gain-scale", "10"],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // Section III-A.2's k = 2.0 (stance knee 8.0) N·m/rad, times 10.
+    let k = summary(dir.path()).settings.servo_k_nm_per_rad;
+    for (got, paper) in k.iter().zip([2.0f32, 2.0, 8.0]) {
+        assert!((got - 10.0 * paper).abs() < 1e-4, "k = {k:?}");
+    }
+    for bad in ["0", "-1", "nan"] {
+        let out = learn(
+            &dir.path().join(bad),
+            &["--trials", "1", "--servo-gain-scale", bad],
+        );
+        assert!(
+            !out.status.success(),
+            "--servo-gain-scale {bad} was accepted"
+        );
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains("--servo-gain-scale"), "{stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    }
+}

@@ -106,23 +106,13 @@ pub struct ControllerArgs {
     pub servo_gain_scale: f32,
 }
 
-/// The torque limit of a servo with scaled gains, N·m: the most a COMMAND can carry (±32.767 N·m)
-/// less a margin; the drives' own limit binds first.
-pub const SCALED_TORQUE_LIMIT_NM: f32 = 30.0;
+pub use crate::servo::SCALED_TORQUE_LIMIT_NM;
 
 /// Scales the servo's stiffnesses by `scale` and dampings by √`scale` (the damping ratio stays),
-/// as the probes of docs/choices.md do; the torque limits become [`SCALED_TORQUE_LIMIT_NM`].
+/// as the probes of docs/choices.md do ([`crate::servo::ServoConfig::with_gains_scaled`]); the
+/// torque limits become [`SCALED_TORQUE_LIMIT_NM`].
 pub fn scale_servo_gains(controller: &mut ControllerConfig, scale: f32) {
-    let servo = &mut controller.servo;
-    for gains in [
-        &mut servo.hip,
-        &mut servo.swing_knee,
-        &mut servo.stance_knee,
-    ] {
-        gains.k_nm_per_rad *= scale;
-        gains.b_nm_s_per_rad *= scale.sqrt();
-    }
-    servo.torque_limit_nm = [SCALED_TORQUE_LIMIT_NM; 4];
+    controller.servo = controller.servo.with_gains_scaled(scale);
 }
 
 impl ControllerArgs {

@@ -964,6 +964,10 @@ pub struct Settings {
     pub slope_deg: f64,
     /// The oscillator's (fixed) frequency, rad/s.
     pub omega_rad_s: f32,
+    /// The servo's stiffness at the hips, the swing knee and the stance knee, N·m/rad (the
+    /// paper: 2, 2, 8).
+    #[serde(default)]
+    pub servo_k_nm_per_rad: [f32; 3],
     /// Steps that make a successful trial.
     pub steps_per_trial: Option<u32>,
     /// Trials per seed.
@@ -1066,6 +1070,14 @@ pub fn summarize(
             robot: config.model.name.clone(),
             slope_deg: config.slope_rad.to_degrees(),
             omega_rad_s: config.controller.oscillator.omega_init_rad_s,
+            servo_k_nm_per_rad: {
+                let servo = &config.controller.servo;
+                [
+                    servo.hip.k_nm_per_rad,
+                    servo.swing_knee.k_nm_per_rad,
+                    servo.stance_knee.k_nm_per_rad,
+                ]
+            },
             steps_per_trial: config.controller.gait.steps_per_trial,
             trials,
             acquisition_run: ACQUISITION_RUN,
@@ -1183,13 +1195,32 @@ pub struct LearnArgs {
     /// Write summary.json and the policies but no figures.
     #[arg(long)]
     pub no_plots: bool,
+    /// Multiply every servo stiffness by this and every damping by its square root; 1 is the
+    /// paper's gains, which cannot swing this model's legs (docs/choices.md, "Open").
+    #[arg(
+        long,
+        value_name = "SCALE",
+        default_value_t = 1.0,
+        allow_negative_numbers = true
+    )]
+    pub servo_gain_scale: f32,
 }
 
 /// Runs `footfall-sim learn`.
 pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     let model = stability::load_robot(&args.robot)?;
-    let config = LearnConfig::on(model, args.slope.to_radians()).context("--slope/--robot")?;
+    let mut config = LearnConfig::on(model, args.slope.to_radians()).context("--slope/--robot")?;
+    if !(args.servo_gain_scale.is_finite() && args.servo_gain_scale > 0.0) {
+        anyhow::bail!(
+            "--servo-gain-scale {}: must be a number > 0",
+            args.servo_gain_scale
+        );
+    }
+    config.controller.servo = config
+        .controller
+        .servo
+        .with_gains_scaled(args.servo_gain_scale);
     let seeds: Vec<u64> = (0..u64::from(args.seeds))
         .map(|i| args.seed_base.checked_add(i))
         .collect::<Option<_>>()
