@@ -10,14 +10,14 @@
 //! of [`Command`], an `Args` struct and a function. Errors end the program with exit code 1 and
 //! one line on stderr: `footfall-sim: error: <what>: <why>`.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 
 use footfall_hal::types::Topology;
-use footfall_sim::model::{BUILTIN_NAMES, RobotModel};
+use footfall_sim::model::{RobotModel, load_robot};
 use footfall_sim::render::{self, RenderOptions};
 use footfall_sim::scenario::{ModeSpec, Scenario};
 use footfall_sim::trace::{META_FORMAT, Trace, TraceMeta, TraceWriter};
@@ -222,23 +222,6 @@ fn simulate(args: &SimulateArgs) -> Result<()> {
         meta_path.display()
     );
     Ok(())
-}
-
-/// A robot named on the command line or in a trace's metadata: a built-in name or a file.
-fn load_robot(reference: &str) -> Result<RobotModel> {
-    if let Some(model) = RobotModel::builtin(reference) {
-        return Ok(model);
-    }
-    let path = Path::new(reference);
-    if !path.exists() {
-        bail!(
-            "robot `{reference}` is neither a built-in robot ({}) nor a robot file",
-            BUILTIN_NAMES.join(", ")
-        );
-    }
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read robot file {}", path.display()))?;
-    RobotModel::from_toml_str(&text).with_context(|| format!("robot file {}", path.display()))
 }
 
 /// `render`: draws a trace as stick figures.

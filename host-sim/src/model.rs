@@ -34,6 +34,7 @@
 //! shin = { mass_kg = 0.15, length_m = 0.2, inertia_kg_m2 = 1.4e-4 }
 //! ```
 
+use anyhow::Context;
 use footfall_hal::types::{Joint, Leg, Topology};
 use serde::{Deserialize, Serialize};
 
@@ -383,6 +384,32 @@ pub struct Skeleton {
     pub knees: [Option<Point>; 2],
     /// The leg tips (foot sphere centres), `[left, right]`.
     pub feet: [Point; 2],
+}
+
+/// A robot named on the command line: a built-in name (`five-link`, `three-link`) or a robot
+/// file (TOML).
+pub fn load_robot(reference: &str) -> anyhow::Result<RobotModel> {
+    if let Some(model) = RobotModel::builtin(reference) {
+        return Ok(model);
+    }
+    let path = std::path::Path::new(reference);
+    let text = std::fs::read_to_string(path).with_context(|| {
+        format!(
+            "robot `{reference}` is neither a built-in robot ({}) nor a readable robot file",
+            BUILTIN_NAMES.join(", ")
+        )
+    })?;
+    // TOML errors quote the offending line over several lines; an error here is one line.
+    RobotModel::from_toml_str(&text)
+        .map_err(|e| {
+            anyhow::anyhow!(
+                e.to_string()
+                    .split_whitespace()
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            )
+        })
+        .with_context(|| format!("robot file {}", path.display()))
 }
 
 #[cfg(test)]

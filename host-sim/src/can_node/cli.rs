@@ -21,7 +21,7 @@ use footfall_hal::socketcan::{SocketBus, SocketError};
 
 use super::{CanNode, NodeConfig, Pacing, TrialReset, serve};
 use crate::experiments::walk::{InitialStep, ground_sim};
-use crate::model::{BUILTIN_NAMES, RobotModel};
+use crate::model::load_robot;
 use crate::robot::SimRobot;
 
 /// `footfall-sim can-node`'s arguments.
@@ -54,23 +54,6 @@ pub struct CanNodeArgs {
     /// Stop after this much node time, s [default: run until SIGINT or SIGTERM].
     #[arg(long)]
     pub duration_s: Option<f64>,
-}
-
-/// A robot named on the command line: a built-in name or a robot file.
-pub fn load_robot(reference: &str) -> Result<RobotModel> {
-    if let Some(model) = RobotModel::builtin(reference) {
-        return Ok(model);
-    }
-    let path = std::path::Path::new(reference);
-    if !path.exists() {
-        bail!(
-            "robot `{reference}` is neither a built-in robot ({}) nor a robot file",
-            BUILTIN_NAMES.join(", ")
-        );
-    }
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read robot file {}", path.display()))?;
-    RobotModel::from_toml_str(&text).with_context(|| format!("robot file {}", path.display()))
 }
 
 /// Opens `iface` for the nodes, with an error that says what to do when it is missing.

@@ -256,31 +256,7 @@ pub fn walking_fixed_point(models: &Models, learner: &LearnerConfig) -> Option<F
     best
 }
 
-/// A robot named on the command line: a built-in name (`five-link`, `three-link`) or a robot
-/// file (TOML).
-pub fn load_robot(reference: &str) -> Result<RobotModel> {
-    if let Some(model) = RobotModel::builtin(reference) {
-        return Ok(model);
-    }
-    let path = Path::new(reference);
-    let text = std::fs::read_to_string(path).with_context(|| {
-        format!(
-            "robot `{reference}` is neither a built-in robot ({}) nor a readable robot file",
-            crate::model::BUILTIN_NAMES.join(", ")
-        )
-    })?;
-    // TOML errors quote the offending line over several lines; an error here is one line.
-    RobotModel::from_toml_str(&text)
-        .map_err(|e| {
-            anyhow::anyhow!(
-                e.to_string()
-                    .split_whitespace()
-                    .collect::<Vec<_>>()
-                    .join(" ")
-            )
-        })
-        .with_context(|| format!("robot file {}", path.display()))
-}
+pub use crate::model::load_robot;
 
 /// The 5-link learning controller for `model`: [`ControllerConfig::five_link`] with the link
 /// lengths of the model (they enter d and ḋ, and the blob's fingerprint).
