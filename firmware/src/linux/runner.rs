@@ -236,6 +236,13 @@ impl FootPlacement for Placement {
         }
     }
 
+    fn work(&mut self) {
+        // The learner's deferred updates, a slice a tick (learner::FIELDS_PER_WORK).
+        if let Placement::Learner(l) = self {
+            l.work();
+        }
+    }
+
     fn policy_mean(&self, x: State) -> f32 {
         match self {
             Placement::Learner(l) => l.policy_mean(x),
