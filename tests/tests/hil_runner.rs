@@ -195,10 +195,15 @@ fn spawn_runner(
 #[test]
 fn the_runner_and_the_node_walk_50_steps_on_vcan_as_they_do_on_the_in_memory_bus() {
     // The trial walks in process, with no bus at all.
+    let (steps, outcome, walked_m) = in_process_walk(THETA_A_RAD);
     assert_eq!(
-        in_process_steps(THETA_A_RAD),
+        (steps, outcome),
         (50, Some(Outcome::Success)),
         "the policy does not walk 50 steps in process"
+    );
+    assert!(
+        walked_m > WALKED_50_STEPS_M,
+        "50 steps cover only {walked_m} m"
     );
     let vcan = Vcan::new("ffwalk");
     let dir = temp_dir("walk");

@@ -26,10 +26,15 @@ const TIMEOUT: Duration = Duration::from_secs(5);
 
 #[test]
 fn the_runner_walks_50_steps_over_the_bus_with_a_policy_that_walks_in_process() {
+    let (steps, outcome, walked_m) = in_process_walk(THETA_A_RAD);
     assert_eq!(
-        in_process_steps(THETA_A_RAD),
+        (steps, outcome),
         (50, Some(Outcome::Success)),
         "the policy does not walk 50 steps in process"
+    );
+    assert!(
+        walked_m > WALKED_50_STEPS_M,
+        "50 steps cover only {walked_m} m"
     );
     let bus = MemoryBus::new();
     let node = NodeThread::spawn(node(bus.port()), |_| {});
@@ -46,6 +51,11 @@ fn the_runner_walks_50_steps_over_the_bus_with_a_policy_that_walks_in_process() 
     while node.poll().unwrap() > 0 {}
     let trial = report.trials[0];
     assert_eq!((trial.outcome, trial.steps), (TrialOutcome::Success, 50));
+    let walked_m = node.sim().world().state().q[0];
+    assert!(
+        walked_m > WALKED_50_STEPS_M,
+        "over the bus 50 steps cover {walked_m} m"
+    );
     assert_eq!(report.stopped_by, Some(StopReason::Trials));
     assert_policy(&report, 1..=1, THETA_A_RAD);
     assert_eq!(report.feedback_timeouts, 0);

@@ -2,9 +2,12 @@
 //! vcan): the firmware runner and the simulated 5-link robot as bus nodes, walking a policy.
 //!
 //! The policy: a constant θ_act in the shape of a learned policy blob
-//! (`runner::constant_policy_blob`), with the servo gains ×10. The learner does not reproduce
-//! the paper yet (docs/choices.md, "Open"); with the gains ×10 a constant θ_act in
-//! [−0.3, 0.4] rad walks 50 steps, which each test checks in process before it relies on it.
+//! (`runner::constant_policy_blob`), with the servo gains ×6. The learner does not reproduce
+//! the paper yet (docs/choices.md, "Open"); with the gains ×6 a constant θ_act of −0.2 rad
+//! walks forward 50 steps, one step per half cycle of the oscillator: 7.4 m in process, 13.2 m
+//! over the bus, whose one-period latency changes the gait (at ×10 the 50 steps of most
+//! constants are a shuffle on the spot, under 1 m). Each test checks in process that its policy
+//! walks before it relies on it.
 #![allow(dead_code)]
 
 #[cfg(feature = "vcan")]
@@ -28,19 +31,21 @@ use footfall_sim::experiments::walk::{InitialStep, ground_sim, walk_once};
 use footfall_sim::model::RobotModel;
 use footfall_sim::robot::SimRobot;
 
-/// The servo gain scale that makes a constant θ_act walk (docs/choices.md, "Open").
-pub const GAIN_SCALE: f32 = 10.0;
-/// The policy the runner starts with, rad (the value docs/choices.md measures).
-pub const THETA_A_RAD: f32 = 0.2;
-/// The policy sent over the bus, rad.
-pub const THETA_B_RAD: f32 = 0.0;
+/// The servo gain scale under which a constant θ_act walks (docs/choices.md, "Open").
+pub const GAIN_SCALE: f32 = 6.0;
+/// The policy the runner starts with, rad: 50 steps, 7.4 m in process, 13.2 m over the bus.
+pub const THETA_A_RAD: f32 = -0.2;
+/// The policy sent over the bus, rad: 50 steps, 12.8 m over the bus.
+pub const THETA_B_RAD: f32 = -0.15;
+/// Less than this in 50 steps is not walking (a shuffle covers under 1 m), m.
+pub const WALKED_50_STEPS_M: f64 = 5.0;
 /// How close a constant policy's A(x) is to its constant: the RFWR's weighted mean of equal
 /// offsets, in f32.
 pub const POLICY_TOLERANCE_RAD: f32 = 1e-5;
 /// Torque-off periods after which the node puts the robot back (the CLI's default, 100 ms).
 pub const RESET_AFTER_PERIODS: u32 = 100;
 
-/// The 5-link controller with the gains ×10.
+/// The 5-link controller with the gains ×6.
 pub fn controller_config() -> ControllerConfig {
     let mut config = ControllerConfig::five_link();
     scale_servo_gains(&mut config, GAIN_SCALE);
@@ -84,11 +89,17 @@ pub fn node<C: Can>(can: C) -> CanNode<C> {
         .unwrap()
 }
 
-/// The same trial in process, no bus: the constant placement from the initial step, gains ×10.
+/// The same trial in process, no bus: the constant placement from the initial step, gains ×6.
 /// Returns the steps and the outcome.
 pub fn in_process_steps(theta_act_rad: f32) -> (u32, Option<Outcome>) {
+    let (steps, outcome, _) = in_process_walk(theta_act_rad);
+    (steps, outcome)
+}
+
+/// [`in_process_steps`] and the distance the hip covered, m.
+pub fn in_process_walk(theta_act_rad: f32) -> (u32, Option<Outcome>, f64) {
     let model = RobotModel::five_link();
-    let (record, _, _) = walk_once(
+    let (record, _, robot) = walk_once(
         model,
         0.0,
         controller_config(),
@@ -97,7 +108,7 @@ pub fn in_process_steps(theta_act_rad: f32) -> (u32, Option<Outcome>) {
         60.0,
     )
     .unwrap();
-    (record.steps, record.outcome)
+    (record.steps, record.outcome, robot.world().state().q[0])
 }
 
 /// A node loop in a thread: polls until stopped, calling `after_command` after every poll that
