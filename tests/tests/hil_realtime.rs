@@ -10,15 +10,13 @@
 
 mod runner_rig;
 
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 
 use clap::Parser;
 use footfall_firmware::linux::cli::{self as controller_cli, Cli};
 use footfall_firmware::linux::runner::StopReason;
-use footfall_sim::can_node::cli::{self as node_cli, CanNodeArgs};
 
-use runner_rig::vcan::{Monitor, Vcan};
+use runner_rig::vcan::{Monitor, NodeCli, Vcan};
 use runner_rig::*;
 
 /// 3 s at 1 kHz.
@@ -32,21 +30,7 @@ fn the_runner_keeps_its_deadlines_against_a_real_time_node_and_reports_every_tic
     let policy = dir.join("policy.bin");
     std::fs::write(&policy, policy_blob(THETA_A_RAD)).unwrap();
     let monitor = Monitor::start(vcan.name());
-    let node_args = CanNodeArgs {
-        iface: vcan.name().to_string(),
-        robot: "five-link".into(),
-        lockstep: false,
-        realtime: true,
-        slope: 0.0,
-        reset_after_ms: RESET_AFTER_PERIODS,
-        no_reset: false,
-        duration_s: None,
-    };
-    let node_stop = Arc::new(AtomicBool::new(false));
-    let node = {
-        let stop = Arc::clone(&node_stop);
-        std::thread::spawn(move || node_cli::run(&node_args, &stop).expect("can-node"))
-    };
+    let node = NodeCli::spawn(vcan.name(), false);
     let cli = Cli::parse_from([
         "footfall-controller",
         "--iface",
@@ -69,8 +53,7 @@ fn the_runner_keeps_its_deadlines_against_a_real_time_node_and_reports_every_tic
     })
     .join()
     .unwrap();
-    node_stop.store(true, Ordering::Relaxed);
-    let node_report = node.join().unwrap();
+    let node_report = node.finish();
     let log = monitor.finish();
 
     assert_eq!(report.pacing, "deadlines");

@@ -21,7 +21,6 @@ use std::time::Duration;
 
 use can_dbc::{ByteOrder, Dbc, MessageId as DbcId, Signal, ValueType};
 use clap::Parser;
-use footfall_firmware::controller::Outcome;
 use footfall_firmware::linux::cli::{self as controller_cli, Cli};
 use footfall_firmware::linux::runner::{Limits, RunReport, Runner, StopReason, TrialOutcome};
 use footfall_hal::protocol::ids::Node;
@@ -31,10 +30,10 @@ use footfall_hal::protocol::{EmergencyStopRepr, ErrorCode, JointCommand, Message
 use footfall_hal::socketcan::SocketBus;
 use footfall_hal::types::Joint;
 use footfall_sim::can_node::MemoryBus;
-use footfall_sim::can_node::cli::{self as node_cli, CanNodeArgs};
+use footfall_sim::can_node::cli as node_cli;
 use socketcan::{CanFrame, CanSocket, Socket};
 
-use runner_rig::vcan::{Monitor, Vcan};
+use runner_rig::vcan::{Monitor, NodeCli, Vcan};
 use runner_rig::*;
 
 /// The lockstep wait for a cycle's answers when every node answers: long, so that a guest under
@@ -195,16 +194,7 @@ fn spawn_runner(
 #[test]
 fn the_runner_and_the_node_walk_50_steps_on_vcan_as_they_do_on_the_in_memory_bus() {
     // The trial walks in process, with no bus at all.
-    let (steps, outcome, walked_m) = in_process_walk(THETA_A_RAD);
-    assert_eq!(
-        (steps, outcome),
-        (50, Some(Outcome::Success)),
-        "the policy does not walk 50 steps in process"
-    );
-    assert!(
-        walked_m > WALKED_50_STEPS_M,
-        "50 steps cover only {walked_m} m"
-    );
+    assert_walks_in_process(THETA_A_RAD);
     let vcan = Vcan::new("ffwalk");
     let dir = temp_dir("walk");
     let policy = dir.join("policy.bin");
@@ -238,24 +228,9 @@ fn the_runner_and_the_node_walk_50_steps_on_vcan_as_they_do_on_the_in_memory_bus
 
     // The two programs' code paths, each in a thread, on vcan.
     let monitor = Monitor::start(vcan.name());
-    let node_args = CanNodeArgs {
-        iface: vcan.name().to_string(),
-        robot: "five-link".into(),
-        lockstep: true,
-        realtime: false,
-        slope: 0.0,
-        reset_after_ms: RESET_AFTER_PERIODS,
-        no_reset: false,
-        duration_s: None,
-    };
-    let node_stop = Arc::new(AtomicBool::new(false));
-    let node = {
-        let stop = Arc::clone(&node_stop);
-        std::thread::spawn(move || node_cli::run(&node_args, &stop).expect("can-node"))
-    };
+    let node = NodeCli::spawn(vcan.name(), true);
     let report = controller_cli::run(&cli.args, &AtomicBool::new(false)).expect("controller");
-    node_stop.store(true, Ordering::Relaxed);
-    let node_report = node.join().unwrap();
+    let node_report = node.finish();
     let log = monitor.finish();
 
     // (a) 50 steps, with the policy's action at every section, and the same run bit for bit.

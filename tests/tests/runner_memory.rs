@@ -13,7 +13,6 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use footfall_firmware::controller::Outcome;
 use footfall_firmware::linux::runner::{Limits, Runner, StopReason, TrialOutcome};
 use footfall_hal::embedded_can::nb::Can;
 use footfall_hal::protocol::segmented::{BlobKind, Sender, TransferStatus};
@@ -26,16 +25,7 @@ const TIMEOUT: Duration = Duration::from_secs(5);
 
 #[test]
 fn the_runner_walks_50_steps_over_the_bus_with_a_policy_that_walks_in_process() {
-    let (steps, outcome, walked_m) = in_process_walk(THETA_A_RAD);
-    assert_eq!(
-        (steps, outcome),
-        (50, Some(Outcome::Success)),
-        "the policy does not walk 50 steps in process"
-    );
-    assert!(
-        walked_m > WALKED_50_STEPS_M,
-        "50 steps cover only {walked_m} m"
-    );
+    assert_walks_in_process(THETA_A_RAD);
     let bus = MemoryBus::new();
     let node = NodeThread::spawn(node(bus.port()), |_| {});
     let config = runner_config(

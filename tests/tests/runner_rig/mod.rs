@@ -111,6 +111,21 @@ pub fn in_process_walk(theta_act_rad: f32) -> (u32, Option<Outcome>, f64) {
     (record.steps, record.outcome, robot.world().state().q[0])
 }
 
+/// The precondition of every walk over a bus: `theta_act_rad` walks forward 50 steps in
+/// process, with no bus at all.
+pub fn assert_walks_in_process(theta_act_rad: f32) {
+    let (steps, outcome, walked_m) = in_process_walk(theta_act_rad);
+    assert_eq!(
+        (steps, outcome),
+        (50, Some(Outcome::Success)),
+        "the policy does not walk 50 steps in process"
+    );
+    assert!(
+        walked_m > WALKED_50_STEPS_M,
+        "50 steps cover only {walked_m} m"
+    );
+}
+
 /// A node loop in a thread: polls until stopped, calling `after_command` after every poll that
 /// handled a COMMAND (to silence a drive, inject a frame, …).
 pub struct NodeThread<C: Can> {

@@ -77,3 +77,38 @@ impl Monitor {
         self.handle.join().expect("monitor thread")
     }
 }
+
+/// `footfall-sim can-node`'s code path in a thread on `iface` (the five-link robot on flat
+/// ground, the rig's trial reset), in lockstep or in real time; [`NodeCli::finish`] stops it.
+pub struct NodeCli {
+    stop: Arc<AtomicBool>,
+    handle: JoinHandle<footfall_sim::can_node::ServeReport>,
+}
+
+impl NodeCli {
+    /// Starts the node.
+    pub fn spawn(iface: &str, lockstep: bool) -> NodeCli {
+        let args = footfall_sim::can_node::cli::CanNodeArgs {
+            iface: iface.to_string(),
+            robot: "five-link".into(),
+            lockstep,
+            realtime: !lockstep,
+            slope: 0.0,
+            reset_after_ms: super::RESET_AFTER_PERIODS,
+            no_reset: false,
+            duration_s: None,
+        };
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = Arc::clone(&stop);
+        let handle = std::thread::spawn(move || {
+            footfall_sim::can_node::cli::run(&args, &flag).expect("can-node")
+        });
+        NodeCli { stop, handle }
+    }
+
+    /// Stops the node and gives its report.
+    pub fn finish(self) -> footfall_sim::can_node::ServeReport {
+        self.stop.store(true, Ordering::Relaxed);
+        self.handle.join().expect("can-node thread")
+    }
+}
