@@ -248,10 +248,13 @@ fn learning_on_the_bus_saves_the_learned_state_after_every_trial() {
         .unwrap();
     node.finish();
     let skipped = saver.skipped;
-    let written = saver.finish().unwrap();
+    let written = saver.finish(runner.controller()).unwrap();
     assert_eq!(ended, [1, 2, 3]);
-    assert_eq!(written + skipped, 3);
-    assert!(written >= 1);
+    // Every trial's save was written or skipped; a skipped last save is written at the end.
+    assert!(
+        (3 - skipped..=4 - skipped).contains(&written),
+        "{written} written, {skipped} skipped"
+    );
     // The file is the learner's state after its last save: every model, its trial count, and
     // the very numbers the runner holds.
     let blob = std::fs::read(dir.join("policy.bin")).unwrap();

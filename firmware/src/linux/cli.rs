@@ -227,15 +227,20 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
 }
 
 /// Saves the learned state after each trial: encoded in the loop into a buffer taken from a
-/// pool of two, written by a thread. With both buffers at the writer, a save is skipped (the
-/// next one carries it).
+/// pool of two, written by a thread, so the 1 kHz loop never waits on the disk. With both
+/// buffers at the writer a save is skipped (the next one carries it), and [`PolicySaver::finish`]
+/// writes the final state itself if the last save was skipped: what is on disk at the end is
+/// always the state after the last trial.
 pub struct PolicySaver {
     full: Option<mpsc::SyncSender<Vec<u8>>>,
     empty: mpsc::Receiver<Vec<u8>>,
     writer: Option<thread::JoinHandle<io::Result<u32>>>,
+    path: PathBuf,
     fingerprint: u32,
     /// Saves skipped because the writer was behind.
     pub skipped: u32,
+    /// The last save was skipped: the file is behind the controller.
+    behind: bool,
 }
 
 impl PolicySaver {
@@ -247,10 +252,11 @@ impl PolicySaver {
         for _ in 0..2 {
             let _ = empty_tx.send(vec![0u8; params::max_encoded_len(Contents::ALL)]);
         }
+        let writer_path = path.clone();
         let writer = thread::spawn(move || {
             let mut written = 0;
             for blob in full_rx {
-                write_atomic(&path, &blob)?;
+                write_atomic(&writer_path, &blob)?;
                 written += 1;
                 // The loop may be gone; then the buffer is simply dropped.
                 let _ = empty_tx.send(blob);
@@ -261,20 +267,17 @@ impl PolicySaver {
             full: Some(full_tx),
             empty: empty_rx,
             writer: Some(writer),
+            path,
             fingerprint,
             skipped: 0,
+            behind: false,
         }
     }
 
-    /// Encodes what `controller` has learned and hands it to the writer.
-    pub fn save(&mut self, controller: &Controller<Placement>) {
-        let Some(models) = controller.placement().models() else {
-            return;
-        };
-        let Ok(mut buffer) = self.empty.try_recv() else {
-            self.skipped += 1;
-            return;
-        };
+    /// Encodes what `controller` has learned into `buffer`; `None` for a controller that does
+    /// not learn or a buffer too small.
+    fn encode(&self, controller: &Controller<Placement>, buffer: &mut Vec<u8>) -> Option<()> {
+        let models = controller.placement().models()?;
         buffer.resize(params::max_encoded_len(Contents::ALL), 0);
         let snapshot = Snapshot {
             models,
@@ -283,25 +286,54 @@ impl PolicySaver {
             trials: controller.placement().trials(),
             fingerprint: self.fingerprint,
         };
-        match params::encode(&snapshot, &mut buffer) {
-            Ok(len) => {
-                buffer.truncate(len);
+        let len = params::encode(&snapshot, buffer).ok()?;
+        buffer.truncate(len);
+        Some(())
+    }
+
+    /// Encodes what `controller` has learned and hands it to the writer, or skips the save if
+    /// the writer still holds both buffers.
+    pub fn save(&mut self, controller: &Controller<Placement>) {
+        if controller.placement().models().is_none() {
+            return;
+        }
+        let Ok(mut buffer) = self.empty.try_recv() else {
+            self.skipped += 1;
+            self.behind = true;
+            return;
+        };
+        match self.encode(controller, &mut buffer) {
+            Some(()) => {
+                self.behind = false;
                 if let Some(full) = &self.full {
                     let _ = full.send(buffer);
                 }
             }
-            Err(_) => self.skipped += 1,
+            None => {
+                self.skipped += 1;
+                self.behind = true;
+            }
         }
     }
 
-    /// Waits for the writer; returns how many blobs it wrote.
-    pub fn finish(mut self) -> io::Result<u32> {
+    /// Waits for the writer and, if the last save was skipped, writes `controller`'s state
+    /// now (the loop is over, so waiting on the disk costs nothing). Returns how many blobs
+    /// were written in all.
+    pub fn finish(mut self, controller: &Controller<Placement>) -> io::Result<u32> {
         self.full = None;
-        match self.writer.take().map(thread::JoinHandle::join) {
-            Some(Ok(result)) => result,
-            Some(Err(_)) => Err(io::Error::other("the policy writer panicked")),
-            None => Ok(0),
+        let mut written = match self.writer.take().map(thread::JoinHandle::join) {
+            Some(Ok(result)) => result?,
+            Some(Err(_)) => return Err(io::Error::other("the policy writer panicked")),
+            None => 0,
+        };
+        if self.behind {
+            let mut buffer = Vec::new();
+            self.encode(controller, &mut buffer)
+                .ok_or_else(|| io::Error::other("the learned state does not encode"))?;
+            write_atomic(&self.path, &buffer)?;
+            written += 1;
         }
+        Ok(written)
     }
 }
 
@@ -332,7 +364,7 @@ pub fn run(args: &ControllerArgs, stop: &AtomicBool) -> Result<RunReport, CliErr
     })?;
     if let Some(saver) = saver {
         saver
-            .finish()
+            .finish(runner.controller())
             .map_err(|e| format!("saving the policy: {e}"))?;
     }
     if let Some(dir) = &args.out {
