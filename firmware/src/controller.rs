@@ -58,6 +58,10 @@ pub struct GaitConfig {
     /// (and open as many before lift-off counts). 3 ticks = 3 ms: longer than switch bounce,
     /// short against a 0.39 s half cycle.
     pub contact_debounce_ticks: u8,
+    /// A touchdown is a step only if that foot was off the ground (debounced) at least this
+    /// long, s; shorter lifts are feet chattering in double support, not swings. 0.1 s is a
+    /// quarter of the 5-link robot's nominal half cycle and a third of the 3-link robot's.
+    pub min_air_time_s: f32,
     /// A trial succeeds after this many steps (touchdowns); `None` walks on. The paper: 50.
     pub steps_per_trial: Option<u32>,
     /// Reward per half cycle with the hip above `min_hip_height_m` (the paper: 0.1).
@@ -75,6 +79,7 @@ impl Default for GaitConfig {
     fn default() -> Self {
         GaitConfig {
             contact_debounce_ticks: 3,
+            min_air_time_s: 0.1,
             steps_per_trial: Some(50),
             reward_per_half_cycle: 0.1,
             fall_reward: -1.0,
@@ -250,28 +255,43 @@ struct Debounce {
     run: u8,
 }
 
+// A debounced foot-switch event.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum ContactEdge {
+    // The first reading of a trial: the state, with no edge.
+    Initial(bool),
+    // Open → closed.
+    Closed,
+    // Closed → open.
+    Opened,
+}
+
 impl Debounce {
-    // Returns true on a debounced open → closed edge.
-    fn update(&mut self, raw: bool, ticks: u8) -> bool {
+    // The debounced edge this reading completes, if any.
+    fn update(&mut self, raw: bool, ticks: u8) -> Option<ContactEdge> {
         if !self.initialised {
             *self = Debounce {
                 initialised: true,
                 state: raw,
                 run: 0,
             };
-            return false;
+            return Some(ContactEdge::Initial(raw));
         }
         if raw == self.state {
             self.run = 0;
-            return false;
+            return None;
         }
         self.run = self.run.saturating_add(1);
         if self.run >= ticks.max(1) {
             self.state = raw;
             self.run = 0;
-            return raw;
+            return Some(if raw {
+                ContactEdge::Closed
+            } else {
+                ContactEdge::Opened
+            });
         }
-        false
+        None
     }
 }
 
@@ -285,6 +305,8 @@ pub struct Controller<P> {
     mode: Mode,
     theta_act_rad: [f32; 2],
     debounce: [Debounce; 2],
+    // When each foot last left the ground (debounced), `None` while it is down or unknown.
+    lifted_at: [Option<Instant>; 2],
     last_tick: Option<Instant>,
     last_touchdown: Option<Instant>,
     // The leg of the last counted touchdown: the next one must be the other leg's.
@@ -306,6 +328,7 @@ impl<P: FootPlacement> Controller<P> {
             mode: Mode::Idle,
             theta_act_rad: [0.0; 2],
             debounce: [Debounce::default(); 2],
+            lifted_at: [None; 2],
             last_tick: None,
             last_touchdown: None,
             last_touchdown_leg: None,
@@ -375,6 +398,7 @@ impl<P: FootPlacement> Controller<P> {
         self.placement.start_trial();
         self.theta_act_rad = start.theta_act_rad;
         self.debounce = [Debounce::default(); 2];
+        self.lifted_at = [None; 2];
         self.last_tick = None;
         self.last_touchdown = None;
         // The trial starts in the stance of the leg the start phase says: its touchdown is
@@ -455,7 +479,23 @@ impl<P: FootPlacement> Controller<P> {
         let mut section = None;
         for leg in Leg::BOTH {
             let raw = sensors.contact(leg);
-            if !self.debounce[leg.index()].update(raw, self.config.gait.contact_debounce_ticks) {
+            let ticks = self.config.gait.contact_debounce_ticks;
+            let lifted_at = match self.debounce[leg.index()].update(raw, ticks) {
+                None | Some(ContactEdge::Initial(true)) => continue,
+                // A foot in the air when the trial starts is in its swing from then on.
+                Some(ContactEdge::Initial(false)) | Some(ContactEdge::Opened) => {
+                    self.lifted_at[leg.index()] = Some(now);
+                    continue;
+                }
+                Some(ContactEdge::Closed) => self.lifted_at[leg.index()].take(),
+            };
+            // A step needs a swing: a foot that lifts for a moment in double support and
+            // comes down again has not stepped.
+            let air_s = lifted_at.and_then(|t| {
+                now.checked_duration_since(t)
+                    .map(|d| d.as_ticks() as f32 * 1.0e-6)
+            });
+            if air_s.is_none_or(|air| air < self.config.gait.min_air_time_s) {
                 continue;
             }
             // Gait events alternate: a stance foot that bounces or slides and lands again is
@@ -720,6 +760,74 @@ mod tests {
             if n > 0 {
                 assert!((period.unwrap() - half as f32 * 1e-6).abs() < 1e-6);
             }
+        }
+    }
+
+    // Feet by schedule: each entry is (from µs, right down, left down); the hip stays up.
+    fn contacts_by_schedule(schedule: &[(u64, bool, bool)], ticks: u64) -> StdVec<(u64, Leg)> {
+        let mut c = Controller::new(
+            ControllerConfig::five_link(),
+            FixedPlacement { theta_act_rad: 0.2 },
+        );
+        c.start_trial(start()).unwrap();
+        let mut script = Script::new(390_000);
+        let mut touchdowns = StdVec::new();
+        for i in 0..ticks {
+            let t = i * PERIOD_US;
+            let mut s = script.sensors(t);
+            let &(_, right, left) = schedule.iter().rev().find(|(from, ..)| *from <= t).unwrap();
+            s.contacts[Leg::Right.index()].value = right;
+            s.contacts[Leg::Left.index()].value = left;
+            for e in c.tick(Instant::from_ticks(t), &s).events {
+                if let Event::Touchdown { leg, steps, .. } = e {
+                    assert_eq!(steps as usize, touchdowns.len() + 1);
+                    touchdowns.push((t, leg));
+                }
+            }
+        }
+        touchdowns
+    }
+
+    #[test]
+    fn only_a_swing_longer_than_the_minimum_air_time_is_a_step() {
+        let min_air_us = (GaitConfig::default().min_air_time_s * 1e6) as u64;
+        assert_eq!(min_air_us, 100_000);
+        // Right in stance throughout; the left foot lifts five times for 40 ms (chatter in
+        // double support), then swings for 250 ms; then the right foot chatters once for
+        // 60 ms and swings for 120 ms. Debounce adds 2 ms to every edge on both sides, so the
+        // air times the controller sees are the scheduled ones.
+        let mut schedule = StdVec::from([(0, true, true)]);
+        for k in 0..5 {
+            let t = 100_000 + k * 100_000;
+            schedule.push((t, true, false));
+            schedule.push((t + 40_000, true, true));
+        }
+        schedule.extend([
+            (700_000, true, false),
+            (950_000, true, true), // a 250 ms swing: step 1, left
+            (1_100_000, false, true),
+            (1_160_000, true, true), // 60 ms: chatter
+            (1_300_000, false, true),
+            (1_420_000, true, true), // a 120 ms swing: step 2, right
+        ]);
+        let touchdowns = contacts_by_schedule(&schedule, 1_600);
+        let debounce_us = 2 * PERIOD_US;
+        assert_eq!(
+            touchdowns,
+            [
+                (950_000 + debounce_us, Leg::Left),
+                (1_420_000 + debounce_us, Leg::Right)
+            ]
+        );
+    }
+
+    #[test]
+    fn a_foot_in_the_air_at_the_start_is_in_its_swing() {
+        // The left foot is up from the trial's first tick and lands 150 ms later: a step;
+        // landing after 50 ms would not be.
+        for (land_us, steps) in [(150_000, 1), (50_000, 0)] {
+            let touchdowns = contacts_by_schedule(&[(0, true, false), (land_us, true, true)], 400);
+            assert_eq!(touchdowns.len(), steps, "landing at {land_us} µs");
         }
     }
 
