@@ -53,12 +53,14 @@ pub type Policy = Rfwr<2, 3, 1, STATE_FIELDS>;
 /// of the hip (m); ḋ its rate (m/s), negative while the robot walks forward over the foot.
 pub type State = Vector2<f32>;
 
-/// The exploration schedule of eqs. (13)–(14): σ = (N_decay − N)/N_decay + σ_min for
-/// N ≤ N_decay, σ_min after.
+/// The exploration schedule of eqs. (13)–(14): σ = σ_decay·(N_decay − N)/N_decay + σ_min for
+/// N ≤ N_decay, σ_min after. The paper: σ_decay = 1 rad, N_decay = 100, σ_min = 0.1 rad.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Exploration {
-    /// Trials over which σ falls by 1 rad (the paper: 100).
+    /// Trials over which σ falls by `decay_std_rad` (the paper: 100).
     pub decay_trials: u32,
+    /// How much σ falls over the decay, rad (the paper: 1).
+    pub decay_std_rad: f32,
     /// σ after the decay, rad (the paper: 0.1).
     pub min_std_rad: f32,
 }
@@ -67,7 +69,8 @@ impl Exploration {
     /// σ for trial number `trial` (1 for the first trial), rad.
     pub fn std_rad(&self, trial: u32) -> f32 {
         if trial <= self.decay_trials && self.decay_trials > 0 {
-            (self.decay_trials - trial) as f32 / self.decay_trials as f32 + self.min_std_rad
+            self.decay_std_rad * (self.decay_trials - trial) as f32 / self.decay_trials as f32
+                + self.min_std_rad
         } else {
             self.min_std_rad
         }
@@ -105,6 +108,7 @@ impl Default for LearnerConfig {
             alpha: 0.2,
             exploration: Exploration {
                 decay_trials: 100,
+                decay_std_rad: 1.0,
                 min_std_rad: 0.1,
             },
             seed: 1,
@@ -658,6 +662,7 @@ mod tests {
         let config = LearnerConfig {
             exploration: Exploration {
                 decay_trials: 0,
+                decay_std_rad: 1.0,
                 min_std_rad: 0.05,
             },
             ..LearnerConfig::default()

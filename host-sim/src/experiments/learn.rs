@@ -264,6 +264,10 @@ pub struct TrialSummary {
     pub outcome: TrialOutcome,
     /// Simulated duration, s (whole milliseconds).
     pub duration_s: f64,
+    /// How far the hip moved forward, m (whole millimetres): tells walking from marching on
+    /// the spot.
+    #[serde(default)]
+    pub distance_m: f64,
     /// Poincaré sections crossed.
     pub sections: u32,
     /// The exploration σ of eq. (14) in this trial, rad.
@@ -494,6 +498,7 @@ impl SeedRun {
             outcome: TrialOutcome::from_record(record.outcome),
             // Whole ticks: the JSON round trip of a short decimal is exact.
             duration_s: (record.duration_s * 1000.0).round() / 1000.0,
+            distance_m: (record.distance_m * 1000.0).round() / 1000.0,
             sections: record.sections.len() as u32,
             exploration_std_rad: learner.config().exploration.std_rad(trial),
             stability: stability::estimate_near(learner.models(), learner.config(), &states),
@@ -968,6 +973,19 @@ pub struct Settings {
     /// paper: 2, 2, 8).
     #[serde(default)]
     pub servo_k_nm_per_rad: [f32; 3],
+    /// The exploration schedule: σ falls by `sigma_decay_rad` over the first
+    /// `sigma_decay_trials` trials to `sigma_min_rad` (the paper: 1, 100, 0.1).
+    #[serde(default)]
+    pub sigma_decay_rad: f32,
+    /// See `sigma_decay_rad`.
+    #[serde(default)]
+    pub sigma_decay_trials: u32,
+    /// See `sigma_decay_rad`.
+    #[serde(default)]
+    pub sigma_min_rad: f32,
+    /// The policy's learning rate α (the paper: 0.2).
+    #[serde(default)]
+    pub alpha: f32,
     /// Steps that make a successful trial.
     pub steps_per_trial: Option<u32>,
     /// Trials per seed.
@@ -1078,6 +1096,10 @@ pub fn summarize(
                     servo.stance_knee.k_nm_per_rad,
                 ]
             },
+            sigma_decay_rad: config.learner.exploration.decay_std_rad,
+            sigma_decay_trials: config.learner.exploration.decay_trials,
+            sigma_min_rad: config.learner.exploration.min_std_rad,
+            alpha: config.learner.alpha,
             steps_per_trial: config.controller.gait.steps_per_trial,
             trials,
             acquisition_run: ACQUISITION_RUN,
@@ -1204,6 +1226,21 @@ pub struct LearnArgs {
         allow_negative_numbers = true
     )]
     pub servo_gain_scale: f32,
+    /// How much the exploration noise σ falls over the first SIGMA_DECAY_TRIALS trials, rad:
+    /// σ = SIGMA_DECAY · (SIGMA_DECAY_TRIALS − N)/SIGMA_DECAY_TRIALS + SIGMA_MIN for trial N
+    /// (eqs. 13–14; the paper: 1).
+    #[arg(long, value_name = "RAD", default_value_t = 1.0)]
+    pub sigma_decay: f32,
+    /// The trials over which σ falls (the paper: 100).
+    #[arg(long, value_name = "TRIALS", default_value_t = 100)]
+    pub sigma_decay_trials: u32,
+    /// The policy's learning rate α of eq. (15) (the paper: 0.2); 0 freezes the policy at its
+    /// initial A(x) = 0, the baseline that shows what learning adds.
+    #[arg(long, default_value_t = 0.2)]
+    pub alpha: f32,
+    /// The exploration noise σ after the decay, rad (the paper: 0.1).
+    #[arg(long, value_name = "RAD", default_value_t = 0.1)]
+    pub sigma_min: f32,
 }
 
 /// Runs `footfall-sim learn`.
@@ -1221,6 +1258,21 @@ pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
         .controller
         .servo
         .with_gains_scaled(args.servo_gain_scale);
+    for (name, value) in [
+        ("--sigma-decay", args.sigma_decay),
+        ("--sigma-min", args.sigma_min),
+    ] {
+        if !(value.is_finite() && (0.0..=10.0).contains(&value)) {
+            anyhow::bail!("{name} {value}: must be a number of radians in [0, 10]");
+        }
+    }
+    config.learner.exploration.decay_std_rad = args.sigma_decay;
+    config.learner.exploration.min_std_rad = args.sigma_min;
+    config.learner.exploration.decay_trials = args.sigma_decay_trials;
+    if !(args.alpha.is_finite() && (0.0..=10.0).contains(&args.alpha)) {
+        anyhow::bail!("--alpha {}: must be a number in [0, 10]", args.alpha);
+    }
+    config.learner.alpha = args.alpha;
     let seeds: Vec<u64> = (0..u64::from(args.seeds))
         .map(|i| args.seed_base.checked_add(i))
         .collect::<Option<_>>()
@@ -1401,6 +1453,7 @@ mod tests {
                 TrialOutcome::Fell
             },
             duration_s: 1.0,
+            distance_m: 0.3,
             sections: 2,
             exploration_std_rad: 0.1,
             stability: None,

@@ -105,6 +105,9 @@ pub struct TrialRecord {
     pub total_reward: f32,
     /// Simulated duration, s.
     pub duration_s: f64,
+    /// How far the hip moved forward (+x, the walking direction), m: 50 steps of walking
+    /// cover metres, 50 steps of marching on the spot centimetres.
+    pub distance_m: f64,
     /// Touchdown times, s, and legs.
     pub touchdowns: Vec<(f64, Leg)>,
     /// Section states x = (d, ḋ) and the actions chosen there.
@@ -135,11 +138,13 @@ pub fn run_trial<P: FootPlacement>(
 ) -> Result<TrialRecord, TrialError> {
     controller.start_trial(start).map_err(TrialError::Start)?;
     let t0 = robot.time_s();
+    let x0_m = robot.world().state().q[0];
     let mut record = TrialRecord {
         outcome: None,
         steps: 0,
         total_reward: 0.0,
         duration_s: 0.0,
+        distance_m: 0.0,
         touchdowns: Vec::new(),
         sections: Vec::new(),
         omega_at_touchdown: Vec::new(),
@@ -182,6 +187,7 @@ pub fn run_trial<P: FootPlacement>(
     record.steps = controller.steps();
     record.total_reward = controller.total_reward();
     record.duration_s = robot.time_s() - t0;
+    record.distance_m = robot.world().state().q[0] - x0_m;
     Ok(record)
 }
 
