@@ -3,8 +3,9 @@
 //! `cargo run --release -p footfall-sim --example explore_learn -- SEED V0_M_S TRIALS [GAMMA] [GAIN_SCALE]`
 //!
 //! Environment overrides for probing free choices (docs/choices.md, "Open"): `ALPHA`, `BETA`,
-//! `PINIT`, `PINIT_MAP`, `LAMBDA`, `DECAY`, `SIGMIN`, `SH`/`SS`/`ST` (hip, swing-knee, stance-knee
-//! gain scales), `ADAPT` (timing adaptation on), `OMEGA` (rad/s), `DUMP` (print V and A on a grid).
+//! `PINIT`, `PINIT_MAP`, `LAMBDA` (value and policy), `LAMBDA_MAP`, `DECAY`, `SIGDECAY`,
+//! `SIGMIN`, `SH`/`SS`/`ST` (hip, swing-knee, stance-knee
+//! gain scales), `TLIM` (torque limit, N·m), `ADAPT` (timing adaptation on), `OMEGA` (rad/s), `DUMP` (print V and A on a grid).
 use footfall_firmware::controller::{Controller, ControllerConfig};
 use footfall_firmware::learner::{Learner, LearnerConfig, Models};
 use footfall_sim::experiments::walk::{InitialStep, ground_sim, run_trial};
@@ -41,7 +42,7 @@ fn main() {
     cfg.servo.hip.b_nm_s_per_rad *= bs(sh);
     cfg.servo.swing_knee.b_nm_s_per_rad *= bs(ss);
     cfg.servo.stance_knee.b_nm_s_per_rad *= bs(st);
-    cfg.servo.torque_limit_nm = [50.0; 4];
+    cfg.servo.torque_limit_nm = [env("TLIM", 50.0); 4];
     if std::env::var("ADAPT").is_ok() {
         cfg.oscillator = footfall_firmware::oscillator::OscillatorConfig::five_link_adaptive();
     }
@@ -64,6 +65,8 @@ fn main() {
     lc.state_grid.forgetting = env("LAMBDA", lc.state_grid.forgetting);
     lc.exploration.decay_trials = env("DECAY", lc.exploration.decay_trials as f32) as u32;
     lc.exploration.min_std_rad = env("SIGMIN", lc.exploration.min_std_rad);
+    lc.exploration.decay_std_rad = env("SIGDECAY", lc.exploration.decay_std_rad);
+    lc.map_grid.forgetting = env("LAMBDA_MAP", lc.map_grid.forgetting);
     let learner = Learner::new(lc, Models::new_boxed(&lc).unwrap()).unwrap();
     let mut c = Controller::new(cfg, learner);
     let t0 = std::time::Instant::now();

@@ -92,8 +92,12 @@ fn learn_writes_the_summary_policies_and_figures_and_resumes_bit_identically() {
     // The blobs hold every model after 5 trials and load for the paper's configuration.
     for seed in [1, 2] {
         let blob = std::fs::read(straight.join(format!("policy-{seed}.bin"))).unwrap();
-        let loaded =
-            params::decode(&blob, LearnConfig::paper().fingerprint(), Target::None).unwrap();
+        let loaded = params::decode(
+            &blob,
+            LearnConfig::section_iv_a().fingerprint(),
+            Target::None,
+        )
+        .unwrap();
         assert_eq!((loaded.trials, loaded.contents), (5, Contents::ALL));
         assert_eq!(
             blob,
@@ -302,7 +306,12 @@ fn a_killed_learn_leaves_whole_files_and_resumes_to_the_same_summary() {
     child.wait().unwrap();
     // What is there is whole: the blob decodes, the records parse, nothing temporary counts.
     let blob = std::fs::read(killed.join("policy-1.bin")).unwrap();
-    let loaded = params::decode(&blob, LearnConfig::paper().fingerprint(), Target::None).unwrap();
+    let loaded = params::decode(
+        &blob,
+        LearnConfig::section_iv_a().fingerprint(),
+        Target::None,
+    )
+    .unwrap();
     let records: serde_json::Value =
         serde_json::from_slice(&std::fs::read(killed.join("trials-1.json")).unwrap()).unwrap();
     assert!(records["trials"].as_array().unwrap().len() >= loaded.trials as usize);

@@ -31,7 +31,7 @@ fn resumed(config: &LearnConfig, seed: u64, dir: &Path) -> SeedRun {
 
 #[test]
 fn the_same_seed_gives_bit_identical_trials_and_models() {
-    let config = LearnConfig::paper();
+    let config = LearnConfig::section_iv_a();
     let mut calls = 0;
     let a = learn_seed(&config, 7, 20, |_| calls += 1).unwrap();
     let b = learn_seed(&config, 7, 20, |_| {}).unwrap();
@@ -50,7 +50,7 @@ fn the_same_seed_gives_bit_identical_trials_and_models() {
 
 #[test]
 fn a_resumed_run_equals_one_never_interrupted() {
-    let config = LearnConfig::paper();
+    let config = LearnConfig::section_iv_a();
     let dir = tempfile::tempdir().unwrap();
     let first = straight(&config, 3, 10);
     first.save_checkpoint(dir.path()).unwrap();
@@ -68,7 +68,7 @@ fn a_resumed_run_equals_one_never_interrupted() {
 
 #[test]
 fn a_checkpoint_holds_the_blob_with_every_model_and_the_records() {
-    let config = LearnConfig::paper();
+    let config = LearnConfig::section_iv_a();
     let dir = tempfile::tempdir().unwrap();
     let run = straight(&config, 5, 3);
     run.save_checkpoint(dir.path()).unwrap();
@@ -93,7 +93,7 @@ fn a_checkpoint_holds_the_blob_with_every_model_and_the_records() {
 #[test]
 fn records_a_trial_ahead_of_the_blob_are_dropped_on_resume() {
     // A run killed between writing the records of trial 5 and the blob of trial 5.
-    let config = LearnConfig::paper();
+    let config = LearnConfig::section_iv_a();
     let (ahead, behind) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let mut run = straight(&config, 2, 4);
     run.save_checkpoint(behind.path()).unwrap();
@@ -113,7 +113,7 @@ fn records_a_trial_ahead_of_the_blob_are_dropped_on_resume() {
 
 #[test]
 fn a_checkpoint_of_other_settings_or_a_corrupt_blob_is_refused() {
-    let config = LearnConfig::paper();
+    let config = LearnConfig::section_iv_a();
     let dir = tempfile::tempdir().unwrap();
     straight(&config, 1, 2).save_checkpoint(dir.path()).unwrap();
 
@@ -146,13 +146,27 @@ fn a_checkpoint_of_other_settings_or_a_corrupt_blob_is_refused() {
 
 #[test]
 fn trials_are_numbered_and_explore_as_eq_14_says() {
-    let config = LearnConfig::paper();
-    let run = straight(&config, 4, 3);
+    for (config, sigma_of) in [
+        // The paper's σ = (100 − N)/100 + 0.1.
+        (
+            LearnConfig::as_printed(),
+            (|n| (100.0 - n) / 100.0 + 0.1) as fn(f32) -> f32,
+        ),
+        // This project's: σ = 0.2 (50 − N)/50 + 0.02.
+        (LearnConfig::section_iv_a(), |n| {
+            0.2 * (50.0 - n) / 50.0 + 0.02
+        }),
+    ] {
+        trials_explore_and_pay_as_configured(&config, sigma_of);
+    }
+}
+
+fn trials_explore_and_pay_as_configured(config: &LearnConfig, sigma_of: fn(f32) -> f32) {
+    let run = straight(config, 4, 3);
     for (i, t) in run.trials().iter().enumerate() {
         let n = i as u32 + 1;
         assert_eq!(t.trial, n);
-        // σ = (100 − N)/100 + 0.1.
-        let sigma = (100.0 - n as f32) / 100.0 + 0.1;
+        let sigma = sigma_of(n as f32);
         assert!((t.exploration_std_rad - sigma).abs() < 1e-6, "trial {n}");
         assert!(t.duration_s > 0.0 && t.duration_s <= config.max_trial_duration_s);
         // 0.1 per section after the first, −1 at a fall (and nothing else).
@@ -175,7 +189,7 @@ fn trials_are_numbered_and_explore_as_eq_14_says() {
 
 #[test]
 fn the_checkpoint_writer_lands_the_newest_checkpoint_and_reports_a_failed_write() {
-    let config = LearnConfig::paper();
+    let config = LearnConfig::section_iv_a();
     let dir = tempfile::tempdir().unwrap();
     let writer = CheckpointWriter::new(dir.path());
     let mut run = SeedRun::new(&config, 6).unwrap();

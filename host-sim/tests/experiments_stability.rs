@@ -134,7 +134,7 @@ fn untrained_models_give_no_estimate_rather_than_a_zero_jacobian() {
 }
 
 fn blob_of(models: &Models, contents: Contents) -> Vec<u8> {
-    let config = LearnConfig::paper();
+    let config = LearnConfig::section_iv_a();
     let mut blob = vec![0u8; params::max_encoded_len(contents)];
     let len = params::encode(
         &Snapshot {

@@ -19,7 +19,7 @@ const TRIALS: u32 = 150;
 fn learned() -> &'static (LearnConfig, SeedResult) {
     static RUN: OnceLock<(LearnConfig, SeedResult)> = OnceLock::new();
     RUN.get_or_init(|| {
-        let config = LearnConfig::paper();
+        let config = LearnConfig::section_iv_a();
         let result = learn_seed(&config, SEED, TRIALS, |_| {}).expect("the trials run");
         (config, result)
     })
@@ -31,7 +31,6 @@ fn outline(result: &SeedResult) -> String {
 }
 
 #[test]
-#[ignore = "awaiting learner tuning (lead)"]
 fn one_seed_acquires_stable_walking_within_150_trials() {
     let (_, result) = learned();
     let acquisition = result.acquisition.unwrap_or_else(|| {
@@ -48,7 +47,6 @@ fn one_seed_acquires_stable_walking_within_150_trials() {
 }
 
 #[test]
-#[ignore = "awaiting learner tuning (lead)"]
 fn after_learning_the_walking_cycle_is_a_stable_fixed_point_of_the_learned_map() {
     let (config, result) = learned();
     // Section IV-C: |λ_i(J)| < 1 at the fixed point of x ↦ f̂(x, A(x)).
@@ -62,7 +60,6 @@ fn after_learning_the_walking_cycle_is_a_stable_fixed_point_of_the_learned_map()
 }
 
 #[test]
-#[ignore = "awaiting learner tuning (lead)"]
 fn a_saved_policy_loads_and_walks_50_steps_without_exploration() {
     let (config, result) = learned();
     // The policy alone, as a board would load it, through a file.
@@ -93,7 +90,7 @@ fn a_saved_policy_loads_and_walks_50_steps_without_exploration() {
 #[test]
 fn a_damaged_policy_file_is_refused_before_anything_runs() {
     // Independent of the learning result: any blob of the right configuration will do.
-    let config = LearnConfig::paper();
+    let config = LearnConfig::section_iv_a();
     let result = learn_seed(&config, SEED, 1, |_| {}).unwrap();
     let mut blob = result.encode(&config, Contents::POLICY).unwrap();
     let mid = blob.len() / 2;

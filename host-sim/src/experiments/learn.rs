@@ -31,7 +31,7 @@ use std::time::Instant;
 
 use anyhow::Context as _;
 use footfall_firmware::controller::{Controller, ControllerConfig, Outcome};
-use footfall_firmware::learner::{Learner, LearnerConfig, Models, PolicyOnly};
+use footfall_firmware::learner::{Exploration, Learner, LearnerConfig, Models, PolicyOnly};
 use footfall_firmware::oscillator::OscillatorState;
 use footfall_firmware::params::{self, Contents, ParamsError, Snapshot, Target};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
@@ -101,7 +101,37 @@ pub enum LearnError {
     },
 }
 
-/// Everything a learning run depends on. [`LearnConfig::paper`] is Section IV-A.
+/// The servo gains of the learning experiment: every stiffness of eq. (8) × 5 and every damping
+/// × √5 ([`ServoConfig::with_gains_scaled`]). The paper's gains cannot carry or swing this
+/// model's legs; at × 5 the untrained policy falls within a few steps (as in the paper's
+/// Fig. 8, top) while a walk exists for the learner to find. docs/choices.md, "Learning on
+/// this plant", has the measurements behind the number.
+///
+/// [`ServoConfig::with_gains_scaled`]: footfall_firmware::servo::ServoConfig::with_gains_scaled
+pub const SERVO_GAIN_SCALE: f32 = 5.0;
+
+/// The exploration schedule of the learning experiment: σ falls from 0.22 rad by 0.2 rad over
+/// 50 trials to 0.02 rad (the paper: from 1.1 by 1 over 100 to 0.1). This robot falls under
+/// the paper's noise whatever the policy (docs/choices.md).
+pub const EXPLORATION: Exploration = Exploration {
+    decay_trials: 50,
+    decay_std_rad: 0.2,
+    min_std_rad: 0.02,
+};
+
+/// `P₀ = p_init · I` of the value function's and the policy's fields in the learning
+/// experiment (the paper gives none; the firmware's default is the map's 1e4).
+///
+/// Their targets are bootstrapped (V̂ + βδ, A + α ∂V̂/∂x ∂f̂/∂u) and noisy. Under a weak
+/// prior the first samples of a field fix steep local slopes that λ = 0.999 keeps for hundreds
+/// of updates; 10 acts as a ridge penalty (1/10 against a sample's weight of up to 1) that
+/// keeps the fields' slopes modest until the data agree. Over 20 seeds it doubles the seeds
+/// that acquire (docs/choices.md, "Learning on this plant").
+pub const VALUE_POLICY_P_INIT: f32 = 10.0;
+
+/// Everything a learning run depends on. [`LearnConfig::section_iv_a`] (the default) is
+/// Section IV-A as this project runs it; [`LearnConfig::as_printed`] with the paper's printed
+/// gains and exploration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LearnConfig {
     /// The robot (it must have knees).
@@ -120,9 +150,20 @@ pub struct LearnConfig {
 }
 
 impl LearnConfig {
-    /// Section IV-A: the 5-link robot of Table II on flat ground, the current defaults of the
-    /// controller, the learner and the initial step.
-    pub fn paper() -> Self {
+    /// Section IV-A: the 5-link robot of Table II on flat ground, ω = 8 rad/s, the paper's
+    /// learner, with [`SERVO_GAIN_SCALE`], [`EXPLORATION`] and [`VALUE_POLICY_P_INIT`].
+    pub fn section_iv_a() -> Self {
+        let mut config = Self::as_printed();
+        config.controller.servo = config.controller.servo.with_gains_scaled(SERVO_GAIN_SCALE);
+        config.learner.exploration = EXPLORATION;
+        config.learner.state_grid.p_init = VALUE_POLICY_P_INIT;
+        config
+    }
+
+    /// Section IV-A with the paper's printed servo gains (k = 2, stance knee 8, b = 0.05) and
+    /// exploration (σ = (100 − N)/100 + 0.1), and the firmware's defaults for what the paper
+    /// leaves open. No seed learns to walk with it here (docs/choices.md).
+    pub fn as_printed() -> Self {
         LearnConfig {
             model: RobotModel::five_link(),
             slope_rad: 0.0,
@@ -133,16 +174,18 @@ impl LearnConfig {
         }
     }
 
-    /// Section IV-A on another robot and slope: the controller takes the robot's link lengths.
-    pub fn on(model: RobotModel, slope_rad: f64) -> Result<Self, LearnError> {
-        let controller = stability::five_link_controller(&model)
-            .map_err(|e| LearnError::Config(e.to_string()))?;
-        let config = LearnConfig {
+    /// This configuration on another robot and slope: the controller takes the robot's link
+    /// lengths.
+    pub fn on(self, model: RobotModel, slope_rad: f64) -> Result<Self, LearnError> {
+        let geometry = stability::five_link_controller(&model)
+            .map_err(|e| LearnError::Config(e.to_string()))?
+            .geometry;
+        let mut config = LearnConfig {
             model,
             slope_rad,
-            controller,
-            ..Self::paper()
+            ..self
         };
+        config.controller.geometry = geometry;
         config.validate()?;
         Ok(config)
     }
@@ -208,7 +251,7 @@ impl LearnConfig {
 
 impl Default for LearnConfig {
     fn default() -> Self {
-        Self::paper()
+        Self::section_iv_a()
     }
 }
 
@@ -986,6 +1029,9 @@ pub struct Settings {
     /// The policy's learning rate α (the paper: 0.2).
     #[serde(default)]
     pub alpha: f32,
+    /// The discount factor γ per half cycle.
+    #[serde(default)]
+    pub gamma: f32,
     /// Steps that make a successful trial.
     pub steps_per_trial: Option<u32>,
     /// Trials per seed.
@@ -1100,6 +1146,7 @@ pub fn summarize(
             sigma_decay_trials: config.learner.exploration.decay_trials,
             sigma_min_rad: config.learner.exploration.min_std_rad,
             alpha: config.learner.alpha,
+            gamma: config.learner.gamma,
             steps_per_trial: config.controller.gait.steps_per_trial,
             trials,
             acquisition_run: ACQUISITION_RUN,
@@ -1217,62 +1264,94 @@ pub struct LearnArgs {
     /// Write summary.json and the policies but no figures.
     #[arg(long)]
     pub no_plots: bool,
-    /// Multiply every servo stiffness by this and every damping by its square root; 1 is the
-    /// paper's gains, which cannot swing this model's legs (docs/choices.md, "Open").
-    #[arg(
-        long,
-        value_name = "SCALE",
-        default_value_t = 1.0,
-        allow_negative_numbers = true
-    )]
-    pub servo_gain_scale: f32,
+    /// Start from the paper's printed servo gains and exploration schedule instead of this
+    /// project's (docs/choices.md, "Learning on this plant"); the options below still apply.
+    #[arg(long)]
+    pub as_printed: bool,
+    /// Multiply every servo stiffness of the paper's eq. (8) by this and every damping by its
+    /// square root [default: 5; 1 with --as-printed, which cannot swing this model's legs].
+    #[arg(long, value_name = "SCALE", allow_negative_numbers = true)]
+    pub servo_gain_scale: Option<f32>,
     /// How much the exploration noise σ falls over the first SIGMA_DECAY_TRIALS trials, rad:
     /// σ = SIGMA_DECAY · (SIGMA_DECAY_TRIALS − N)/SIGMA_DECAY_TRIALS + SIGMA_MIN for trial N
-    /// (eqs. 13–14; the paper: 1).
-    #[arg(long, value_name = "RAD", default_value_t = 1.0)]
-    pub sigma_decay: f32,
-    /// The trials over which σ falls (the paper: 100).
-    #[arg(long, value_name = "TRIALS", default_value_t = 100)]
-    pub sigma_decay_trials: u32,
-    /// The policy's learning rate α of eq. (15) (the paper: 0.2); 0 freezes the policy at its
-    /// initial A(x) = 0, the baseline that shows what learning adds.
-    #[arg(long, default_value_t = 0.2)]
-    pub alpha: f32,
-    /// The exploration noise σ after the decay, rad (the paper: 0.1).
-    #[arg(long, value_name = "RAD", default_value_t = 0.1)]
-    pub sigma_min: f32,
+    /// (eqs. 13–14) [default: 0.2; the paper's 1 with --as-printed].
+    #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
+    pub sigma_decay: Option<f32>,
+    /// The trials over which σ falls [default: 50; the paper's 100 with --as-printed].
+    #[arg(long, value_name = "TRIALS")]
+    pub sigma_decay_trials: Option<u32>,
+    /// The exploration noise σ after the decay, rad [default: 0.02; the paper's 0.1 with
+    /// --as-printed].
+    #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
+    pub sigma_min: Option<f32>,
+    /// The discount factor γ per half cycle (eq. 11; the paper leaves it open) [default: 0.9].
+    #[arg(long, allow_negative_numbers = true)]
+    pub gamma: Option<f32>,
+    /// The policy's learning rate α of eq. (15) [default: the paper's 0.2]; 0 freezes the
+    /// policy at its initial A(x) = 0, the baseline that shows what learning adds.
+    #[arg(long, allow_negative_numbers = true)]
+    pub alpha: Option<f32>,
+    /// P₀ = p_init·I of the value function's and the policy's fields [default: 10; 1e4 with
+    /// --as-printed].
+    #[arg(long, allow_negative_numbers = true)]
+    pub p_init: Option<f32>,
+}
+
+impl LearnArgs {
+    /// The configuration these arguments ask for, or what is wrong with them.
+    pub fn config(&self) -> anyhow::Result<LearnConfig> {
+        let model = stability::load_robot(&self.robot)?;
+        let base = if self.as_printed {
+            LearnConfig::as_printed()
+        } else {
+            LearnConfig::section_iv_a()
+        };
+        let mut config = base
+            .on(model, self.slope.to_radians())
+            .context("--slope/--robot")?;
+        let check = |name: &str, value: f32, ok: bool, range: &str| {
+            if value.is_finite() && ok {
+                Ok(value)
+            } else {
+                Err(anyhow::anyhow!("{name} {value}: must be a number {range}"))
+            }
+        };
+        if let Some(scale) = self.servo_gain_scale {
+            check("--servo-gain-scale", scale, scale > 0.0, "> 0")?;
+            config.controller.servo = stability::five_link_controller(&config.model)?
+                .servo
+                .with_gains_scaled(scale);
+        }
+        let exploration = &mut config.learner.exploration;
+        if let Some(v) = self.sigma_decay {
+            exploration.decay_std_rad =
+                check("--sigma-decay", v, (0.0..=10.0).contains(&v), "in [0, 10]")?;
+        }
+        if let Some(n) = self.sigma_decay_trials {
+            exploration.decay_trials = n;
+        }
+        if let Some(v) = self.sigma_min {
+            exploration.min_std_rad =
+                check("--sigma-min", v, (0.0..=10.0).contains(&v), "in [0, 10]")?;
+        }
+        if let Some(v) = self.gamma {
+            config.learner.gamma = check("--gamma", v, (0.0..1.0).contains(&v), "in [0, 1)")?;
+        }
+        if let Some(v) = self.alpha {
+            config.learner.alpha = check("--alpha", v, (0.0..=10.0).contains(&v), "in [0, 10]")?;
+        }
+        if let Some(v) = self.p_init {
+            config.learner.state_grid.p_init = check("--p-init", v, v > 0.0, "> 0")?;
+        }
+        config.validate()?;
+        Ok(config)
+    }
 }
 
 /// Runs `footfall-sim learn`.
 pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
     let started = Instant::now();
-    let model = stability::load_robot(&args.robot)?;
-    let mut config = LearnConfig::on(model, args.slope.to_radians()).context("--slope/--robot")?;
-    if !(args.servo_gain_scale.is_finite() && args.servo_gain_scale > 0.0) {
-        anyhow::bail!(
-            "--servo-gain-scale {}: must be a number > 0",
-            args.servo_gain_scale
-        );
-    }
-    config.controller.servo = config
-        .controller
-        .servo
-        .with_gains_scaled(args.servo_gain_scale);
-    for (name, value) in [
-        ("--sigma-decay", args.sigma_decay),
-        ("--sigma-min", args.sigma_min),
-    ] {
-        if !(value.is_finite() && (0.0..=10.0).contains(&value)) {
-            anyhow::bail!("{name} {value}: must be a number of radians in [0, 10]");
-        }
-    }
-    config.learner.exploration.decay_std_rad = args.sigma_decay;
-    config.learner.exploration.min_std_rad = args.sigma_min;
-    config.learner.exploration.decay_trials = args.sigma_decay_trials;
-    if !(args.alpha.is_finite() && (0.0..=10.0).contains(&args.alpha)) {
-        anyhow::bail!("--alpha {}: must be a number in [0, 10]", args.alpha);
-    }
-    config.learner.alpha = args.alpha;
+    let config = args.config()?;
     let seeds: Vec<u64> = (0..u64::from(args.seeds))
         .map(|i| args.seed_base.checked_add(i))
         .collect::<Option<_>>()

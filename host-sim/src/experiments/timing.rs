@@ -459,7 +459,7 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
     }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let learn = LearnConfig::paper();
+    let learn = LearnConfig::section_iv_a();
     let policy_path = match &args.policy {
         Some(path) => path.clone(),
         None => {
