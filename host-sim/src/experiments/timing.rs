@@ -159,6 +159,10 @@ pub struct TimingResult {
     pub final_omega_rad_s: f32,
     /// Forward travel of the hip, m.
     pub distance_m: f64,
+    /// Whether it walked: no fall, and at least [`MIN_ADVANCE_PER_STEP_M`] forward per step
+    /// on average (a robot marching on the spot does not walk).
+    #[serde(default)]
+    pub walked: bool,
     /// Whether the paper reports a walk without a fall.
     pub paper_walks: bool,
     /// Whether this run agrees with the paper.
@@ -303,6 +307,7 @@ fn walk<P: FootPlacement>(
             .then(|| intervals.iter().sum::<f64>() / intervals.len() as f64),
         final_omega_rad_s: controller.oscillator().omega_hat_rad_s(),
         distance_m: robot.world().state().q[0] - x0_m,
+        walked: false,
         paper_walks: false,
         agrees_with_paper: false,
     };
@@ -312,6 +317,11 @@ fn walk<P: FootPlacement>(
         omega,
     })
 }
+
+/// The least mean forward travel per step, m, of a walk. A step of these robots is 0.1–0.2 m;
+/// at stiff gains and a fast ω̂ the 5-link robot can instead march on the spot, with its feet
+/// coming down every 0.2 s but the hip advancing millimetres a step.
+pub const MIN_ADVANCE_PER_STEP_M: f64 = 0.05;
 
 /// Runs one of [`CASES`] (`policy` for the learned 5-link cases).
 pub fn run_case(
@@ -331,7 +341,11 @@ pub fn run_case(
     r.name = case.name();
     r.walker = case.walker;
     r.paper_walks = case.paper_walks;
-    r.agrees_with_paper = r.fell_at_s.is_none() == case.paper_walks;
+    r.walked = r.fell_at_s.is_none() && r.distance_m >= MIN_ADVANCE_PER_STEP_M * f64::from(r.steps);
+    if r.fell_at_s.is_none() && !r.walked {
+        r.outcome = "marched on the spot".into();
+    }
+    r.agrees_with_paper = r.walked == case.paper_walks;
     Ok(run)
 }
 
@@ -353,12 +367,13 @@ pub struct TimingSummary {
 /// The table `timing` prints.
 pub fn table(results: &[TimingResult]) -> String {
     let mut out = format!(
-        "{:<44} {:>6} {:>14} {:>13} {:>12} {:>10} {:>7}\n",
+        "{:<44} {:>6} {:>19} {:>13} {:>12} {:>10} {:>7}\n",
         "walk", "steps", "outcome", "mean step s", "final ω̂", "distance", "paper"
     );
     for r in results {
         let outcome = match r.fell_at_s {
             Some(t) => format!("{} at {t:.1} s", r.outcome),
+            None if !r.walked => r.outcome.clone(),
             None => format!("walked {:.0} s", r.duration_s),
         };
         let paper = match (r.paper_walks, r.agrees_with_paper) {
@@ -368,7 +383,7 @@ pub fn table(results: &[TimingResult]) -> String {
             (false, false) => "falls ✗",
         };
         out.push_str(&format!(
-            "{:<44} {:>6} {:>14} {:>13} {:>12} {:>10} {:>7}\n",
+            "{:<44} {:>6} {:>19} {:>13} {:>12} {:>10} {:>7}\n",
             r.name,
             r.steps,
             outcome,
