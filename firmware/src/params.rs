@@ -159,7 +159,7 @@ impl fmt::Display for ParamsError {
             ),
             Self::FingerprintMismatch { blob, expected } => write!(
                 f,
-                "blob learned for another configuration: fingerprint {blob:#010x}, this controller {expected:#010x}"
+                "blob learned for another configuration (robot geometry, ω, servo gains or grids): fingerprint {blob:#010x}, this controller {expected:#010x}"
             ),
             Self::UnknownContents(bits) => write!(f, "unknown contents flags {bits:#04x}"),
             Self::MissingModel(name) => write!(f, "blob does not contain the {name}"),
@@ -212,6 +212,13 @@ pub fn fingerprint(controller: &ControllerConfig, learner: &LearnerConfig) -> u3
     digest.update(&controller.geometry.thigh_m.to_le_bytes());
     digest.update(&controller.geometry.shin_m.to_le_bytes());
     digest.update(&controller.oscillator.omega_init_rad_s.to_le_bytes());
+    // The servo shapes the Poincaré map the numbers were learned on: a policy learned at one
+    // stiffness places the feet elsewhere at another.
+    let servo = &controller.servo;
+    for gains in [servo.hip, servo.swing_knee, servo.stance_knee] {
+        digest.update(&gains.k_nm_per_rad.to_le_bytes());
+        digest.update(&gains.b_nm_s_per_rad.to_le_bytes());
+    }
     digest_grid(&mut digest, &learner.state_grid);
     digest_grid(&mut digest, &learner.map_grid);
     digest.finalize()
@@ -639,6 +646,14 @@ mod tests {
         let mut grid = LearnerConfig::default();
         grid.state_grid.metric_diag[0] = 2000.0;
         assert_ne!(fingerprint(&ControllerConfig::five_link(), &grid), fp());
+        // Learned at other servo gains: the same robot, another Poincaré map.
+        let mut stiffer = ControllerConfig::five_link();
+        stiffer.servo = stiffer.servo.with_gains_scaled(5.0);
+        assert_ne!(fingerprint(&stiffer, &LearnerConfig::default()), fp());
+        // The torque limits are the drives' safety, not the policy's meaning.
+        let mut limited = ControllerConfig::five_link();
+        limited.servo.torque_limit_nm = [1.0; 4];
+        assert_eq!(fingerprint(&limited, &LearnerConfig::default()), fp());
     }
 
     #[test]

@@ -302,6 +302,10 @@ pub struct StabilityArgs {
     /// Start Newton's method here instead of at the best-valued states: "D,DDOT" in m and m/s.
     #[arg(long, value_parser = parse_state, allow_negative_numbers = true)]
     pub from: Option<[f32; 2]>,
+    /// The servo gain scale it was learned with (`learn --servo-gain-scale`; part of the
+    /// blob's fingerprint) [default: learn's default, 5; give 1 for `learn --as-printed`].
+    #[arg(long, value_name = "SCALE")]
+    pub servo_gain_scale: Option<f32>,
 }
 
 fn parse_state(text: &str) -> Result<[f32; 2], String> {
@@ -332,9 +336,17 @@ fn contents_name(contents: Contents) -> &'static str {
 /// Runs `footfall-sim stability`.
 pub fn run(args: &StabilityArgs) -> Result<()> {
     let model = load_robot(&args.robot)?;
-    let controller = five_link_controller(&model)?;
-    let learner = LearnerConfig::default();
-    let (models, loaded) = load_models(&args.policy, &controller, &learner)?;
+    let mut config = super::learn::LearnConfig::section_iv_a().on(model, 0.0)?;
+    if let Some(scale) = args.servo_gain_scale {
+        if !(scale.is_finite() && scale > 0.0) {
+            anyhow::bail!("--servo-gain-scale {scale}: must be a number > 0");
+        }
+        config.controller.servo = five_link_controller(&config.model)?
+            .servo
+            .with_gains_scaled(scale);
+    }
+    let learner = config.learner;
+    let (models, loaded) = load_models(&args.policy, &config.controller, &learner)?;
     println!(
         "{}: {} after {} trials",
         args.policy.display(),
