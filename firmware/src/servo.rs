@@ -71,7 +71,7 @@ pub const SCALED_TORQUE_LIMIT_NM: f32 = 30.0;
 impl ServoConfig {
     /// Every stiffness × `scale` and every damping × √`scale`, so that each joint's damping
     /// ratio stays, with the torque limits [`SCALED_TORQUE_LIMIT_NM`]: the stiffer readings of
-    /// eq. (8) that docs/choices.md ("Open") measures. `scale` = 1 gives `self` unchanged.
+    /// eq. (8) that docs/choices.md ("Learning on this plant") measures. `scale` = 1 gives `self` unchanged.
     pub fn with_gains_scaled(mut self, scale: f32) -> Self {
         if scale.to_bits() == 1.0f32.to_bits() {
             return self;

@@ -1,5 +1,5 @@
 //! Probe: how far the 5-link robot walks with a constant θ_act, over a grid of θ_act and the
-//! initial speed, for servo-gain and push-off variants (docs/choices.md, "Open").
+//! initial speed, for servo-gain and push-off variants (docs/choices.md, "Learning on this plant").
 //!
 //! `cargo run --release -p footfall-sim --example explore_gait -- GAIN_SCALE`
 //!

@@ -2,7 +2,7 @@
 //!
 //! `cargo run --release -p footfall-sim --example explore_learn -- SEED V0_M_S TRIALS [GAMMA] [GAIN_SCALE]`
 //!
-//! Environment overrides for probing free choices (docs/choices.md, "Open"): `ALPHA`, `BETA`,
+//! Environment overrides for probing free choices (docs/choices.md, "Learning on this plant"): `ALPHA`, `BETA`,
 //! `PINIT`, `PINIT_MAP`, `LAMBDA` (value and policy), `LAMBDA_MAP`, `DECAY`, `SIGDECAY`,
 //! `SIGMIN`, `SH`/`SS`/`ST` (hip, swing-knee, stance-knee
 //! gain scales), `TLIM` (torque limit, N·m), `ADAPT` (timing adaptation on), `OMEGA` (rad/s), `DUMP` (print V and A on a grid).

@@ -1,5 +1,5 @@
 //! Probe: the share of 50-step trials of the 5-link robot under a constant θ_act plus the
-//! paper's exploration noise σ·n (eq. 14), per gain scale (docs/choices.md, "Open").
+//! paper's exploration noise σ·n (eq. 14), per gain scale (docs/choices.md, "Learning on this plant").
 //!
 //! `cargo run --release -p footfall-sim --example explore_noise -- GAIN_SCALE THETA [V0]`
 //!

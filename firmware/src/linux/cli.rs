@@ -101,7 +101,7 @@ pub struct ControllerArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Multiply every servo stiffness by this and every damping by its square root (1: the
-    /// paper's gains; docs/choices.md, "Open": with ×10 a constant θ_act walks 50 steps).
+    /// paper's gains; docs/choices.md, "Learning on this plant": `learn` uses ×5).
     #[arg(long, default_value_t = 1.0)]
     pub servo_gain_scale: f32,
 }

@@ -2,9 +2,9 @@
 //! vcan): the firmware runner and the simulated 5-link robot as bus nodes, walking a policy.
 //!
 //! The policy: a constant θ_act in the shape of a learned policy blob
-//! (`runner::constant_policy_blob`), with the servo gains ×6. The learner does not reproduce
-//! the paper yet (docs/choices.md, "Open"); with the gains ×6 a constant θ_act of −0.2 rad
-//! walks forward 50 steps, one step per half cycle of the oscillator: 7.4 m in process, 13.2 m
+//! (`runner::constant_policy_blob`), with the servo gains ×6: a policy whose behaviour is known
+//! without a learning run (docs/choices.md, "Learning on this plant"). A constant θ_act of
+//! −0.2 rad walks forward 50 steps, one step per half cycle of the oscillator: 7.4 m in process, 13.2 m
 //! over the bus, whose one-period latency changes the gait (at ×10 the 50 steps of most
 //! constants are a shuffle on the spot, under 1 m). Each test checks in process that its policy
 //! walks before it relies on it.
@@ -31,7 +31,7 @@ use footfall_sim::experiments::walk::{InitialStep, ground_sim, walk_once};
 use footfall_sim::model::RobotModel;
 use footfall_sim::robot::SimRobot;
 
-/// The servo gain scale under which a constant θ_act walks (docs/choices.md, "Open").
+/// The servo gain scale under which a constant θ_act walks (docs/choices.md, "Learning on this plant").
 pub const GAIN_SCALE: f32 = 6.0;
 /// The policy the runner starts with, rad: 50 steps, 7.4 m in process, 13.2 m over the bus.
 pub const THETA_A_RAD: f32 = -0.2;
