@@ -216,15 +216,16 @@ fn timing_runs_the_six_walks_of_figs_3_4_and_12() {
     assert_eq!(summary.cases.len(), 6);
     for case in &summary.cases {
         assert!(case.duration_s <= 3.0 + 1e-9, "{case:?}");
-        // Walked to the end or fell before it, never both; a walk advances 5 cm a step.
-        assert_eq!(
-            case.fell_at_s.is_some(),
-            case.outcome != "walked" && case.outcome != "marched on the spot",
-            "{case:?}"
-        );
+        // Walked to the end or fell before it, never both; a walk is 50 steps of 5 cm or more.
+        let stood = case.outcome == "walked"
+            || case.outcome == "marched on the spot"
+            || case.outcome.starts_with("stalled");
+        assert_eq!(case.fell_at_s.is_some(), !stood, "{case:?}");
         assert_eq!(
             case.walked,
-            case.fell_at_s.is_none() && case.distance_m >= 0.05 * f64::from(case.steps),
+            case.fell_at_s.is_none()
+                && case.steps >= 50
+                && case.distance_m >= 0.05 * f64::from(case.steps),
             "{case:?}"
         );
         assert_eq!(case.agrees_with_paper, case.walked == case.paper_walks);

@@ -6,8 +6,7 @@ use std::f64::consts::PI;
 use footfall_sim::experiments::timing::walk_three_link;
 
 #[test]
-// Today: 1 step on 4°, then the robot falls at 4.8 s (and backwards within 1 s on 1°).
-#[ignore = "awaiting learner tuning (lead)"]
+// With the servo gains × 5 (docs/choices.md); at the paper's k = 5 the robot falls in 5 s.
 fn the_three_link_robot_with_timing_adaptation_walks_50_steps_on_4_degrees() {
     let run = walk_three_link(4f64.to_radians(), true, 60.0).unwrap();
     let r = &run.result;

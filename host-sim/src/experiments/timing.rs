@@ -34,7 +34,9 @@ use footfall_firmware::params::{self, Target};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
-use super::learn::{FRAME_INTERVAL_TICKS, FrameSample, LearnConfig, SeedRun, write_atomic};
+use super::learn::{
+    FRAME_INTERVAL_TICKS, FrameSample, LearnConfig, SERVO_GAIN_SCALE, SeedRun, write_atomic,
+};
 use super::plots::{self, TimePlot};
 use super::walk::{InitialStep, TrialError, ground_sim, run_trial};
 use crate::model::RobotModel;
@@ -149,7 +151,7 @@ pub struct TimingResult {
     pub steps: u32,
     /// Simulated time at the fall, s; `None` if it walked to the end.
     pub fell_at_s: Option<f64>,
-    /// How the walk ended: "walked", "fell", "fault: …".
+    /// How the walk ended: "walked", "stalled, N steps", "marched on the spot", "fell", "fault: …".
     pub outcome: String,
     /// Simulated duration, s.
     pub duration_s: f64,
@@ -159,8 +161,9 @@ pub struct TimingResult {
     pub final_omega_rad_s: f32,
     /// Forward travel of the hip, m.
     pub distance_m: f64,
-    /// Whether it walked: no fall, and at least [`MIN_ADVANCE_PER_STEP_M`] forward per step
-    /// on average (a robot marching on the spot does not walk).
+    /// Whether it walked: no fall, at least [`MIN_WALK_STEPS`] steps (a robot that stalls on
+    /// its feet does not walk), and at least [`MIN_ADVANCE_PER_STEP_M`] forward per step on
+    /// average (nor does one marching on the spot).
     #[serde(default)]
     pub walked: bool,
     /// Whether the paper reports a walk without a fall.
@@ -180,9 +183,11 @@ pub struct TimingRun {
 }
 
 /// The 3-link controller of Section II-B: the sinusoid, fixed ω̂ = 10 rad/s or the adaptation,
-/// no step limit.
+/// no step limit, with the servo gains × [`SERVO_GAIN_SCALE`] like the 5-link robot's.
 pub fn three_link_controller(adaptive: bool) -> ControllerConfig {
     let mut config = ControllerConfig::three_link();
+    // As for learning: the paper's k = 5 cannot carry this model over its stance foot.
+    config.servo = config.servo.with_gains_scaled(SERVO_GAIN_SCALE);
     if adaptive {
         config.oscillator = OscillatorConfig::three_link_adaptive();
     }
@@ -214,12 +219,22 @@ pub fn walk_three_link(
 ) -> Result<TimingRun, TrialError> {
     let config = three_link_controller(adaptive);
     let start = three_link_start(&config);
+    walk_three_link_with(config, &start, slope_rad, max_duration_s)
+}
+
+/// The 3-link robot of Table I under `config` from `start` (for probing other gains or starts).
+pub fn walk_three_link_with(
+    config: ControllerConfig,
+    start: &InitialStep,
+    slope_rad: f64,
+    max_duration_s: f64,
+) -> Result<TimingRun, TrialError> {
     walk(
         RobotModel::three_link(),
         slope_rad,
         config,
         FixedPlacement { theta_act_rad: 0.0 },
-        &start,
+        start,
         max_duration_s,
     )
 }
@@ -323,6 +338,9 @@ fn walk<P: FootPlacement>(
 /// coming down every 0.2 s but the hip advancing millimetres a step.
 pub const MIN_ADVANCE_PER_STEP_M: f64 = 0.05;
 
+/// The fewest steps of a walk: the paper's successful trial.
+pub const MIN_WALK_STEPS: u32 = 50;
+
 /// Runs one of [`CASES`] (`policy` for the learned 5-link cases).
 pub fn run_case(
     case: &TimingCase,
@@ -341,9 +359,14 @@ pub fn run_case(
     r.name = case.name();
     r.walker = case.walker;
     r.paper_walks = case.paper_walks;
-    r.walked = r.fell_at_s.is_none() && r.distance_m >= MIN_ADVANCE_PER_STEP_M * f64::from(r.steps);
+    let advanced = r.distance_m >= MIN_ADVANCE_PER_STEP_M * f64::from(r.steps);
+    r.walked = r.fell_at_s.is_none() && r.steps >= MIN_WALK_STEPS && advanced;
     if r.fell_at_s.is_none() && !r.walked {
-        r.outcome = "marched on the spot".into();
+        r.outcome = if advanced {
+            format!("stalled, {} steps", r.steps)
+        } else {
+            "marched on the spot".into()
+        };
     }
     r.agrees_with_paper = r.walked == case.paper_walks;
     Ok(run)
