@@ -1032,6 +1032,12 @@ pub struct Settings {
     /// The discount factor γ per half cycle.
     #[serde(default)]
     pub gamma: f32,
+    /// The forward speed of the initial step, m/s.
+    #[serde(default)]
+    pub start_speed_m_s: f64,
+    /// P₀ = p_init·I of the value function's and the policy's fields.
+    #[serde(default)]
+    pub value_policy_p_init: f32,
     /// Steps that make a successful trial.
     pub steps_per_trial: Option<u32>,
     /// Trials per seed.
@@ -1147,6 +1153,8 @@ pub fn summarize(
             sigma_min_rad: config.learner.exploration.min_std_rad,
             alpha: config.learner.alpha,
             gamma: config.learner.gamma,
+            start_speed_m_s: config.initial_step.forward_velocity_m_s,
+            value_policy_p_init: config.learner.state_grid.p_init,
             steps_per_trial: config.controller.gait.steps_per_trial,
             trials,
             acquisition_run: ACQUISITION_RUN,
@@ -1291,6 +1299,9 @@ pub struct LearnArgs {
     /// policy at its initial A(x) = 0, the baseline that shows what learning adds.
     #[arg(long, allow_negative_numbers = true)]
     pub alpha: Option<f32>,
+    /// The forward speed of the manual initial step that starts every trial, m/s [default: 0.3].
+    #[arg(long, value_name = "M_S")]
+    pub start_speed: Option<f64>,
     /// P₀ = p_init·I of the value function's and the policy's fields [default: 10; 1e4 with
     /// --as-printed].
     #[arg(long, allow_negative_numbers = true)]
@@ -1339,6 +1350,12 @@ impl LearnArgs {
         }
         if let Some(v) = self.alpha {
             config.learner.alpha = check("--alpha", v, (0.0..=10.0).contains(&v), "in [0, 10]")?;
+        }
+        if let Some(v) = self.start_speed {
+            if !(v.is_finite() && (0.0..=2.0).contains(&v)) {
+                anyhow::bail!("--start-speed {v}: must be a number of m/s in [0, 2]");
+            }
+            config.initial_step.forward_velocity_m_s = v;
         }
         if let Some(v) = self.p_init {
             config.learner.state_grid.p_init = check("--p-init", v, v > 0.0, "> 0")?;
