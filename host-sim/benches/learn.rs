@@ -1,0 +1,77 @@
+//! The speed target for the main job: the default `learn` (5 seeds × 150 trials, seeds
+//! in parallel on the available cores) in at most 30 s of wall time.
+//!
+//! `cargo bench -p footfall-sim --bench learn` runs it three times and prints each wall time and
+//! the CPU time of the process; no figures are written. A run takes seconds, so this is a plain
+//! timing report rather than a Criterion benchmark (which would need ten samples of it).
+use std::time::Instant;
+
+use footfall_sim::experiments::learn::{LearnConfig, learn_seed};
+
+const SEEDS: u64 = 5;
+const TRIALS: u32 = 150;
+const TARGET_S: f64 = 30.0;
+
+/// This process's CPU time (user + system), s, from `/proc/self/stat`; `None` off Linux.
+fn process_cpu_time_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let rest = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: u64 = fields.get(11)?.parse::<u64>().ok()? + fields.get(12)?.parse::<u64>().ok()?;
+    Some(ticks as f64 / 100.0)
+}
+
+fn main() {
+    // `cargo bench` passes `--bench`; a filter that does not name this benchmark skips it.
+    if let Some(filter) = std::env::args().skip(1).find(|a| !a.starts_with('-')) {
+        if !"learn_default_5_seeds".contains(&filter) {
+            return;
+        }
+    }
+    let config = LearnConfig::section_iv_a();
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut walls = Vec::new();
+    for run in 1..=3 {
+        let cpu0 = process_cpu_time_s();
+        let started = Instant::now();
+        let next = std::sync::atomic::AtomicU64::new(1);
+        let acquired = std::sync::atomic::AtomicU32::new(0);
+        std::thread::scope(|scope| {
+            for _ in 0..threads {
+                scope.spawn(|| {
+                    loop {
+                        let seed = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        if seed > SEEDS {
+                            break;
+                        }
+                        let result = learn_seed(&config, seed, TRIALS, |_| {}).expect("trials run");
+                        if result.acquisition.is_some() {
+                            acquired.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        }
+                    }
+                });
+            }
+        });
+        let wall_s = started.elapsed().as_secs_f64();
+        let cpu = match (cpu0, process_cpu_time_s()) {
+            (Some(a), Some(b)) => format!("{:.1} s CPU", b - a),
+            _ => "CPU time unknown".into(),
+        };
+        println!(
+            "learn_default_5_seeds run {run}: {wall_s:.1} s wall ({cpu}, {threads} threads), {}/{SEEDS} seeds acquire; target ≤ {TARGET_S} s",
+            acquired.into_inner()
+        );
+        walls.push(wall_s);
+    }
+    walls.sort_by(f64::total_cmp);
+    println!(
+        "learn_default_5_seeds: best {:.1} s, median {:.1} s of wall time (target ≤ {TARGET_S} s: {})",
+        walls[0],
+        walls[1],
+        if walls[1] <= TARGET_S {
+            "met"
+        } else {
+            "missed"
+        }
+    );
+}
