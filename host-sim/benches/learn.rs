@@ -23,10 +23,10 @@ fn process_cpu_time_s() -> Option<f64> {
 
 fn main() {
     // `cargo bench` passes `--bench`; a filter that does not name this benchmark skips it.
-    if let Some(filter) = std::env::args().skip(1).find(|a| !a.starts_with('-')) {
-        if !"learn_default_5_seeds".contains(&filter) {
-            return;
-        }
+    if let Some(filter) = std::env::args().skip(1).find(|a| !a.starts_with('-'))
+        && !"learn_default_5_seeds".contains(&filter)
+    {
+        return;
     }
     let config = LearnConfig::section_iv_a();
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
