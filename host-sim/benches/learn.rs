@@ -4,6 +4,8 @@
 //! `cargo bench -p footfall-sim --bench learn` runs it three times and prints each wall time and
 //! the CPU time of the process; no figures are written. A run takes seconds, so this is a plain
 //! timing report rather than a Criterion benchmark (which would need ten samples of it).
+mod common;
+use common::process_cpu_time_s;
 use std::time::Instant;
 
 use footfall_sim::experiments::learn::{LearnConfig, learn_seed};
@@ -11,15 +13,6 @@ use footfall_sim::experiments::learn::{LearnConfig, learn_seed};
 const SEEDS: u64 = 5;
 const TRIALS: u32 = 150;
 const TARGET_S: f64 = 30.0;
-
-/// This process's CPU time (user + system), s, from `/proc/self/stat`; `None` off Linux.
-fn process_cpu_time_s() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    let rest = stat.rsplit_once(')')?.1;
-    let fields: Vec<&str> = rest.split_whitespace().collect();
-    let ticks: u64 = fields.get(11)?.parse::<u64>().ok()? + fields.get(12)?.parse::<u64>().ok()?;
-    Some(ticks as f64 / 100.0)
-}
 
 fn main() {
     // `cargo bench` passes `--bench`; a filter that does not name this benchmark skips it.

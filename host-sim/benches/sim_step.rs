@@ -11,6 +11,8 @@
 //! bench ends with the real-time factor measured on the process's CPU time as well.
 //! `cargo bench -p footfall-sim --bench sim_step`.
 
+mod common;
+use common::process_cpu_time_s;
 use criterion::{BatchSize, Criterion, Throughput, criterion_group};
 use footfall_firmware::controller::{Controller, ControllerConfig, FixedPlacement, Mode};
 use footfall_firmware::trajectory::{FiveLinkPattern, stance_leg};
@@ -137,17 +139,6 @@ fn bench(c: &mut Criterion) {
         )
     });
     group.finish();
-}
-
-/// This process's CPU time (user + system), s, from `/proc/self/stat` (Linux; fields 14 and 15
-/// in the kernel's fixed USER_HZ = 100 ticks per second). `None` elsewhere.
-fn process_cpu_time_s() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    // Fields after the parenthesised command name, which may itself hold spaces.
-    let rest = stat.rsplit_once(')')?.1;
-    let fields: Vec<&str> = rest.split_whitespace().collect();
-    let ticks: u64 = fields.get(11)?.parse::<u64>().ok()? + fields.get(12)?.parse::<u64>().ok()?;
-    Some(ticks as f64 / 100.0)
 }
 
 /// The real-time factor from CPU time rather than wall time: on a machine shared with other
