@@ -64,6 +64,13 @@ pub struct ServoConfig {
     pub torque_limit_nm: [f32; 4],
 }
 
+/// The servo gain scale that walking is learned with (`footfall-sim learn`) and that the Linux
+/// runner and the board run by default ([`ServoConfig::with_gains_scaled`]): the paper's eq. (8)
+/// gains cannot swing the legs of the paper's 5-link model. docs/choices.md, "Learning on this
+/// plant", has the measurements. A blob's fingerprint holds the gains, so a policy learned at
+/// one scale is refused at another.
+pub const LEARNING_GAIN_SCALE: f32 = 5.0;
+
 /// The torque limit of a servo with scaled gains ([`ServoConfig::with_gains_scaled`]), N·m: the
 /// most a COMMAND frame carries (±32.767 N·m) less a margin; the drives' own limits bind first.
 pub const SCALED_TORQUE_LIMIT_NM: f32 = 30.0;

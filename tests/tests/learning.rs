@@ -113,3 +113,35 @@ fn a_damaged_policy_file_is_refused_before_anything_runs() {
     let err = walk_saved_policy(&config, &blob, 1.0).err().unwrap();
     assert!(err.to_string().contains("another configuration"), "{err}");
 }
+
+#[test]
+fn the_boards_default_policy_walks_50_steps_at_the_boards_gains() {
+    // What `firmware/boards/nucleo-f446re/` embeds unless FOOTFALL_POLICY names another: a
+    // policy `learn` wrote (policy-1.fflp of the default run). The board runs the paper's
+    // controller with the servo × LEARNING_GAIN_SCALE, as `learn` does, so the blob's
+    // fingerprint must match the learning configuration's and the policy must walk.
+    let blob = include_bytes!("../../firmware/boards/nucleo-f446re/policy/default.fflp");
+    let config = LearnConfig::section_iv_a();
+    let mut board = footfall_firmware::controller::ControllerConfig::five_link();
+    board.servo = board
+        .servo
+        .with_gains_scaled(footfall_firmware::servo::LEARNING_GAIN_SCALE);
+    assert_eq!(
+        params::fingerprint(&board, &config.learner),
+        config.fingerprint()
+    );
+    let loaded = params::decode(blob, config.fingerprint(), Target::None).unwrap();
+    assert_eq!(loaded.contents, Contents::POLICY);
+    let record = walk_saved_policy(&config, blob, config.max_trial_duration_s).unwrap();
+    assert_eq!(
+        record.outcome,
+        Some(Outcome::Success),
+        "{} steps",
+        record.steps
+    );
+    assert!(
+        record.distance_m > 2.0,
+        "walks forward, not on the spot: {} m",
+        record.distance_m
+    );
+}

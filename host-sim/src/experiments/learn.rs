@@ -17,7 +17,7 @@
 //!
 //! One run per seed; [`run`] runs the seeds in parallel and writes to the output directory:
 //! `summary.json` ([`Summary`]), `policy-<seed>.bin` (the parameter blob with every model, so
-//! learning can go on), `trials-<seed>.json` (the checkpoint's trial records) and the figures of
+//! learning can go on), `policy-<seed>.fflp` (the policy alone, for a board), `trials-<seed>.json` (the checkpoint's trial records) and the figures of
 //! [`super::plots`]. Run again with the same directory, a run goes on from the last finished
 //! trial of each seed; because the exploration noise of trial N is seeded from (seed, N), a
 //! resumed run is bit-identical to one that was never interrupted.
@@ -108,7 +108,7 @@ pub enum LearnError {
 /// this plant", has the measurements behind the number.
 ///
 /// [`ServoConfig::with_gains_scaled`]: footfall_firmware::servo::ServoConfig::with_gains_scaled
-pub const SERVO_GAIN_SCALE: f32 = 5.0;
+pub const SERVO_GAIN_SCALE: f32 = footfall_firmware::servo::LEARNING_GAIN_SCALE;
 
 /// The exploration schedule of the learning experiment: σ falls from 0.22 rad by 0.2 rad over
 /// 50 trials to 0.02 rad (the paper: from 1.1 by 1 over 100 to 0.1). This robot falls under
@@ -871,6 +871,12 @@ pub fn policy_path(dir: &Path, seed: u64) -> PathBuf {
     dir.join(format!("policy-{seed}.bin"))
 }
 
+/// `policy-<seed>.fflp` in `dir`: the learned policy alone, for a board
+/// (`FOOTFALL_POLICY=… cargo run` in `firmware/boards/nucleo-f446re/`).
+pub fn board_policy_path(dir: &Path, seed: u64) -> PathBuf {
+    dir.join(format!("policy-{seed}.fflp"))
+}
+
 /// `trials-<seed>.json` in `dir`.
 pub fn records_path(dir: &Path, seed: u64) -> PathBuf {
     dir.join(format!("trials-{seed}.json"))
@@ -1462,7 +1468,7 @@ pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
     write_atomic(&args.out.join("summary.json"), &json)?;
     print!("{}", table(&summary));
     eprintln!(
-        "footfall-sim: {} seeds × {} trials in {:.1} s; wrote summary.json, policy-<seed>.bin, trials-<seed>.json and {} figure files to {}",
+        "footfall-sim: {} seeds × {} trials in {:.1} s; wrote summary.json, policy-<seed>.bin, policy-<seed>.fflp (policy only, for a board), trials-<seed>.json and {} figure files to {}",
         seeds.len(),
         args.trials,
         summary.wall_time.total_s,
@@ -1508,6 +1514,16 @@ fn learn_one(
     writer.submit(run.checkpoint()?)?;
     writer.flush(seed, run.trials_done())?;
     let result = run.into_result();
+    // The policy alone, small enough for a board (≈ 20 kB, `firmware/boards/`).
+    let board_path = board_policy_path(&args.out, seed);
+    let board_blob =
+        result
+            .encode(config, Contents::POLICY)
+            .map_err(|source| LearnError::Params {
+                path: board_path.clone(),
+                source,
+            })?;
+    write_atomic(&board_path, &board_blob)?;
     let verdict = match result.acquisition {
         Some(a) => format!("acquired at trial {a}"),
         None => "not acquired".to_string(),

@@ -271,7 +271,11 @@ fn main() -> ! {
         reason = "the only references to POLICY and BLOB, taken once"
     )]
     let (policy, blob) = unsafe { (&mut *addr_of_mut!(POLICY), &mut *addr_of_mut!(BLOB)) };
-    let controller_config = ControllerConfig::five_link();
+    // The servo that walking is learned with in the simulator (the fingerprint checks it).
+    let mut controller_config = ControllerConfig::five_link();
+    controller_config.servo = controller_config
+        .servo
+        .with_gains_scaled(footfall_firmware::servo::LEARNING_GAIN_SCALE);
     let learner_config = LearnerConfig::default();
     let fingerprint = params::fingerprint(&controller_config, &learner_config);
     defmt::assert!(params::max_encoded_len(Contents::POLICY) <= BLOB_CAPACITY);
