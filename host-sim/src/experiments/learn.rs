@@ -1165,7 +1165,7 @@ pub fn summarize(
             trials,
             acquisition_run: ACQUISITION_RUN,
             config: config.identity(),
-            stability_method: "eq. (21) with the executed (clamped) action, at the fixed point of the learned map under the learned policy found by Newton from the mean section state of the trial if it lies within two grid steps of the trial's section states (at = fixed_point), else at that mean (at = mean_section_state); null where less than half of the map's or the policy's activation comes from trained fields".into(),
+            stability_method: "eq. (21) with the executed (clamped) action, at the fixed point of the learned map under the learned policy found by Newton from the mean section state of the trial, or else from up to 16 of its section states, if it lies within two grid steps of the trial's section states (at = fixed_point), else at that mean (at = mean_section_state); null where less than half of the map's or the policy's activation comes from trained fields".into(),
         },
         aggregate: Aggregate {
             acquired: acquired.len() as u32,

@@ -124,8 +124,13 @@ pub fn action_limits(learner: &LearnerConfig) -> ActionLimits {
 // few samples.
 const NEAR_GRID_STEPS: f32 = 2.0;
 
+/// The most section states of a trial that [`estimate_near`] starts Newton's method from after
+/// their mean.
+pub const NEAR_STARTS: usize = 16;
+
 /// Eq. (21) for a trial whose section states were `states`: at the fixed point Newton finds
-/// from their mean, if it converges inside their bounding box grown by two grid steps per axis
+/// from their mean or, failing that, from one of up to [`NEAR_STARTS`] of the states
+/// themselves, if it converges inside their bounding box grown by two grid steps per axis
 /// where the models are trained; otherwise at the mean itself. `None` when there are no states
 /// or the models are mostly untrained at the point (less than half the activation from trained
 /// fields), where J says nothing.
@@ -165,8 +170,18 @@ pub fn estimate_near(
         action_limits: Some(limits),
         ..FixedPointConfig::default()
     };
-    let fixed = search_fixed_point(&models.map, &models.policy, &mean, &config)
-        .filter(|r| r.converged && near(&r.state))
+    // From the mean first, then from the trial's own states (evenly picked, at most
+    // NEAR_STARTS): a walk that wanders or starts far from its cycle has a mean off it.
+    let step = states.len().div_ceil(NEAR_STARTS).max(1);
+    let starts = core::iter::once(mean).chain(
+        states
+            .iter()
+            .step_by(step)
+            .map(|s| Vector2::new(s[0], s[1])),
+    );
+    let fixed = starts
+        .filter_map(|start| search_fixed_point(&models.map, &models.policy, &start, &config))
+        .find(|r| r.converged && near(&r.state))
         .and_then(|r| {
             closed_loop_jacobian_with_limits(&models.map, &models.policy, &r.state, &limits)
         })
