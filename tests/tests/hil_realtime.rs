@@ -25,10 +25,8 @@ const CYCLES: u64 = 3_000;
 #[test]
 fn the_runner_keeps_its_deadlines_against_a_real_time_node_and_reports_every_tick() {
     let vcan = Vcan::new("ffrt");
-    let dir = std::env::temp_dir().join(format!("footfall-hil-rt-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let policy = dir.join("policy.bin");
-    std::fs::write(&policy, policy_blob(THETA_A_RAD)).unwrap();
+    let dir = temp_dir("hil-rt");
+    let policy = policy_file(&dir, THETA_A_RAD);
     let monitor = Monitor::start(vcan.name());
     let node = NodeCli::spawn(vcan.name(), false);
     let cli = Cli::parse_from([

@@ -13,7 +13,6 @@
 
 mod runner_rig;
 
-use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -161,13 +160,6 @@ fn load_per_cycle(frames: &[RawFrame]) -> (f32, f32, u64) {
     )
 }
 
-fn temp_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("footfall-hil-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
 /// The runner of the library in a thread on `iface`, stopped by `stop` or its limits; the
 /// callback may set `stop` when a trial ends.
 fn spawn_runner(
@@ -196,9 +188,8 @@ fn the_runner_and_the_node_walk_50_steps_on_vcan_as_they_do_on_the_in_memory_bus
     // The trial walks in process, with no bus at all.
     assert_walks_in_process(THETA_A_RAD);
     let vcan = Vcan::new("ffwalk");
-    let dir = temp_dir("walk");
-    let policy = dir.join("policy.bin");
-    std::fs::write(&policy, policy_blob(THETA_A_RAD)).unwrap();
+    let dir = temp_dir("hil-walk");
+    let policy = policy_file(&dir, THETA_A_RAD);
     let cli = Cli::parse_from([
         "footfall-controller",
         "--iface",
@@ -387,13 +378,7 @@ fn walk_with_fault(
             }
         }
     });
-    let config = runner_config(
-        Limits {
-            trials: Some(1),
-            ..Limits::default()
-        },
-        feedback_timeout,
-    );
+    let config = runner_config(Limits::trials(1), feedback_timeout);
     let runner = spawn_runner(
         iface,
         config,
@@ -491,13 +476,7 @@ fn malformed_frames_on_the_bus_are_counted_and_ignored_while_the_robot_walks_on(
     let clean = {
         let bus = MemoryBus::new();
         let node = NodeThread::spawn(node(bus.port()), |_| {});
-        let config = runner_config(
-            Limits {
-                trials: Some(1),
-                ..Limits::default()
-            },
-            PATIENT,
-        );
+        let config = runner_config(Limits::trials(1), PATIENT);
         let report = run(bus.port(), config, placement(&config, THETA_A_RAD));
         node.finish();
         report

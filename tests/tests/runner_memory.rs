@@ -28,13 +28,7 @@ fn the_runner_walks_50_steps_over_the_bus_with_a_policy_that_walks_in_process() 
     assert_walks_in_process(THETA_A_RAD);
     let bus = MemoryBus::new();
     let node = NodeThread::spawn(node(bus.port()), |_| {});
-    let config = runner_config(
-        Limits {
-            trials: Some(1),
-            ..Limits::default()
-        },
-        TIMEOUT,
-    );
+    let config = runner_config(Limits::trials(1), TIMEOUT);
     let report = run(bus.port(), config, placement(&config, THETA_A_RAD));
     let mut node = node.finish();
     // What was still on its way to the node when it stopped.
@@ -67,13 +61,7 @@ fn the_runner_walks_50_steps_over_the_bus_with_a_policy_that_walks_in_process() 
 fn trials_restart_from_the_initial_step_and_repeat_exactly() {
     let bus = MemoryBus::new();
     let node = NodeThread::spawn(node(bus.port()), |_| {});
-    let mut config = runner_config(
-        Limits {
-            trials: Some(3),
-            ..Limits::default()
-        },
-        TIMEOUT,
-    );
+    let mut config = runner_config(Limits::trials(3), TIMEOUT);
     config.controller.gait.steps_per_trial = Some(4);
     let report = run(bus.port(), config, placement(&config, THETA_A_RAD));
     let node = node.finish();
@@ -135,13 +123,7 @@ fn a_policy_blob_sent_over_the_bus_is_used_from_the_next_trial() {
             statuses
         })
     };
-    let mut config = runner_config(
-        Limits {
-            trials: Some(5),
-            ..Limits::default()
-        },
-        TIMEOUT,
-    );
+    let mut config = runner_config(Limits::trials(5), TIMEOUT);
     config.controller.gait.steps_per_trial = Some(8);
     let report = run(bus.port(), config, placement(&config, THETA_A_RAD));
     stop.store(true, Ordering::Relaxed);
@@ -221,17 +203,10 @@ fn learning_on_the_bus_saves_the_learned_state_after_every_trial() {
     use footfall_firmware::linux::runner::Placement;
     use footfall_firmware::params::{self, Contents, Target};
 
-    let dir = std::env::temp_dir().join(format!("footfall-learn-bus-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = temp_dir("learn-bus");
     let bus = MemoryBus::new();
     let node = NodeThread::spawn(node(bus.port()), |_| {});
-    let mut config = runner_config(
-        Limits {
-            trials: Some(3),
-            ..Limits::default()
-        },
-        TIMEOUT,
-    );
+    let mut config = runner_config(Limits::trials(3), TIMEOUT);
     config.controller.gait.steps_per_trial = Some(6);
     let mut saver = PolicySaver::new(&dir, config.fingerprint());
     let mut runner = Runner::new(

@@ -83,6 +83,16 @@ pub struct Limits {
     pub steps: Option<u64>,
 }
 
+impl Limits {
+    /// End after `trials` trials, and on nothing else.
+    pub fn trials(trials: u32) -> Self {
+        Limits {
+            trials: Some(trials),
+            ..Limits::default()
+        }
+    }
+}
+
 /// How the runner runs; `RunnerConfig::five_link` is the paper's robot.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RunnerConfig {

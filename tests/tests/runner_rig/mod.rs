@@ -67,6 +67,22 @@ pub fn policy_blob(theta_act_rad: f32) -> Vec<u8> {
     constant_policy_blob(&config, theta_act_rad).unwrap()
 }
 
+/// A fresh, empty directory for the test `name` under the system's temporary directory.
+pub fn temp_dir(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("footfall-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// [`policy_blob`] of `theta_act_rad` written to `dir/policy.bin`, for `footfall-controller
+/// --policy`.
+pub fn policy_file(dir: &std::path::Path, theta_act_rad: f32) -> std::path::PathBuf {
+    let policy = dir.join("policy.bin");
+    std::fs::write(&policy, policy_blob(theta_act_rad)).unwrap();
+    policy
+}
+
 /// A policy-only placement loaded from [`policy_blob`].
 pub fn placement(config: &RunnerConfig, theta_act_rad: f32) -> Placement {
     let mut placement = Placement::policy_only(&config.learner).unwrap();
