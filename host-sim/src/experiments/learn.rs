@@ -34,6 +34,7 @@ use footfall_firmware::controller::{Controller, ControllerConfig, Outcome};
 use footfall_firmware::learner::{Exploration, Learner, LearnerConfig, Models, PolicyOnly};
 use footfall_firmware::oscillator::OscillatorState;
 use footfall_firmware::params::{self, Contents, ParamsError, Snapshot, Target};
+use footfall_firmware::servo::ServoConfig;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
@@ -172,6 +173,18 @@ impl LearnConfig {
             initial_step: InitialStep::default(),
             max_trial_duration_s: 60.0,
         }
+    }
+
+    /// This configuration with the paper's servo gains × `scale` (`--servo-gain-scale`), or why
+    /// `scale` will not do.
+    pub fn with_servo_gain_scale(mut self, scale: f32) -> Result<Self, LearnError> {
+        if !(scale.is_finite() && scale > 0.0) {
+            return Err(LearnError::Config(format!(
+                "--servo-gain-scale {scale}: must be a number > 0"
+            )));
+        }
+        self.controller.servo = ServoConfig::five_link().with_gains_scaled(scale);
+        Ok(self)
     }
 
     /// This configuration on another robot and slope: the controller takes the robot's link
@@ -1334,10 +1347,7 @@ impl LearnArgs {
             }
         };
         if let Some(scale) = self.servo_gain_scale {
-            check("--servo-gain-scale", scale, scale > 0.0, "> 0")?;
-            config.controller.servo = stability::five_link_controller(&config.model)?
-                .servo
-                .with_gains_scaled(scale);
+            config = config.with_servo_gain_scale(scale)?;
         }
         let exploration = &mut config.learner.exploration;
         if let Some(v) = self.sigma_decay {

@@ -353,12 +353,7 @@ pub fn run(args: &StabilityArgs) -> Result<()> {
     let model = load_robot(&args.robot)?;
     let mut config = super::learn::LearnConfig::section_iv_a().on(model, 0.0)?;
     if let Some(scale) = args.servo_gain_scale {
-        if !(scale.is_finite() && scale > 0.0) {
-            anyhow::bail!("--servo-gain-scale {scale}: must be a number > 0");
-        }
-        config.controller.servo = five_link_controller(&config.model)?
-            .servo
-            .with_gains_scaled(scale);
+        config = config.with_servo_gain_scale(scale)?;
     }
     let learner = config.learner;
     let (models, loaded) = load_models(&args.policy, &config.controller, &learner)?;
