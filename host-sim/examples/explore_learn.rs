@@ -1,15 +1,16 @@
-//! Probe: one learning run of the 5-link robot, printed trial by trial.
+//! Probe: one learning run of the 5-link robot, printed trial by trial, from the `learn`
+//! defaults (`LearnConfig::section_iv_a()`, the same seed mixing as `learn --seed-base SEED`).
 //!
-//! `cargo run --release -p footfall-sim --example explore_learn -- SEED V0_M_S TRIALS [GAMMA] [GAIN_SCALE]`
+//! `cargo run --release -p footfall-sim --example explore_learn -- SEED TRIALS`
 //!
-//! Environment overrides for probing free choices (docs/choices.md, "Learning on this plant"): `ALPHA`, `BETA`,
-//! `PINIT`, `PINIT_MAP`, `LAMBDA` (value and policy), `LAMBDA_MAP`, `DECAY`, `SIGDECAY`,
-//! `SIGMIN`, `SH`/`SS`/`ST` (hip, swing-knee, stance-knee
-//! gain scales), `TLIM` (torque limit, N·m), `ADAPT` (timing adaptation on), `OMEGA` (rad/s), `DUMP` (print V and A on a grid).
-use footfall_firmware::controller::{Controller, ControllerConfig};
-use footfall_firmware::learner::{Learner, LearnerConfig, Models};
-use footfall_sim::experiments::walk::{InitialStep, ground_sim, run_trial};
-use footfall_sim::model::RobotModel;
+//! Environment overrides for probing free choices (docs/choices.md, "Learning on this plant"):
+//! `ALPHA`, `BETA`, `GAMMA`, `PINIT`, `PINIT_MAP`, `LAMBDA` (value and policy), `LAMBDA_MAP`, `LAMBDA_POL`/`PINIT_POL` (the policy alone),
+//! `DECAY`, `SIGDECAY`, `SIGMIN`, `GAIN` (servo gain scale), `V0` (initial step, m/s), `ADAPT`
+//! (timing adaptation on), `OMEGA` (rad/s), `DUMP` (print V and A on a grid).
+use footfall_firmware::controller::Controller;
+use footfall_firmware::learner::{Learner, Models};
+use footfall_sim::experiments::learn::LearnConfig;
+use footfall_sim::experiments::walk::{ground_sim, run_trial};
 use footfall_sim::robot::SimRobot;
 
 fn main() {
@@ -17,47 +18,30 @@ fn main() {
         .skip(1)
         .map(|a| a.parse().unwrap())
         .collect();
-    let (seed, v0, trials) = (args[0] as u64, args[1], args[2] as u32);
-    let gamma = args.get(3).copied().unwrap_or(0.9) as f32;
+    let (seed, trials) = (args[0] as u64, args[1] as u32);
     let env = |k: &str, d: f32| {
         std::env::var(k)
             .ok()
             .map(|v| v.parse::<f32>().unwrap())
             .unwrap_or(d)
     };
-    let scale = args.get(4).copied().unwrap_or(1.0) as f32;
-    let mut cfg = ControllerConfig::five_link();
-    let (sh, ss, st) = (env("SH", scale), env("SS", scale), env("ST", scale));
-    cfg.servo.hip.k_nm_per_rad *= sh;
-    cfg.servo.swing_knee.k_nm_per_rad *= ss;
-    cfg.servo.stance_knee.k_nm_per_rad *= st;
-    // BLIN: damping scaled like the stiffness (gains read per degree), else by its square root.
-    let bs = |s: f32| {
-        if std::env::var("BLIN").is_ok() {
-            s
-        } else {
-            s.sqrt()
-        }
-    };
-    cfg.servo.hip.b_nm_s_per_rad *= bs(sh);
-    cfg.servo.swing_knee.b_nm_s_per_rad *= bs(ss);
-    cfg.servo.stance_knee.b_nm_s_per_rad *= bs(st);
-    cfg.servo.torque_limit_nm = [env("TLIM", 50.0); 4];
+    let mut config = LearnConfig::section_iv_a();
+    if let Ok(v) = std::env::var("GAIN") {
+        config = config.with_servo_gain_scale(v.parse().unwrap()).unwrap();
+    }
+    let mut cfg = config.controller;
     if std::env::var("ADAPT").is_ok() {
         cfg.oscillator = footfall_firmware::oscillator::OscillatorConfig::five_link_adaptive();
     }
     cfg.oscillator.omega_init_rad_s = env("OMEGA", cfg.oscillator.omega_init_rad_s);
-    let step = InitialStep {
-        forward_velocity_m_s: v0,
-        ..Default::default()
-    };
-    let model = RobotModel::five_link();
+    let mut step = config.initial_step;
+    if let Ok(v) = std::env::var("V0") {
+        step.forward_velocity_m_s = v.parse().unwrap();
+    }
+    let model = config.model.clone();
     let mut robot = SimRobot::new(ground_sim(model.clone(), 0.0, step.state(&model, 0.0))).unwrap();
-    let mut lc = LearnerConfig {
-        seed,
-        gamma,
-        ..Default::default()
-    };
+    let mut lc = config.learner_for(seed);
+    lc.gamma = env("GAMMA", lc.gamma);
     lc.alpha = env("ALPHA", lc.alpha);
     lc.beta = env("BETA", lc.beta);
     lc.state_grid.p_init = env("PINIT", lc.state_grid.p_init);
@@ -67,12 +51,18 @@ fn main() {
     lc.exploration.min_std_rad = env("SIGMIN", lc.exploration.min_std_rad);
     lc.exploration.decay_std_rad = env("SIGDECAY", lc.exploration.decay_std_rad);
     lc.map_grid.forgetting = env("LAMBDA_MAP", lc.map_grid.forgetting);
-    let learner = Learner::new(lc, Models::new_boxed(&lc).unwrap()).unwrap();
+    let mut models = Models::new_boxed(&lc).unwrap();
+    let mut policy_grid = lc.state_grid;
+    policy_grid.forgetting = env("LAMBDA_POL", policy_grid.forgetting);
+    policy_grid.p_init = env("PINIT_POL", policy_grid.p_init);
+    models.policy.reset(policy_grid).unwrap();
+    let learner = Learner::resume(lc, models, 0);
     let mut c = Controller::new(cfg, learner);
     let t0 = std::time::Instant::now();
     for trial in 1..=trials {
         robot.set_state(step.state(&model, 0.0)).unwrap();
         c.reset_fault();
+        c.placement_mut().set_trials(trial - 1);
         let rec = run_trial(&mut robot, &mut c, step.trial_start(), 60.0, |_| {}).unwrap();
         let acts: Vec<String> = rec
             .sections
@@ -88,6 +78,41 @@ fn main() {
             rec.duration_s,
             acts.join(" ")
         );
+        if std::env::var("GRAD").is_ok_and(|v| v.split(',').any(|t| t == trial.to_string())) {
+            let m = c.placement().models();
+            for w in rec.sections.windows(2) {
+                let (x, u) = (
+                    footfall_firmware::learner::state(w[0].0[0], w[0].0[1]),
+                    w[0].1,
+                );
+                let x1 = footfall_firmware::learner::state(w[1].0[0], w[1].0[1]);
+                let a = m.policy.predict(&x)[0];
+                let (v1, dv) = m.value.predict_with_jacobian(&x1);
+                let (f, df) = m
+                    .map
+                    .predict_with_jacobian(&nalgebra::Vector3::new(x[0], x[1], a));
+                let (fu, _) = m
+                    .map
+                    .predict_with_jacobian(&nalgebra::Vector3::new(x[0], x[1], u));
+                eprintln!(
+                    "  x ({:.3},{:.3}) u {u:.3} A {a:.3} -> x' ({:.3},{:.3}) f(x,u) ({:.3},{:.3}) f(x,A) ({:.3},{:.3}) df/du ({:.3},{:.3}) V(x') {:.3} dV/dx' ({:.2},{:.2}) step {:.4}",
+                    x[0],
+                    x[1],
+                    x1[0],
+                    x1[1],
+                    fu[0],
+                    fu[1],
+                    f[0],
+                    f[1],
+                    df[(0, 2)],
+                    df[(1, 2)],
+                    v1[0],
+                    dv[(0, 0)],
+                    dv[(0, 1)],
+                    lc.alpha * (dv[(0, 0)] * df[(0, 2)] + dv[(0, 1)] * df[(1, 2)])
+                );
+            }
+        }
     }
     eprintln!("wall {:.1}s", t0.elapsed().as_secs_f64());
     if std::env::var("DUMP").is_ok() {

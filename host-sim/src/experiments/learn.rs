@@ -36,6 +36,8 @@ use footfall_firmware::oscillator::OscillatorState;
 use footfall_firmware::params::{self, Contents, ParamsError, Snapshot, Target};
 use footfall_firmware::servo::ServoConfig;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use rand_core::{Rng as _, SeedableRng as _};
+use rand_xoshiro::SplitMix64;
 use serde::{Deserialize, Serialize};
 
 use super::plots;
@@ -253,7 +255,7 @@ impl LearnConfig {
             self.initial_step,
             self.max_trial_duration_s.to_bits()
         );
-        format!("{:016x}", fnv1a64(text.as_bytes()))
+        format!("{:016x}", IDENTITY_CRC.checksum(text.as_bytes()))
     }
 
     /// The blob fingerprint of this configuration.
@@ -268,18 +270,13 @@ impl Default for LearnConfig {
     }
 }
 
+// One SplitMix64 output: a bijection of u64 that spreads neighbouring seeds apart.
 fn splitmix64(seed: u64) -> u64 {
-    let mut z = seed.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
+    SplitMix64::seed_from_u64(seed).next_u64()
 }
 
-fn fnv1a64(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01b3)
-    })
-}
+/// The checksum behind [`LearnConfig::identity`].
+const IDENTITY_CRC: crc::Crc<u64> = crc::Crc::<u64>::new(&crc::CRC_64_XZ);
 
 /// How a trial ended.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
