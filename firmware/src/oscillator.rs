@@ -179,6 +179,17 @@ pub struct OscillatorConfig {
     pub max_half_period_s: f32,
 }
 
+/// How much later than the nominal touchdown (π left, 0 right) the 5-link robot's φ̄ starts
+/// under the adaptation of Section IV-B, rad.
+///
+/// With the stiff servo of the learning runs the adapted frequency has two attractors: a walk at
+/// ω̂ ≈ 7.3–7.8 rad/s with touchdowns ≈ 0.6 rad after the nominal phase, and a march on the spot
+/// at ω̂ ≈ 13–19 rad/s with touchdowns before it, where each early touchdown resets the phase
+/// forward and raises ω̂. φ̄ started at the nominal phase ends in the march for 20 of 20 learned
+/// policies; started 0.5–0.8 rad late it walks for 12–15 of them (docs/choices.md, "The
+/// learned 5-link robot with timing adaptation"). II-B's 3-link robot starts φ̄ 1.0 rad late.
+pub const FIVE_LINK_PHI_BAR_OFFSET_RAD: f32 = 0.6;
+
 impl OscillatorConfig {
     /// The 5-link robot while learning (Section IV-A): ω = 8.0 rad/s fixed, no phase resetting,
     /// φ = 0 at the right touchdown (φ̄ = π for the left leg, 0 for the right).
@@ -204,12 +215,15 @@ impl OscillatorConfig {
     /// Section IV-B gives φ̄ = 1.0 for the left leg and π + 1.0 for the right; that contradicts
     /// Section III's φ = 0 at the right touchdown (it would reset the phase to the middle of the
     /// right leg's swing pattern at its own touchdown) and reads like the 3-link values of II-B
-    /// with the legs swapped. This uses the values Section III and Table III imply: π for the
-    /// left leg, 0 for the right.
+    /// with the legs swapped. This keeps the legs of Section III and Table III (π for the left
+    /// leg, 0 for the right) and, like II-B's 3-link values, starts φ̄ later than the nominal
+    /// touchdown, by [`FIVE_LINK_PHI_BAR_OFFSET_RAD`].
     pub fn five_link_adaptive() -> Self {
+        let offset = FIVE_LINK_PHI_BAR_OFFSET_RAD;
         OscillatorConfig {
             adapt_frequency: true,
             reset_phase: true,
+            phi_bar_init_rad: [PI + offset, offset],
             ..Self::five_link_fixed()
         }
     }
@@ -1049,8 +1063,17 @@ mod tests {
 
     /// Runs touchdowns of alternating legs whose half periods are `mean_s · (1 + spread·u)`,
     /// u uniform in [−1, 1], for `duration_s` at 1 kHz, with both adaptations on.
+    // The adaptation about the nominal touchdown phases (φ̄ = π, 0), as the gaits these tests
+    // make are centred on them.
+    fn nominal_adaptive() -> OscillatorConfig {
+        OscillatorConfig {
+            phi_bar_init_rad: [PI, 0.0],
+            ..OscillatorConfig::five_link_adaptive()
+        }
+    }
+
     fn jittered_gait(mean_s: f32, spread: f32, duration_s: f32) -> JitteredRun {
-        let mut osc = Oscillator::new(OscillatorConfig::five_link_adaptive());
+        let mut osc = Oscillator::new(nominal_adaptive());
         let mut rng_state = 0x2545_f491_u32;
         let mut next_rand = move || {
             rng_state ^= rng_state << 13;
@@ -1136,18 +1159,21 @@ mod tests {
         let run = jittered_gait(PI / 8.0, 0.15, 60.0);
         let mut current: Option<(Leg, usize)> = None;
         let mut half_cycles = 0;
-        for event in run.events.iter().skip(2) {
+        for (i, event) in run.events.iter().enumerate().skip(2) {
             match *event {
                 Err(leg) => {
                     if let Some((stance, count)) = current {
-                        assert_eq!(count, 1, "half cycle on {stance:?} had {count} sections");
+                        assert_eq!(
+                            count, 1,
+                            "half cycle on {stance:?} had {count} sections at event {i}"
+                        );
                         half_cycles += 1;
                     }
                     current = Some((leg, 0));
                 }
                 Ok(section) => {
                     let (stance, count) = current.as_mut().unwrap();
-                    assert_eq!(section.stance_leg(), *stance);
+                    assert_eq!(section.stance_leg(), *stance, "event {i}");
                     *count += 1;
                 }
             }

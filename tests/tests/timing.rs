@@ -27,3 +27,41 @@ fn the_three_link_robot_with_timing_adaptation_walks_50_steps_on_4_degrees() {
         r.final_omega_rad_s
     );
 }
+
+#[test]
+// Section IV-B: a learned 5-link policy (the board's default, policy-1.fflp of the default
+// `learn` run) under the adaptation on 1° downhill. It walks, rather than marching on the spot,
+// only with φ̄ started later than the nominal touchdown (FIVE_LINK_PHI_BAR_OFFSET_RAD).
+fn the_learned_five_link_robot_with_timing_adaptation_walks_on_1_degree() {
+    use footfall_firmware::learner::Policy;
+    use footfall_firmware::params::{self, Target};
+    use footfall_sim::experiments::learn::LearnConfig;
+    use footfall_sim::experiments::timing::{MIN_ADVANCE_PER_STEP_M, walk_learned};
+
+    let blob = include_bytes!("../../firmware/boards/nucleo-f446re/policy/default.fflp");
+    let learn = LearnConfig::section_iv_a();
+    let mut policy = Box::new(Policy::new(learn.learner.state_grid).unwrap());
+    params::decode(blob, learn.fingerprint(), Target::Policy(&mut policy)).unwrap();
+    let run = walk_learned(&learn, &policy, 1f64.to_radians(), true, 60.0).unwrap();
+    let r = &run.result;
+    assert!(
+        r.fell_at_s.is_none() && r.steps >= 50,
+        "{} steps, {} at {:?} s",
+        r.steps,
+        r.outcome,
+        r.fell_at_s
+    );
+    assert!(
+        r.distance_m >= MIN_ADVANCE_PER_STEP_M * f64::from(r.steps),
+        "walks, not on the spot: {} m in {} steps",
+        r.distance_m,
+        r.steps
+    );
+    let period_s = r.mean_step_period_s.unwrap();
+    let settled = PI / period_s;
+    assert!(
+        (f64::from(r.final_omega_rad_s) - settled).abs() < 0.05 * settled,
+        "ω̂ {} rad/s against π/T = {settled} rad/s",
+        r.final_omega_rad_s
+    );
+}

@@ -31,6 +31,7 @@ use footfall_firmware::controller::{
 use footfall_firmware::learner::{FootPlacement, Policy, PolicyOnly};
 use footfall_firmware::oscillator::OscillatorConfig;
 use footfall_firmware::params::{self, Target};
+use footfall_hal::types::Leg;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
@@ -180,6 +181,8 @@ pub struct TimingRun {
     pub frames: Vec<FrameSample>,
     /// (t in s, ω̂ in rad/s) every [`FRAME_INTERVAL_TICKS`] ms.
     pub omega: Vec<(f64, f64)>,
+    /// The leg and the oscillator phase φ (rad) of every touchdown.
+    pub touchdown_phases_rad: Vec<(Leg, f32)>,
 }
 
 /// The 3-link controller of Section II-B: the sinusoid, fixed ω̂ = 10 rad/s or the adaptation,
@@ -259,10 +262,22 @@ pub fn walk_learned(
     adaptive: bool,
     max_duration_s: f64,
 ) -> Result<TimingRun, TrialError> {
+    let config = learned_controller(&learn.controller, adaptive);
+    walk_learned_with(learn, config, policy, slope_rad, max_duration_s)
+}
+
+/// The 5-link robot walking `policy` under `config` (for probing other oscillator settings).
+pub fn walk_learned_with(
+    learn: &LearnConfig,
+    config: ControllerConfig,
+    policy: &Policy,
+    slope_rad: f64,
+    max_duration_s: f64,
+) -> Result<TimingRun, TrialError> {
     walk(
         learn.model.clone(),
         slope_rad,
-        learned_controller(&learn.controller, adaptive),
+        config,
         PolicyOnly::new(policy, learn.learner.action_range_rad()),
         &learn.initial_step,
         max_duration_s,
@@ -326,10 +341,17 @@ fn walk<P: FootPlacement>(
         paper_walks: false,
         agrees_with_paper: false,
     };
+    let touchdown_phases_rad = record
+        .touchdowns
+        .iter()
+        .zip(&record.phase_at_touchdown_rad)
+        .map(|(&(_, leg), &phase)| (leg, phase))
+        .collect();
     Ok(TimingRun {
         result,
         frames,
         omega,
+        touchdown_phases_rad,
     })
 }
 

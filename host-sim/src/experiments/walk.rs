@@ -114,6 +114,9 @@ pub struct TrialRecord {
     pub sections: Vec<([f32; 2], f32)>,
     /// ω̂ at every touchdown, rad/s.
     pub omega_at_touchdown: Vec<f32>,
+    /// The oscillator's phase φ at every touchdown, rad in [0, 2π): after the reset of eq. (4)
+    /// when phase resetting is on, the phase the touchdown came at when it is off.
+    pub phase_at_touchdown_rad: Vec<f32>,
 }
 
 /// Per-tick observation for traces and plots.
@@ -148,6 +151,7 @@ pub fn run_trial<P: FootPlacement>(
         touchdowns: Vec::new(),
         sections: Vec::new(),
         omega_at_touchdown: Vec::new(),
+        phase_at_touchdown_rad: Vec::new(),
     };
     while robot.time_s() - t0 < max_duration_s {
         let sensors = read_sensors(robot)?;
@@ -159,6 +163,9 @@ pub fn run_trial<P: FootPlacement>(
                     record
                         .omega_at_touchdown
                         .push(controller.oscillator().omega_hat_rad_s());
+                    record
+                        .phase_at_touchdown_rad
+                        .push(controller.oscillator().phase_rad());
                 }
                 Event::Section { x, decision, .. } => {
                     record.sections.push((x, decision.theta_act_rad));
