@@ -16,75 +16,8 @@
 
 use footfall_hal::types::{Instant, Joint, Sensors};
 
-/// Why the gate latched torque-off. The numbers are stable: they go on the bus in heartbeats
-/// and into logs, so a number is never reused for another meaning.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-#[repr(u8)]
-pub enum FaultCode {
-    /// A reading was NaN or infinite.
-    NonFinite = 1,
-    /// A reading was outside what the sensor can physically report.
-    OutOfRange = 2,
-    /// A reading was older than the stale timeout.
-    Stale = 3,
-    /// A joint was beyond its mechanical limit.
-    JointLimit = 4,
-    /// The hip fell below the fall height.
-    Fall = 5,
-    /// The robot implementation returned an error (bus failure, device fault).
-    RobotError = 6,
-    /// An operator or a bus node asked for an emergency stop.
-    EmergencyStop = 7,
-}
-
-impl FaultCode {
-    /// The stable numeric code.
-    pub const fn code(self) -> u8 {
-        self as u8
-    }
-
-    /// The fault for a numeric code, if it is one.
-    pub const fn from_code(code: u8) -> Option<FaultCode> {
-        Some(match code {
-            1 => FaultCode::NonFinite,
-            2 => FaultCode::OutOfRange,
-            3 => FaultCode::Stale,
-            4 => FaultCode::JointLimit,
-            5 => FaultCode::Fall,
-            6 => FaultCode::RobotError,
-            7 => FaultCode::EmergencyStop,
-            _ => return None,
-        })
-    }
-
-    /// A short description.
-    pub const fn description(self) -> &'static str {
-        match self {
-            FaultCode::NonFinite => "a reading was NaN or infinite",
-            FaultCode::OutOfRange => "a reading was outside the sensor's range",
-            FaultCode::Stale => "a reading was stale",
-            FaultCode::JointLimit => "a joint was beyond its limit",
-            FaultCode::Fall => "the robot fell",
-            FaultCode::RobotError => "the robot reported an error",
-            FaultCode::EmergencyStop => "emergency stop",
-        }
-    }
-}
-
-/// The wire code of a fault: the same number, carried in heartbeats and e-stops.
-impl From<FaultCode> for footfall_hal::protocol::ErrorCode {
-    fn from(code: FaultCode) -> Self {
-        // The protocol reserves 1-7 for the gate's faults, one to one; a test pins the names.
-        footfall_hal::protocol::ErrorCode::from_code(code.code())
-            .unwrap_or(footfall_hal::protocol::ErrorCode::Internal)
-    }
-}
-
-impl core::fmt::Display for FaultCode {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.write_str(self.description())
-    }
-}
+/// Why the gate latched torque-off: defined with the wire protocol, whose codes 1–7 it is.
+pub use footfall_hal::protocol::FaultCode;
 
 /// Which reading caused a fault.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -408,41 +341,6 @@ mod tests {
             SafetyGate::new(SafetyConfig::default()).check(now, &s),
             Ok(())
         );
-    }
-
-    #[test]
-    fn fault_codes_round_trip_and_are_stable() {
-        for code in 0..=255u8 {
-            if let Some(f) = FaultCode::from_code(code) {
-                assert_eq!(f.code(), code);
-            }
-        }
-        assert_eq!(FaultCode::Stale.code(), 3);
-        assert_eq!(FaultCode::from_code(0), None);
-        assert_eq!(FaultCode::from_code(8), None);
-    }
-
-    #[test]
-    fn every_fault_has_the_wire_code_of_the_same_name() {
-        use footfall_hal::protocol::ErrorCode;
-        let pairs = [
-            (FaultCode::NonFinite, ErrorCode::NonFinite),
-            (FaultCode::OutOfRange, ErrorCode::OutOfRange),
-            (FaultCode::Stale, ErrorCode::Stale),
-            (FaultCode::JointLimit, ErrorCode::JointLimit),
-            (FaultCode::Fall, ErrorCode::Fall),
-            (FaultCode::RobotError, ErrorCode::RobotError),
-            (FaultCode::EmergencyStop, ErrorCode::EmergencyStop),
-        ];
-        for (fault, wire) in pairs {
-            assert_eq!(ErrorCode::from(fault), wire);
-        }
-        // And every gate code is one of them.
-        for code in 1..=255u8 {
-            if let Some(f) = FaultCode::from_code(code) {
-                assert!(pairs.iter().any(|(p, _)| *p == f));
-            }
-        }
     }
 
     #[test]

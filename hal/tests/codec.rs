@@ -7,7 +7,8 @@ use footfall_hal::protocol::segmented::{BlobKind, DataSegment, TransferStatus};
 use footfall_hal::protocol::signals::{Angle, HipX, HipZ, Torque, Velocity};
 use footfall_hal::protocol::{
     BoomFeedbackRepr, CommandRepr, DriveFeedbackRepr, EmergencyStopRepr, Error, ErrorCode,
-    HeartbeatRepr, JointCommand, Message, NodeState, RawFrame, SegmentRepr, TransferStatusRepr,
+    FaultCode, HeartbeatRepr, JointCommand, Message, NodeState, RawFrame, SegmentRepr,
+    TransferStatusRepr,
 };
 use footfall_hal::types::Joint;
 use proptest::prelude::*;
@@ -128,4 +129,25 @@ proptest! {
             Err(e) => prop_assert!(matches!(e, Error::OutOfRange { .. }), "{e}"),
         }
     }
+}
+
+#[test]
+fn the_gate_faults_are_the_wire_codes_1_to_7() {
+    // Every byte: a gate fault round-trips through its number, is the error code of the same
+    // number and description, and the error codes 1-7 are exactly the gate faults.
+    for byte in 0..=255u8 {
+        let fault = FaultCode::from_code(byte);
+        assert_eq!(fault.map(FaultCode::code), fault.map(|_| byte));
+        assert_eq!(ErrorCode::from_code(byte).and_then(ErrorCode::fault), fault);
+        assert_eq!(fault.is_some(), (1..=7).contains(&byte), "code {byte}");
+        if let Some(fault) = fault {
+            let wire = ErrorCode::from(fault);
+            assert_eq!(wire.code(), byte);
+            assert_eq!(wire.description(), fault.description());
+            assert!(FaultCode::ALL.contains(&fault));
+        }
+    }
+    assert_eq!(FaultCode::ALL.len(), 7);
+    assert_eq!(ErrorCode::None.fault(), None);
+    assert_eq!(ErrorCode::OverCurrent.fault(), None);
 }

@@ -719,9 +719,10 @@ impl<C: Can> Runner<C> {
                 Command::TorqueOff
             }
         };
-        let code = self.controller.fault().map_or(ErrorCode::None, |f| {
-            ErrorCode::from_code(f.code.code()).unwrap_or(ErrorCode::Internal)
-        });
+        let code = self
+            .controller
+            .fault()
+            .map_or(ErrorCode::None, |f| ErrorCode::from(f.code));
         self.robot.set_fault(code);
         self.send(&command);
     }

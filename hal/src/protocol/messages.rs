@@ -77,11 +77,99 @@ impl NodeState {
     }
 }
 
+/// Why the controller's safety gate latched torque-off: codes 1–7 of [`ErrorCode`]. The numbers
+/// are stable: they go on the bus in heartbeats and into logs, so a number is never reused for
+/// another meaning.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum FaultCode {
+    /// A reading was NaN or infinite.
+    NonFinite = 1,
+    /// A reading was outside what the sensor can physically report.
+    OutOfRange = 2,
+    /// A reading was older than the stale timeout.
+    Stale = 3,
+    /// A joint was beyond its mechanical limit.
+    JointLimit = 4,
+    /// The hip fell below the fall height.
+    Fall = 5,
+    /// The robot implementation returned an error (bus failure, device fault).
+    RobotError = 6,
+    /// An operator or a bus node asked for an emergency stop.
+    EmergencyStop = 7,
+}
+
+impl FaultCode {
+    /// Every gate fault.
+    pub const ALL: [FaultCode; 7] = [
+        FaultCode::NonFinite,
+        FaultCode::OutOfRange,
+        FaultCode::Stale,
+        FaultCode::JointLimit,
+        FaultCode::Fall,
+        FaultCode::RobotError,
+        FaultCode::EmergencyStop,
+    ];
+
+    /// The stable numeric code.
+    pub const fn code(self) -> u8 {
+        self as u8
+    }
+
+    /// The fault for a numeric code, if it is one.
+    pub const fn from_code(code: u8) -> Option<FaultCode> {
+        Some(match code {
+            1 => FaultCode::NonFinite,
+            2 => FaultCode::OutOfRange,
+            3 => FaultCode::Stale,
+            4 => FaultCode::JointLimit,
+            5 => FaultCode::Fall,
+            6 => FaultCode::RobotError,
+            7 => FaultCode::EmergencyStop,
+            _ => return None,
+        })
+    }
+
+    /// A short description.
+    pub const fn description(self) -> &'static str {
+        match self {
+            FaultCode::NonFinite => "a reading was NaN or infinite",
+            FaultCode::OutOfRange => "a reading was outside the sensor's range",
+            FaultCode::Stale => "a reading was stale",
+            FaultCode::JointLimit => "a joint was beyond its limit",
+            FaultCode::Fall => "the robot fell",
+            FaultCode::RobotError => "the robot reported an error",
+            FaultCode::EmergencyStop => "emergency stop",
+        }
+    }
+}
+
+impl core::fmt::Display for FaultCode {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.description())
+    }
+}
+
+/// The wire code of a gate fault: the same number.
+impl From<FaultCode> for ErrorCode {
+    fn from(fault: FaultCode) -> Self {
+        match fault {
+            FaultCode::NonFinite => ErrorCode::NonFinite,
+            FaultCode::OutOfRange => ErrorCode::OutOfRange,
+            FaultCode::Stale => ErrorCode::Stale,
+            FaultCode::JointLimit => ErrorCode::JointLimit,
+            FaultCode::Fall => ErrorCode::Fall,
+            FaultCode::RobotError => ErrorCode::RobotError,
+            FaultCode::EmergencyStop => ErrorCode::EmergencyStop,
+        }
+    }
+}
+
 /// A stable error code: in heartbeats, e-stops and logs. A number is never reused for another
 /// meaning.
 ///
-/// Codes 1–7 are the controller's safety-gate faults and carry the numbers of
-/// `footfall_firmware::safety::FaultCode` one to one (`ErrorCode::from_code(fault.code())`);
+/// Codes 1–7 are the controller's safety-gate faults, [`FaultCode`], one to one
+/// (`ErrorCode::from(fault)`, [`ErrorCode::fault`]);
 /// 8–15 are reserved for later gate faults; 16 and up are faults of a drive or the boom board.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 #[repr(u8)]
@@ -165,17 +253,34 @@ impl ErrorCode {
         self as u8
     }
 
+    /// The gate fault this code carries, if it is one (codes 1–7).
+    pub const fn fault(self) -> Option<FaultCode> {
+        Some(match self {
+            ErrorCode::NonFinite => FaultCode::NonFinite,
+            ErrorCode::OutOfRange => FaultCode::OutOfRange,
+            ErrorCode::Stale => FaultCode::Stale,
+            ErrorCode::JointLimit => FaultCode::JointLimit,
+            ErrorCode::Fall => FaultCode::Fall,
+            ErrorCode::RobotError => FaultCode::RobotError,
+            ErrorCode::EmergencyStop => FaultCode::EmergencyStop,
+            _ => return None,
+        })
+    }
+
     /// A short description.
     pub const fn description(self) -> &'static str {
         match self {
             ErrorCode::None => "no error",
-            ErrorCode::NonFinite => "a reading was NaN or infinite",
-            ErrorCode::OutOfRange => "a reading was outside the sensor's range",
-            ErrorCode::Stale => "a reading was stale",
-            ErrorCode::JointLimit => "a joint was beyond its limit",
-            ErrorCode::Fall => "the robot fell",
-            ErrorCode::RobotError => "the robot reported an error",
-            ErrorCode::EmergencyStop => "emergency stop",
+            ErrorCode::NonFinite
+            | ErrorCode::OutOfRange
+            | ErrorCode::Stale
+            | ErrorCode::JointLimit
+            | ErrorCode::Fall
+            | ErrorCode::RobotError
+            | ErrorCode::EmergencyStop => match self.fault() {
+                Some(fault) => fault.description(),
+                None => "internal error",
+            },
             ErrorCode::OverTemperature => "over-temperature",
             ErrorCode::OverCurrent => "over-current",
             ErrorCode::UnderVoltage => "under-voltage",

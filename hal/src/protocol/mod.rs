@@ -61,8 +61,8 @@ use embedded_can::{Id, StandardId};
 
 pub use ids::{MessageId, Node};
 pub use messages::{
-    BoomFeedbackRepr, CommandRepr, DriveFeedbackRepr, EmergencyStopRepr, ErrorCode, HeartbeatRepr,
-    JointCommand, NodeState,
+    BoomFeedbackRepr, CommandRepr, DriveFeedbackRepr, EmergencyStopRepr, ErrorCode, FaultCode,
+    HeartbeatRepr, JointCommand, NodeState,
 };
 pub use segmented::{SegmentRepr, TransferStatusRepr};
 
