@@ -649,6 +649,8 @@ impl FootPlacement for FixedPlacement {
     fn policy_mean(&self, _x: State) -> f32 {
         self.theta_act_rad
     }
+    // Nothing is learned.
+    fn work(&mut self) {}
 }
 
 #[cfg(test)]

@@ -216,8 +216,9 @@ pub trait FootPlacement {
     fn policy_mean(&self, x: State) -> f32;
 
     /// A control tick without a section: time for a bounded slice of deferred work (a
-    /// learner's updates); nothing by default.
-    fn work(&mut self) {}
+    /// learner's updates). Required, so that a wrapper cannot silently drop its inner
+    /// learner's work.
+    fn work(&mut self);
 }
 
 impl<T: FootPlacement + ?Sized> FootPlacement for &mut T {
@@ -525,6 +526,9 @@ impl<P: Borrow<Policy>> FootPlacement for PolicyOnly<P> {
         let (lo, hi) = self.action_range_rad;
         self.policy.borrow().predict(&x)[0].clamp(lo, hi)
     }
+
+    // Nothing is learned.
+    fn work(&mut self) {}
 }
 
 /// Evaluates a generic 2-vector, for callers holding arrays.

@@ -23,6 +23,7 @@ impl FootPlacement for Lin {
         let p = self.0;
         (p[0] + p[1] * x[0] * 10.0 + p[2] * x[1] + p[3] * x[0] * x[1] * 10.0).clamp(-0.7, 0.7)
     }
+    fn work(&mut self) {}
 }
 
 fn score(p: &[f32; 6], scale: f32, omega: f32) -> (u32, f64) {

@@ -25,6 +25,7 @@ impl FootPlacement for Constant {
     fn policy_mean(&self, _x: State) -> f32 {
         self.0
     }
+    fn work(&mut self) {}
 }
 
 fn env(k: &str, d: f32) -> f32 {

@@ -29,6 +29,7 @@ impl FootPlacement for Noisy {
     fn policy_mean(&self, _x: State) -> f32 {
         self.theta
     }
+    fn work(&mut self) {}
 }
 
 fn main() {

@@ -1222,6 +1222,12 @@ impl FootPlacement for Placement {
             Placement::Policy(p) => p.policy_mean(x),
         }
     }
+    fn work(&mut self) {
+        match self {
+            Placement::Fixed(p) => p.work(),
+            Placement::Policy(p) => p.work(),
+        }
+    }
 }
 
 struct FullDriver {

@@ -110,6 +110,7 @@ impl FootPlacement for ReplaceablePolicy {
     fn policy_mean(&self, x: State) -> f32 {
         self.run().policy_mean(x)
     }
+    fn work(&mut self) {}
 }
 
 /// Microseconds since boot from the DWT cycle counter, which wraps every 25.6 s at 168 MHz;
