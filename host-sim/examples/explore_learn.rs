@@ -70,8 +70,13 @@ fn main() {
             .take(6)
             .map(|(x, u)| format!("({:.2},{:.2})->{:.2}", x[0], x[1], u))
             .collect();
+        let probe = {
+            let m = c.placement().models();
+            let at = |d, dd| m.policy.predict(&footfall_firmware::learner::state(d, dd))[0];
+            format!("A(x0) {:.3} A(x1) {:.3}", at(0.043, -0.096), at(0.025, -0.36))
+        };
         println!(
-            "trial {trial:3} steps {:3} reward {:6.2} {:?} t {:.1} acts {}",
+            "trial {trial:3} steps {:3} reward {:6.2} {:?} t {:.1} {probe} acts {}",
             rec.steps,
             rec.total_reward,
             rec.outcome,
