@@ -33,8 +33,8 @@ use crate::protocol::ids::Node;
 use crate::protocol::schedule::{EMERGENCY_STOP_REPEAT_US, HEARTBEAT_PERIOD_US};
 use crate::protocol::segmented::{BlobKind, Reassembler, STATUS_MIN_INTERVAL_US};
 use crate::protocol::{
-    self, CommandRepr, EmergencyStopRepr, ErrorCode, HeartbeatRepr, Message, NodeState, RawFrame,
-    TransferStatusRepr,
+    self, CommandRepr, EmergencyStopRepr, ErrorCode, FaultCode, HeartbeatRepr, Message, NodeState,
+    RawFrame, TransferStatusRepr,
 };
 use crate::robot::{
     Boom, Error, ErrorKind, ErrorType, FootContacts, JointEncoders, JointMotors, Robot,
@@ -402,7 +402,7 @@ impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
             source: Node::Controller,
             // An e-stop always has a reason.
             reason: match reason {
-                ErrorCode::None => ErrorCode::EmergencyStop,
+                ErrorCode::None => ErrorCode::Gate(FaultCode::EmergencyStop),
                 r => r,
             },
         };
@@ -959,7 +959,7 @@ mod tests {
         tick(&mut robot, &mut nodes, 0);
         let stop = EmergencyStopRepr {
             source: Node::Tool,
-            reason: ErrorCode::EmergencyStop,
+            reason: ErrorCode::Gate(FaultCode::EmergencyStop),
         };
         robot.can_mut().push(Message::EmergencyStop(stop).emit());
         robot.poll(at_ms(1)).unwrap();
@@ -987,7 +987,9 @@ mod tests {
     fn the_controllers_own_emergency_stop_is_repeated_until_cleared() {
         let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
         robot.poll(at_ms(0)).unwrap();
-        robot.send_emergency_stop(ErrorCode::Fall).unwrap();
+        robot
+            .send_emergency_stop(ErrorCode::Gate(FaultCode::Fall))
+            .unwrap();
         let mut stops = Vec::new();
         for ms in 0..=350 {
             if ms == 250 {
@@ -996,7 +998,10 @@ mod tests {
             robot.poll(at_ms(ms)).unwrap();
             for m in robot.can_mut().wire() {
                 if let Message::EmergencyStop(e) = m {
-                    assert_eq!((e.source, e.reason), (Node::Controller, ErrorCode::Fall));
+                    assert_eq!(
+                        (e.source, e.reason),
+                        (Node::Controller, ErrorCode::Gate(FaultCode::Fall))
+                    );
                     stops.push(ms);
                 }
             }
@@ -1031,7 +1036,7 @@ mod tests {
                 robot.set_torques(&JointTorques::ZERO).unwrap();
             }
             if ms == 180 {
-                robot.set_fault(ErrorCode::Stale);
+                robot.set_fault(ErrorCode::Gate(FaultCode::Stale));
             }
             for m in robot.can_mut().wire() {
                 if let Message::Heartbeat { node, heartbeat } = m {
@@ -1051,7 +1056,7 @@ mod tests {
             [
                 (NodeState::Ready, ErrorCode::None, 0),
                 (NodeState::Ready, ErrorCode::None, 1),
-                (NodeState::Fault, ErrorCode::Stale, 2)
+                (NodeState::Fault, ErrorCode::Gate(FaultCode::Stale), 2)
             ]
         );
     }

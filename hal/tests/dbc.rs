@@ -241,7 +241,7 @@ fn value_tables_match_the_codec_enumerations() {
     };
     let codes: Vec<(i64, String)> = ErrorCode::ALL
         .iter()
-        .map(|c| (i64::from(c.code()), format!("{c:?}")))
+        .map(|c| (i64::from(c.code()), c.name().to_string()))
         .collect();
     for node in Node::ALL {
         let hb = MessageId::Heartbeat(node);

@@ -73,7 +73,11 @@ fn main() {
         let probe = {
             let m = c.placement().models();
             let at = |d, dd| m.policy.predict(&footfall_firmware::learner::state(d, dd))[0];
-            format!("A(x0) {:.3} A(x1) {:.3}", at(0.043, -0.096), at(0.025, -0.36))
+            format!(
+                "A(x0) {:.3} A(x1) {:.3}",
+                at(0.043, -0.096),
+                at(0.025, -0.36)
+            )
         };
         println!(
             "trial {trial:3} steps {:3} reward {:6.2} {:?} t {:.1} {probe} acts {}",

@@ -707,6 +707,7 @@ pub fn quantised_readings(
 mod tests {
     use super::*;
 
+    use footfall_hal::protocol::FaultCode;
     use footfall_hal::protocol::signals::Torque;
 
     use crate::experiments::walk::{InitialStep, ground_sim};
@@ -850,7 +851,7 @@ mod tests {
         assert!(node.is_torque_on());
         let stop = EmergencyStopRepr {
             source: Node::Tool,
-            reason: ErrorCode::EmergencyStop,
+            reason: ErrorCode::Gate(FaultCode::EmergencyStop),
         };
         bus.inject(Message::EmergencyStop(stop).emit().to_can().unwrap());
         controller.transmit(&command([1.0; 4])).unwrap();

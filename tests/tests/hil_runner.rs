@@ -25,7 +25,9 @@ use footfall_firmware::linux::runner::{Limits, RunReport, Runner, StopReason, Tr
 use footfall_hal::protocol::ids::Node;
 use footfall_hal::protocol::schedule::{LOAD_BUDGET, LoadMeter};
 use footfall_hal::protocol::segmented::{BlobKind, Sender, TransferStatus};
-use footfall_hal::protocol::{EmergencyStopRepr, ErrorCode, JointCommand, Message, RawFrame};
+use footfall_hal::protocol::{
+    EmergencyStopRepr, ErrorCode, FaultCode, JointCommand, Message, RawFrame,
+};
 use footfall_hal::socketcan::SocketBus;
 use footfall_hal::types::Joint;
 use footfall_sim::can_node::MemoryBus;
@@ -443,7 +445,7 @@ fn an_emergency_stop_frame_stops_torque_within_one_cycle() {
     let tool = CanSocket::open(vcan.name()).unwrap();
     let stop = EmergencyStopRepr {
         source: Node::Tool,
-        reason: ErrorCode::EmergencyStop,
+        reason: ErrorCode::Gate(FaultCode::EmergencyStop),
     };
     let (report, log) = walk_with_fault(vcan.name(), PATIENT, move |_, n| {
         if n == 0 {

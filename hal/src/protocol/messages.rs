@@ -77,7 +77,8 @@ impl NodeState {
     }
 }
 
-/// Why the controller's safety gate latched torque-off: codes 1–7 of [`ErrorCode`]. The numbers
+/// Why the controller's safety gate latched torque-off: codes 1–7 of [`ErrorCode`]
+/// ([`ErrorCode::Gate`]). The numbers
 /// are stable: they go on the bus in heartbeats and into logs, so a number is never reused for
 /// another meaning.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -130,6 +131,19 @@ impl FaultCode {
         })
     }
 
+    /// The name the DBC's value table gives this code.
+    pub const fn name(self) -> &'static str {
+        match self {
+            FaultCode::NonFinite => "NonFinite",
+            FaultCode::OutOfRange => "OutOfRange",
+            FaultCode::Stale => "Stale",
+            FaultCode::JointLimit => "JointLimit",
+            FaultCode::Fall => "Fall",
+            FaultCode::RobotError => "RobotError",
+            FaultCode::EmergencyStop => "EmergencyStop",
+        }
+    }
+
     /// A short description.
     pub const fn description(self) -> &'static str {
         match self {
@@ -153,90 +167,61 @@ impl core::fmt::Display for FaultCode {
 /// The wire code of a gate fault: the same number.
 impl From<FaultCode> for ErrorCode {
     fn from(fault: FaultCode) -> Self {
-        match fault {
-            FaultCode::NonFinite => ErrorCode::NonFinite,
-            FaultCode::OutOfRange => ErrorCode::OutOfRange,
-            FaultCode::Stale => ErrorCode::Stale,
-            FaultCode::JointLimit => ErrorCode::JointLimit,
-            FaultCode::Fall => ErrorCode::Fall,
-            FaultCode::RobotError => ErrorCode::RobotError,
-            FaultCode::EmergencyStop => ErrorCode::EmergencyStop,
-        }
+        ErrorCode::Gate(fault)
     }
 }
 
 /// A stable error code: in heartbeats, e-stops and logs. A number is never reused for another
 /// meaning.
 ///
-/// Codes 1–7 are the controller's safety-gate faults, [`FaultCode`], one to one
-/// (`ErrorCode::from(fault)`, [`ErrorCode::fault`]);
-/// 8–15 are reserved for later gate faults; 16 and up are faults of a drive or the boom board.
+/// Codes 1–7 are the controller's safety-gate faults, [`ErrorCode::Gate`] with a [`FaultCode`]
+/// of the same number; 8–15 are reserved for later gate faults; 16 and up are faults of a drive
+/// or the boom board.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-#[repr(u8)]
 pub enum ErrorCode {
-    /// No error.
-    None = 0,
-    /// Gate: a reading was NaN or infinite.
-    NonFinite = 1,
-    /// Gate: a reading was outside what the sensor can report.
-    OutOfRange = 2,
-    /// Gate: a reading was older than the stale timeout (a node stopped answering).
-    Stale = 3,
-    /// Gate: a joint was beyond its mechanical limit.
-    JointLimit = 4,
-    /// Gate: the hip fell below the fall height.
-    Fall = 5,
-    /// Gate: the robot implementation returned an error.
-    RobotError = 6,
-    /// An operator or a node asked for an emergency stop.
-    EmergencyStop = 7,
-    /// Node: a motor or its power stage is too hot.
-    OverTemperature = 16,
-    /// Node: the motor current exceeded its limit.
-    OverCurrent = 17,
-    /// Node: the supply voltage is too low.
-    UnderVoltage = 18,
-    /// Node: a joint encoder, the boom encoders or a foot switch failed its self-check.
-    SensorFault = 19,
-    /// Node: a drive received no `COMMAND` within its watchdog time and removed torque.
-    CommandTimeout = 20,
-    /// Node: the CAN controller went bus-off or error-passive.
-    BusError = 21,
-    /// Node: an internal error (watchdog reset, failed self-test).
-    Internal = 22,
+    /// No error (0).
+    None,
+    /// Gate (1–7): the controller's safety gate latched torque-off.
+    Gate(FaultCode),
+    /// Node (16): a motor or its power stage is too hot.
+    OverTemperature,
+    /// Node (17): the motor current exceeded its limit.
+    OverCurrent,
+    /// Node (18): the supply voltage is too low.
+    UnderVoltage,
+    /// Node (19): a joint encoder, the boom encoders or a foot switch failed its self-check.
+    SensorFault,
+    /// Node (20): a drive received no `COMMAND` within its watchdog time and removed torque.
+    CommandTimeout,
+    /// Node (21): the CAN controller went bus-off or error-passive.
+    BusError,
+    /// Node (22): an internal error (watchdog reset, failed self-test).
+    Internal,
 }
 
 impl ErrorCode {
-    /// Every code.
-    pub const ALL: [ErrorCode; 15] = [
-        ErrorCode::None,
-        ErrorCode::NonFinite,
-        ErrorCode::OutOfRange,
-        ErrorCode::Stale,
-        ErrorCode::JointLimit,
-        ErrorCode::Fall,
-        ErrorCode::RobotError,
-        ErrorCode::EmergencyStop,
-        ErrorCode::OverTemperature,
-        ErrorCode::OverCurrent,
-        ErrorCode::UnderVoltage,
-        ErrorCode::SensorFault,
-        ErrorCode::CommandTimeout,
-        ErrorCode::BusError,
-        ErrorCode::Internal,
-    ];
+    /// Every code, in the order of their numbers.
+    pub const ALL: [ErrorCode; 15] = {
+        let mut all = [ErrorCode::None; 15];
+        let (mut n, mut code) = (0, 0u8);
+        loop {
+            if let Some(c) = ErrorCode::from_code(code) {
+                all[n] = c;
+                n += 1;
+            }
+            if code == u8::MAX {
+                break;
+            }
+            code += 1;
+        }
+        assert!(n == all.len(), "ALL must list every code");
+        all
+    };
 
     /// The code with number `code`, if it is one.
     pub const fn from_code(code: u8) -> Option<ErrorCode> {
         Some(match code {
             0 => ErrorCode::None,
-            1 => ErrorCode::NonFinite,
-            2 => ErrorCode::OutOfRange,
-            3 => ErrorCode::Stale,
-            4 => ErrorCode::JointLimit,
-            5 => ErrorCode::Fall,
-            6 => ErrorCode::RobotError,
-            7 => ErrorCode::EmergencyStop,
             16 => ErrorCode::OverTemperature,
             17 => ErrorCode::OverCurrent,
             18 => ErrorCode::UnderVoltage,
@@ -244,43 +229,56 @@ impl ErrorCode {
             20 => ErrorCode::CommandTimeout,
             21 => ErrorCode::BusError,
             22 => ErrorCode::Internal,
-            _ => return None,
+            _ => match FaultCode::from_code(code) {
+                Some(fault) => ErrorCode::Gate(fault),
+                None => return None,
+            },
         })
     }
 
     /// The number.
     pub const fn code(self) -> u8 {
-        self as u8
+        match self {
+            ErrorCode::None => 0,
+            ErrorCode::Gate(fault) => fault.code(),
+            ErrorCode::OverTemperature => 16,
+            ErrorCode::OverCurrent => 17,
+            ErrorCode::UnderVoltage => 18,
+            ErrorCode::SensorFault => 19,
+            ErrorCode::CommandTimeout => 20,
+            ErrorCode::BusError => 21,
+            ErrorCode::Internal => 22,
+        }
     }
 
     /// The gate fault this code carries, if it is one (codes 1–7).
     pub const fn fault(self) -> Option<FaultCode> {
-        Some(match self {
-            ErrorCode::NonFinite => FaultCode::NonFinite,
-            ErrorCode::OutOfRange => FaultCode::OutOfRange,
-            ErrorCode::Stale => FaultCode::Stale,
-            ErrorCode::JointLimit => FaultCode::JointLimit,
-            ErrorCode::Fall => FaultCode::Fall,
-            ErrorCode::RobotError => FaultCode::RobotError,
-            ErrorCode::EmergencyStop => FaultCode::EmergencyStop,
-            _ => return None,
-        })
+        match self {
+            ErrorCode::Gate(fault) => Some(fault),
+            _ => None,
+        }
+    }
+
+    /// The name the DBC's value table gives this code (`Fall`, `OverCurrent`, …).
+    pub const fn name(self) -> &'static str {
+        match self {
+            ErrorCode::None => "None",
+            ErrorCode::Gate(fault) => fault.name(),
+            ErrorCode::OverTemperature => "OverTemperature",
+            ErrorCode::OverCurrent => "OverCurrent",
+            ErrorCode::UnderVoltage => "UnderVoltage",
+            ErrorCode::SensorFault => "SensorFault",
+            ErrorCode::CommandTimeout => "CommandTimeout",
+            ErrorCode::BusError => "BusError",
+            ErrorCode::Internal => "Internal",
+        }
     }
 
     /// A short description.
     pub const fn description(self) -> &'static str {
         match self {
             ErrorCode::None => "no error",
-            ErrorCode::NonFinite
-            | ErrorCode::OutOfRange
-            | ErrorCode::Stale
-            | ErrorCode::JointLimit
-            | ErrorCode::Fall
-            | ErrorCode::RobotError
-            | ErrorCode::EmergencyStop => match self.fault() {
-                Some(fault) => fault.description(),
-                None => "internal error",
-            },
+            ErrorCode::Gate(fault) => fault.description(),
             ErrorCode::OverTemperature => "over-temperature",
             ErrorCode::OverCurrent => "over-current",
             ErrorCode::UnderVoltage => "under-voltage",
@@ -1032,7 +1030,7 @@ mod tests {
         // From the tool (7), reason EmergencyStop (7).
         let msg = Message::EmergencyStop(EmergencyStopRepr {
             source: Node::Tool,
-            reason: ErrorCode::EmergencyStop,
+            reason: ErrorCode::Gate(FaultCode::EmergencyStop),
         });
         assert_eq!(Message::parse(&frame(0x000, &[7, 7])), Ok(msg));
         assert_eq!(msg.emit(), frame(0x000, &[7, 7]));
@@ -1046,19 +1044,18 @@ mod tests {
         for code in ErrorCode::ALL {
             assert_eq!(ErrorCode::from_code(code.code()), Some(code));
         }
-        // The numbers the firmware's FaultCode uses (firmware/src/safety.rs), which hal may not
-        // import: fixed here so that a renumbering on either side fails a test.
+        // The gate's numbers, fixed here so that a renumbering fails a test.
         let gate = [
-            (ErrorCode::NonFinite, 1),
-            (ErrorCode::OutOfRange, 2),
-            (ErrorCode::Stale, 3),
-            (ErrorCode::JointLimit, 4),
-            (ErrorCode::Fall, 5),
-            (ErrorCode::RobotError, 6),
-            (ErrorCode::EmergencyStop, 7),
+            (FaultCode::NonFinite, 1),
+            (FaultCode::OutOfRange, 2),
+            (FaultCode::Stale, 3),
+            (FaultCode::JointLimit, 4),
+            (FaultCode::Fall, 5),
+            (FaultCode::RobotError, 6),
+            (FaultCode::EmergencyStop, 7),
         ];
-        for (code, number) in gate {
-            assert_eq!(code.code(), number);
+        for (fault, number) in gate {
+            assert_eq!(ErrorCode::Gate(fault).code(), number);
         }
         assert_eq!(
             (0..=255u8)
