@@ -3,7 +3,7 @@
 
 use std::f64::consts::PI;
 
-use footfall_sim::experiments::timing::walk_three_link;
+use footfall_sim::experiments::timing::{TimingResult, walk_three_link};
 
 #[test]
 // With the servo gains × 5 (docs/choices.md); at the paper's k = 5 the robot falls in 5 s.
@@ -18,14 +18,7 @@ fn the_three_link_robot_with_timing_adaptation_walks_50_steps_on_4_degrees() {
         r.fell_at_s
     );
     assert!(r.distance_m > 0.0, "walks downhill: {} m", r.distance_m);
-    // Eqs. (1)-(2) settle at ω̂ = π/T for the step (half) period T the robot walks with.
-    let period_s = r.mean_step_period_s.unwrap();
-    let settled = PI / period_s;
-    assert!(
-        (f64::from(r.final_omega_rad_s) - settled).abs() < 0.05 * settled,
-        "ω̂ {} rad/s against π/T = {settled} rad/s",
-        r.final_omega_rad_s
-    );
+    assert_frequency_settled(r);
 }
 
 #[test]
@@ -57,6 +50,11 @@ fn the_learned_five_link_robot_with_timing_adaptation_walks_on_1_degree() {
         r.distance_m,
         r.steps
     );
+    assert_frequency_settled(r);
+}
+
+// Eqs. (1)-(2) settle at ω̂ = π/T for the step (half) period T the robot walks with.
+fn assert_frequency_settled(r: &TimingResult) {
     let period_s = r.mean_step_period_s.unwrap();
     let settled = PI / period_s;
     assert!(
