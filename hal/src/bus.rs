@@ -28,6 +28,7 @@
 use core::fmt;
 
 use embedded_can::nb::Can;
+use embedded_can::{Frame, Id};
 
 use crate::protocol::ids::Node;
 use crate::protocol::schedule::{EMERGENCY_STOP_REPEAT_US, HEARTBEAT_PERIOD_US};
@@ -587,6 +588,62 @@ impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> Robot for BusRobot<C, B> {
     }
 }
 
+/// A classic CAN frame held in memory: any identifier, up to 8 data bytes, data or remote. For
+/// in-memory buses and tests (host-sim's `MemoryBus`); real buses have their own frame type.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MemoryFrame {
+    id: Id,
+    len: u8,
+    data: [u8; 8],
+    remote: bool,
+}
+
+impl Frame for MemoryFrame {
+    fn new(id: impl Into<Id>, data: &[u8]) -> Option<Self> {
+        let mut frame = MemoryFrame {
+            id: id.into(),
+            len: u8::try_from(data.len()).ok().filter(|&n| n <= 8)?,
+            data: [0; 8],
+            remote: false,
+        };
+        frame.data[..data.len()].copy_from_slice(data);
+        Some(frame)
+    }
+
+    fn new_remote(id: impl Into<Id>, dlc: usize) -> Option<Self> {
+        Some(MemoryFrame {
+            id: id.into(),
+            len: u8::try_from(dlc).ok().filter(|&n| n <= 8)?,
+            data: [0; 8],
+            remote: true,
+        })
+    }
+
+    fn is_extended(&self) -> bool {
+        matches!(self.id, Id::Extended(_))
+    }
+
+    fn is_remote_frame(&self) -> bool {
+        self.remote
+    }
+
+    fn id(&self) -> Id {
+        self.id
+    }
+
+    fn dlc(&self) -> usize {
+        usize::from(self.len)
+    }
+
+    fn data(&self) -> &[u8] {
+        if self.remote {
+            &[]
+        } else {
+            &self.data[..usize::from(self.len)]
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     extern crate std;
@@ -600,46 +657,6 @@ mod tests {
     use crate::protocol::segmented::{SEGMENT_PERIOD_US, Sender, TransferStatus};
     use crate::protocol::{BoomFeedbackRepr, DriveFeedbackRepr, JointCommand};
     use crate::robot::read_sensors;
-
-    /// A frame of the in-memory bus.
-    #[derive(Debug, Clone, PartialEq)]
-    struct TestFrame {
-        id: Id,
-        data: Vec<u8>,
-        remote: bool,
-    }
-
-    impl Frame for TestFrame {
-        fn new(id: impl Into<Id>, data: &[u8]) -> Option<Self> {
-            (data.len() <= 8).then(|| TestFrame {
-                id: id.into(),
-                data: data.to_vec(),
-                remote: false,
-            })
-        }
-        fn new_remote(id: impl Into<Id>, dlc: usize) -> Option<Self> {
-            (dlc <= 8).then(|| TestFrame {
-                id: id.into(),
-                data: std::vec![0; dlc],
-                remote: true,
-            })
-        }
-        fn is_extended(&self) -> bool {
-            matches!(self.id, Id::Extended(_))
-        }
-        fn is_remote_frame(&self) -> bool {
-            self.remote
-        }
-        fn id(&self) -> Id {
-            self.id
-        }
-        fn dlc(&self) -> usize {
-            self.data.len()
-        }
-        fn data(&self) -> &[u8] {
-            &self.data
-        }
-    }
 
     #[derive(Debug, Clone, Copy, PartialEq)]
     struct TestError;
@@ -655,10 +672,10 @@ mod tests {
     /// transmit mailboxes (frames not yet on the wire); `wire()` puts them on the wire.
     #[derive(Debug, Default)]
     struct Loopback {
-        inbox: VecDeque<Result<TestFrame, TestError>>,
-        mailboxes: Vec<TestFrame>,
+        inbox: VecDeque<Result<MemoryFrame, TestError>>,
+        mailboxes: Vec<MemoryFrame>,
         capacity: usize,
-        sent: Vec<TestFrame>,
+        sent: Vec<MemoryFrame>,
     }
 
     impl Loopback {
@@ -675,7 +692,7 @@ mod tests {
 
         /// Moves the mailboxes onto the wire and returns what went out, decoded.
         fn wire(&mut self) -> Vec<Message> {
-            let out: Vec<TestFrame> = self.mailboxes.drain(..).collect();
+            let out: Vec<MemoryFrame> = self.mailboxes.drain(..).collect();
             self.sent.extend(out.iter().cloned());
             out.iter()
                 .map(|f| Message::parse(&RawFrame::from_can(f).unwrap()).unwrap())
@@ -684,12 +701,12 @@ mod tests {
     }
 
     impl Can for Loopback {
-        type Frame = TestFrame;
+        type Frame = MemoryFrame;
         type Error = TestError;
 
-        fn transmit(&mut self, frame: &TestFrame) -> nb::Result<Option<TestFrame>, TestError> {
+        fn transmit(&mut self, frame: &MemoryFrame) -> nb::Result<Option<MemoryFrame>, TestError> {
             if self.mailboxes.len() < self.capacity {
-                self.mailboxes.push(frame.clone());
+                self.mailboxes.push(*frame);
                 return Ok(None);
             }
             // Full: replace the lowest-priority pending frame if the new one outranks it.
@@ -701,16 +718,13 @@ mod tests {
                 .max_by_key(|&(_, id)| id)
                 .ok_or(nb::Error::WouldBlock)?;
             if raw_id(frame) < worst_id {
-                Ok(Some(core::mem::replace(
-                    &mut self.mailboxes[worst],
-                    frame.clone(),
-                )))
+                Ok(Some(core::mem::replace(&mut self.mailboxes[worst], *frame)))
             } else {
                 Err(nb::Error::WouldBlock)
             }
         }
 
-        fn receive(&mut self) -> nb::Result<TestFrame, TestError> {
+        fn receive(&mut self) -> nb::Result<MemoryFrame, TestError> {
             match self.inbox.pop_front() {
                 Some(Ok(f)) => Ok(f),
                 Some(Err(e)) => Err(nb::Error::Other(e)),
@@ -863,12 +877,12 @@ mod tests {
         bus.push(RawFrame::from_parts(0x123, &[1, 2, 3]).unwrap());
         bus.push(RawFrame::from_parts(0x020, &[0, 0, 0]).unwrap());
         bus.push(RawFrame::from_parts(0x021, &[0xFF, 0x7F, 0, 0]).unwrap());
-        bus.inbox.push_back(Ok(TestFrame::new(
+        bus.inbox.push_back(Ok(MemoryFrame::new(
             ExtendedId::new(0x020).unwrap(),
             &[0, 0, 0, 0],
         )
         .unwrap()));
-        bus.inbox.push_back(Ok(TestFrame::new_remote(
+        bus.inbox.push_back(Ok(MemoryFrame::new_remote(
             StandardId::new(0x020).unwrap(),
             4,
         )

@@ -37,9 +37,10 @@ use std::collections::VecDeque;
 use std::fmt;
 use std::sync::{Arc, Mutex};
 
+pub use footfall_hal::bus::MemoryFrame;
 use footfall_hal::bus::switch_drive;
+use footfall_hal::embedded_can;
 use footfall_hal::embedded_can::nb::Can;
-use footfall_hal::embedded_can::{self, Frame, Id};
 use footfall_hal::protocol::ids::Node;
 use footfall_hal::protocol::schedule::{CYCLE_PERIOD_US, HEARTBEAT_PERIOD_US};
 use footfall_hal::protocol::{
@@ -530,61 +531,6 @@ pub fn serve<C: Can>(
     Ok(report)
 }
 
-/// A frame of the [`MemoryBus`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct MemoryFrame {
-    id: Id,
-    len: u8,
-    data: [u8; 8],
-    remote: bool,
-}
-
-impl Frame for MemoryFrame {
-    fn new(id: impl Into<Id>, data: &[u8]) -> Option<Self> {
-        let mut frame = MemoryFrame {
-            id: id.into(),
-            len: u8::try_from(data.len()).ok().filter(|&n| n <= 8)?,
-            data: [0; 8],
-            remote: false,
-        };
-        frame.data[..data.len()].copy_from_slice(data);
-        Some(frame)
-    }
-
-    fn new_remote(id: impl Into<Id>, dlc: usize) -> Option<Self> {
-        Some(MemoryFrame {
-            id: id.into(),
-            len: u8::try_from(dlc).ok().filter(|&n| n <= 8)?,
-            data: [0; 8],
-            remote: true,
-        })
-    }
-
-    fn is_extended(&self) -> bool {
-        matches!(self.id, Id::Extended(_))
-    }
-
-    fn is_remote_frame(&self) -> bool {
-        self.remote
-    }
-
-    fn id(&self) -> Id {
-        self.id
-    }
-
-    fn dlc(&self) -> usize {
-        usize::from(self.len)
-    }
-
-    fn data(&self) -> &[u8] {
-        if self.remote {
-            &[]
-        } else {
-            &self.data[..usize::from(self.len)]
-        }
-    }
-}
-
 /// An error of the [`MemoryBus`]: a thread holding it panicked.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct MemoryBusPoisoned;
@@ -707,6 +653,7 @@ pub fn quantised_readings(
 mod tests {
     use super::*;
 
+    use footfall_hal::embedded_can::Frame as _;
     use footfall_hal::protocol::FaultCode;
     use footfall_hal::protocol::signals::Torque;
 
