@@ -20,6 +20,7 @@ use footfall_firmware::learner::{FootPlacement, Models};
 use footfall_hal::bus::{BusConfig, BusRobot, switch_drive};
 use footfall_hal::protocol::{BoomFeedbackRepr, DriveFeedbackRepr, Message};
 use footfall_hal::robot::{apply, read_sensors};
+use footfall_hal::types::Sensors;
 use footfall_qemu::memory_can::{Frame, MemoryCan};
 use footfall_qemu::replay::{self, Log};
 
@@ -31,6 +32,25 @@ static mut MODELS: Models = unsafe { core::mem::zeroed() };
 // One letter per tick; the fixture has at most this many ticks.
 const MAX_TICKS: usize = 4096;
 
+// Starts a trial and calls `tick` for each of the log's sensor snapshots, storing the kind of
+// tick it returns (one letter, `replay::tick_kind`); returns how many ticks ran.
+fn replay_log<P: FootPlacement>(
+    log: &Log<'_>,
+    controller: &mut Controller<P>,
+    kinds: &mut [u8],
+    mut tick: impl FnMut(&mut Controller<P>, &Sensors) -> u8,
+) -> usize {
+    let _ = controller.start_trial(log.start);
+    let n = log.len().min(kinds.len());
+    for (i, kind) in kinds.iter_mut().enumerate().take(n) {
+        let Some(sensors) = log.sensors(i) else {
+            break;
+        };
+        *kind = tick(controller, &sensors);
+    }
+    n
+}
+
 // Not inlined: its frame (with the tick inlined into it) lies below the painted stack pointer.
 #[inline(never)]
 fn run<P: FootPlacement>(
@@ -39,28 +59,22 @@ fn run<P: FootPlacement>(
     kinds: &mut [u8],
     learning: impl Fn(&P) -> bool,
 ) -> usize {
-    let _ = controller.start_trial(log.start);
-    let n = log.len().min(kinds.len());
-    for (i, kind) in kinds.iter_mut().enumerate().take(n) {
-        let Some(sensors) = log.sensors(i) else {
-            break;
-        };
+    replay_log(log, controller, kinds, |controller, sensors| {
         // Updates still under way when a tick starts: it does a slice of them (`W`).
         let busy = learning(controller.placement());
         footfall_marker(1);
-        let out = controller.tick(sensors.now, &sensors);
+        let out = controller.tick(sensors.now, sensors);
         footfall_marker(2);
-        *kind = match replay::tick_kind(&out) {
+        match replay::tick_kind(&out) {
             b'-' if busy => b'W',
             k => k,
-        };
-    }
-    n
+        }
+    })
 }
 
 // The frames the drives and the boom board send for `sensors` (values the wire cannot carry are
 // left out: that reading goes stale).
-fn feed(can: &mut MemoryCan, sensors: &footfall_hal::types::Sensors) {
+fn feed(can: &mut MemoryCan, sensors: &Sensors) {
     let topology = sensors.topology;
     for &joint in topology.joints() {
         let leg = joint.leg();
@@ -88,16 +102,11 @@ fn run_board<P: FootPlacement>(
     controller: &mut Controller<P>,
     kinds: &mut [u8],
 ) -> usize {
-    let _ = controller.start_trial(log.start);
-    let n = log.len().min(kinds.len());
-    for (i, kind) in kinds.iter_mut().enumerate().take(n) {
-        let Some(sensors) = log.sensors(i) else {
-            break;
-        };
-        feed(bus.can_mut(), &sensors);
+    replay_log(log, controller, kinds, |controller, sensors| {
+        feed(bus.can_mut(), sensors);
         footfall_marker(1);
         let _ = bus.poll(sensors.now);
-        *kind = match read_sensors(bus) {
+        let kind = match read_sensors(bus) {
             Ok(read) => {
                 let out = controller.tick(sensors.now, &read);
                 let _ = apply(bus, &out.command);
@@ -106,8 +115,8 @@ fn run_board<P: FootPlacement>(
             Err(_) => b'x',
         };
         footfall_marker(2);
-    }
-    n
+        kind
+    })
 }
 
 #[entry]
