@@ -5,7 +5,8 @@
 //!
 //! Environment: `KOMEGA`, `KPHI` (adaptation gains; the paper's 0.3), `PHIL`, `PHIR` (initial φ̄
 //! of the left and right legs, rad), `FIXED` (no adaptation), `DURATION` (s, 60), `TRACE` (ω̂ at
-//! every touchdown).
+//! every touchdown), `KC`, `DC`, `MU` (contact stiffness N/m, dissipation s/m, friction).
+use footfall_sim::contact::ContactParams;
 use footfall_sim::experiments::learn::LearnConfig;
 use footfall_sim::experiments::timing::{learned_controller, load_policy, walk_learned_with};
 
@@ -31,8 +32,23 @@ fn main() {
             env("PHIR", osc.phi_bar_init_rad[1]),
         ];
         let duration = f64::from(env("DURATION", 60.0));
-        let run =
-            walk_learned_with(&learn, config, &policy, slope_deg.to_radians(), duration).unwrap();
+        let d = ContactParams::default();
+        let contact = ContactParams {
+            stiffness_n_per_m: f64::from(env("KC", d.stiffness_n_per_m as f32)),
+            dissipation_s_per_m: f64::from(env("DC", d.dissipation_s_per_m as f32)),
+            friction_coefficient: f64::from(env("MU", d.friction_coefficient as f32)),
+            ..d
+        };
+        let contact = (contact != d).then_some(contact);
+        let run = walk_learned_with(
+            &learn,
+            config,
+            &policy,
+            slope_deg.to_radians(),
+            contact,
+            duration,
+        )
+        .unwrap();
         let r = &run.result;
         println!(
             "{slope_deg:4.1}° steps {:4} {:>8} {:6.1} s ω̂ {:5.2} rad/s {:6.2} m, step {:.3} s",

@@ -40,6 +40,7 @@ use super::learn::{
 };
 use super::plots::{self, TimePlot};
 use super::walk::{InitialStep, TrialError, ground_sim, run_trial};
+use crate::contact::ContactParams;
 use crate::model::RobotModel;
 use crate::robot::SimRobot;
 
@@ -263,20 +264,23 @@ pub fn walk_learned(
     max_duration_s: f64,
 ) -> Result<TimingRun, TrialError> {
     let config = learned_controller(&learn.controller, adaptive);
-    walk_learned_with(learn, config, policy, slope_rad, max_duration_s)
+    walk_learned_with(learn, config, policy, slope_rad, None, max_duration_s)
 }
 
-/// The 5-link robot walking `policy` under `config` (for probing other oscillator settings).
+/// The 5-link robot walking `policy` under `config`, on the default ground or one of `contact`
+/// (for probing other oscillator settings and contact parameters).
 pub fn walk_learned_with(
     learn: &LearnConfig,
     config: ControllerConfig,
     policy: &Policy,
     slope_rad: f64,
+    contact: Option<ContactParams>,
     max_duration_s: f64,
 ) -> Result<TimingRun, TrialError> {
-    walk(
+    walk_on(
         learn.model.clone(),
         slope_rad,
+        contact,
         config,
         PolicyOnly::new(policy, learn.learner.action_range_rad()),
         &learn.initial_step,
@@ -292,8 +296,37 @@ fn walk<P: FootPlacement>(
     start: &InitialStep,
     max_duration_s: f64,
 ) -> Result<TimingRun, TrialError> {
+    walk_on(
+        model,
+        slope_rad,
+        None,
+        config,
+        placement,
+        start,
+        max_duration_s,
+    )
+}
+
+#[allow(clippy::too_many_arguments)]
+fn walk_on<P: FootPlacement>(
+    model: RobotModel,
+    slope_rad: f64,
+    contact: Option<ContactParams>,
+    config: ControllerConfig,
+    placement: P,
+    start: &InitialStep,
+    max_duration_s: f64,
+) -> Result<TimingRun, TrialError> {
     let initial = start.state(&model, slope_rad);
-    let mut robot = SimRobot::new(ground_sim(model, slope_rad, initial))?;
+    let mut sim = ground_sim(model, slope_rad, initial);
+    if let Some(contact) = contact {
+        // A stiffer contact is integrated with proportionally shorter sub-steps: ω h of the
+        // foot's contact spring stays that of the default ground.
+        let stiffer = contact.stiffness_n_per_m / sim.world.contact.stiffness_n_per_m;
+        sim.world.substeps = (sim.world.substeps as f64 * stiffer.sqrt()).ceil().max(1.0) as u32;
+        sim.world.contact = contact;
+    }
+    let mut robot = SimRobot::new(sim)?;
     let x0_m = robot.world().state().q[0];
     let mut controller = Controller::new(config, placement);
     let sample = FrameSample::of;
