@@ -85,6 +85,10 @@ fn a_saved_policy_loads_and_walks_50_steps_without_exploration() {
         outline(result)
     );
     assert!(record.steps >= 50);
+    // What summary.json reports of the same policy, walked from the models in memory, is what
+    // the blob walks.
+    let check = &result.policy_check;
+    assert_eq!((check.steps, check.walks), (record.steps, true));
 }
 
 #[test]

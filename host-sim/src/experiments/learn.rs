@@ -412,6 +412,42 @@ pub struct SeedResult {
     pub frames: Vec<TrialFrames>,
     /// Wall time spent learning, s (over all resumed runs).
     pub wall_s: f64,
+    /// The learned policy walked once more without exploration after the last trial.
+    pub policy_check: PolicyCheck,
+}
+
+/// The learned policy A(x) walked without exploration or learning from the initial step, up to
+/// the trial's step limit: what a board flashed with `policy-<seed>.fflp` would do.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PolicyCheck {
+    /// Steps taken.
+    pub steps: u32,
+    /// It reached the step limit without a fall.
+    pub walks: bool,
+    /// How far the hip moved forward, m.
+    pub distance_m: f64,
+}
+
+impl PolicyCheck {
+    /// Walks `models`' policy as [`PolicyCheck`] says.
+    pub fn of(config: &LearnConfig, models: &Models) -> Result<Self, LearnError> {
+        let placement = PolicyOnly::new(&models.policy, config.learner.action_range_rad());
+        let (record, _, _) = walk::walk_once(
+            config.model.clone(),
+            config.slope_rad,
+            config.controller,
+            placement,
+            &config.initial_step,
+            config.max_trial_duration_s,
+        )
+        .map_err(|source| LearnError::Trial { trial: 0, source })?;
+        Ok(PolicyCheck {
+            steps: record.steps,
+            walks: record.outcome == Some(Outcome::Success),
+            // Whole millimetres: the JSON round trip of a short decimal is exact.
+            distance_m: (record.distance_m * 1000.0).round() / 1000.0,
+        })
+    }
 }
 
 impl SeedResult {
@@ -710,13 +746,14 @@ impl SeedRun {
     }
 
     /// What was learned.
-    pub fn into_result(self) -> SeedResult {
+    pub fn into_result(self) -> Result<SeedResult, LearnError> {
+        let policy_check = PolicyCheck::of(&self.config, self.models())?;
         let oscillator = self.controller.oscillator().state();
         let first_success = first_success(&self.trials);
         let acquisition = acquisition_trial(&self.trials, ACQUISITION_RUN);
         // The models leave the learner by cloning its 800 KB once: the learner owns its box.
         let models = Box::new(self.controller.placement().models().clone());
-        SeedResult {
+        Ok(SeedResult {
             seed: self.seed,
             trials: self.trials,
             first_success,
@@ -725,7 +762,8 @@ impl SeedRun {
             oscillator,
             frames: self.frames,
             wall_s: self.wall_s,
-        }
+            policy_check,
+        })
     }
 }
 
@@ -922,7 +960,7 @@ pub fn learn_seed(
     for _ in 0..trials {
         on_trial(run.run_trial()?);
     }
-    Ok(run.into_result())
+    run.into_result()
 }
 
 /// The learned policy walking without exploration or learning: the joint angles of Fig. 9 and
@@ -1079,6 +1117,8 @@ pub struct SeedSummary {
     pub successes: u32,
     /// |λ| after the last trial.
     pub final_stability: Option<StabilityEstimate>,
+    /// The learned policy walked without exploration after the last trial.
+    pub policy_check: PolicyCheck,
     /// Every trial.
     pub trials: Vec<TrialSummary>,
 }
@@ -1099,6 +1139,8 @@ pub struct Aggregate {
     pub worst_acquisition: Option<u32>,
     /// Seeds whose last trial has max |λ| < 1 at a fixed point.
     pub stable_after_learning: u32,
+    /// Seeds whose learned policy walks the trial's steps without exploration.
+    pub policies_walking: u32,
 }
 
 /// Wall times, s.
@@ -1134,6 +1176,7 @@ pub fn summarize(
             acquisition: r.acquisition,
             successes: r.trials.iter().filter(|t| t.succeeded()).count() as u32,
             final_stability: r.trials.last().and_then(|t| t.stability),
+            policy_check: r.policy_check,
             trials: r.trials.clone(),
         })
         .collect();
@@ -1195,6 +1238,7 @@ pub fn summarize(
                     })
                 })
                 .count() as u32,
+            policies_walking: seeds.iter().filter(|s| s.policy_check.walks).count() as u32,
         },
         wall_time: WallTime {
             total_s,
@@ -1216,8 +1260,14 @@ pub fn table(summary: &Summary) -> String {
     let cell = |v: Option<u32>| v.map_or("—".to_string(), |v| v.to_string());
     let _ = writeln!(
         out,
-        "{:>6}  {:>13}  {:>11}  {:>9}  {:>14}  {:>9}",
-        "seed", "first success", "acquisition", "successes", "final max |λ|", "wall s"
+        "{:>6}  {:>13}  {:>11}  {:>9}  {:>14}  {:>12}  {:>9}",
+        "seed",
+        "first success",
+        "acquisition",
+        "successes",
+        "final max |λ|",
+        "policy walks",
+        "wall s"
     );
     for (s, w) in summary.seeds.iter().zip(&summary.wall_time.seeds) {
         let lambda = s.final_stability.map_or("—".to_string(), |e| {
@@ -1227,28 +1277,36 @@ pub fn table(summary: &Summary) -> String {
             };
             format!("{:.3} at {at}", e.spectral_radius())
         });
+        let check = &s.policy_check;
+        let walks = if check.walks {
+            format!("yes, {:.1} m", check.distance_m)
+        } else {
+            format!("no, {} steps", check.steps)
+        };
         let _ = writeln!(
             out,
-            "{:>6}  {:>13}  {:>11}  {:>9}  {:>14}  {:>9.1}",
+            "{:>6}  {:>13}  {:>11}  {:>9}  {:>14}  {:>12}  {:>9.1}",
             s.seed,
             cell(s.first_success),
             cell(s.acquisition),
             format!("{}/{}", s.successes, s.trials.len()),
             lambda,
+            walks,
             w.learning_s
         );
     }
     let a = &summary.aggregate;
     let _ = writeln!(
         out,
-        "acquired: {}/{} seeds; acquisition trial mean {}, median {}, worst {}; stable (max |λ| < 1 at x*) after learning: {}",
+        "acquired: {}/{} seeds; acquisition trial mean {}, median {}, worst {}; stable (max |λ| < 1 at x*) after learning: {}; learned policy walks without noise: {}",
         a.acquired,
         summary.seeds.len(),
         a.mean_acquisition.map_or("—".into(), |m| format!("{m:.1}")),
         a.median_acquisition
             .map_or("—".into(), |m| format!("{m:.1}")),
         cell(a.worst_acquisition),
-        a.stable_after_learning
+        a.stable_after_learning,
+        a.policies_walking
     );
     out
 }
@@ -1474,6 +1532,14 @@ pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
     let json = serde_json::to_vec_pretty(&summary).context("summary.json")?;
     write_atomic(&args.out.join("summary.json"), &json)?;
     print!("{}", table(&summary));
+    for s in summary.seeds.iter().filter(|s| !s.policy_check.walks) {
+        eprintln!(
+            "footfall-sim: warning: seed {}'s learned policy falls after {} steps without exploration; {} is not one to flash",
+            s.seed,
+            s.policy_check.steps,
+            board_policy_path(&args.out, s.seed).display()
+        );
+    }
     eprintln!(
         "footfall-sim: {} seeds × {} trials in {:.1} s; wrote summary.json, policy-<seed>.bin, policy-<seed>.fflp (policy only, for a board), trials-<seed>.json and {} figure files to {}",
         seeds.len(),
@@ -1520,7 +1586,7 @@ fn learn_one(
     // The last trial on disk before the figures and the summary are made of it.
     writer.submit(run.checkpoint()?)?;
     writer.flush(seed, run.trials_done())?;
-    let result = run.into_result();
+    let result = run.into_result()?;
     // The policy alone, small enough for a board (≈ 20 kB, `firmware/boards/`).
     let board_path = board_policy_path(&args.out, seed);
     let board_blob =
