@@ -431,16 +431,7 @@ pub struct PolicyCheck {
 impl PolicyCheck {
     /// Walks `models`' policy as [`PolicyCheck`] says.
     pub fn of(config: &LearnConfig, models: &Models) -> Result<Self, LearnError> {
-        let placement = PolicyOnly::new(&models.policy, config.learner.action_range_rad());
-        let (record, _, _) = walk::walk_once(
-            config.model.clone(),
-            config.slope_rad,
-            config.controller,
-            placement,
-            &config.initial_step,
-            config.max_trial_duration_s,
-        )
-        .map_err(|source| LearnError::Trial { trial: 0, source })?;
+        let record = walk_policy_trial(config, &models.policy, config.max_trial_duration_s)?;
         Ok(PolicyCheck {
             steps: record.steps,
             walks: record.outcome == Some(Outcome::Success),
@@ -1023,7 +1014,17 @@ pub fn walk_saved_policy(
             source,
         }
     })?;
-    let placement = PolicyOnly::new(&*policy, config.learner.action_range_rad());
+    walk_policy_trial(config, &policy, max_duration_s)
+}
+
+// One trial of `policy` alone (no noise, no learning) from the initial step, with the trial's
+// step limit.
+fn walk_policy_trial(
+    config: &LearnConfig,
+    policy: &footfall_firmware::learner::Policy,
+    max_duration_s: f64,
+) -> Result<walk::TrialRecord, LearnError> {
+    let placement = PolicyOnly::new(policy, config.learner.action_range_rad());
     let (record, _, _) = walk::walk_once(
         config.model.clone(),
         config.slope_rad,
