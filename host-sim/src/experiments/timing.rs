@@ -233,9 +233,10 @@ pub fn walk_three_link_with(
     slope_rad: f64,
     max_duration_s: f64,
 ) -> Result<TimingRun, TrialError> {
-    walk(
+    walk_on(
         RobotModel::three_link(),
         slope_rad,
+        None,
         config,
         FixedPlacement { theta_act_rad: 0.0 },
         start,
@@ -288,26 +289,7 @@ pub fn walk_learned_with(
     )
 }
 
-fn walk<P: FootPlacement>(
-    model: RobotModel,
-    slope_rad: f64,
-    config: ControllerConfig,
-    placement: P,
-    start: &InitialStep,
-    max_duration_s: f64,
-) -> Result<TimingRun, TrialError> {
-    walk_on(
-        model,
-        slope_rad,
-        None,
-        config,
-        placement,
-        start,
-        max_duration_s,
-    )
-}
-
-#[allow(clippy::too_many_arguments)]
+// One walk on `slope_rad`, on the default ground or one of `contact`.
 fn walk_on<P: FootPlacement>(
     model: RobotModel,
     slope_rad: f64,
