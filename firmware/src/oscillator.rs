@@ -186,7 +186,7 @@ pub struct OscillatorConfig {
 /// ω̂ ≈ 7.3–7.8 rad/s with touchdowns ≈ 0.6 rad after the nominal phase, and a march on the spot
 /// at ω̂ ≈ 13–19 rad/s with touchdowns before it, where each early touchdown resets the phase
 /// forward and raises ω̂. φ̄ started at the nominal phase ends in the march for 20 of 20 learned
-/// policies; started 0.5–0.8 rad late it walks for 12–15 of them (docs/choices.md, "The
+/// policies; started 0.5–0.8 rad late it walks for 10–15 of them (docs/choices.md, "The
 /// learned 5-link robot with timing adaptation"). II-B's 3-link robot starts φ̄ 1.0 rad late.
 pub const FIVE_LINK_PHI_BAR_OFFSET_RAD: f32 = 0.6;
 
@@ -1061,8 +1061,6 @@ mod tests {
         assert_eq!(fired, [Section::Mid0]);
     }
 
-    /// Runs touchdowns of alternating legs whose half periods are `mean_s · (1 + spread·u)`,
-    /// u uniform in [−1, 1], for `duration_s` at 1 kHz, with both adaptations on.
     // The adaptation about the nominal touchdown phases (φ̄ = π, 0), as the gaits these tests
     // make are centred on them.
     fn nominal_adaptive() -> OscillatorConfig {
@@ -1072,6 +1070,8 @@ mod tests {
         }
     }
 
+    /// Runs touchdowns of alternating legs whose half periods are `mean_s · (1 + spread·u)`,
+    /// u uniform in [−1, 1], for `duration_s` at 1 kHz, with both adaptations on.
     fn jittered_gait(mean_s: f32, spread: f32, duration_s: f32) -> JitteredRun {
         let mut osc = Oscillator::new(nominal_adaptive());
         let mut rng_state = 0x2545_f491_u32;
