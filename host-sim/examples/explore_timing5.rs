@@ -64,13 +64,12 @@ fn main() {
             footfall_hal::types::Leg::Right,
         ] {
             let (sin, cos) = run
-                .touchdown_phases_rad
+                .touchdowns
                 .iter()
                 .skip(10)
-                .filter(|(l, _)| *l == leg)
-                .fold((0.0f32, 0.0f32), |(s, c), (_, p)| {
-                    (s + p.sin(), c + p.cos())
-                });
+                .filter(|t| t.leg == leg)
+                .map(|t| t.phase_rad)
+                .fold((0.0f32, 0.0f32), |(s, c), p| (s + p.sin(), c + p.cos()));
             println!(
                 "  {leg:?} touchdowns at φ ≈ {:.3} rad",
                 sin.atan2(cos).rem_euclid(std::f32::consts::TAU)

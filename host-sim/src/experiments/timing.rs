@@ -31,7 +31,6 @@ use footfall_firmware::controller::{
 use footfall_firmware::learner::{FootPlacement, Policy, PolicyOnly};
 use footfall_firmware::oscillator::OscillatorConfig;
 use footfall_firmware::params::{self, Target};
-use footfall_hal::types::Leg;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
@@ -39,7 +38,7 @@ use super::learn::{
     FRAME_INTERVAL_TICKS, FrameSample, LearnConfig, SERVO_GAIN_SCALE, SeedRun, write_atomic,
 };
 use super::plots::{self, TimePlot};
-use super::walk::{InitialStep, TrialError, ground_sim, run_trial};
+use super::walk::{InitialStep, Touchdown, TrialError, ground_sim, run_trial};
 use crate::contact::ContactParams;
 use crate::model::RobotModel;
 use crate::robot::SimRobot;
@@ -182,8 +181,8 @@ pub struct TimingRun {
     pub frames: Vec<FrameSample>,
     /// (t in s, ω̂ in rad/s) every [`FRAME_INTERVAL_TICKS`] ms.
     pub omega: Vec<(f64, f64)>,
-    /// The leg and the oscillator phase φ (rad) of every touchdown.
-    pub touchdown_phases_rad: Vec<(Leg, f32)>,
+    /// Every touchdown, with the oscillator's phase and ω̂ after it.
+    pub touchdowns: Vec<Touchdown>,
 }
 
 /// The 3-link controller of Section II-B: the sinusoid, fixed ω̂ = 10 rad/s or the adaptation,
@@ -331,7 +330,7 @@ fn walk_on<P: FootPlacement>(
     let intervals: Vec<f64> = record
         .touchdowns
         .windows(2)
-        .map(|w| w[1].0 - w[0].0)
+        .map(|w| w[1].time_s - w[0].time_s)
         .collect();
     let duration_s = (record.duration_s * 1000.0).round() / 1000.0;
     let (outcome, fell_at_s) = match record.outcome {
@@ -356,17 +355,11 @@ fn walk_on<P: FootPlacement>(
         paper_walks: false,
         agrees_with_paper: false,
     };
-    let touchdown_phases_rad = record
-        .touchdowns
-        .iter()
-        .zip(&record.phase_at_touchdown_rad)
-        .map(|(&(_, leg), &phase)| (leg, phase))
-        .collect();
     Ok(TimingRun {
         result,
         frames,
         omega,
-        touchdown_phases_rad,
+        touchdowns: record.touchdowns,
     })
 }
 

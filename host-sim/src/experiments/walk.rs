@@ -108,15 +108,24 @@ pub struct TrialRecord {
     /// How far the hip moved forward (+x, the walking direction), m: 50 steps of walking
     /// cover metres, 50 steps of marching on the spot centimetres.
     pub distance_m: f64,
-    /// Touchdown times, s, and legs.
-    pub touchdowns: Vec<(f64, Leg)>,
+    /// Every touchdown.
+    pub touchdowns: Vec<Touchdown>,
     /// Section states x = (d, ḋ) and the actions chosen there.
     pub sections: Vec<([f32; 2], f32)>,
-    /// ω̂ at every touchdown, rad/s.
-    pub omega_at_touchdown: Vec<f32>,
-    /// The oscillator's phase φ at every touchdown, rad in [0, 2π): after the reset of eq. (4)
-    /// when phase resetting is on, the phase the touchdown came at when it is off.
-    pub phase_at_touchdown_rad: Vec<f32>,
+}
+
+/// A touchdown and the oscillator after it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Touchdown {
+    /// Simulated time, s.
+    pub time_s: f64,
+    /// The foot that landed.
+    pub leg: Leg,
+    /// ω̂, rad/s.
+    pub omega_hat_rad_s: f32,
+    /// The phase φ, rad in [0, 2π): after the reset of eq. (4) when phase resetting is on, the
+    /// phase the touchdown came at when it is off.
+    pub phase_rad: f32,
 }
 
 /// Per-tick observation for traces and plots.
@@ -150,8 +159,6 @@ pub fn run_trial<P: FootPlacement>(
         distance_m: 0.0,
         touchdowns: Vec::new(),
         sections: Vec::new(),
-        omega_at_touchdown: Vec::new(),
-        phase_at_touchdown_rad: Vec::new(),
     };
     while robot.time_s() - t0 < max_duration_s {
         let sensors = read_sensors(robot)?;
@@ -159,13 +166,13 @@ pub fn run_trial<P: FootPlacement>(
         for event in &out.events {
             match *event {
                 Event::Touchdown { leg, .. } => {
-                    record.touchdowns.push((robot.time_s(), leg));
-                    record
-                        .omega_at_touchdown
-                        .push(controller.oscillator().omega_hat_rad_s());
-                    record
-                        .phase_at_touchdown_rad
-                        .push(controller.oscillator().phase_rad());
+                    let oscillator = controller.oscillator();
+                    record.touchdowns.push(Touchdown {
+                        time_s: robot.time_s(),
+                        leg,
+                        omega_hat_rad_s: oscillator.omega_hat_rad_s(),
+                        phase_rad: oscillator.phase_rad(),
+                    });
                 }
                 Event::Section { x, decision, .. } => {
                     record.sections.push((x, decision.theta_act_rad));
