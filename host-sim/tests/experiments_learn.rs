@@ -5,10 +5,11 @@
 
 use std::path::Path;
 
+use footfall_firmware::controller::Outcome;
 use footfall_firmware::params::{self, Contents, Target};
 use footfall_sim::experiments::learn::{
     CheckpointWriter, LearnConfig, LearnError, SeedRun, TrialOutcome, TrialSummary, learn_seed,
-    policy_path, records_path,
+    policy_path, records_path, walk_saved_policy,
 };
 
 fn records(run: &SeedRun) -> Vec<TrialSummary> {
@@ -217,4 +218,61 @@ fn the_checkpoint_writer_lands_the_newest_checkpoint_and_reports_a_failed_write(
         assert!(writer.submit(run.checkpoint().unwrap()).is_err());
         writer.close();
     });
+}
+
+#[test]
+fn the_kept_policy_survives_a_resume_and_a_kill_between_records_and_blob() {
+    // At servo gains × 6 the untrained policy already walks (docs/choices.md, "Learning on this
+    // plant"), so policies are kept from the first trial on.
+    let config = LearnConfig::section_iv_a()
+        .with_servo_gain_scale(6.0)
+        .unwrap();
+    let (ahead, behind) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let mut run = straight(&config, 2, 4);
+    let at_four = run.board_policy().unwrap();
+    run.save_checkpoint(behind.path()).unwrap();
+    run.run_trial().unwrap();
+    let at_five = run.board_policy().unwrap();
+    run.save_checkpoint(ahead.path()).unwrap();
+    assert_eq!((at_four.0.trial, at_five.0.trial), (4, 5));
+    std::fs::copy(
+        records_path(ahead.path(), 2),
+        records_path(behind.path(), 2),
+    )
+    .unwrap();
+
+    // The records hold the kept policies of trials 4 and 5; the blob is of trial 4.
+    let mut resumed = resumed(&config, 2, behind.path());
+    assert_eq!(resumed.board_policy().unwrap(), at_four);
+    // Trial 4's kept policy came back from the records (the final policy of trial 4 is the
+    // same policy, so only the records tell it was read), trial 5's was dropped.
+    let records: serde_json::Value =
+        serde_json::from_slice(&resumed.checkpoint().unwrap().records).unwrap();
+    let kept = records["kept"].as_array().unwrap();
+    assert_eq!(kept.last().unwrap()["trial"], 4);
+    assert_eq!(
+        kept.last().unwrap()["blob"].as_str().unwrap(),
+        hex::encode(&at_four.1)
+    );
+    resumed.run_trial().unwrap();
+    assert_eq!(resumed.board_policy().unwrap(), at_five);
+    // The kept blob is a policy that walks, walked from the file's bytes alone.
+    let walk = walk_saved_policy(&config, &at_five.1, config.max_trial_duration_s).unwrap();
+    assert_eq!(
+        (walk.steps, walk.outcome),
+        (at_five.0.check.steps, Some(Outcome::Success))
+    );
+
+    // Records whose kept policy is not the one of its trial are refused, naming the file.
+    let path = records_path(ahead.path(), 2);
+    let mut json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    json["kept"][1]["trial"] = 3.into();
+    std::fs::write(&path, serde_json::to_vec(&json).unwrap()).unwrap();
+    let err = SeedRun::resume(&config, 2, ahead.path()).err().unwrap();
+    assert!(
+        err.to_string().contains("kept policy of trial 3")
+            && err.to_string().contains("trials-2.json"),
+        "{err}"
+    );
 }

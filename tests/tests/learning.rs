@@ -62,8 +62,8 @@ fn after_learning_the_walking_cycle_is_a_stable_fixed_point_of_the_learned_map()
 #[test]
 fn a_saved_policy_loads_and_walks_50_steps_without_exploration() {
     let (config, result) = learned();
-    // The policy alone, as a board would load it, through a file.
-    let blob = result.encode(config, Contents::POLICY).unwrap();
+    // The policy alone, as `learn` writes it for a board (policy-<seed>.fflp), through a file.
+    let blob = result.board_blob.clone();
     let path = std::env::temp_dir().join(format!(
         "footfall-learning-{}-policy-{SEED}.bin",
         std::process::id()
@@ -73,7 +73,11 @@ fn a_saved_policy_loads_and_walks_50_steps_without_exploration() {
     let _ = std::fs::remove_file(&path);
     assert_eq!(read, blob);
     let loaded = params::decode(&read, config.fingerprint(), Target::None).unwrap();
-    assert_eq!((loaded.trials, loaded.contents), (TRIALS, Contents::POLICY));
+    let board = result.board_policy;
+    assert_eq!(
+        (loaded.trials, loaded.contents),
+        (board.trial, Contents::POLICY)
+    );
 
     // A(x) with no noise and no learning, from the initial step, until 50 steps or a fall.
     let record = walk_saved_policy(config, &read, config.max_trial_duration_s).unwrap();
@@ -85,10 +89,21 @@ fn a_saved_policy_loads_and_walks_50_steps_without_exploration() {
         outline(result)
     );
     assert!(record.steps >= 50);
-    // What summary.json reports of the same policy, walked from the models in memory, is what
-    // the blob walks.
-    let check = &result.policy_check;
-    assert_eq!((check.steps, check.walks), (record.steps, true));
+    // What summary.json reports of the same policy, walked from the models in memory after
+    // its trial, is what the blob walks.
+    assert_eq!((board.check.steps, board.check.walks), (record.steps, true));
+    // It is the newest policy that walked: the final one if that walks, as the final blob's own
+    // walk decides.
+    let last = result.trials.last().unwrap();
+    let final_blob = result.encode(config, Contents::POLICY).unwrap();
+    let final_walk = walk_saved_policy(config, &final_blob, config.max_trial_duration_s).unwrap();
+    assert_eq!(final_walk.steps, last.policy.steps);
+    if final_walk.outcome == Some(Outcome::Success) {
+        assert_eq!((board.trial, &blob), (TRIALS, &final_blob));
+    } else {
+        let newest = result.trials.iter().rev().find(|t| t.policy.walks);
+        assert_eq!(newest.map(|t| t.trial), Some(board.trial));
+    }
 }
 
 #[test]

@@ -12,13 +12,15 @@
 //!                  │ reset robot, clear fault, reseed exploration for trial N
 //!                  │ walk::run_trial (≤ 50 steps or a fall)
 //!                  │ TrialSummary: reward, steps, outcome, |λ(J)| of eq. (21)
+//!                  │ PolicyCheck: A(x) walked without noise; kept if it walks (BoardPolicy)
 //!                  └ save_checkpoint: trials-<seed>.json, then policy-<seed>.bin (atomic)
 //! ```
 //!
 //! One run per seed; [`run`] runs the seeds in parallel and writes to the output directory:
 //! `summary.json` ([`Summary`]), `policy-<seed>.bin` (the parameter blob with every model, so
-//! learning can go on), `policy-<seed>.fflp` (the policy alone, for a board), `trials-<seed>.json` (the checkpoint's trial records) and the figures of
-//! [`super::plots`]. Run again with the same directory, a run goes on from the last finished
+//! learning can go on), `policy-<seed>.fflp` (the policy alone, for a board: the newest that
+//! walked without noise, [`BoardPolicy`]), `trials-<seed>.json` (the checkpoint's trial
+//! records, with the newest kept policies) and the figures of [`super::plots`]. Run again with the same directory, a run goes on from the last finished
 //! trial of each seed; because the exploration noise of trial N is seeded from (seed, N), a
 //! resumed run is bit-identical to one that was never interrupted.
 
@@ -31,7 +33,7 @@ use std::time::Instant;
 
 use anyhow::Context as _;
 use footfall_firmware::controller::{Controller, ControllerConfig, Outcome};
-use footfall_firmware::learner::{Exploration, Learner, LearnerConfig, Models, PolicyOnly};
+use footfall_firmware::learner::{Exploration, Learner, LearnerConfig, Models, Policy, PolicyOnly};
 use footfall_firmware::oscillator::OscillatorState;
 use footfall_firmware::params::{self, Contents, ParamsError, Snapshot, Target};
 use footfall_firmware::servo::ServoConfig;
@@ -57,9 +59,9 @@ pub const FRAME_INTERVAL_TICKS: u32 = 10;
 /// How long the learned policy walks without exploration for Figs. 8 (bottom) and 9, s.
 pub const POLICY_WALK_S: f64 = 6.0;
 /// The version of `trials-<seed>.json` this code reads and writes.
-pub const CHECKPOINT_FORMAT: u32 = 1;
+pub const CHECKPOINT_FORMAT: u32 = 2;
 /// The version of `summary.json`.
-pub const SUMMARY_FORMAT: u32 = 1;
+pub const SUMMARY_FORMAT: u32 = 2;
 
 /// Why learning could not run or be saved.
 #[derive(Debug, thiserror::Error)]
@@ -328,6 +330,9 @@ pub struct TrialSummary {
     /// |λ| of eq. (21) after the trial ([`stability::estimate_near`]); `None` where the learned
     /// models could not be evaluated near the trial's states.
     pub stability: Option<StabilityEstimate>,
+    /// The policy A(x) as the trial left it, walked once without exploration or learning: what
+    /// a board flashed with it after this trial would do.
+    pub policy: PolicyCheck,
 }
 
 impl TrialSummary {
@@ -392,6 +397,22 @@ pub struct SeedRun {
     trials: Vec<TrialSummary>,
     frames: Vec<TrialFrames>,
     wall_s: f64,
+    // The newest policies that walked their check, oldest first ([`KEPT_POLICIES`]).
+    kept: Vec<KeptPolicy>,
+}
+
+/// How many of the newest walking policies a checkpoint holds: two, because its records may be
+/// one trial ahead of its blob, and the newest kept policy may be of that trial.
+const KEPT_POLICIES: usize = 2;
+
+/// A policy that walked its check, as `policy-<seed>.fflp` holds it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct KeptPolicy {
+    // The trial it was learned in.
+    trial: u32,
+    // The blob of the policy alone.
+    #[serde(with = "hex")]
+    blob: Vec<u8>,
 }
 
 /// What one seed learned.
@@ -412,12 +433,25 @@ pub struct SeedResult {
     pub frames: Vec<TrialFrames>,
     /// Wall time spent learning, s (over all resumed runs).
     pub wall_s: f64,
-    /// The learned policy walked once more without exploration after the last trial.
-    pub policy_check: PolicyCheck,
+    /// The policy for a board, `policy-<seed>.fflp` ([`BoardPolicy`]).
+    pub board_policy: BoardPolicy,
+    /// Its blob: the policy alone.
+    pub board_blob: Vec<u8>,
 }
 
-/// The learned policy A(x) walked without exploration or learning from the initial step, up to
-/// the trial's step limit: what a board flashed with `policy-<seed>.fflp` would do.
+/// The policy `learn` writes for a board: the newest that walked its [`PolicyCheck`], which is
+/// the final one unless learning has since lost the walk (the policy keeps moving with every
+/// transition, α constant); the final one if none walked.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BoardPolicy {
+    /// The trial after which it was learned.
+    pub trial: u32,
+    /// Its walk without exploration.
+    pub check: PolicyCheck,
+}
+
+/// A policy A(x) walked without exploration or learning from the initial step, up to the
+/// trial's step limit.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PolicyCheck {
     /// Steps taken.
@@ -429,15 +463,19 @@ pub struct PolicyCheck {
 }
 
 impl PolicyCheck {
-    /// Walks `models`' policy as [`PolicyCheck`] says.
-    pub fn of(config: &LearnConfig, models: &Models) -> Result<Self, LearnError> {
-        let record = walk_policy_trial(config, &models.policy, config.max_trial_duration_s)?;
-        Ok(PolicyCheck {
+    /// Walks `policy` as [`PolicyCheck`] says.
+    pub fn of(config: &LearnConfig, policy: &Policy) -> Result<Self, LearnError> {
+        let record = walk_policy_trial(config, policy, config.max_trial_duration_s)?;
+        Ok(PolicyCheck::from_record(&record))
+    }
+
+    fn from_record(record: &walk::TrialRecord) -> Self {
+        PolicyCheck {
             steps: record.steps,
             walks: record.outcome == Some(Outcome::Success),
             // Whole millimetres: the JSON round trip of a short decimal is exact.
             distance_m: (record.distance_m * 1000.0).round() / 1000.0,
-        })
+        }
     }
 }
 
@@ -486,7 +524,15 @@ impl SeedRun {
             Models::new_boxed(&learner).map_err(|e| LearnError::Grids(format!("{e:?}")))?;
         let learner =
             Learner::new(learner, models).map_err(|e| LearnError::Grids(format!("{e:?}")))?;
-        Self::with_learner(config, seed, learner, Vec::new(), Vec::new(), 0.0)
+        Self::with_learner(
+            config,
+            seed,
+            learner,
+            Vec::new(),
+            Vec::new(),
+            0.0,
+            Vec::new(),
+        )
     }
 
     fn with_learner(
@@ -496,6 +542,7 @@ impl SeedRun {
         trials: Vec<TrialSummary>,
         frames: Vec<TrialFrames>,
         wall_s: f64,
+        kept: Vec<KeptPolicy>,
     ) -> Result<Self, LearnError> {
         let initial = config.initial_step.state(&config.model, config.slope_rad);
         let robot = SimRobot::new(ground_sim(config.model.clone(), config.slope_rad, initial))
@@ -511,6 +558,7 @@ impl SeedRun {
             trials,
             frames,
             wall_s,
+            kept,
         })
     }
 
@@ -570,6 +618,25 @@ impl SeedRun {
         .map_err(fail)?;
 
         let learner = self.controller.placement();
+        let policy = PolicyCheck::of(c, &learner.models().policy)?;
+        if policy.walks {
+            let blob = encode_models(
+                c,
+                learner.models(),
+                self.controller.oscillator().state(),
+                trial,
+                Contents::POLICY,
+            )
+            .map_err(|source| LearnError::Params {
+                path: board_policy_path(Path::new(""), self.seed),
+                source,
+            })?;
+            if self.kept.len() == KEPT_POLICIES {
+                self.kept.remove(0);
+            }
+            self.kept.push(KeptPolicy { trial, blob });
+        }
+        let learner = self.controller.placement();
         let states: Vec<[f32; 2]> = record.sections.iter().map(|(x, _)| *x).collect();
         let summary = TrialSummary {
             trial,
@@ -582,6 +649,7 @@ impl SeedRun {
             sections: record.sections.len() as u32,
             exploration_std_rad: learner.config().exploration.std_rad(trial),
             stability: stability::estimate_near(learner.models(), learner.config(), &states),
+            policy,
         };
         if keep {
             self.frames.push(TrialFrames { trial, frames });
@@ -611,6 +679,7 @@ impl SeedRun {
             trials: self.trials.clone(),
             frames: self.frames.clone(),
             wall_s: self.wall_s,
+            kept: self.kept.clone(),
         };
         // Serialising plain numbers and strings into JSON cannot fail.
         let records = serde_json::to_vec(&records).unwrap_or_default();
@@ -716,6 +785,22 @@ impl SeedRun {
         {
             return Err(bad("trial records out of order".into()));
         }
+        // A kept policy of the trial the blob does not hold yet is dropped with it.
+        records.kept.retain(|k| k.trial as usize <= done);
+        for k in &records.kept {
+            let walked = (k.trial as usize)
+                .checked_sub(1)
+                .and_then(|i| records.trials.get(i))
+                .is_some_and(|t| t.policy.walks);
+            let header = params::decode(&k.blob, config.fingerprint(), Target::None)
+                .map_err(|e| bad(format!("the kept policy of trial {}: {e}", k.trial)))?;
+            if !walked || header.trials != k.trial || header.contents != Contents::POLICY {
+                return Err(bad(format!(
+                    "the kept policy of trial {} is not one that walked in that trial",
+                    k.trial
+                )));
+            }
+        }
         let mut learner = Learner::resume(learner, models, loaded.trials);
         learner.set_trials(loaded.trials);
         let mut run = Self::with_learner(
@@ -725,6 +810,7 @@ impl SeedRun {
             records.trials,
             records.frames,
             records.wall_s,
+            records.kept,
         )?;
         run.controller
             .oscillator_mut()
@@ -738,7 +824,7 @@ impl SeedRun {
 
     /// What was learned.
     pub fn into_result(self) -> Result<SeedResult, LearnError> {
-        let policy_check = PolicyCheck::of(&self.config, self.models())?;
+        let (board_policy, board_blob) = self.board_policy()?;
         let oscillator = self.controller.oscillator().state();
         let first_success = first_success(&self.trials);
         let acquisition = acquisition_trial(&self.trials, ACQUISITION_RUN);
@@ -753,8 +839,48 @@ impl SeedRun {
             oscillator,
             frames: self.frames,
             wall_s: self.wall_s,
-            policy_check,
+            board_policy,
+            board_blob,
         })
+    }
+
+    /// The policy for a board so far ([`BoardPolicy`]) and its blob.
+    pub fn board_policy(&self) -> Result<(BoardPolicy, Vec<u8>), LearnError> {
+        let newest = self.kept.last().and_then(|k| {
+            let trial = self.trials.get(k.trial as usize - 1)?;
+            Some((
+                BoardPolicy {
+                    trial: k.trial,
+                    check: trial.policy,
+                },
+                k.blob.clone(),
+            ))
+        });
+        if let Some(kept) = newest {
+            return Ok(kept);
+        }
+        let check = match self.trials.last() {
+            Some(t) => t.policy,
+            None => PolicyCheck::of(&self.config, &self.models().policy)?,
+        };
+        let blob = encode_models(
+            &self.config,
+            self.models(),
+            self.controller.oscillator().state(),
+            self.trials_done(),
+            Contents::POLICY,
+        )
+        .map_err(|source| LearnError::Params {
+            path: board_policy_path(Path::new(""), self.seed),
+            source,
+        })?;
+        Ok((
+            BoardPolicy {
+                trial: self.trials_done(),
+                check,
+            },
+            blob,
+        ))
     }
 }
 
@@ -903,6 +1029,8 @@ struct Checkpoint {
     trials: Vec<TrialSummary>,
     frames: Vec<TrialFrames>,
     wall_s: f64,
+    // The newest policies that walked, as blobs ([`KEPT_POLICIES`]).
+    kept: Vec<KeptPolicy>,
 }
 
 /// `policy-<seed>.bin` in `dir`.
@@ -963,11 +1091,11 @@ pub struct PolicyWalk {
     pub frames: Vec<FrameSample>,
 }
 
-/// Walks `models`' policy (A(x), no noise, [`PolicyOnly`]) from the initial step for up to
+/// Walks `policy` (A(x), no noise, [`PolicyOnly`]) from the initial step for up to
 /// `duration_s`, with no step limit.
 pub fn walk_policy(
     config: &LearnConfig,
-    models: &Models,
+    policy: &Policy,
     duration_s: f64,
 ) -> Result<PolicyWalk, LearnError> {
     let fail = |source| LearnError::Trial { trial: 0, source };
@@ -976,7 +1104,7 @@ pub fn walk_policy(
         .map_err(|e| fail(TrialError::World(e)))?;
     let mut controller_config = config.controller;
     controller_config.gait.steps_per_trial = None;
-    let policy = PolicyOnly::new(&models.policy, config.learner.action_range_rad());
+    let policy = PolicyOnly::new(policy, config.learner.action_range_rad());
     let mut controller = Controller::new(controller_config, policy);
     let sample = FrameSample::of;
     let mut frames = vec![sample(&robot, 0)];
@@ -1004,9 +1132,14 @@ pub fn walk_saved_policy(
     blob: &[u8],
     max_duration_s: f64,
 ) -> Result<walk::TrialRecord, LearnError> {
+    let policy = load_policy(config, blob)?;
+    walk_policy_trial(config, &policy, max_duration_s)
+}
+
+/// The policy in `blob`, a blob of `config`'s learner.
+pub fn load_policy(config: &LearnConfig, blob: &[u8]) -> Result<Box<Policy>, LearnError> {
     let mut policy = Box::new(
-        footfall_firmware::learner::Policy::new(config.learner.state_grid)
-            .map_err(|e| LearnError::Grids(format!("{e:?}")))?,
+        Policy::new(config.learner.state_grid).map_err(|e| LearnError::Grids(format!("{e:?}")))?,
     );
     params::decode(blob, config.fingerprint(), Target::Policy(&mut policy)).map_err(|source| {
         LearnError::Params {
@@ -1014,7 +1147,7 @@ pub fn walk_saved_policy(
             source,
         }
     })?;
-    walk_policy_trial(config, &policy, max_duration_s)
+    Ok(policy)
 }
 
 // One trial of `policy` alone (no noise, no learning) from the initial step, with the trial's
@@ -1118,8 +1251,8 @@ pub struct SeedSummary {
     pub successes: u32,
     /// |λ| after the last trial.
     pub final_stability: Option<StabilityEstimate>,
-    /// The learned policy walked without exploration after the last trial.
-    pub policy_check: PolicyCheck,
+    /// The policy in `policy-<seed>.fflp`.
+    pub board_policy: BoardPolicy,
     /// Every trial.
     pub trials: Vec<TrialSummary>,
 }
@@ -1140,8 +1273,10 @@ pub struct Aggregate {
     pub worst_acquisition: Option<u32>,
     /// Seeds whose last trial has max |λ| < 1 at a fixed point.
     pub stable_after_learning: u32,
-    /// Seeds whose learned policy walks the trial's steps without exploration.
-    pub policies_walking: u32,
+    /// Seeds whose board policy ([`BoardPolicy`]) walks the trial's steps without exploration.
+    pub board_policies_walking: u32,
+    /// Seeds whose final policy, after the last trial, walks them.
+    pub final_policies_walking: u32,
 }
 
 /// Wall times, s.
@@ -1177,7 +1312,7 @@ pub fn summarize(
             acquisition: r.acquisition,
             successes: r.trials.iter().filter(|t| t.succeeded()).count() as u32,
             final_stability: r.trials.last().and_then(|t| t.stability),
-            policy_check: r.policy_check,
+            board_policy: r.board_policy,
             trials: r.trials.clone(),
         })
         .collect();
@@ -1239,7 +1374,14 @@ pub fn summarize(
                     })
                 })
                 .count() as u32,
-            policies_walking: seeds.iter().filter(|s| s.policy_check.walks).count() as u32,
+            board_policies_walking: seeds
+                .iter()
+                .filter(|s| s.board_policy.check.walks)
+                .count() as u32,
+            final_policies_walking: seeds
+                .iter()
+                .filter(|s| s.trials.last().is_some_and(|t| t.policy.walks))
+                .count() as u32,
         },
         wall_time: WallTime {
             total_s,
@@ -1261,13 +1403,13 @@ pub fn table(summary: &Summary) -> String {
     let cell = |v: Option<u32>| v.map_or("—".to_string(), |v| v.to_string());
     let _ = writeln!(
         out,
-        "{:>6}  {:>13}  {:>11}  {:>9}  {:>14}  {:>12}  {:>9}",
+        "{:>6}  {:>13}  {:>11}  {:>9}  {:>14}  {:>17}  {:>9}",
         "seed",
         "first success",
         "acquisition",
         "successes",
         "final max |λ|",
-        "policy walks",
+        "board policy",
         "wall s"
     );
     for (s, w) in summary.seeds.iter().zip(&summary.wall_time.seeds) {
@@ -1278,15 +1420,15 @@ pub fn table(summary: &Summary) -> String {
             };
             format!("{:.3} at {at}", e.spectral_radius())
         });
-        let check = &s.policy_check;
-        let walks = if check.walks {
-            format!("yes, {:.1} m", check.distance_m)
+        let board = &s.board_policy;
+        let walks = if board.check.walks {
+            format!("trial {}, {:.1} m", board.trial, board.check.distance_m)
         } else {
-            format!("no, {} steps", check.steps)
+            format!("none; {} steps", board.check.steps)
         };
         let _ = writeln!(
             out,
-            "{:>6}  {:>13}  {:>11}  {:>9}  {:>14}  {:>12}  {:>9.1}",
+            "{:>6}  {:>13}  {:>11}  {:>9}  {:>14}  {:>17}  {:>9.1}",
             s.seed,
             cell(s.first_success),
             cell(s.acquisition),
@@ -1299,7 +1441,7 @@ pub fn table(summary: &Summary) -> String {
     let a = &summary.aggregate;
     let _ = writeln!(
         out,
-        "acquired: {}/{} seeds; acquisition trial mean {}, median {}, worst {}; stable (max |λ| < 1 at x*) after learning: {}; learned policy walks without noise: {}",
+        "acquired: {}/{} seeds; acquisition trial mean {}, median {}, worst {}; stable (max |λ| < 1 at x*) after learning: {}; policy walks without noise: {} final, {} for a board",
         a.acquired,
         summary.seeds.len(),
         a.mean_acquisition.map_or("—".into(), |m| format!("{m:.1}")),
@@ -1307,7 +1449,8 @@ pub fn table(summary: &Summary) -> String {
             .map_or("—".into(), |m| format!("{m:.1}")),
         cell(a.worst_acquisition),
         a.stable_after_learning,
-        a.policies_walking
+        a.final_policies_walking,
+        a.board_policies_walking
     );
     out
 }
@@ -1533,13 +1676,26 @@ pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
     let json = serde_json::to_vec_pretty(&summary).context("summary.json")?;
     write_atomic(&args.out.join("summary.json"), &json)?;
     print!("{}", table(&summary));
-    for s in summary.seeds.iter().filter(|s| !s.policy_check.walks) {
-        eprintln!(
-            "footfall-sim: warning: seed {}'s learned policy falls after {} steps without exploration; {} is not one to flash",
-            s.seed,
-            s.policy_check.steps,
-            board_policy_path(&args.out, s.seed).display()
-        );
+    for s in &summary.seeds {
+        let path = board_policy_path(&args.out, s.seed);
+        let board = &s.board_policy;
+        let final_check = s.trials.last().map(|t| t.policy);
+        if !board.check.walks {
+            eprintln!(
+                "footfall-sim: warning: no policy of seed {} walked without exploration; {} is its final one, which falls after {} steps: not one to flash",
+                s.seed,
+                path.display(),
+                board.check.steps
+            );
+        } else if let Some(check) = final_check.filter(|c| !c.walks) {
+            eprintln!(
+                "footfall-sim: seed {}'s final policy falls after {} steps without exploration; {} holds the policy of trial {}, the newest that walked",
+                s.seed,
+                check.steps,
+                path.display(),
+                board.trial
+            );
+        }
     }
     eprintln!(
         "footfall-sim: {} seeds × {} trials in {:.1} s; wrote summary.json, policy-<seed>.bin, policy-<seed>.fflp (policy only, for a board), trials-<seed>.json and {} figure files to {}",
@@ -1589,15 +1745,7 @@ fn learn_one(
     writer.flush(seed, run.trials_done())?;
     let result = run.into_result()?;
     // The policy alone, small enough for a board (≈ 20 kB, `firmware/boards/`).
-    let board_path = board_policy_path(&args.out, seed);
-    let board_blob =
-        result
-            .encode(config, Contents::POLICY)
-            .map_err(|source| LearnError::Params {
-                path: board_path.clone(),
-                source,
-            })?;
-    write_atomic(&board_path, &board_blob)?;
+    write_atomic(&board_policy_path(&args.out, seed), &result.board_blob)?;
     let verdict = match result.acquisition {
         Some(a) => format!("acquired at trial {a}"),
         None => "not acquired".to_string(),
@@ -1643,6 +1791,11 @@ mod tests {
             sections: 2,
             exploration_std_rad: 0.1,
             stability: None,
+            policy: PolicyCheck {
+                steps: 3,
+                walks: false,
+                distance_m: 0.3,
+            },
         }
     }
 

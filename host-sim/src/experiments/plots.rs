@@ -22,8 +22,8 @@ use plotters::prelude::*;
 use plotters::style::colors::colormaps::ViridisRGB;
 
 use super::learn::{
-    FIGURE_TRIALS, FIGURE_WINDOW_S, FrameSample, LearnConfig, POLICY_WALK_S, SeedResult,
-    walk_policy,
+    FIGURE_TRIALS, FIGURE_WINDOW_S, FrameSample, LearnConfig, LearnError, POLICY_WALK_S,
+    SeedResult, load_policy, walk_policy,
 };
 use super::stability::{EvaluatedAt, MIN_SUPPORT, trained_share};
 use crate::model::RobotModel;
@@ -830,10 +830,14 @@ pub fn seed_figures(
         SIZE_PX,
     )?;
 
-    let walk = walk_policy(config, &result.models, POLICY_WALK_S).map_err(|e| PlotError {
+    // The policy a board gets (policy-<seed>.fflp), which is the final one while it walks.
+    let fail = |e: LearnError| PlotError {
         path: dir.join(format!("fig9-joints-seed{seed}")),
         reason: e.to_string(),
-    })?;
+    };
+    let board = load_policy(config, &result.board_blob).map_err(fail)?;
+    let walk = walk_policy(config, &board, POLICY_WALK_S).map_err(fail)?;
+    let learned = format!("the policy of trial {}", result.board_policy.trial);
     let walked = match walk.record.outcome {
         Some(footfall_firmware::controller::Outcome::Fell) => {
             format!("fell after {} steps", walk.record.steps)
@@ -848,7 +852,7 @@ pub fn seed_figures(
             frames: &walk.frames,
             model: &config.model,
             title: format!(
-                "Joint angles after learning, seed {seed}: the learned policy without exploration, {walked} (Fig. 9)"
+                "Joint angles after learning, seed {seed}: {learned} without exploration, {walked} (Fig. 9)"
             ),
         },
         &dir.join(format!("fig9-joints-seed{seed}")),
@@ -896,10 +900,7 @@ pub fn seed_figures(
         &walk.frames,
         window(&walk.frames),
         0.1,
-        format!(
-            "Seed {seed}, after learning ({} trials), without exploration (Fig. 8)",
-            result.trials.len()
-        ),
+        format!("Seed {seed}, after learning: {learned} without exploration (Fig. 8)"),
     )?);
     Ok(written)
 }
