@@ -32,11 +32,13 @@ fn main() {
             env("PHIR", osc.phi_bar_init_rad[1]),
         ];
         let duration = f64::from(env("DURATION", 60.0));
+        // Only what is set: a default pushed through f32 (μ 0.8 → 0.800000012) is another ground.
         let d = ContactParams::default();
+        let set = |k: &str, v: f64| std::env::var(k).map_or(v, |s| s.parse().unwrap());
         let contact = ContactParams {
-            stiffness_n_per_m: f64::from(env("KC", d.stiffness_n_per_m as f32)),
-            dissipation_s_per_m: f64::from(env("DC", d.dissipation_s_per_m as f32)),
-            friction_coefficient: f64::from(env("MU", d.friction_coefficient as f32)),
+            stiffness_n_per_m: set("KC", d.stiffness_n_per_m),
+            dissipation_s_per_m: set("DC", d.dissipation_s_per_m),
+            friction_coefficient: set("MU", d.friction_coefficient),
             ..d
         };
         let contact = (contact != d).then_some(contact);
