@@ -69,7 +69,7 @@ pub struct ServoConfig {
 /// gains cannot swing the legs of the paper's 5-link model. docs/choices.md, "Learning on this
 /// plant", has the measurements. A blob's fingerprint holds the gains, so a policy learned at
 /// one scale is refused at another.
-pub const LEARNING_GAIN_SCALE: f32 = 5.0;
+pub const LEARNING_GAIN_SCALE: f32 = 5.25;
 
 /// The torque limit of a servo with scaled gains ([`ServoConfig::with_gains_scaled`]), N·m: the
 /// most a COMMAND frame carries (±32.767 N·m) less a margin; the drives' own limits bind first.

@@ -153,9 +153,9 @@ fn trials_are_numbered_and_explore_as_eq_14_says() {
             LearnConfig::as_printed(),
             (|n| (100.0 - n) / 100.0 + 0.1) as fn(f32) -> f32,
         ),
-        // This project's: σ = 0.2 (50 − N)/50 + 0.02.
+        // This project's: σ = 0.2 (50 − N)/50 + 0.01.
         (LearnConfig::section_iv_a(), |n| {
-            0.2 * (50.0 - n) / 50.0 + 0.02
+            0.2 * (50.0 - n) / 50.0 + 0.01
         }),
     ] {
         trials_explore_and_pay_as_configured(&config, sigma_of);

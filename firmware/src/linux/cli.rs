@@ -101,7 +101,7 @@ pub struct ControllerArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Multiply every servo stiffness by this and every damping by its square root: the scale
-    /// the policy was learned with (`learn` uses 5; 1 is the paper's gains; docs/choices.md,
+    /// the policy was learned with (`learn` uses 5.25; 1 is the paper's gains; docs/choices.md,
     /// "Learning on this plant"). A blob learned at another scale is refused.
     #[arg(long, default_value_t = crate::servo::LEARNING_GAIN_SCALE)]
     pub servo_gain_scale: f32,

@@ -106,22 +106,22 @@ pub enum LearnError {
     },
 }
 
-/// The servo gains of the learning experiment: every stiffness of eq. (8) × 5 and every damping
-/// × √5 ([`ServoConfig::with_gains_scaled`]). The paper's gains cannot carry or swing this
-/// model's legs; at × 5 the untrained policy falls within a few steps (as in the paper's
+/// The servo gains of the learning experiment: every stiffness of eq. (8) × 5.25 and every
+/// damping × √5.25 ([`ServoConfig::with_gains_scaled`]). The paper's gains cannot carry or swing
+/// this model's legs; at × 5.25 the untrained policy falls within a few steps (as in the paper's
 /// Fig. 8, top) while a walk exists for the learner to find. docs/choices.md, "Learning on
 /// this plant", has the measurements behind the number.
 ///
 /// [`ServoConfig::with_gains_scaled`]: footfall_firmware::servo::ServoConfig::with_gains_scaled
 pub const SERVO_GAIN_SCALE: f32 = footfall_firmware::servo::LEARNING_GAIN_SCALE;
 
-/// The exploration schedule of the learning experiment: σ falls from 0.22 rad by 0.2 rad over
-/// 50 trials to 0.02 rad (the paper: from 1.1 by 1 over 100 to 0.1). This robot falls under
+/// The exploration schedule of the learning experiment: σ falls from 0.21 rad by 0.2 rad over
+/// 50 trials to 0.01 rad (the paper: from 1.1 by 1 over 100 to 0.1). This robot falls under
 /// the paper's noise whatever the policy (docs/choices.md).
 pub const EXPLORATION: Exploration = Exploration {
     decay_trials: 50,
     decay_std_rad: 0.2,
-    min_std_rad: 0.02,
+    min_std_rad: 0.01,
 };
 
 /// `P₀ = p_init · I` of the value function's and the policy's fields in the learning
@@ -1495,7 +1495,7 @@ pub struct LearnArgs {
     #[arg(long)]
     pub as_printed: bool,
     /// Multiply every servo stiffness of the paper's eq. (8) by this and every damping by its
-    /// square root [default: 5; 1 with --as-printed, which cannot swing this model's legs].
+    /// square root [default: 5.25; 1 with --as-printed, which cannot swing this model's legs].
     #[arg(long, value_name = "SCALE", allow_negative_numbers = true)]
     pub servo_gain_scale: Option<f32>,
     /// How much the exploration noise σ falls over the first SIGMA_DECAY_TRIALS trials, rad:
@@ -1506,7 +1506,7 @@ pub struct LearnArgs {
     /// The trials over which σ falls [default: 50; the paper's 100 with --as-printed].
     #[arg(long, value_name = "TRIALS")]
     pub sigma_decay_trials: Option<u32>,
-    /// The exploration noise σ after the decay, rad [default: 0.02; the paper's 0.1 with
+    /// The exploration noise σ after the decay, rad [default: 0.01; the paper's 0.1 with
     /// --as-printed].
     #[arg(long, value_name = "RAD", allow_negative_numbers = true)]
     pub sigma_min: Option<f32>,
