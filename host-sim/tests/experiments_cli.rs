@@ -188,7 +188,7 @@ fn learn_refuses_bad_options_in_one_line_and_keeps_what_is_there() {
 }
 
 #[test]
-fn timing_runs_the_six_walks_of_figs_3_4_and_12() {
+fn timing_runs_the_six_walks_of_figs_3_4_and_12_and_two_more() {
     let dir = tempfile::tempdir().unwrap();
     let policy_dir = dir.path().join("learn");
     let ok = learn(&policy_dir, &["--trials", "2", "--no-plots"]);
@@ -213,7 +213,7 @@ fn timing_runs_the_six_walks_of_figs_3_4_and_12() {
     );
     let summary: TimingSummary =
         serde_json::from_slice(&std::fs::read(out_dir.join("timing.json")).unwrap()).unwrap();
-    assert_eq!(summary.cases.len(), 6);
+    assert_eq!(summary.cases.len(), 8);
     for case in &summary.cases {
         assert!(case.duration_s <= 3.0 + 1e-9, "{case:?}");
         // Walked to the end or fell before it, never both; a walk is 50 steps of 5 cm or more.
@@ -228,7 +228,10 @@ fn timing_runs_the_six_walks_of_figs_3_4_and_12() {
                 && case.distance_m >= 0.05 * f64::from(case.steps),
             "{case:?}"
         );
-        assert_eq!(case.agrees_with_paper, case.walked == case.paper_walks);
+        assert_eq!(
+            case.agrees_with_paper,
+            case.paper_walks.map(|walks| case.walked == walks)
+        );
         if let Some(t) = case.mean_step_period_s {
             assert!(t > 0.05 && t < 3.0, "{case:?}");
         }
@@ -248,13 +251,18 @@ fn timing_runs_the_six_walks_of_figs_3_4_and_12() {
         "fig3-fixed-4deg.svg",
         "fig4-adaptive-4deg.png",
         "fig12-adaptive-1deg.png",
+        "fig12-fixed-4deg.svg",
         "fig5-omega.png",
         "fig5-omega.svg",
     ] {
         assert!(names.iter().any(|n| n == want), "{want} in {names:?}");
     }
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(stdout.lines().count(), 7, "a header and six rows: {stdout}");
+    assert_eq!(
+        stdout.lines().count(),
+        9,
+        "a header and eight rows: {stdout}"
+    );
 
     // A missing or corrupt policy: one line, naming it.
     let mut corrupt = std::fs::read(policy_dir.join("policy-1.bin")).unwrap();

@@ -3,10 +3,15 @@
 
 use std::f64::consts::PI;
 
-use footfall_sim::experiments::timing::{TimingResult, walk_three_link};
+use footfall_firmware::learner::Policy;
+use footfall_firmware::params::{self, Target};
+use footfall_sim::experiments::learn::LearnConfig;
+use footfall_sim::experiments::timing::{
+    MIN_ADVANCE_PER_STEP_M, TimingResult, walk_learned, walk_three_link,
+};
 
 #[test]
-// With the servo gains × 5 (docs/choices.md); at the paper's k = 5 the robot falls in 5 s.
+// With the servo gains × 5.25 (docs/choices.md); at the paper's k = 5 the robot falls in 5 s.
 fn the_three_link_robot_with_timing_adaptation_walks_50_steps_on_4_degrees() {
     let run = walk_three_link(4f64.to_radians(), true, 60.0).unwrap();
     let r = &run.result;
@@ -26,17 +31,37 @@ fn the_three_link_robot_with_timing_adaptation_walks_50_steps_on_4_degrees() {
 // `learn` run) under the adaptation on 1° downhill. It walks, rather than marching on the spot,
 // only with φ̄ started later than the nominal touchdown (FIVE_LINK_PHI_BAR_OFFSET_RAD).
 fn the_learned_five_link_robot_with_timing_adaptation_walks_on_1_degree() {
-    use footfall_firmware::learner::Policy;
-    use footfall_firmware::params::{self, Target};
-    use footfall_sim::experiments::learn::LearnConfig;
-    use footfall_sim::experiments::timing::{MIN_ADVANCE_PER_STEP_M, walk_learned};
+    let (learn, policy) = board_policy();
+    let run = walk_learned(&learn, &policy, 1f64.to_radians(), true, 60.0).unwrap();
+    assert_walks(&run.result);
+    assert_frequency_settled(&run.result);
+}
 
+#[test]
+// Section IV-B's finding where it shows on this plant: the board's default policy at the fixed
+// ω̂ = 8 rad/s falls on the 3-link robot's steeper slope, 4°, and walks there with the
+// adaptation. (On 1° it walks either way; docs/choices.md, "Experiments".)
+fn on_4_degrees_the_learned_robot_falls_at_a_fixed_frequency_and_walks_with_the_adaptation() {
+    let (learn, policy) = board_policy();
+    let fixed = walk_learned(&learn, &policy, 4f64.to_radians(), false, 60.0).unwrap();
+    let r = &fixed.result;
+    assert!(r.fell_at_s.is_some(), "{} steps, {}", r.steps, r.outcome);
+    let adapted = walk_learned(&learn, &policy, 4f64.to_radians(), true, 60.0).unwrap();
+    assert_walks(&adapted.result);
+    assert_frequency_settled(&adapted.result);
+}
+
+// The board's default policy (policy-1.fflp of the default `learn` run) and its configuration.
+fn board_policy() -> (LearnConfig, Box<Policy>) {
     let blob = include_bytes!("../../firmware/boards/nucleo-f446re/policy/default.fflp");
     let learn = LearnConfig::section_iv_a();
     let mut policy = Box::new(Policy::new(learn.learner.state_grid).unwrap());
     params::decode(blob, learn.fingerprint(), Target::Policy(&mut policy)).unwrap();
-    let run = walk_learned(&learn, &policy, 1f64.to_radians(), true, 60.0).unwrap();
-    let r = &run.result;
+    (learn, policy)
+}
+
+// Up for the whole walk, at least 50 steps, each of at least 5 cm on average (not on the spot).
+fn assert_walks(r: &TimingResult) {
     assert!(
         r.fell_at_s.is_none() && r.steps >= 50,
         "{} steps, {} at {:?} s",
@@ -50,7 +75,6 @@ fn the_learned_five_link_robot_with_timing_adaptation_walks_on_1_degree() {
         r.distance_m,
         r.steps
     );
-    assert_frequency_settled(r);
 }
 
 // Eqs. (1)-(2) settle at ω̂ = π/T for the step (half) period T the robot walks with.

@@ -6,7 +6,7 @@
 //! - eqs. (1)–(2): ω* = π/T from the measured half period, ω̂ₙ₊₁ = ω̂ₙ + K_ω(ω* − ω̂ₙ);
 //! - eqs. (3)–(4): at a touchdown, φ is reset towards the leg's average touchdown phase φ̄.
 //!
-//! Six walks, each up to 60 s:
+//! The paper's six walks and two more, each up to 60 s:
 //!
 //! | robot | slope | ω̂ | the paper |
 //! |---|---|---|---|
@@ -15,6 +15,10 @@
 //! | 3-link | 1°, 4° | adapted, K_ω = K_φ = 0.3, φ̄ = 1.0 (right), π + 1.0 (left) | walks (Fig. 4) |
 //! | 5-link, learned policy (Section IV-A) | 1° | fixed 8 rad/s | falls (Fig. 12 top) |
 //! | 5-link, learned policy | 1° | adapted | walks (Fig. 12 bottom) |
+//! | 5-link, learned policy | 4° | fixed, adapted | not run (the 3-link robot's steeper slope) |
+//!
+//! The last two are not in the paper: this project's learned controller walks on 1° at a fixed
+//! ω̂ too, and they show where Section IV-B's finding appears on this plant (docs/choices.md).
 //!
 //! The 3-link robot starts just after the right foot's touchdown at φ = φ̄_right = 1.0, legs at
 //! the pattern's angles there (2a·sin 1.0 apart), rolling at 0.2 m/s; its straight swing leg
@@ -44,7 +48,7 @@ use crate::model::RobotModel;
 use crate::robot::SimRobot;
 
 /// The version of `timing.json`.
-pub const TIMING_FORMAT: u32 = 1;
+pub const TIMING_FORMAT: u32 = 2;
 /// The paper's initial body velocity of the 3-link robot, m/s (Section II-B).
 pub const THREE_LINK_START_VELOCITY_M_S: f64 = 0.2;
 /// How much of a walk the stick figures show, s: a few steps (T = 0.63 s on the 3-link robot).
@@ -69,55 +73,70 @@ pub struct TimingCase {
     pub slope_deg: f64,
     /// Timing adaptation (eqs. 1–4) on.
     pub adaptive: bool,
-    /// Whether the paper reports that it walks (no fall).
-    pub paper_walks: bool,
+    /// Whether the paper reports that it walks (no fall); `None` for a walk it does not run.
+    pub paper_walks: Option<bool>,
     /// The paper's figure, for file names and titles.
     pub figure: &'static str,
 }
 
-/// The paper's six walks (Figs. 3, 4 and 12).
-pub const CASES: [TimingCase; 6] = [
+/// The paper's six walks (Figs. 3, 4 and 12), then the learned controller on the 3-link
+/// robot's 4°.
+pub const CASES: [TimingCase; 8] = [
     TimingCase {
         walker: Walker::ThreeLink,
         slope_deg: 1.0,
         adaptive: false,
-        paper_walks: true,
+        paper_walks: Some(true),
         figure: "fig3-fixed-1deg",
     },
     TimingCase {
         walker: Walker::ThreeLink,
         slope_deg: 4.0,
         adaptive: false,
-        paper_walks: false,
+        paper_walks: Some(false),
         figure: "fig3-fixed-4deg",
     },
     TimingCase {
         walker: Walker::ThreeLink,
         slope_deg: 1.0,
         adaptive: true,
-        paper_walks: true,
+        paper_walks: Some(true),
         figure: "fig4-adaptive-1deg",
     },
     TimingCase {
         walker: Walker::ThreeLink,
         slope_deg: 4.0,
         adaptive: true,
-        paper_walks: true,
+        paper_walks: Some(true),
         figure: "fig4-adaptive-4deg",
     },
     TimingCase {
         walker: Walker::LearnedFiveLink,
         slope_deg: 1.0,
         adaptive: false,
-        paper_walks: false,
+        paper_walks: Some(false),
         figure: "fig12-fixed-1deg",
     },
     TimingCase {
         walker: Walker::LearnedFiveLink,
         slope_deg: 1.0,
         adaptive: true,
-        paper_walks: true,
+        paper_walks: Some(true),
         figure: "fig12-adaptive-1deg",
+    },
+    TimingCase {
+        walker: Walker::LearnedFiveLink,
+        slope_deg: 4.0,
+        adaptive: false,
+        paper_walks: None,
+        figure: "fig12-fixed-4deg",
+    },
+    TimingCase {
+        walker: Walker::LearnedFiveLink,
+        slope_deg: 4.0,
+        adaptive: true,
+        paper_walks: None,
+        figure: "fig12-adaptive-4deg",
     },
 ];
 
@@ -167,10 +186,10 @@ pub struct TimingResult {
     /// average (nor does one marching on the spot).
     #[serde(default)]
     pub walked: bool,
-    /// Whether the paper reports a walk without a fall.
-    pub paper_walks: bool,
-    /// Whether this run agrees with the paper.
-    pub agrees_with_paper: bool,
+    /// Whether the paper reports a walk without a fall; `None` for a walk it does not run.
+    pub paper_walks: Option<bool>,
+    /// Whether this run agrees with the paper; `None` for a walk it does not run.
+    pub agrees_with_paper: Option<bool>,
 }
 
 /// One walk: its result and what the figures need.
@@ -352,8 +371,8 @@ fn walk_on<P: FootPlacement>(
         final_omega_rad_s: controller.oscillator().omega_hat_rad_s(),
         distance_m: robot.world().state().q[0] - x0_m,
         walked: false,
-        paper_walks: false,
-        agrees_with_paper: false,
+        paper_walks: None,
+        agrees_with_paper: None,
     };
     Ok(TimingRun {
         result,
@@ -398,7 +417,7 @@ pub fn run_case(
             "marched on the spot".into()
         };
     }
-    r.agrees_with_paper = r.walked == case.paper_walks;
+    r.agrees_with_paper = case.paper_walks.map(|walks| r.walked == walks);
     Ok(run)
 }
 
@@ -430,10 +449,11 @@ pub fn table(results: &[TimingResult]) -> String {
             None => format!("walked {:.0} s", r.duration_s),
         };
         let paper = match (r.paper_walks, r.agrees_with_paper) {
-            (true, true) => "walks ✓",
-            (false, true) => "falls ✓",
-            (true, false) => "walks ✗",
-            (false, false) => "falls ✗",
+            (Some(true), Some(true)) => "walks ✓",
+            (Some(false), Some(true)) => "falls ✓",
+            (Some(true), _) => "walks ✗",
+            (Some(false), _) => "falls ✗",
+            (None, _) => "—",
         };
         out.push_str(&format!(
             "{:<44} {:>6} {:>19} {:>13} {:>12} {:>10} {:>7}\n",
@@ -607,7 +627,8 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
     }
     print!("{}", table(&results));
     eprintln!(
-        "footfall-sim: 6 walks of up to {:.0} s in {:.1} s; wrote timing.json and {} figure files to {}",
+        "footfall-sim: {} walks of up to {:.0} s in {:.1} s; wrote timing.json and {} figure files to {}",
+        CASES.len(),
         args.duration,
         started.elapsed().as_secs_f64(),
         written - 1,
@@ -636,8 +657,12 @@ mod tests {
 
     #[test]
     fn a_case_agrees_with_the_paper_when_its_fall_matches() {
-        // Every case the paper lists: four walk, two fall.
-        assert_eq!(CASES.iter().filter(|c| c.paper_walks).count(), 4);
+        // Every case the paper lists: four walk, two fall; two more it does not run.
+        let count = |p: Option<bool>| CASES.iter().filter(|c| c.paper_walks == p).count();
+        assert_eq!(
+            (count(Some(true)), count(Some(false)), count(None)),
+            (4, 2, 2)
+        );
         let names: std::collections::HashSet<_> = CASES.iter().map(|c| c.figure).collect();
         assert_eq!(names.len(), CASES.len(), "one file name per case");
     }
