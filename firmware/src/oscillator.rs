@@ -186,8 +186,9 @@ pub struct OscillatorConfig {
 /// ω̂ ≈ 7.3–7.8 rad/s with touchdowns ≈ 0.6 rad after the nominal phase, and a march on the spot
 /// at ω̂ ≈ 13–19 rad/s with touchdowns before it, where each early touchdown resets the phase
 /// forward and raises ω̂. φ̄ started at the nominal phase ends in the march for 20 of 20 learned
-/// policies; started 0.5–0.8 rad late it walks for 10–15 of them (docs/choices.md, "The
-/// learned 5-link robot with timing adaptation"). II-B's 3-link robot starts φ̄ 1.0 rad late.
+/// policies; started 0.5–0.8 rad late it walks for 14–19 of them, 19 at 0.6 (docs/choices.md,
+/// "The learned 5-link robot with timing adaptation"). II-B's 3-link robot starts φ̄ 1.0 rad
+/// late.
 pub const FIVE_LINK_PHI_BAR_OFFSET_RAD: f32 = 0.6;
 
 impl OscillatorConfig {
