@@ -183,6 +183,11 @@ fn learn_refuses_bad_options_in_one_line_and_keeps_what_is_there() {
                 "{args:?}: {stderr}"
             );
         }
+        // A checkpoint that cannot be resumed is not one "a new run goes on from".
+        if why == "other settings" {
+            assert!(!stderr.contains("goes on from them"), "{stderr}");
+            assert!(stderr.contains("use another --out"), "{stderr}");
+        }
     }
     assert_eq!(std::fs::read(out_dir.join("policy-1.bin")).unwrap(), before);
 }

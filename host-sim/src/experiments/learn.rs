@@ -736,10 +736,14 @@ impl SeedRun {
             reason,
         };
         let mut records: Checkpoint = serde_json::from_slice(&records)
-            .map_err(|e| bad(format!("not a trial record file of this version: {e}")))?;
+            .map_err(|e| {
+                bad(format!(
+                    "not a trial record file of this version ({e}); an older version's run cannot go on: use another --out or delete the directory"
+                ))
+            })?;
         if records.format != CHECKPOINT_FORMAT || records.seed != seed {
             return Err(bad(format!(
-                "format {} of seed {}, expected format {CHECKPOINT_FORMAT} of seed {seed}",
+                "format {} of seed {}, expected format {CHECKPOINT_FORMAT} of seed {seed}; use another --out or delete the directory",
                 records.format, records.seed
             )));
         }
@@ -1663,6 +1667,13 @@ pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
         }
     }
     if let Some(e) = first_error {
+        // A checkpoint that cannot be resumed says itself what to do; nothing was learned.
+        if matches!(
+            e.downcast_ref::<LearnError>(),
+            Some(LearnError::Checkpoint { .. })
+        ) {
+            return Err(e);
+        }
         return Err(e.context(format!(
             "learning stopped; finished trials are kept in {} and a new run there goes on from them",
             args.out.display()
@@ -1766,8 +1777,13 @@ fn progress_message(trials: &[TrialSummary]) -> String {
     };
     let acquisition = acquisition_trial(trials, ACQUISITION_RUN)
         .map_or(String::new(), |a| format!(", acquired at {a}"));
+    let walks = if last.policy.walks {
+        ", policy walks without noise"
+    } else {
+        ""
+    };
     format!(
-        "last trial {} steps, reward {:+.1}{acquisition}",
+        "last trial {} steps, reward {:+.1}{acquisition}{walks}",
         last.steps, last.reward
     )
 }
