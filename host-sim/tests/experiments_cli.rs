@@ -110,6 +110,7 @@ fn learn_writes_the_summary_policies_and_figures_and_resumes_bit_identically() {
         "trials-1.json",
         "fig10-reward.svg",
         "fig10-reward.png",
+        "fig10-policy-steps.svg",
         "fig13-eigenvalues.png",
         "fig11-value-seed2.png",
         "fig9-joints-seed1.svg",

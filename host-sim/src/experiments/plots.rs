@@ -5,6 +5,7 @@
 //! | Fig. 8 | stick figures before learning, after 30 trials, after learning | `fig8-{before,after30,after}-seed<N>` |
 //! | Fig. 9 | joint angles of the learned policy walking without exploration | `fig9-joints-seed<N>` |
 //! | Fig. 10 | accumulated reward per trial, every seed | `fig10-reward` |
+//! | (not in the paper) | steps of each trial's policy walked without exploration, every seed | `fig10-policy-steps` |
 //! | Fig. 11 | the learned value function V̂(d, ḋ) | `fig11-value-seed<N>` |
 //! | Fig. 13 | \|λ\| of eq. (21) per trial, averaged over the seeds | `fig13-eigenvalues` |
 //! | Figs. 3, 4, 12 | stick figures of the timing runs | `fig3-…`, `fig4-…`, `fig12-…` (timing) |
@@ -187,15 +188,20 @@ fn legend_line(style: ShapeStyle) -> impl Fn((i32, i32)) -> PathElement<(i32, i3
 }
 
 // ---------------------------------------------------------------------------------------------
-// Fig. 10: accumulated reward per trial
+// Fig. 10: accumulated reward per trial (and the policy's own walk per trial)
 
-/// Fig. 10: the accumulated reward of every trial, one line per seed.
-pub struct RewardPlot<'a> {
-    /// (seed, reward of trial 1, 2, …).
+/// One value per trial, one line per seed: the accumulated reward of Fig. 10, or the steps of
+/// the policy walked without exploration after each trial.
+pub struct TrialPlot<'a> {
+    /// (seed, value of trial 1, 2, …).
     pub seeds: &'a [(u64, Vec<f32>)],
+    /// The title.
+    pub title: &'a str,
+    /// The y axis, with its unit.
+    pub y_desc: &'a str,
 }
 
-impl Chart for RewardPlot<'_> {
+impl Chart for TrialPlot<'_> {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
         root.fill(&WHITE).map_err(err)?;
         let trials = self
@@ -213,12 +219,12 @@ impl Chart for RewardPlot<'_> {
         );
         let mut chart = line_chart(
             root,
-            Some("Accumulated reward at each trial (Fig. 10)"),
+            Some(self.title),
             Axes {
                 x: 1f64..trials as f64,
                 y: lo..hi,
                 x_desc: "trial",
-                y_desc: "accumulated reward",
+                y_desc: self.y_desc,
                 whole_x: true,
             },
         )?;
@@ -789,10 +795,30 @@ pub fn run_figures(dir: &Path, results: &[SeedResult]) -> Result<Vec<PathBuf>, P
         .map(|r| (r.seed, r.trials.iter().map(|t| t.reward).collect()))
         .collect();
     let mut written = save(
-        &RewardPlot { seeds: &rewards },
+        &TrialPlot {
+            seeds: &rewards,
+            title: "Accumulated reward at each trial (Fig. 10)",
+            y_desc: "accumulated reward",
+        },
         &dir.join("fig10-reward"),
         SIZE_PX,
     )?;
+    let policy_steps: Vec<(u64, Vec<f32>)> = results
+        .iter()
+        .map(|r| {
+            let steps = r.trials.iter().map(|t| t.policy.steps as f32).collect();
+            (r.seed, steps)
+        })
+        .collect();
+    written.extend(save(
+        &TrialPlot {
+            seeds: &policy_steps,
+            title: "Steps of the policy after each trial, walked without exploration (50: it walks)",
+            y_desc: "steps",
+        },
+        &dir.join("fig10-policy-steps"),
+        SIZE_PX,
+    )?);
     written.extend(save(
         &EigenvaluePlot { results },
         &dir.join("fig13-eigenvalues"),
