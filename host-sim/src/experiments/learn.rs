@@ -620,23 +620,12 @@ impl SeedRun {
         let learner = self.controller.placement();
         let policy = PolicyCheck::of(c, &learner.models().policy)?;
         if policy.walks {
-            let blob = encode_models(
-                c,
-                learner.models(),
-                self.controller.oscillator().state(),
-                trial,
-                Contents::POLICY,
-            )
-            .map_err(|source| LearnError::Params {
-                path: board_policy_path(Path::new(""), self.seed),
-                source,
-            })?;
+            let blob = self.policy_blob(trial)?;
             if self.kept.len() == KEPT_POLICIES {
                 self.kept.remove(0);
             }
             self.kept.push(KeptPolicy { trial, blob });
         }
-        let learner = self.controller.placement();
         let states: Vec<[f32; 2]> = record.sections.iter().map(|(x, _)| *x).collect();
         let summary = TrialSummary {
             trial,
@@ -848,6 +837,21 @@ impl SeedRun {
         })
     }
 
+    // The blob of the policy alone as it is now, after `trials` trials.
+    fn policy_blob(&self, trials: u32) -> Result<Vec<u8>, LearnError> {
+        encode_models(
+            &self.config,
+            self.models(),
+            self.controller.oscillator().state(),
+            trials,
+            Contents::POLICY,
+        )
+        .map_err(|source| LearnError::Params {
+            path: board_policy_path(Path::new(""), self.seed),
+            source,
+        })
+    }
+
     /// The policy for a board so far ([`BoardPolicy`]) and its blob.
     pub fn board_policy(&self) -> Result<(BoardPolicy, Vec<u8>), LearnError> {
         let newest = self.kept.last().and_then(|k| {
@@ -867,17 +871,7 @@ impl SeedRun {
             Some(t) => t.policy,
             None => PolicyCheck::of(&self.config, &self.models().policy)?,
         };
-        let blob = encode_models(
-            &self.config,
-            self.models(),
-            self.controller.oscillator().state(),
-            self.trials_done(),
-            Contents::POLICY,
-        )
-        .map_err(|source| LearnError::Params {
-            path: board_policy_path(Path::new(""), self.seed),
-            source,
-        })?;
+        let blob = self.policy_blob(self.trials_done())?;
         Ok((
             BoardPolicy {
                 trial: self.trials_done(),
