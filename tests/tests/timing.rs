@@ -4,8 +4,7 @@
 use std::f64::consts::PI;
 
 use footfall_firmware::learner::Policy;
-use footfall_firmware::params::{self, Target};
-use footfall_sim::experiments::learn::LearnConfig;
+use footfall_sim::experiments::learn::{LearnConfig, load_policy};
 use footfall_sim::experiments::timing::{
     MIN_ADVANCE_PER_STEP_M, TimingResult, walk_learned, walk_three_link,
 };
@@ -55,8 +54,7 @@ fn on_4_degrees_the_learned_robot_falls_at_a_fixed_frequency_and_walks_with_the_
 fn board_policy() -> (LearnConfig, Box<Policy>) {
     let blob = include_bytes!("../../firmware/boards/nucleo-f446re/policy/default.fflp");
     let learn = LearnConfig::section_iv_a();
-    let mut policy = Box::new(Policy::new(learn.learner.state_grid).unwrap());
-    params::decode(blob, learn.fingerprint(), Target::Policy(&mut policy)).unwrap();
+    let policy = load_policy(&learn, blob).unwrap();
     (learn, policy)
 }
 

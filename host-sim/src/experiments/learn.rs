@@ -466,16 +466,12 @@ impl PolicyCheck {
     /// Walks `policy` as [`PolicyCheck`] says.
     pub fn of(config: &LearnConfig, policy: &Policy) -> Result<Self, LearnError> {
         let record = walk_policy_trial(config, policy, config.max_trial_duration_s)?;
-        Ok(PolicyCheck::from_record(&record))
-    }
-
-    fn from_record(record: &walk::TrialRecord) -> Self {
-        PolicyCheck {
+        Ok(PolicyCheck {
             steps: record.steps,
             walks: record.outcome == Some(Outcome::Success),
             // Whole millimetres: the JSON round trip of a short decimal is exact.
             distance_m: (record.distance_m * 1000.0).round() / 1000.0,
-        }
+        })
     }
 }
 
