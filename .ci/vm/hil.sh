@@ -20,8 +20,10 @@ mode=$("$vm_here/run-vcan.sh" --mode)
 echo "hil: vcan tests run on the $mode"
 if [ "$mode" = vm ]; then
 	t=$(vm_now)
-	"$vm_here/setup.sh" >/dev/null
+	vm=$("$vm_here/setup.sh")
 	phase "VM setup" "$t"
+	# The kernel the tests run on (pinned in setup.sh): its package and build.
+	echo "hil: VM kernel $(sed -n 2p "$vm/kernel")"
 fi
 
 t=$(vm_now)

@@ -59,34 +59,56 @@ if [ -f "$VM_DIR/current" ]; then
 	fi
 fi
 
-# 3. The kernel: the generic flavour (the cloud one has neither CAN nor 9p), ABI from the metapackage.
-kpkg=${FOOTFALL_VM_KERNEL_PKG:-}
-if [ -z "$kpkg" ]; then
-	kpkg=$(apt-cache depends linux-image-amd64 2>/dev/null |
-		awk '$1 == "Depends:" && $2 ~ /^linux-image-[0-9].*-amd64$/ { print $2; exit }')
-	if [ -z "$kpkg" ]; then
-		apt_update
-		kpkg=$(apt-cache depends linux-image-amd64 |
-			awk '$1 == "Depends:" && $2 ~ /^linux-image-[0-9].*-amd64$/ { print $2; exit }')
-	fi
+# 3. The kernel: the generic flavour (the cloud one has neither CAN nor 9p), pinned to one build so
+# that CI cannot change under an unchanged tree (linux-image-amd64 follows every security update).
+# The pin is bookworm's point-release kernel in the main archive, which outlives the security
+# archive's builds. FOOTFALL_VM_KERNEL_PKG (and FOOTFALL_VM_KERNEL_VERSION) choose another.
+vm_kernel_pkg=linux-image-6.1.0-50-amd64
+vm_kernel_version=6.1.176-1
+kpkg=${FOOTFALL_VM_KERNEL_PKG:-$vm_kernel_pkg}
+if [ -n "${FOOTFALL_VM_KERNEL_PKG:-}" ]; then kversion=${FOOTFALL_VM_KERNEL_VERSION:-}
+else kversion=${FOOTFALL_VM_KERNEL_VERSION:-$vm_kernel_version}
 fi
-[ -n "$kpkg" ] || vm_die "no linux-image-<abi>-amd64 found in 'apt-cache depends linux-image-amd64'"
-kver=${kpkg#linux-image-}
 
 dl="$VM_DIR/dl"
 mkdir -p "$dl"
-deb=$(find "$dl" -maxdepth 1 -name "${kpkg}_*.deb" | sort | tail -n 1)
+# The cached .deb of PACKAGE at VERSION (any version if empty).
+cached_deb() { find "$dl" -maxdepth 1 -name "${1}_${2:-*}_*.deb" | sort | tail -n 1; }
+# apt-get download PACKAGE[=VERSION] into $dl; quiet on success. _apt may not read target/, hence
+# the harmless "unsandboxed" notice, silenced here.
+download() {
+	(cd "$dl" && apt-get download -qq "$1" 2>&1 | grep -v 'unsandboxed' >&2; exit "${PIPESTATUS[0]}")
+}
+want=$kpkg${kversion:+=$kversion}
+deb=$(cached_deb "$kpkg" "$kversion")
 if [ -z "$deb" ]; then
-	vm_log "downloading $kpkg"
-	# apt-get download writes into the current directory; _apt may not read target/, hence the
-	# harmless "unsandboxed" notice, silenced here.
-	if ! (cd "$dl" && apt-get download -qq "$kpkg" 2>&1 | grep -v 'unsandboxed' >&2; exit "${PIPESTATUS[0]}"); then
+	vm_log "downloading $want"
+	if ! download "$want" 2>/dev/null; then
 		apt_update
-		(cd "$dl" && apt-get download -qq "$kpkg")
+		download "$want" || true
 	fi
-	deb=$(find "$dl" -maxdepth 1 -name "${kpkg}_*.deb" | sort | tail -n 1)
-	[ -n "$deb" ] || vm_die "apt-get download $kpkg left no .deb in $dl"
+	deb=$(cached_deb "$kpkg" "$kversion")
 fi
+if [ -z "$deb" ] && [ -z "${FOOTFALL_VM_KERNEL_PKG:-}" ]; then
+	# The pin is no longer served (a point release replaced it; the archive keeps one build).
+	# Fall back to linux-image-amd64's kernel, loudly, unless told to insist on the pin.
+	apt_update
+	current=$(apt-cache depends linux-image-amd64 |
+		awk '$1 == "Depends:" && $2 ~ /^linux-image-[0-9].*-amd64$/ { print $2; exit }')
+	msg="the pinned VM kernel $want is no longer served by the Debian archive"
+	[ -z "${FOOTFALL_VM_KERNEL_STRICT:-}" ] || vm_die "$msg (FOOTFALL_VM_KERNEL_STRICT is set)"
+	[ -n "$current" ] || vm_die "$msg, and 'apt-cache depends linux-image-amd64' names no kernel"
+	vm_log "WARNING: $msg; booting linux-image-amd64's $current instead."
+	vm_log "WARNING: the HIL results are then those of another kernel: once they pass, pin it in"
+	vm_log "WARNING: .ci/vm/setup.sh (vm_kernel_pkg, vm_kernel_version: 'apt-cache policy $current')."
+	kpkg=$current
+	kversion=
+	deb=$(cached_deb "$kpkg")
+	[ -n "$deb" ] || download "$kpkg" || vm_die "apt-get download $kpkg failed"
+	deb=$(cached_deb "$kpkg")
+fi
+[ -n "$deb" ] || vm_die "apt-get download $want left no .deb in $dl: is the package name right ('apt-cache policy $kpkg')?"
+kver=${kpkg#linux-image-}
 
 work=$(mktemp -d "$VM_DIR/build.XXXXXX")
 trap 'rm -rf "$work"' EXIT
@@ -140,6 +162,7 @@ done
 as_root mknod -m 600 "$init/dev/console" c 5 1
 install -m 755 "$vm_here/init.sh" "$init/init"
 (cd "$init" && find . | LC_ALL=C sort | cpio -o -H newc -R 0:0 --quiet) >"$out/initramfs.cpio"
+# The kernel's package and its .deb (name_version_arch): what hil.sh prints.
 printf '%s\n' "$kpkg" "${deb##*/}" >"$out/kernel"
 printf '%s\n' "$stamp" >"$out/stamp"
 

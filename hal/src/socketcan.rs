@@ -27,7 +27,12 @@
 
 use std::fmt;
 use std::io;
+use std::os::fd::{AsFd, AsRawFd};
+use std::time::{Duration, SystemTime};
 use std::vec::Vec;
+use std::{format, vec};
+
+use nix::sys::socket::sockopt;
 
 use ::socketcan::errors::{
     CAN_ERR_ACK, CAN_ERR_BUSERROR, CAN_ERR_BUSOFF, CAN_ERR_CNT, CAN_ERR_CRTL, CAN_ERR_PROT,
@@ -186,6 +191,139 @@ impl embedded_can::nb::Can for SocketBus {
     }
 }
 
+/// A frame as the kernel handed it over, with what the kernel knows of its arrival.
+#[derive(Debug, Clone, Copy)]
+pub struct Received {
+    /// The frame (data, remote or error frame).
+    pub frame: CanFrame,
+    /// When the kernel took the frame in (`SO_TIMESTAMPNS`, CLOCK_REALTIME), if
+    /// [`enable_receive_meta`] was called on the socket: the frame's arrival, not the time it
+    /// was read.
+    pub arrival: Option<SystemTime>,
+    /// Frames this socket has lost since it was opened because its receive queue was full
+    /// (`SO_RXQ_OVFL`), as counted when this frame was queued: 0 until the first loss.
+    pub dropped_before: u32,
+}
+
+/// Asks the kernel to attach, to every frame `socket` receives, its arrival time
+/// (`SO_TIMESTAMPNS`) and the socket's count of frames lost to a full receive queue
+/// (`SO_RXQ_OVFL`); [`receive_with_meta`] reads both.
+pub fn enable_receive_meta(socket: &CanSocket) -> io::Result<()> {
+    let fd = socket.as_fd();
+    sockopt_set(fd, sockopt::ReceiveTimestampns, &true)?;
+    sockopt_set(fd, sockopt::RxqOvfl, &1)?;
+    Ok(())
+}
+
+fn sockopt_set<O: nix::sys::socket::SetSockOpt>(
+    fd: std::os::fd::BorrowedFd<'_>,
+    opt: O,
+    value: &O::Val,
+) -> io::Result<()> {
+    nix::sys::socket::setsockopt(&fd, opt, value).map_err(io::Error::from)
+}
+
+/// Sets the socket's receive buffer to at least `bytes`: `SO_RCVBUFFORCE` where the process may
+/// (root, `CAP_NET_ADMIN`), else `SO_RCVBUF`, which the kernel caps at `net.core.rmem_max`.
+/// Returns the buffer the kernel granted, in bytes of its accounting (it doubles the request for
+/// its bookkeeping, and each CAN frame costs the size of its socket buffer, ~0.5–1 KiB, not 16
+/// bytes).
+pub fn set_receive_buffer(socket: &CanSocket, bytes: usize) -> io::Result<usize> {
+    let fd = socket.as_fd();
+    if sockopt_set(fd, sockopt::RcvBufForce, &bytes).is_err() {
+        sockopt_set(fd, sockopt::RcvBuf, &bytes)?;
+    }
+    receive_buffer(socket)
+}
+
+/// The socket's receive buffer, in bytes of the kernel's accounting (`SO_RCVBUF`).
+pub fn receive_buffer(socket: &CanSocket) -> io::Result<usize> {
+    nix::sys::socket::getsockopt(&socket.as_fd(), sockopt::RcvBuf).map_err(io::Error::from)
+}
+
+/// The frames `socket` has lost since it was opened because its receive queue was full: the
+/// kernel's `sk_drops` (`SO_MEMINFO`). Unlike [`Received::dropped_before`] this needs no frame
+/// to arrive after the loss.
+pub fn socket_drops(socket: &CanSocket) -> io::Result<u32> {
+    // u32 sk_meminfo[SK_MEMINFO_VARS] (linux/sock_diag.h); DROPS is its last entry.
+    let mut info = [0u8; 4 * (libc::SK_MEMINFO_DROPS as usize + 1)];
+    let n = socket.get_socket_option_bytes(libc::SOL_SOCKET, libc::SO_MEMINFO, &mut info)?;
+    let at = 4 * libc::SK_MEMINFO_DROPS as usize;
+    if n < at + 4 {
+        return Err(io::Error::new(
+            io::ErrorKind::Unsupported,
+            "SO_MEMINFO without a drop count: this kernel is older than Linux 3.19",
+        ));
+    }
+    Ok(u32::from_ne_bytes([
+        info[at],
+        info[at + 1],
+        info[at + 2],
+        info[at + 3],
+    ]))
+}
+
+/// `sizeof(struct can_frame)`: `CAN_MTU`.
+const CAN_MTU: usize = 16;
+
+/// Reads one frame from `socket` with its arrival time and the socket's drop count
+/// ([`enable_receive_meta`] first, or both stay empty). Blocks, times out or returns
+/// `WouldBlock` as the socket is set to. A CAN FD frame (the protocol sends none) is an
+/// `InvalidData` error, not a truncated classic frame.
+pub fn receive_with_meta(socket: &CanSocket) -> io::Result<Received> {
+    use nix::sys::socket::{ControlMessageOwned, MsgFlags, recvmsg};
+    let mut bytes = [0u8; CAN_MTU];
+    let mut cmsg = nix::cmsg_space!(nix::sys::time::TimeSpec, u32);
+    let (len, arrival, dropped_before) = {
+        let mut iov = [std::io::IoSliceMut::new(&mut bytes)];
+        let msg = recvmsg::<()>(
+            socket.as_raw_fd(),
+            &mut iov,
+            Some(&mut cmsg),
+            MsgFlags::MSG_TRUNC,
+        )
+        .map_err(io::Error::from)?;
+        let mut arrival = None;
+        let mut dropped = 0;
+        for c in msg.cmsgs().map_err(io::Error::from)? {
+            match c {
+                ControlMessageOwned::ScmTimestampns(t) => {
+                    arrival = Some(
+                        SystemTime::UNIX_EPOCH
+                            + Duration::new(t.tv_sec() as u64, t.tv_nsec() as u32),
+                    );
+                }
+                ControlMessageOwned::RxqOvfl(n) => dropped = n,
+                _ => {}
+            }
+        }
+        (msg.bytes, arrival, dropped)
+    };
+    if len != CAN_MTU {
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidData,
+            format!(
+                "a {len}-byte CAN frame where a classic frame has {CAN_MTU}: CAN FD on this interface?"
+            ),
+        ));
+    }
+    Ok(Received {
+        frame: frame_from_bytes(&bytes),
+        arrival,
+        dropped_before,
+    })
+}
+
+/// A classic `struct can_frame` (linux/can.h) as the kernel wrote it.
+fn frame_from_bytes(bytes: &[u8; CAN_MTU]) -> CanFrame {
+    let mut raw = ::socketcan::frame::can_frame_default();
+    raw.can_id = u32::from_ne_bytes([bytes[0], bytes[1], bytes[2], bytes[3]]);
+    raw.can_dlc = bytes[4];
+    raw.len8_dlc = bytes[7];
+    raw.data.copy_from_slice(&bytes[8..16]);
+    CanFrame::from(raw)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -206,6 +344,35 @@ mod tests {
         assert!(!passes(0x010), "the controller's own COMMAND");
         assert!(!passes(0x030));
         assert_eq!(kernel_filter(Role::Monitor.filters()[0]), (0, 0));
+    }
+
+    #[test]
+    fn a_kernel_can_frame_decodes_to_its_identifier_flags_and_data() {
+        use ::socketcan::{EmbeddedFrame, Frame};
+        // struct can_frame (linux/can.h): can_id (host order), len, two pad bytes, len8_dlc,
+        // eight data bytes.
+        let mut bytes = [0u8; CAN_MTU];
+        bytes[..4].copy_from_slice(&0x123u32.to_ne_bytes());
+        bytes[4] = 3;
+        bytes[8..11].copy_from_slice(&[0xA1, 0xB2, 0xC3]);
+        bytes[11] = 0xFF; // beyond len: not part of the frame
+        let CanFrame::Data(f) = frame_from_bytes(&bytes) else {
+            panic!("a data frame")
+        };
+        assert_eq!(f.raw_id(), 0x123);
+        assert!(!f.is_extended());
+        assert_eq!(f.data(), &[0xA1, 0xB2, 0xC3]);
+
+        bytes[..4].copy_from_slice(&(0x1234_5678u32 | CAN_EFF_FLAG).to_ne_bytes());
+        let f = frame_from_bytes(&bytes);
+        assert!(f.is_extended() && f.raw_id() == 0x1234_5678);
+
+        // An error frame carries its class in the identifier and always eight bytes.
+        bytes[..4].copy_from_slice(&(0x2000_0000u32 | CAN_ERR_BUSOFF).to_ne_bytes());
+        let CanFrame::Error(e) = frame_from_bytes(&bytes) else {
+            panic!("an error frame")
+        };
+        assert_eq!(e.error_bits() & CAN_ERR_BUSOFF, CAN_ERR_BUSOFF);
     }
 
     #[test]

@@ -104,3 +104,85 @@ fn feedback_and_commands_cross_a_vcan_bus() {
     };
     assert!(!command.is_torque_off());
 }
+
+/// A socket that is not read while frames arrive: the kernel drops what its receive queue cannot
+/// hold, and says so. The reference is conservation: every frame sent is either read or counted
+/// as dropped, and each frame read carries the number of frames missing before it in the
+/// sequence it was sent in.
+#[test]
+fn a_socket_that_falls_behind_counts_every_frame_the_kernel_dropped_and_stamps_arrivals() {
+    use footfall_hal::socketcan::socketcan_crate::{
+        CanFilter, CanSocket, EmbeddedFrame, Socket, SocketOptions, StandardId,
+    };
+    use footfall_hal::socketcan::{
+        Received, enable_receive_meta, receive_with_meta, set_receive_buffer, socket_drops,
+    };
+    use std::time::SystemTime;
+
+    // An identifier no protocol node uses, so other tests on the interface do not count.
+    const ID: u16 = 0x7AB;
+    const SENT: u16 = 400;
+    let iface = interface();
+    let rx = CanSocket::open(&iface).expect("open the receiving socket");
+    rx.set_filters(&[CanFilter::new(u32::from(ID), 0x7FF)])
+        .unwrap();
+    // The smallest queue the kernel grants: a handful of frames.
+    let granted = set_receive_buffer(&rx, 1).expect("SO_RCVBUF");
+    enable_receive_meta(&rx).expect("SO_TIMESTAMPNS, SO_RXQ_OVFL");
+    rx.set_nonblocking(true).unwrap();
+    let tx = CanSocket::open(&iface).expect("open the sending socket");
+
+    let before = SystemTime::now();
+    let mut read: Vec<Received> = Vec::new();
+    // Two bursts, each read after it was sent: the second burst's frames are counted after the
+    // first burst's losses.
+    for burst in [0..SENT / 2, SENT / 2..SENT] {
+        for seq in burst {
+            let frame = CanFrame::new(StandardId::new(ID).unwrap(), &seq.to_le_bytes()).unwrap();
+            // The sender's own queue may be briefly full (ENOBUFS): retry, the frame must go out.
+            while let Err(e) = tx.write_frame(&frame) {
+                assert!(
+                    e.kind() == std::io::ErrorKind::WouldBlock || e.raw_os_error() == Some(105),
+                    "send: {e}"
+                );
+                std::thread::sleep(Duration::from_micros(100));
+            }
+        }
+        while let Ok(r) = receive_with_meta(&rx) {
+            read.push(r);
+        }
+    }
+    let after = SystemTime::now();
+    let dropped = socket_drops(&rx).expect("SO_MEMINFO");
+    println!(
+        "{SENT} sent, {} read, {dropped} dropped by a socket of {granted} B",
+        read.len()
+    );
+
+    assert!(dropped > 0, "a {granted} B queue held {SENT} frames?");
+    assert_eq!(
+        read.len() as u32 + dropped,
+        u32::from(SENT),
+        "frames unaccounted for"
+    );
+    let mut last = before;
+    for (k, r) in read.iter().enumerate() {
+        let data = r.frame.data();
+        let seq = u16::from_le_bytes([data[0], data[1]]);
+        assert_eq!(
+            r.dropped_before,
+            u32::from(seq) - k as u32,
+            "frame {seq}, read {k}th: the frames missing before it"
+        );
+        let at = r.arrival.expect("SO_TIMESTAMPNS on every frame");
+        assert!(
+            last <= at && at <= after,
+            "arrival {at:?} outside {last:?}..{after:?}"
+        );
+        last = at;
+    }
+    assert!(
+        read.last().unwrap().dropped_before > 0,
+        "the second burst's frames carry the first burst's losses"
+    );
+}

@@ -1,12 +1,15 @@
 //! What the vcan tests share: an interface of each test's own, and a monitor socket.
 
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
 use footfall_hal::protocol::RawFrame;
-use socketcan::{CanInterface, CanSocket, Socket};
+use footfall_hal::socketcan::{
+    enable_receive_meta, receive_buffer, receive_with_meta, set_receive_buffer, socket_drops,
+};
+use socketcan::{CanFrame, CanInterface, CanSocket, EmbeddedFrame, ExtendedId, Frame, Socket};
 
 /// A vcan interface of this test's own, deleted at the end.
 pub struct Vcan(String);
@@ -39,43 +42,186 @@ impl Drop for Vcan {
     }
 }
 
-/// Every frame on the bus, in order, from a socket of its own.
+/// The monitor's receive buffer, in bytes of the kernel's accounting, unless
+/// `FOOTFALL_MONITOR_RCVBUF` says otherwise (0: the kernel's default, `net.core.rmem_default`).
+///
+/// A lockstep walk puts ~112,000 frames on the bus as fast as two emulated CPUs can, and the
+/// monitor's thread competes with the runner's and the node's (and, with the binary's tests side
+/// by side, with theirs). At the default 208 KiB a socket holds ~250 frames (each costs its socket
+/// buffer, ~0.8 KiB): a monitor descheduled for ~40 cycles loses frames. 64 MiB holds the whole
+/// walk.
+const MONITOR_RCVBUF_BYTES: usize = 64 << 20;
+
+/// Every frame on the bus, in order, from a socket of its own; a frame the kernel had to drop
+/// because the monitor fell behind is counted (`SO_RXQ_OVFL`, `SO_MEMINFO`) and fails the test as
+/// the rig's fault, never as a frame the programs did not send.
 pub struct Monitor {
-    stop: Arc<AtomicBool>,
-    handle: JoinHandle<Vec<RawFrame>>,
+    iface: String,
+    /// Set by [`Monitor::finish`]: the number of flush markers it sent.
+    expect: Arc<Mutex<Option<usize>>>,
+    handle: JoinHandle<(Vec<RawFrame>, u32)>,
+    socket: Arc<CanSocket>,
+    rcvbuf: usize,
+    backlog_drops_at_start: Option<u64>,
+}
+
+/// The frames the kernel's per-CPU input backlog has dropped since boot (the second column of
+/// `/proc/net/softnet_stat`, summed over the CPUs): a frame dropped there reaches no socket.
+pub fn backlog_drops() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/net/softnet_stat").ok()?;
+    text.lines()
+        .map(|l| {
+            l.split_whitespace()
+                .nth(1)
+                .and_then(|h| u64::from_str_radix(h, 16).ok())
+        })
+        .sum()
 }
 
 impl Monitor {
     /// Starts logging `iface`.
     pub fn start(iface: &str) -> Monitor {
         let socket = CanSocket::open(iface).expect("monitor socket");
+        let wanted = match std::env::var("FOOTFALL_MONITOR_RCVBUF") {
+            Ok(v) => v.parse().unwrap_or_else(|_| {
+                panic!("FOOTFALL_MONITOR_RCVBUF={v:?}: give a size in bytes, or 0 for the kernel's default")
+            }),
+            Err(_) => MONITOR_RCVBUF_BYTES,
+        };
+        let rcvbuf = if wanted > 0 {
+            set_receive_buffer(&socket, wanted).expect("the monitor's receive buffer")
+        } else {
+            receive_buffer(&socket).expect("the monitor's receive buffer")
+        };
+        enable_receive_meta(&socket).expect("SO_TIMESTAMPNS and SO_RXQ_OVFL on the monitor");
         socket
             .set_read_timeout(Duration::from_millis(50))
             .expect("read timeout");
-        let stop = Arc::new(AtomicBool::new(false));
-        let flag = Arc::clone(&stop);
+        let socket = Arc::new(socket);
+        let expect = Arc::new(Mutex::new(None));
+        let reader = Arc::clone(&socket);
+        let expected = Arc::clone(&expect);
         let handle = std::thread::spawn(move || {
             let mut log = Vec::new();
-            while !flag.load(Ordering::Relaxed) {
-                if let Ok(frame) = socket.read_frame() {
-                    log.push(RawFrame::from_can(&frame).expect("a classic data frame"));
+            let mut dropped = 0;
+            let mut markers = 0;
+            let mut take = |r: footfall_hal::socketcan::Received, markers: &mut usize| {
+                dropped = dropped.max(r.dropped_before);
+                if is_marker(&r.frame) {
+                    *markers += 1;
+                } else {
+                    log.push(RawFrame::from_can(&r.frame).expect("a classic data frame"));
+                }
+            };
+            // Until finish() has sent its markers, then until each has come back: every frame
+            // sent before them is then in the log, whatever the kernel's delay.
+            let deadline = loop {
+                if let Ok(r) = receive_with_meta(&reader) {
+                    take(r, &mut markers);
+                }
+                if let Some(n) = *expected.lock().unwrap() {
+                    break (n, std::time::Instant::now() + FLUSH_TIMEOUT);
+                }
+            };
+            let (wanted, deadline) = deadline;
+            while markers < wanted && std::time::Instant::now() < deadline {
+                if let Ok(r) = receive_with_meta(&reader) {
+                    take(r, &mut markers);
                 }
             }
-            // What is still queued.
-            while let Ok(frame) = socket.read_frame() {
-                log.push(RawFrame::from_can(&frame).expect("a classic data frame"));
-            }
-            log
+            assert_eq!(
+                markers, wanted,
+                "the monitor's flush markers did not come back within {FLUSH_TIMEOUT:?}: the \
+                 rig's kernel stopped delivering frames"
+            );
+            (log, dropped)
         });
-        Monitor { stop, handle }
+        Monitor {
+            iface: iface.to_string(),
+            expect,
+            handle,
+            socket,
+            rcvbuf,
+            backlog_drops_at_start: backlog_drops(),
+        }
     }
 
-    /// Stops and returns every frame seen, in order.
+    /// Stops and returns every frame seen, in order. Call it once the programs under test have
+    /// stopped sending. Panics if the kernel dropped any frame before the monitor could read it:
+    /// the log would not be the bus.
+    ///
+    /// The end of the log is not a matter of time. A frame written to vcan waits in the input
+    /// backlog of the CPU that wrote it until that CPU's softirq delivers it, which a loaded guest
+    /// can delay past any fixed wait. So a marker frame is sent from a thread pinned to each CPU
+    /// this process may run on, after the programs' last frame; each backlog is first in, first
+    /// out, so when every marker has reached the monitor, every earlier frame has too.
     pub fn finish(self) -> Vec<RawFrame> {
-        std::thread::sleep(Duration::from_millis(100));
-        self.stop.store(true, Ordering::Relaxed);
-        self.handle.join().expect("monitor thread")
+        let cpus = send_flush_markers(&self.iface);
+        *self.expect.lock().unwrap() = Some(cpus);
+        let (log, seen_dropped) = self.handle.join().expect("monitor thread");
+        let dropped = socket_drops(&self.socket).expect("SO_MEMINFO of the monitor");
+        let backlog = match (self.backlog_drops_at_start, backlog_drops()) {
+            (Some(a), Some(b)) => b.saturating_sub(a),
+            _ => 0,
+        };
+        println!(
+            "monitor: {} frames logged, {dropped} dropped by its socket (SO_MEMINFO; \
+             SO_RXQ_OVFL said {seen_dropped}), {backlog} by the kernel's input backlog; \
+             receive buffer {} B",
+            log.len(),
+            self.rcvbuf
+        );
+        assert!(
+            dropped == 0 && seen_dropped == 0,
+            "the rig lost frames, not the programs: the monitor's socket dropped {dropped} \
+             (SO_RXQ_OVFL: {seen_dropped}) because its receive queue of {} B was full while its \
+             thread was descheduled; raise FOOTFALL_MONITOR_RCVBUF (now {} B asked)",
+            self.rcvbuf,
+            MONITOR_RCVBUF_BYTES
+        );
+        assert_eq!(
+            backlog, 0,
+            "the rig lost frames, not the programs: the kernel's input backlog dropped {backlog} \
+             frames while this test ran (/proc/net/softnet_stat; raise net.core.netdev_max_backlog)"
+        );
+        log
     }
+}
+
+/// How long the flush markers may take to come back before the rig is declared broken.
+const FLUSH_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// The flush marker's identifier: an extended frame, which the protocol never sends and every
+/// protocol role's kernel filter refuses, so only monitors see it.
+const MARKER_ID: u32 = 0x1F0F_F10F;
+
+fn is_marker(frame: &CanFrame) -> bool {
+    frame.is_extended() && frame.raw_id() == MARKER_ID
+}
+
+/// Sends one flush marker on `iface` from a thread pinned to each CPU of this process's affinity
+/// mask; returns how many were sent.
+fn send_flush_markers(iface: &str) -> usize {
+    use nix::sched::{CpuSet, sched_getaffinity, sched_setaffinity};
+    use nix::unistd::Pid;
+    let mine = sched_getaffinity(Pid::from_raw(0)).expect("sched_getaffinity");
+    let cpus: Vec<usize> = (0..CpuSet::count())
+        .filter(|&c| mine.is_set(c).unwrap_or(false))
+        .collect();
+    std::thread::scope(|s| {
+        for &cpu in &cpus {
+            s.spawn(move || {
+                let mut only = CpuSet::new();
+                only.set(cpu).expect("a CPU index");
+                sched_setaffinity(Pid::from_raw(0), &only).expect("pin the marker thread");
+                let socket = CanSocket::open(iface).expect("marker socket");
+                let id = ExtendedId::new(MARKER_ID).expect("a 29-bit id");
+                let frame = CanFrame::new(id, &(cpu as u32).to_le_bytes()).expect("a frame");
+                socket.write_frame(&frame).expect("send a flush marker");
+            });
+        }
+    });
+    cpus.len()
 }
 
 /// `footfall-sim can-node`'s code path in a thread on `iface` (the five-link robot on flat
