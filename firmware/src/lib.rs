@@ -22,6 +22,8 @@
 //! - [`safety`]: the gate that latches torque-off on bad or stale readings, joint limits, falls.
 //! - [`controller`]: the tick that joins them for the 3-link and the 5-link robot.
 //! - [`params`]: the learned state as a versioned, checksummed postcard blob.
+//! - [`profile`]: the one named configuration (servo, exploration, priors) a policy is learned
+//!   and run with, everywhere.
 //! - `linux` (feature `linux`, std): the Linux runner of the `footfall-controller` binary — the
 //!   tick on a 1 kHz absolute-deadline loop over SocketCAN, learning on the bus.
 #![no_std]
@@ -35,6 +37,7 @@ pub mod learner;
 pub mod linux;
 pub mod oscillator;
 pub mod params;
+pub mod profile;
 pub mod rfwr;
 pub mod safety;
 pub mod servo;

@@ -16,8 +16,8 @@
 //! ```
 //!
 //! The fingerprint is a CRC-32 of the configuration that gives the learned numbers their
-//! meaning (robot topology and geometry, walking frequency, grids and metrics): a blob learned
-//! for another robot or grid is refused. Loading checks length, magic, CRC, version, fingerprint
+//! meaning (robot topology and geometry, walking frequency, servo, grids, learner: the whole
+//! [`crate::profile::Profile`]): a blob learned for another robot, grid or profile is refused. Loading checks length, magic, CRC, version, fingerprint
 //! and every value *before* it writes anything, so a refused blob leaves the running
 //! controller exactly as it was.
 
@@ -159,7 +159,7 @@ impl fmt::Display for ParamsError {
             ),
             Self::FingerprintMismatch { blob, expected } => write!(
                 f,
-                "blob learned for another configuration (robot geometry, ω, servo gains or grids): fingerprint {blob:#010x}, this controller {expected:#010x}"
+                "blob learned for another configuration (robot geometry, ω, servo, grids or learner settings): fingerprint {blob:#010x}, this controller {expected:#010x}"
             ),
             Self::UnknownContents(bits) => write!(f, "unknown contents flags {bits:#04x}"),
             Self::MissingModel(name) => write!(f, "blob does not contain the {name}"),
@@ -199,10 +199,16 @@ fn digest_grid<const N: usize>(digest: &mut crc::Digest<'_, u32>, grid: &RfwrCon
         digest.update(&(axis.count as u32).to_le_bytes());
         digest.update(&metric.to_le_bytes());
     }
+    digest.update(&grid.forgetting.to_le_bytes());
+    digest.update(&grid.p_init.to_le_bytes());
+    digest.update(&grid.min_activation.to_le_bytes());
 }
 
 /// The fingerprint of a controller and learner configuration: a CRC-32 over the little-endian
-/// bytes of what gives the learned numbers their meaning.
+/// bytes of everything that gives the learned numbers their meaning or shaped them: robot
+/// topology and geometry, walking frequency, servo gains and torque limits, the grids with their
+/// metrics and priors, γ, α, β and the exploration schedule ([`crate::profile::Profile`]). The
+/// seed is a run's, not the configuration's, and stays out.
 pub fn fingerprint(controller: &ControllerConfig, learner: &LearnerConfig) -> u32 {
     let mut digest = CRC.digest();
     digest.update(&[match controller.topology {
@@ -213,14 +219,24 @@ pub fn fingerprint(controller: &ControllerConfig, learner: &LearnerConfig) -> u3
     digest.update(&controller.geometry.shin_m.to_le_bytes());
     digest.update(&controller.oscillator.omega_init_rad_s.to_le_bytes());
     // The servo shapes the Poincaré map the numbers were learned on: a policy learned at one
-    // stiffness places the feet elsewhere at another.
+    // stiffness, or under another torque limit, places the feet elsewhere at another.
     let servo = &controller.servo;
     for gains in [servo.hip, servo.swing_knee, servo.stance_knee] {
         digest.update(&gains.k_nm_per_rad.to_le_bytes());
         digest.update(&gains.b_nm_s_per_rad.to_le_bytes());
     }
+    for limit in servo.torque_limit_nm {
+        digest.update(&limit.to_le_bytes());
+    }
     digest_grid(&mut digest, &learner.state_grid);
     digest_grid(&mut digest, &learner.map_grid);
+    for x in [learner.gamma, learner.beta, learner.alpha] {
+        digest.update(&x.to_le_bytes());
+    }
+    let e = &learner.exploration;
+    digest.update(&e.decay_trials.to_le_bytes());
+    digest.update(&e.decay_std_rad.to_le_bytes());
+    digest.update(&e.min_std_rad.to_le_bytes());
     digest.finalize()
 }
 
@@ -650,10 +666,10 @@ mod tests {
         let mut stiffer = ControllerConfig::five_link();
         stiffer.servo = stiffer.servo.with_gains_scaled(5.0);
         assert_ne!(fingerprint(&stiffer, &LearnerConfig::default()), fp());
-        // The torque limits are the drives' safety, not the policy's meaning.
+        // Learned under other torque limits: they bind at push-off and shape the map too.
         let mut limited = ControllerConfig::five_link();
         limited.servo.torque_limit_nm = [1.0; 4];
-        assert_eq!(fingerprint(&limited, &LearnerConfig::default()), fp());
+        assert_ne!(fingerprint(&limited, &LearnerConfig::default()), fp());
     }
 
     #[test]

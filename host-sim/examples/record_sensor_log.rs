@@ -5,7 +5,7 @@
 //! `cargo run --release -p footfall-sim --example record_sensor_log -- [TRIALS] [TICKS] [SEED]`
 //!
 //! 1. Learns `TRIALS` trials (default 30) from fresh models with seed `SEED` (default 5), as
-//!    `learn` does (Section IV-A: flat ground, the default controller and learner).
+//!    `learn` does (Section IV-A: flat ground, the `learning` profile's controller and learner).
 //! 2. Writes the policy as an FFLP blob (policy only): `firmware/qemu/fixtures/policy.fflp`.
 //! 3. Walks one more learning trial from the initial step and writes what the sensors read at
 //!    each of its first `TICKS` ticks (default 3000): `firmware/qemu/fixtures/sensor_log.ffsl`
@@ -15,7 +15,7 @@
 //! applied, only the same on the host and on the target.
 use std::path::Path;
 
-use footfall_firmware::controller::{Controller, ControllerConfig, Event, Mode};
+use footfall_firmware::controller::{Controller, Event, Mode};
 use footfall_firmware::learner::{Learner, LearnerConfig, Models};
 use footfall_firmware::params::{self, Contents, Snapshot};
 use footfall_hal::robot::{apply, read_sensors};
@@ -41,10 +41,10 @@ fn main() -> anyhow::Result<()> {
     std::fs::create_dir_all(&out_dir)?;
 
     // 1. Learn.
-    let config = ControllerConfig::five_link();
+    let config = replay::profile().controller;
     let learner_config = LearnerConfig {
         seed,
-        ..LearnerConfig::default()
+        ..replay::profile().learner
     };
     let step = InitialStep::default();
     let model = RobotModel::five_link();

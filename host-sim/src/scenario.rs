@@ -61,10 +61,11 @@ use footfall_firmware::controller::{
     Controller, ControllerConfig, Event, FixedPlacement, LegGeometry, Pattern, TrialStart,
 };
 use footfall_firmware::learner::{
-    Decision, FootPlacement, LearnerConfig, Policy, PolicyOnly, State as LearnerState, TrialEnd,
+    Decision, FootPlacement, Policy, PolicyOnly, State as LearnerState, TrialEnd,
 };
 use footfall_firmware::oscillator::OscillatorConfig;
 use footfall_firmware::params;
+use footfall_firmware::profile::{Profile, ProfileName, UnknownProfile};
 use footfall_firmware::servo::{PdGains, ServoConfig};
 use footfall_firmware::trajectory::ThreeLinkPattern;
 use footfall_hal::robot::{apply, read_sensors};
@@ -316,6 +317,13 @@ pub enum ControllerSpec {
         /// folder: its policy places the feet (no exploration, no learning) and its oscillator
         /// state is restored. Absent: the knee target is `theta_act_rad` at every step.
         policy: Option<PathBuf>,
+        /// The 5-link controller's profile ([`footfall_firmware::profile`]): `learning` (the
+        /// default, what `footfall-sim learn` writes policies for) or `as-printed` (the paper's
+        /// servo gains); absent: `learning`. The 3-link robot learns nothing and takes the
+        /// paper's gains (a profile there is an error).
+        profile: Option<ProfileName>,
+        /// The servo gains × this instead of the profile's scale.
+        servo_gain_scale: Option<f64>,
         /// Frequency adaptation and adaptive phase resetting (Section IV-B).
         timing_adaptation: bool,
         /// θ_act, rad: the swing knee target of the first step, and of every step without a
@@ -348,6 +356,8 @@ struct RawController {
     adaptation: Option<AdaptationSpec>,
     initial_phase_rad: Option<f64>,
     policy: Option<PathBuf>,
+    profile: Option<String>,
+    servo_gain_scale: Option<f64>,
     timing_adaptation: Option<bool>,
     theta_act_rad: Option<f64>,
 }
@@ -650,6 +660,8 @@ impl RawController {
             ("adaptation", self.adaptation.is_some()),
             ("initial_phase_rad", self.initial_phase_rad.is_some()),
             ("policy", self.policy.is_some()),
+            ("profile", self.profile.is_some()),
+            ("servo_gain_scale", self.servo_gain_scale.is_some()),
             ("timing_adaptation", self.timing_adaptation.is_some()),
             ("theta_act_rad", self.theta_act_rad.is_some()),
         ];
@@ -695,13 +707,31 @@ impl RawController {
                     &[],
                     &[
                         "policy",
+                        "profile",
+                        "servo_gain_scale",
                         "timing_adaptation",
                         "theta_act_rad",
                         "initial_phase_rad",
                     ],
                 )?;
+                let profile = match self.profile.as_deref() {
+                    None => None,
+                    Some(name) => Some(ProfileName::parse(name).ok_or_else(|| {
+                        invalid("controller.profile", format!("`{name}`: {UnknownProfile}"))
+                    })?),
+                };
+                if let Some(scale) = self.servo_gain_scale
+                    && !(scale.is_finite() && scale > 0.0)
+                {
+                    return Err(invalid(
+                        "controller.servo_gain_scale",
+                        format!("{scale}: must be a number > 0 (1 is the paper's gains)"),
+                    ));
+                }
                 Ok(ControllerSpec::Full {
                     policy: self.policy,
+                    profile,
+                    servo_gain_scale: self.servo_gain_scale,
                     timing_adaptation: self.timing_adaptation.unwrap_or(false),
                     theta_act_rad: self.theta_act_rad.unwrap_or_default(),
                     initial_phase_rad: self.initial_phase_rad.unwrap_or_default(),
@@ -1042,6 +1072,16 @@ impl Scenario {
                     ),
                 ));
             }
+            ControllerSpec::Full {
+                profile: Some(_), ..
+            } if model.topology() == Topology::HipsOnly => {
+                return Err(self.invalid(
+                    "controller.profile",
+                    format!(
+                        "the {robot} robot learns nothing and runs the paper's gains: remove the profile (servo_gain_scale scales its gains)"
+                    ),
+                ));
+            }
             ControllerSpec::Sinusoid { .. } if model.topology() != Topology::HipsOnly => {
                 return Err(self.invalid(
                     "controller.kind",
@@ -1240,15 +1280,39 @@ impl FullDriver {
         scenario: &Scenario,
         model: &RobotModel,
         world: &WorldConfig,
-        policy_file: Option<&Path>,
-        timing_adaptation: bool,
-        theta_act_rad: f64,
-        initial_phase_rad: f64,
+        spec: &ControllerSpec,
     ) -> Result<Self, ScenarioError> {
-        let mut config = match model.topology() {
-            Topology::HipsAndKnees => ControllerConfig::five_link(),
-            Topology::HipsOnly => ControllerConfig::three_link(),
+        let ControllerSpec::Full {
+            policy,
+            profile,
+            servo_gain_scale,
+            timing_adaptation,
+            theta_act_rad,
+            initial_phase_rad,
+        } = spec
+        else {
+            unreachable!("FullDriver::new is called for the full controller only")
         };
+        let (profile, servo_gain_scale, timing_adaptation, theta_act_rad, initial_phase_rad) = (
+            *profile,
+            *servo_gain_scale,
+            *timing_adaptation,
+            *theta_act_rad,
+            *initial_phase_rad,
+        );
+        let policy_file = policy.as_deref();
+        let mut profile = match model.topology() {
+            Topology::HipsAndKnees => Profile::named(profile.unwrap_or(ProfileName::Learning)),
+            // The 3-link robot places no feet: the paper's gains unless a scale is given.
+            Topology::HipsOnly => Profile {
+                controller: ControllerConfig::three_link(),
+                ..Profile::as_printed()
+            },
+        };
+        if let Some(scale) = servo_gain_scale {
+            profile = profile.with_servo_gain_scale(scale as f32);
+        }
+        let mut config = profile.controller;
         config.geometry = LegGeometry {
             thigh_m: model.legs.thigh.length_m as f32,
             shin_m: model.legs.shin.map_or(0.0, |s| s.length_m) as f32,
@@ -1260,7 +1324,11 @@ impl FullDriver {
         }
         // A scenario runs for its duration: no step limit ends the walk.
         config.gait.steps_per_trial = None;
-        let learner = LearnerConfig::default();
+        let learner = profile.learner;
+        let profile = Profile {
+            controller: config,
+            ..profile
+        };
         let mut loaded_oscillator = None;
         let placement = match policy_file {
             None => Placement::Fixed(FixedPlacement {
@@ -1276,12 +1344,9 @@ impl FullDriver {
                 policy.reset(learner.state_grid).map_err(|e| {
                     scenario.invalid(field, format!("the policy grid is invalid: {e:?}"))
                 })?;
-                let loaded = params::decode(
-                    &blob,
-                    params::fingerprint(&config, &learner),
-                    params::Target::Policy(&mut policy),
-                )
-                .map_err(|e| scenario.invalid(field, format!("{}: {e}", path.display())))?;
+                let loaded = profile
+                    .decode(&blob, params::Target::Policy(&mut policy))
+                    .map_err(|e| scenario.invalid(field, format!("{}: {e}", path.display())))?;
                 loaded_oscillator = Some(loaded.oscillator);
                 Placement::Policy(PolicyOnly::new(policy, learner.action_range_rad()))
             }
@@ -1408,19 +1473,8 @@ impl Driver {
                     touchdowns: 0,
                 })))
             }
-            ControllerSpec::Full {
-                policy,
-                timing_adaptation,
-                theta_act_rad,
-                initial_phase_rad,
-            } => Ok(Driver::Full(Box::new(FullDriver::new(
-                scenario,
-                model,
-                world,
-                policy.as_deref(),
-                *timing_adaptation,
-                *theta_act_rad,
-                *initial_phase_rad,
+            spec @ ControllerSpec::Full { .. } => Ok(Driver::Full(Box::new(FullDriver::new(
+                scenario, model, world, spec,
             )?))),
         }
     }

@@ -245,6 +245,7 @@ slope_deg = 0.0
 double_support = { inter_leg_angle_rad = 0.34907, forward_velocity_m_s = 0.3 }
 [controller]
 kind = "full"
+profile = "as-printed"
 "#;
 
     /// A freshly configured (untrained) policy blob with the oscillator at `omega_rad_s`.
@@ -329,5 +330,53 @@ kind = "full"
             .replace("kind = \"sinusoid\"", "kind = \"full\"\npolicy = \"p.bin\"")
             .replace("amplitude_rad = 0.1745\nk_nm_per_rad = 5.0\nb_nm_s_per_rad = 0.1\nomega_rad_s = 10.0\n", "");
         assert_refused(&text, &["`controller.policy`", "three-link"]);
+    }
+
+    /// What `footfall-sim learn` writes runs in a scenario with the default profile, and a blob
+    /// of another profile is refused with the profile it was learned with named.
+    #[test]
+    fn a_blob_of_learn_runs_under_the_default_profile_and_another_profile_is_named() {
+        use footfall_sim::experiments::learn::{LearnConfig, learn_seed};
+        let dir = tempfile::tempdir().unwrap();
+        let config = LearnConfig::section_iv_a();
+        let learned = learn_seed(&config, 1, 1, |_| {}).unwrap();
+        let blob = learned.encode(&config, Contents::POLICY).unwrap();
+        std::fs::write(dir.path().join("learned.bin"), &blob).unwrap();
+        let scenario = |extra: &str| {
+            FULL.replace("profile = \"as-printed\"\n", extra) + "policy = \"learned.bin\"\n"
+        };
+        let write_run = |text: String| {
+            let path = dir.path().join("learned.toml");
+            std::fs::write(&path, text).unwrap();
+            Scenario::from_path(&path)
+                .map_err(|e| e.to_string())?
+                .run(|_| Ok(()))
+                .map_err(|e| e.to_string())
+        };
+        // No profile: learning, the profile learn wrote the blob with.
+        write_run(scenario("")).unwrap();
+        write_run(scenario("profile = \"learning\"\n")).unwrap();
+        // The paper's gains: refused, saying which profile and scale to give.
+        let err = write_run(scenario("profile = \"as-printed\"\n")).unwrap_err();
+        assert!(
+            err.contains("learned with profile `learning` at servo gain scale 5.25")
+                && err.contains("runs profile `as-printed`")
+                && err.contains("the servo gains differ"),
+            "{err}"
+        );
+        // The same scale by hand is the same configuration only with the same learner.
+        let err = write_run(scenario(
+            "profile = \"as-printed\"\nservo_gain_scale = 5.25\n",
+        ))
+        .unwrap_err();
+        assert!(
+            err.contains("exploration") && !err.contains("servo gains"),
+            "{err}"
+        );
+        let err = write_run(scenario("profile = \"paper\"\n")).unwrap_err();
+        assert!(
+            err.contains("controller.profile") && err.contains("as-printed"),
+            "{err}"
+        );
     }
 }

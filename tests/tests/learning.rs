@@ -136,19 +136,13 @@ fn a_damaged_policy_file_is_refused_before_anything_runs() {
 #[test]
 fn the_boards_default_policy_walks_50_steps_at_the_boards_gains() {
     // What `firmware/boards/nucleo-f446re/` embeds unless FOOTFALL_POLICY names another: a
-    // policy `learn` wrote (policy-1.fflp of the default run). The board runs the paper's
-    // controller with the servo × LEARNING_GAIN_SCALE, as `learn` does, so the blob's
-    // fingerprint must match the learning configuration's and the policy must walk.
+    // policy `learn` wrote (policy-1.fflp of the default run). The board runs the `learning`
+    // profile, as `learn` does, so the blob's fingerprint must match the learning
+    // configuration's and the policy must walk.
     let blob = include_bytes!("../../firmware/boards/nucleo-f446re/policy/default.fflp");
     let config = LearnConfig::section_iv_a();
-    let mut board = footfall_firmware::controller::ControllerConfig::five_link();
-    board.servo = board
-        .servo
-        .with_gains_scaled(footfall_firmware::servo::LEARNING_GAIN_SCALE);
-    assert_eq!(
-        params::fingerprint(&board, &config.learner),
-        config.fingerprint()
-    );
+    let board = footfall_firmware::profile::Profile::learning();
+    assert_eq!(board.fingerprint(), config.fingerprint());
     let loaded = params::decode(blob, config.fingerprint(), Target::None).unwrap();
     assert_eq!(loaded.contents, Contents::POLICY);
     let record = walk_saved_policy(&config, blob, config.max_trial_duration_s).unwrap();

@@ -25,11 +25,12 @@
 
 use core::borrow::{Borrow, BorrowMut};
 
-use footfall_firmware::controller::{Controller, ControllerConfig, Event, TickOutput, TrialStart};
+use footfall_firmware::controller::{Controller, Event, TickOutput, TrialStart};
 use footfall_firmware::learner::{
     FootPlacement, Learner, LearnerConfig, Models, Policy, PolicyOnly,
 };
 use footfall_firmware::params::{self, ParamsError, Target};
+use footfall_firmware::profile::Profile;
 use footfall_firmware::rfwr::ConfigError;
 use footfall_hal::types::{Command, HipPosition, Instant, JointState, Sample, Sensors, Topology};
 
@@ -227,11 +228,17 @@ pub fn replay<P: FootPlacement>(
 /// The seed of the replay's learner: any fixed value; host and target use the same.
 pub const LEARNER_SEED: u64 = 7;
 
-/// The learner the replay runs: the defaults, seeded with [`LEARNER_SEED`].
+/// The configuration the replay runs: the `learning` profile, what `footfall-sim learn` and the
+/// board run ([`footfall_firmware::profile`]).
+pub fn profile() -> Profile {
+    Profile::learning()
+}
+
+/// The learner the replay runs: the profile's, seeded with [`LEARNER_SEED`].
 pub fn learner_config() -> LearnerConfig {
     LearnerConfig {
         seed: LEARNER_SEED,
-        ..LearnerConfig::default()
+        ..profile().learner
     }
 }
 
@@ -244,12 +251,11 @@ pub enum SetupError {
     Params(ParamsError),
 }
 
-/// Loads the policy of `blob` (made for [`ControllerConfig::five_link`] and the default
-/// grids) into `policy`.
+/// Loads the policy of `blob` (learned with [`profile`]) into `policy`.
 pub fn load_policy(blob: &[u8], policy: &mut Policy) -> Result<(), SetupError> {
     let learner = learner_config();
     policy.reset(learner.state_grid).map_err(SetupError::Grid)?;
-    let fingerprint = params::fingerprint(&ControllerConfig::five_link(), &learner);
+    let fingerprint = params::fingerprint(&profile().controller, &learner);
     params::decode(blob, fingerprint, Target::Policy(policy)).map_err(SetupError::Params)?;
     Ok(())
 }
@@ -257,7 +263,7 @@ pub fn load_policy(blob: &[u8], policy: &mut Policy) -> Result<(), SetupError> {
 /// The 5-link controller running `policy` as is (what a small board runs).
 pub fn policy_controller<P: Borrow<Policy>>(policy: P) -> Controller<PolicyOnly<P>> {
     let placement = PolicyOnly::new(policy, learner_config().action_range_rad());
-    Controller::new(ControllerConfig::five_link(), placement)
+    Controller::new(profile().controller, placement)
 }
 
 /// The 5-link controller learning from fresh `models` (reset here).
@@ -265,7 +271,7 @@ pub fn learner_controller<S: BorrowMut<Models>>(
     models: S,
 ) -> Result<Controller<Learner<S>>, SetupError> {
     let learner = Learner::new(learner_config(), models).map_err(SetupError::Grid)?;
-    Ok(Controller::new(ControllerConfig::five_link(), learner))
+    Ok(Controller::new(profile().controller, learner))
 }
 
 /// What kind of tick an output is: `b'S'` a Poincaré section, `b'T'` a touchdown without one,

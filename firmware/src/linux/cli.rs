@@ -33,8 +33,8 @@ use footfall_hal::socketcan::{SocketBus, SocketError};
 use super::realtime::{lock_memory, set_fifo_priority};
 use super::runner::{Limits, Pacing, Placement, RunReport, Runner, RunnerConfig, TrialRecord};
 use crate::controller::{Controller, ControllerConfig};
-use crate::learner::LearnerConfig;
 use crate::params::{self, Contents, Snapshot};
+use crate::profile::{Profile, ProfileName, UnknownProfile};
 
 /// The boxed error of the command line.
 pub type CliError = Box<dyn std::error::Error + Send + Sync>;
@@ -100,45 +100,49 @@ pub struct ControllerArgs {
     /// The learner's seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Multiply every servo stiffness by this and every damping by its square root: the scale
-    /// the policy was learned with (`learn` uses 5.25; 1 is the paper's gains; docs/choices.md,
-    /// "Learning on this plant"). A blob learned at another scale is refused.
-    #[arg(long, default_value_t = crate::servo::LEARNING_GAIN_SCALE)]
-    pub servo_gain_scale: f32,
-}
-
-pub use crate::servo::SCALED_TORQUE_LIMIT_NM;
-
-/// Scales the servo's stiffnesses by `scale` and dampings by √`scale` (the damping ratio stays),
-/// as the probes of docs/choices.md do ([`crate::servo::ServoConfig::with_gains_scaled`]); the
-/// torque limits become [`SCALED_TORQUE_LIMIT_NM`].
-pub fn scale_servo_gains(controller: &mut ControllerConfig, scale: f32) {
-    controller.servo = controller.servo.with_gains_scaled(scale);
+    /// The configuration the policy was learned with (`firmware/src/profile.rs`): `learning`
+    /// (the default, what `footfall-sim learn` uses) or `as-printed` (`learn --as-printed`). It
+    /// sets the servo, the exploration and the learner's priors, with and without --learn; a
+    /// blob of another profile is refused, saying which it was learned with.
+    #[arg(long, default_value = "learning")]
+    pub profile: String,
+    /// Multiply every servo stiffness of the paper's gains by this and every damping by its
+    /// square root, instead of the profile's scale (`learning`: 5.25, `as-printed`: 1;
+    /// docs/choices.md, "Learning on this plant"). A blob learned at another scale is refused.
+    #[arg(long)]
+    pub servo_gain_scale: Option<f32>,
 }
 
 impl ControllerArgs {
+    /// The profile these arguments select: `--profile`, on `--robot`, at `--servo-gain-scale`.
+    pub fn profile(&self) -> Result<Profile, CliError> {
+        let name = ProfileName::parse(&self.profile)
+            .ok_or_else(|| format!("--profile {}: {}", self.profile, UnknownProfile))?;
+        let mut profile = Profile::named(name);
+        match self.robot.as_str() {
+            "five-link" => {}
+            "three-link" => {
+                let scale = profile.servo_gain_scale;
+                profile.controller = ControllerConfig::three_link();
+                profile = profile.with_servo_gain_scale(scale);
+            }
+            other => return Err(format!("--robot {other}: five-link or three-link").into()),
+        }
+        if let Some(scale) = self.servo_gain_scale {
+            if !(scale.is_finite() && scale > 0.0) {
+                return Err(format!("--servo-gain-scale {scale}: must be > 0").into());
+            }
+            profile = profile.with_servo_gain_scale(scale);
+        }
+        Ok(profile)
+    }
+
     /// The runner's configuration for these arguments.
     pub fn config(&self) -> Result<RunnerConfig, CliError> {
-        let mut controller = match self.robot.as_str() {
-            "five-link" => ControllerConfig::five_link(),
-            "three-link" => ControllerConfig::three_link(),
-            other => return Err(format!("--robot {other}: five-link or three-link").into()),
-        };
-        controller.gait.steps_per_trial =
+        let mut config = RunnerConfig::of_profile(self.profile()?);
+        config.controller.gait.steps_per_trial =
             (self.steps_per_trial > 0).then_some(self.steps_per_trial);
-        if !(self.servo_gain_scale.is_finite() && self.servo_gain_scale > 0.0) {
-            return Err(
-                format!("--servo-gain-scale {}: must be > 0", self.servo_gain_scale).into(),
-            );
-        }
-        if self.servo_gain_scale.to_bits() != 1.0f32.to_bits() {
-            scale_servo_gains(&mut controller, self.servo_gain_scale);
-        }
-        let mut config = RunnerConfig::new(controller);
-        config.learner = LearnerConfig {
-            seed: self.seed,
-            ..LearnerConfig::default()
-        };
+        config.learner.seed = self.seed;
         let period_ms = config.period_us() as f64 / 1000.0;
         config.rest_cycles = (f64::from(self.rest_ms) / period_ms).round() as u32;
         config.pacing = if self.lockstep {
@@ -170,7 +174,14 @@ impl ControllerArgs {
                     .map_err(|e| format!("cannot read policy {}: {e}", path.display()))?;
                 placement
                     .load(&blob, config.fingerprint())
-                    .map_err(|e| format!("policy {}: {e}", path.display()))?;
+                    .map_err(|e| match e {
+                        params::ParamsError::FingerprintMismatch { blob, .. } => format!(
+                            "policy {}: blob learned for another configuration: {}",
+                            path.display(),
+                            config.as_profile().explain_fingerprint(blob)
+                        ),
+                        e => format!("policy {}: {e}", path.display()),
+                    })?;
             }
             // The 3-link robot places no feet: its controller needs no policy.
             None if !self.learn

@@ -48,6 +48,7 @@ use crate::learner::{
     Decision, FootPlacement, Learner, LearnerConfig, Models, Policy, PolicyOnly, State, TrialEnd,
 };
 use crate::params::{self, Contents, Loaded, ParamsError, Target};
+use crate::profile::Profile;
 use crate::rfwr::ConfigError;
 use crate::safety::FaultCode;
 
@@ -93,13 +94,16 @@ impl Limits {
     }
 }
 
-/// How the runner runs; `RunnerConfig::five_link` is the paper's robot.
+/// How the runner runs; `RunnerConfig::five_link` is the paper's robot with the `learning`
+/// profile.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RunnerConfig {
     /// The controller (its `control_period_s` is the loop's period).
     pub controller: ControllerConfig,
     /// The learner (also the grids that a policy blob's fingerprint must match).
     pub learner: LearnerConfig,
+    /// The profile `controller` and `learner` came from (`--profile`); for messages.
+    pub profile: Profile,
     /// How each trial starts (the initial step of Section IV-A: φ = 0, straight knees).
     pub trial_start: TrialStart,
     /// How the loop keeps time.
@@ -116,16 +120,18 @@ pub struct RunnerConfig {
 }
 
 impl RunnerConfig {
-    /// The 5-link robot learning (or walking a policy) on real deadlines.
+    /// The 5-link robot learning (or walking a policy) on real deadlines, with the `learning`
+    /// profile.
     pub fn five_link() -> Self {
-        RunnerConfig::new(ControllerConfig::five_link())
+        RunnerConfig::of_profile(Profile::learning())
     }
 
-    /// The runner of `controller`, with the defaults for everything else.
-    pub fn new(controller: ControllerConfig) -> Self {
+    /// The runner of `profile`'s controller and learner, with the defaults for everything else.
+    pub fn of_profile(profile: Profile) -> Self {
         RunnerConfig {
-            controller,
-            learner: LearnerConfig::default(),
+            controller: profile.controller,
+            learner: profile.learner,
+            profile,
             trial_start: TrialStart {
                 phase_rad: 0.0,
                 theta_act_rad: [0.0; 2],
@@ -138,6 +144,11 @@ impl RunnerConfig {
         }
     }
 
+    /// The runner of `controller` with the `learning` profile's learner.
+    pub fn new(controller: ControllerConfig) -> Self {
+        RunnerConfig::of_profile(Profile::of(controller, Profile::learning().learner))
+    }
+
     /// The loop's period, µs (the controller's control period, at least 1 µs).
     pub fn period_us(&self) -> u64 {
         ((self.controller.control_period_s * 1.0e6).round() as u64).max(1)
@@ -146,6 +157,16 @@ impl RunnerConfig {
     /// The fingerprint a blob must carry to be loaded (`params::fingerprint`).
     pub fn fingerprint(&self) -> u32 {
         params::fingerprint(&self.controller, &self.learner)
+    }
+
+    /// The configuration as a [`Profile`]: `profile`'s name and scale with this `controller` and
+    /// `learner` (which may have been changed since).
+    pub fn as_profile(&self) -> Profile {
+        Profile {
+            controller: self.controller,
+            learner: self.learner,
+            ..self.profile
+        }
     }
 }
 

@@ -33,10 +33,10 @@ use std::time::Instant;
 
 use anyhow::Context as _;
 use footfall_firmware::controller::{Controller, ControllerConfig, Outcome};
-use footfall_firmware::learner::{Exploration, Learner, LearnerConfig, Models, Policy, PolicyOnly};
+use footfall_firmware::learner::{Learner, LearnerConfig, Models, Policy, PolicyOnly};
 use footfall_firmware::oscillator::OscillatorState;
 use footfall_firmware::params::{self, Contents, ParamsError, Snapshot, Target};
-use footfall_firmware::servo::ServoConfig;
+use footfall_firmware::profile::{FingerprintMismatch, LoadError, Profile, ProfileName};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use rand_core::{Rng as _, SeedableRng as _};
 use rand_xoshiro::SplitMix64;
@@ -88,6 +88,14 @@ pub enum LearnError {
         /// Why.
         source: ParamsError,
     },
+    /// A parameter blob is sound but was learned with another configuration.
+    #[error("{path}: blob learned for another configuration: {source}")]
+    Profile {
+        /// The blob.
+        path: PathBuf,
+        /// Which configuration it was learned with, and what differs.
+        source: FingerprintMismatch,
+    },
     /// A file could not be written or read.
     #[error("{path}: {source}")]
     Io {
@@ -106,39 +114,32 @@ pub enum LearnError {
     },
 }
 
-/// The servo gains of the learning experiment: every stiffness of eq. (8) × 5.25 and every
-/// damping × √5.25 ([`ServoConfig::with_gains_scaled`]). The paper's gains cannot carry or swing
-/// this model's legs; at × 5.25 the untrained policy falls within a few steps (as in the paper's
-/// Fig. 8, top) while a walk exists for the learner to find. docs/choices.md, "Learning on
-/// this plant", has the measurements behind the number.
-///
-/// [`ServoConfig::with_gains_scaled`]: footfall_firmware::servo::ServoConfig::with_gains_scaled
-pub const SERVO_GAIN_SCALE: f32 = footfall_firmware::servo::LEARNING_GAIN_SCALE;
+impl LearnError {
+    /// The error of a blob at `path` that [`Profile::decode`] refused.
+    pub fn of_load(path: PathBuf, e: LoadError) -> LearnError {
+        match e {
+            LoadError::Params(source) => LearnError::Params { path, source },
+            LoadError::Profile(source) => LearnError::Profile { path, source },
+        }
+    }
+}
 
-/// The exploration schedule of the learning experiment: σ falls from 0.21 rad by 0.2 rad over
-/// 50 trials to 0.01 rad (the paper: from 1.1 by 1 over 100 to 0.1). This robot falls under
-/// the paper's noise whatever the policy (docs/choices.md).
-pub const EXPLORATION: Exploration = Exploration {
-    decay_trials: 50,
-    decay_std_rad: 0.2,
-    min_std_rad: 0.01,
+/// The servo gain scale, exploration and value/policy prior of the learning experiment: the
+/// `learning` profile's ([`footfall_firmware::profile`], where they live once for every program).
+pub use footfall_firmware::profile::{
+    LEARNING_EXPLORATION as EXPLORATION, LEARNING_GAIN_SCALE as SERVO_GAIN_SCALE,
+    LEARNING_VALUE_POLICY_P_INIT as VALUE_POLICY_P_INIT,
 };
-
-/// `P₀ = p_init · I` of the value function's and the policy's fields in the learning
-/// experiment (the paper gives none; the firmware's default is the map's 1e4).
-///
-/// Their targets are bootstrapped (V̂ + βδ, A + α ∂V̂/∂x ∂f̂/∂u) and noisy. Under a weak
-/// prior the first samples of a field fix steep local slopes that λ = 0.999 keeps for hundreds
-/// of updates; 10 acts as a ridge penalty (1/10 against a sample's weight of up to 1) that
-/// keeps the fields' slopes modest until the data agree. Over 20 seeds it doubles the seeds
-/// that acquire (docs/choices.md, "Learning on this plant").
-pub const VALUE_POLICY_P_INIT: f32 = 10.0;
 
 /// Everything a learning run depends on. [`LearnConfig::section_iv_a`] (the default) is
 /// Section IV-A as this project runs it; [`LearnConfig::as_printed`] with the paper's printed
 /// gains and exploration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LearnConfig {
+    /// The profile the controller and learner come from (for blob messages and `--profile`).
+    pub profile: ProfileName,
+    /// The servo gain scale over the paper's gains.
+    pub servo_gain_scale: f32,
     /// The robot (it must have knees).
     pub model: RobotModel,
     /// Ground slope, rad, positive downhill in +x.
@@ -155,40 +156,59 @@ pub struct LearnConfig {
 }
 
 impl LearnConfig {
-    /// Section IV-A: the 5-link robot of Table II on flat ground, ω = 8 rad/s, the paper's
-    /// learner, with [`SERVO_GAIN_SCALE`], [`EXPLORATION`] and [`VALUE_POLICY_P_INIT`].
+    /// Section IV-A: the 5-link robot of Table II on flat ground, ω = 8 rad/s, the `learning`
+    /// profile (the paper's learner with [`SERVO_GAIN_SCALE`], [`EXPLORATION`] and
+    /// [`VALUE_POLICY_P_INIT`]).
     pub fn section_iv_a() -> Self {
-        let mut config = Self::as_printed();
-        config.controller.servo = config.controller.servo.with_gains_scaled(SERVO_GAIN_SCALE);
-        config.learner.exploration = EXPLORATION;
-        config.learner.state_grid.p_init = VALUE_POLICY_P_INIT;
-        config
+        Self::of_profile(Profile::learning())
     }
 
     /// Section IV-A with the paper's printed servo gains (k = 2, stance knee 8, b = 0.05) and
     /// exploration (σ = (100 − N)/100 + 0.1), and the firmware's defaults for what the paper
-    /// leaves open. No seed learns to walk with it here (docs/choices.md).
+    /// leaves open: the `as-printed` profile. No seed learns to walk with it here
+    /// (docs/choices.md).
     pub fn as_printed() -> Self {
+        Self::of_profile(Profile::as_printed())
+    }
+
+    /// Section IV-A with `profile`'s controller and learner.
+    pub fn of_profile(profile: Profile) -> Self {
         LearnConfig {
+            profile: profile.name,
+            servo_gain_scale: profile.servo_gain_scale,
             model: RobotModel::five_link(),
             slope_rad: 0.0,
-            controller: ControllerConfig::five_link(),
-            learner: LearnerConfig::default(),
+            controller: profile.controller,
+            learner: profile.learner,
             initial_step: InitialStep::default(),
             max_trial_duration_s: 60.0,
         }
     }
 
+    /// The profile this configuration runs: what a blob it writes must be run with.
+    pub fn as_profile(&self) -> Profile {
+        Profile {
+            name: self.profile,
+            servo_gain_scale: self.servo_gain_scale,
+            controller: self.controller,
+            learner: self.learner,
+        }
+    }
+
     /// This configuration with the paper's servo gains × `scale` (`--servo-gain-scale`), or why
     /// `scale` will not do.
-    pub fn with_servo_gain_scale(mut self, scale: f32) -> Result<Self, LearnError> {
+    pub fn with_servo_gain_scale(self, scale: f32) -> Result<Self, LearnError> {
         if !(scale.is_finite() && scale > 0.0) {
             return Err(LearnError::Config(format!(
                 "--servo-gain-scale {scale}: must be a number > 0"
             )));
         }
-        self.controller.servo = ServoConfig::five_link().with_gains_scaled(scale);
-        Ok(self)
+        let profile = self.as_profile().with_servo_gain_scale(scale);
+        Ok(LearnConfig {
+            servo_gain_scale: scale,
+            controller: profile.controller,
+            ..self
+        })
     }
 
     /// This configuration on another robot and slope: the controller takes the robot's link
@@ -752,11 +772,10 @@ impl SeedRun {
         let learner = config.learner_for(seed);
         let mut models =
             Models::new_boxed(&learner).map_err(|e| LearnError::Grids(format!("{e:?}")))?;
-        let loaded = params::decode(&blob, config.fingerprint(), Target::Models(&mut models))
-            .map_err(|source| LearnError::Params {
-                path: blob_path.clone(),
-                source,
-            })?;
+        let loaded = config
+            .as_profile()
+            .decode(&blob, Target::Models(&mut models))
+            .map_err(|e| LearnError::of_load(blob_path.clone(), e))?;
         let done = loaded.trials as usize;
         if records.trials.len() < done {
             return Err(bad(format!(
@@ -1135,12 +1154,10 @@ pub fn load_policy(config: &LearnConfig, blob: &[u8]) -> Result<Box<Policy>, Lea
     let mut policy = Box::new(
         Policy::new(config.learner.state_grid).map_err(|e| LearnError::Grids(format!("{e:?}")))?,
     );
-    params::decode(blob, config.fingerprint(), Target::Policy(&mut policy)).map_err(|source| {
-        LearnError::Params {
-            path: PathBuf::from("<blob>"),
-            source,
-        }
-    })?;
+    config
+        .as_profile()
+        .decode(blob, Target::Policy(&mut policy))
+        .map_err(|e| LearnError::of_load(PathBuf::from("<blob>"), e))?;
     Ok(policy)
 }
 

@@ -24,7 +24,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use footfall_firmware::controller::ControllerConfig;
 use footfall_firmware::learner::{LearnerConfig, Models};
-use footfall_firmware::params::{self, Contents, Loaded, Target};
+use footfall_firmware::params::{Contents, Loaded, Target};
+use footfall_firmware::profile::{Profile, ProfileName, UnknownProfile};
 use footfall_firmware::rfwr::Rfwr;
 use footfall_firmware::stability::{
     ActionLimits, FixedPointConfig, FixedPointReport, Jacobian, closed_loop_jacobian_with_limits,
@@ -300,8 +301,9 @@ pub fn load_models(
     let mut models = Models::new_boxed(learner)
         .map_err(|e| anyhow::anyhow!("learner grids: {e:?}"))
         .context("configuring the models")?;
-    let fingerprint = params::fingerprint(controller, learner);
-    let loaded = params::decode(&blob, fingerprint, Target::Models(&mut models))
+    let loaded = Profile::of(*controller, *learner)
+        .decode(&blob, Target::Models(&mut models))
+        .map_err(|e| anyhow::anyhow!("{e}"))
         .with_context(|| format!("policy {}", path.display()))?;
     Ok((models, loaded))
 }
@@ -317,8 +319,12 @@ pub struct StabilityArgs {
     /// Start Newton's method here instead of at the best-valued states: "D,DDOT" in m and m/s.
     #[arg(long, value_parser = parse_state, allow_negative_numbers = true)]
     pub from: Option<[f32; 2]>,
-    /// The servo gain scale it was learned with (`learn --servo-gain-scale`; part of the
-    /// blob's fingerprint) [default: learn's default, 5; give 1 for `learn --as-printed`].
+    /// The profile it was learned with: `learning` (learn's default) or `as-printed`
+    /// (`learn --as-printed`); part of the blob's fingerprint.
+    #[arg(long, default_value = "learning")]
+    pub profile: String,
+    /// The servo gain scale it was learned with, if not the profile's (`learn
+    /// --servo-gain-scale`; part of the blob's fingerprint).
     #[arg(long, value_name = "SCALE")]
     pub servo_gain_scale: Option<f32>,
 }
@@ -351,7 +357,10 @@ fn contents_name(contents: Contents) -> &'static str {
 /// Runs `footfall-sim stability`.
 pub fn run(args: &StabilityArgs) -> Result<()> {
     let model = load_robot(&args.robot)?;
-    let mut config = super::learn::LearnConfig::section_iv_a().on(model, 0.0)?;
+    let profile = ProfileName::parse(&args.profile)
+        .ok_or_else(|| anyhow::anyhow!("--profile {}: {UnknownProfile}", args.profile))?;
+    let mut config =
+        super::learn::LearnConfig::of_profile(Profile::named(profile)).on(model, 0.0)?;
     if let Some(scale) = args.servo_gain_scale {
         config = config.with_servo_gain_scale(scale)?;
     }

@@ -34,7 +34,7 @@ use footfall_firmware::controller::{
 };
 use footfall_firmware::learner::{FootPlacement, Policy, PolicyOnly};
 use footfall_firmware::oscillator::OscillatorConfig;
-use footfall_firmware::params::{self, Target};
+use footfall_firmware::params::Target;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
@@ -506,7 +506,10 @@ pub fn load_policy(path: &Path, learn: &LearnConfig) -> anyhow::Result<Box<Polic
         std::fs::read(path).with_context(|| format!("cannot read policy {}", path.display()))?;
     let mut policy =
         Box::new(Policy::new(learn.learner.state_grid).map_err(|e| anyhow::anyhow!("{e:?}"))?);
-    params::decode(&blob, learn.fingerprint(), Target::Policy(&mut policy))
+    learn
+        .as_profile()
+        .decode(&blob, Target::Policy(&mut policy))
+        .map_err(|e| anyhow::anyhow!("{e}"))
         .with_context(|| format!("policy {}", path.display()))?;
     Ok(policy)
 }

@@ -19,11 +19,11 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use footfall_firmware::controller::{ControllerConfig, FixedPlacement, Outcome};
-use footfall_firmware::linux::cli::scale_servo_gains;
 use footfall_firmware::linux::runner::{
     Limits, Pacing, Placement, RunReport, Runner, RunnerConfig, SectionRecord, TrialRecord,
     constant_policy_blob,
 };
+use footfall_firmware::profile::Profile;
 use footfall_hal::embedded_can::nb::Can;
 use footfall_hal::protocol::{CommandRepr, Message, RawFrame};
 use footfall_sim::can_node::{CanNode, NodeConfig, NodeError, TrialReset};
@@ -45,17 +45,20 @@ pub const POLICY_TOLERANCE_RAD: f32 = 1e-5;
 /// Torque-off periods after which the node puts the robot back (the CLI's default, 100 ms).
 pub const RESET_AFTER_PERIODS: u32 = 100;
 
+/// The `learning` profile with the gains ×6, as `footfall-controller --servo-gain-scale 6` has it.
+pub fn profile() -> Profile {
+    Profile::learning().with_servo_gain_scale(GAIN_SCALE)
+}
+
 /// The 5-link controller with the gains ×6.
 pub fn controller_config() -> ControllerConfig {
-    let mut config = ControllerConfig::five_link();
-    scale_servo_gains(&mut config, GAIN_SCALE);
-    config
+    profile().controller
 }
 
 /// The runner in lockstep with `limits`. The feedback timeout is long: a lockstep run must not
 /// depend on how the machine schedules the node's thread (a silent node waits it out).
 pub fn runner_config(limits: Limits, feedback_timeout: Duration) -> RunnerConfig {
-    let mut config = RunnerConfig::new(controller_config());
+    let mut config = RunnerConfig::of_profile(profile());
     config.pacing = Pacing::Lockstep { feedback_timeout };
     config.limits = limits;
     config
@@ -63,7 +66,7 @@ pub fn runner_config(limits: Limits, feedback_timeout: Duration) -> RunnerConfig
 
 /// The blob of the constant policy `theta_act_rad`.
 pub fn policy_blob(theta_act_rad: f32) -> Vec<u8> {
-    let config = RunnerConfig::new(controller_config());
+    let config = RunnerConfig::of_profile(profile());
     constant_policy_blob(&config, theta_act_rad).unwrap()
 }
 

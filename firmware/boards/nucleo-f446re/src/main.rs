@@ -37,7 +37,8 @@ use critical_section::Mutex;
 use defmt_rtt as _;
 use panic_probe as _;
 
-use footfall_firmware::controller::{Controller, ControllerConfig, Event, Mode, TrialStart};
+use footfall_firmware::controller::{Controller, Event, Mode, TrialStart};
+use footfall_firmware::profile::Profile;
 use footfall_firmware::learner::{
     Decision, FootPlacement, LearnerConfig, Policy, PolicyOnly, State, TrialEnd,
 };
@@ -272,13 +273,11 @@ fn main() -> ! {
         reason = "the only references to POLICY and BLOB, taken once"
     )]
     let (policy, blob) = unsafe { (&mut *addr_of_mut!(POLICY), &mut *addr_of_mut!(BLOB)) };
-    // The servo that walking is learned with in the simulator (the fingerprint checks it).
-    let mut controller_config = ControllerConfig::five_link();
-    controller_config.servo = controller_config
-        .servo
-        .with_gains_scaled(footfall_firmware::servo::LEARNING_GAIN_SCALE);
-    let learner_config = LearnerConfig::default();
-    let fingerprint = params::fingerprint(&controller_config, &learner_config);
+    // The configuration walking is learned with in the simulator (the fingerprint checks it).
+    let profile = Profile::learning();
+    let controller_config = profile.controller;
+    let learner_config = profile.learner;
+    let fingerprint = profile.fingerprint();
     defmt::assert!(params::max_encoded_len(Contents::POLICY) <= BLOB_CAPACITY);
     let policy_ok = policy.reset(learner_config.state_grid).is_ok()
         && match params::decode(EMBEDDED_POLICY, fingerprint, Target::Policy(policy)) {
