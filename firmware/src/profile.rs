@@ -16,8 +16,8 @@
 //!
 //! Both: the 5-link robot of Table II, ω = 8 rad/s, the paper's 20 × 20 and 20 × 20 × 20 grids,
 //! γ = 0.9, α = β = 0.2 and θ_act ∈ [−0.7, 0.7] rad as [`LearnerConfig::default`] has them. The
-//! torque limits are the servo's ([`ServoConfig::with_gains_scaled`]: the paper's 3 and 9 N·m at
-//! × 1, 30 N·m scaled) unless the robot's are given ([`Profile::with_torque_limits`]).
+//! torque limits are the robot's drives' ([`ROBOT_TORQUE_LIMIT_NM`], or another robot's through
+//! [`Profile::with_torque_limits`]): the servo saturates where the motors do and reports it.
 
 use core::fmt;
 
@@ -48,6 +48,15 @@ pub const LEARNING_EXPLORATION: Exploration = Exploration {
 /// the first samples of a field fix steep local slopes that λ = 0.999 keeps for hundreds of
 /// updates; 10 acts as a ridge penalty that keeps the fields' slopes modest until the data agree.
 pub const LEARNING_VALUE_POLICY_P_INIT: f32 = 10.0;
+
+/// The torque the built-in boom robot's drives deliver, N·m, per joint in [`Joint::ALL`] order:
+/// the simulated motors' saturation (`footfall-sim`'s `RobotModel`, 5 N·m at hips and knees).
+/// Every profile's servo saturates here, so that no drive ever clips a command the controller
+/// did not know about; a robot with other drives gives its own ([`Profile::with_torque_limits`],
+/// the runner's `--torque-limit-nm`).
+///
+/// [`Joint::ALL`]: footfall_hal::types::Joint::ALL
+pub const ROBOT_TORQUE_LIMIT_NM: [f32; 4] = [5.0; 4];
 
 /// Which profile.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -114,7 +123,8 @@ impl Profile {
             servo_gain_scale: 1.0,
             controller: ControllerConfig::five_link(),
             learner: LearnerConfig::default(),
-        };
+        }
+        .with_torque_limits(ROBOT_TORQUE_LIMIT_NM);
         match name {
             ProfileName::AsPrinted => as_printed,
             ProfileName::Learning => {
@@ -158,14 +168,16 @@ impl Profile {
     }
 
     /// This profile with the paper's servo gains × `scale` (stiffness × `scale`, damping ×
-    /// √`scale`, [`ServoConfig::with_gains_scaled`], which also sets its torque limits).
+    /// √`scale`, [`ServoConfig::with_gains_scaled`]), keeping its torque limits (the robot's).
     /// `scale` must be finite and > 0 (the caller says so in its own words).
     pub fn with_servo_gain_scale(mut self, scale: f32) -> Profile {
         let base = match self.controller.topology {
             footfall_hal::types::Topology::HipsAndKnees => ServoConfig::five_link(),
             footfall_hal::types::Topology::HipsOnly => ServoConfig::three_link(),
         };
+        let limits = self.controller.servo.torque_limit_nm;
         self.controller.servo = base.with_gains_scaled(scale);
+        self.controller.servo.torque_limit_nm = limits;
         self.servo_gain_scale = scale;
         self
     }
@@ -380,7 +392,14 @@ mod tests {
         let learning = Profile::learning();
         let printed = Profile::as_printed();
         // The paper's 5-link gains (Section III-A.2) and their × 5.25 reading.
-        assert_eq!(printed.controller.servo, ServoConfig::five_link());
+        let paper = ServoConfig::five_link();
+        assert_eq!(
+            (
+                printed.controller.servo.hip,
+                printed.controller.servo.stance_knee
+            ),
+            (paper.hip, paper.stance_knee)
+        );
         assert!((learning.controller.servo.hip.k_nm_per_rad - 2.0 * 5.25).abs() < 1e-6);
         let b = learning.controller.servo.hip.b_nm_s_per_rad;
         assert!((b - 0.05 * libm::sqrtf(5.25)).abs() < 1e-7, "{b}");
@@ -445,7 +464,7 @@ mod tests {
         let changed: [fn(&mut Profile); 9] = [
             |p| p.controller.servo.hip.k_nm_per_rad *= 1.01,
             |p| p.controller.servo.stance_knee.b_nm_s_per_rad *= 1.01,
-            |p| p.controller.servo.torque_limit_nm[1] = 5.0,
+            |p| p.controller.servo.torque_limit_nm[1] = 4.0,
             |p| p.learner.exploration.min_std_rad = 0.02,
             |p| p.learner.exploration.decay_trials = 100,
             |p| p.learner.state_grid.p_init = 1e4,

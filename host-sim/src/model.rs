@@ -304,6 +304,13 @@ impl RobotModel {
         self.legs.thigh.length_m + self.legs.shin.map_or(0.0, |s| s.length_m)
     }
 
+    /// The torque limit of every joint, N·m, in [`Joint::ALL`] order, for the controller's
+    /// servo ([`footfall_firmware::profile::Profile::with_torque_limits`]): it saturates where
+    /// these motors do. A joint the robot lacks gets its kind's limit (it is never driven).
+    pub fn torque_limits_nm(&self) -> [f32; 4] {
+        Joint::ALL.map(|j| self.torque_limit_nm(j) as f32)
+    }
+
     /// The torque limit of `joint`, N·m.
     pub fn torque_limit_nm(&self, joint: Joint) -> f64 {
         if joint.is_knee() {

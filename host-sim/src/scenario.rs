@@ -1312,6 +1312,8 @@ impl FullDriver {
         if let Some(scale) = servo_gain_scale {
             profile = profile.with_servo_gain_scale(scale as f32);
         }
+        // The servo saturates where this robot's motors do.
+        let profile = profile.with_torque_limits(model.torque_limits_nm());
         let mut config = profile.controller;
         config.geometry = LegGeometry {
             thigh_m: model.legs.thigh.length_m as f32,

@@ -248,7 +248,8 @@ kind = "full"
 profile = "as-printed"
 "#;
 
-    /// A freshly configured (untrained) policy blob with the oscillator at `omega_rad_s`.
+    /// A freshly configured (untrained) policy blob of `config` with the `as-printed` profile's
+    /// learner, the oscillator at `omega_rad_s`.
     fn blob(config: &ControllerConfig, omega_rad_s: f32) -> Vec<u8> {
         let learner = LearnerConfig::default();
         let models = Models::new_boxed(&learner).unwrap();
@@ -288,7 +289,8 @@ profile = "as-printed"
     #[test]
     fn an_untrained_policy_file_runs_as_the_fixed_knee_target_and_restores_the_oscillator() {
         let dir = tempfile::tempdir().unwrap();
-        let five = ControllerConfig::five_link();
+        // What the scenario's `profile = "as-printed"` runs on the 5-link robot.
+        let five = footfall_firmware::profile::Profile::as_printed().controller;
         std::fs::write(dir.path().join("fresh.bin"), blob(&five, 8.0)).unwrap();
         std::fs::write(dir.path().join("fast.bin"), blob(&five, 9.0)).unwrap();
         let fixed = run(dir.path(), "theta_act_rad = 0.0\n").unwrap();

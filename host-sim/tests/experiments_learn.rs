@@ -276,3 +276,66 @@ fn the_kept_policy_survives_a_resume_and_a_kill_between_records_and_blob() {
         "{err}"
     );
 }
+
+/// The learning profile's servo saturates at the robot's 5 N·m: the simulated motors never clip
+/// a command the controller did not know about. The reference is the servo as it was before
+/// (30 N·m for scaled gains): the same trial then has the plant clip at its push-offs.
+#[test]
+fn the_servo_saturates_where_the_motors_do_so_the_plant_never_clips_a_command() {
+    use footfall_firmware::controller::Controller;
+    use footfall_firmware::learner::{Policy, PolicyOnly};
+    use footfall_hal::types::Command;
+    use footfall_sim::experiments::walk::{ground_sim, run_trial};
+    use footfall_sim::robot::SimRobot;
+
+    let config = LearnConfig::section_iv_a();
+    let limits = config.model.torque_limits_nm();
+    assert_eq!(
+        config.controller.servo.torque_limit_nm.map(f32::to_bits),
+        limits.map(f32::to_bits),
+        "the servo's limits are the robot's"
+    );
+    // The untrained policy's first trial (it falls within a few steps, pushing off hard).
+    let walk = |servo_limit_nm: [f32; 4]| {
+        let step = config.initial_step;
+        let initial = step.state(&config.model, 0.0);
+        let mut robot = SimRobot::new(ground_sim(config.model.clone(), 0.0, initial)).unwrap();
+        let mut controller_config = config.controller;
+        controller_config.servo.torque_limit_nm = servo_limit_nm;
+        let policy = Box::new(Policy::new(config.learner.state_grid).unwrap());
+        let placement = PolicyOnly::new(policy, config.learner.action_range_rad());
+        let mut controller = Controller::new(controller_config, placement);
+        let (mut saturated, mut clipped, mut ticks) = (0u32, 0u32, 0u32);
+        run_trial(
+            &mut robot,
+            &mut controller,
+            step.trial_start(),
+            5.0,
+            |view| {
+                ticks += 1;
+                if let Command::Torques(t) = view.command
+                    && t.0.iter().zip(limits).any(|(nm, limit)| nm.abs() >= limit)
+                {
+                    saturated += 1;
+                }
+                if view.robot.torque_limited().iter().any(|&c| c) {
+                    clipped += 1;
+                }
+            },
+        )
+        .unwrap();
+        (saturated, clipped, ticks)
+    };
+    let (saturated, clipped, ticks) = walk(limits);
+    println!(
+        "robot's limits: {saturated} of {ticks} ticks saturated in the servo, {clipped} clipped by the motors"
+    );
+    assert!(saturated > 0, "the push-offs reach the limit");
+    assert_eq!(clipped, 0, "no command beyond what the motors deliver");
+    let (_, clipped_before, ticks_before) = walk([30.0; 4]);
+    println!("30 N·m: {clipped_before} of {ticks_before} ticks clipped by the motors");
+    assert!(
+        clipped_before > 0,
+        "with the old limit the motors clipped silently"
+    );
+}

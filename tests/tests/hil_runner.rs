@@ -273,6 +273,55 @@ fn the_runner_and_the_node_walk_50_steps_on_vcan_as_they_do_on_the_in_memory_bus
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// What `footfall-sim learn` wrote (the board's default policy) walks on vcan with the runner's
+/// defaults (the `learning` profile, no gain option): `footfall-controller`'s and `can-node`'s
+/// code paths, the bus's sensing. References: the same policy in process (tests/tests/learning.rs)
+/// and on the in-memory bus (runner_memory.rs) walk 50 steps; every COMMAND is on the bus.
+#[test]
+fn the_policy_learn_wrote_walks_50_steps_on_vcan_with_the_runners_defaults() {
+    let vcan = Vcan::new("fflearned");
+    let dir = temp_dir("hil-learned");
+    let policy = dir.join("policy-1.fflp");
+    std::fs::write(
+        &policy,
+        include_bytes!("../../firmware/boards/nucleo-f446re/policy/default.fflp"),
+    )
+    .unwrap();
+    let cli = Cli::parse_from([
+        "footfall-controller",
+        "--iface",
+        vcan.name(),
+        "--policy",
+        policy.to_str().unwrap(),
+        "--lockstep",
+        "--feedback-timeout-ms",
+        "2000",
+        "--trials",
+        "1",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let monitor = Monitor::start(vcan.name());
+    let node = NodeCli::spawn(vcan.name(), true);
+    let report = controller_cli::run(&cli.args, &AtomicBool::new(false)).expect("controller");
+    let node_report = node.finish();
+    let log = monitor.finish();
+    let trial = report.trials[0];
+    println!(
+        "hil learned policy: {:?} after {} steps",
+        trial.outcome, trial.steps
+    );
+    assert_eq!((trial.outcome, trial.steps), (TrialOutcome::Success, 50));
+    assert_eq!(report.feedback_timeouts, 0);
+    let commands = log.iter().filter(|f| command_of(f).is_some()).count() as u64;
+    assert_eq!(
+        commands,
+        report.torque_commands + report.torque_off_commands
+    );
+    assert_eq!(node_report.stats.commands, commands);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn a_policy_blob_sent_on_vcan_is_used_by_the_running_controller_from_the_next_trial() {
     let vcan = Vcan::new("ffblob");

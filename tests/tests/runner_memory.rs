@@ -244,3 +244,33 @@ fn learning_on_the_bus_saves_the_learned_state_after_every_trial() {
     assert!(report.sections.iter().any(|s| s.theta_act_rad.abs() > 1e-3));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// What `footfall-sim learn` wrote (the board's default policy, `policy-1.fflp` of the default
+/// run) walks over the bus with the runner's defaults: the `learning` profile it was learned
+/// with, the bus's sensing (the codec's resolution, the drives' readings one period old). The
+/// reference is the same policy in process (`tests/tests/learning.rs`: 50 steps).
+#[test]
+fn the_policy_learn_wrote_walks_50_steps_over_the_bus_with_the_default_profile() {
+    use footfall_firmware::linux::runner::{Pacing, Placement, RunnerConfig};
+    let blob = include_bytes!("../../firmware/boards/nucleo-f446re/policy/default.fflp");
+    let bus = MemoryBus::new();
+    let node = NodeThread::spawn(node(bus.port()), |_| {});
+    let mut config = RunnerConfig::five_link();
+    config.pacing = Pacing::Lockstep {
+        feedback_timeout: TIMEOUT,
+    };
+    config.limits = Limits::trials(1);
+    let mut placement = Placement::policy_only(&config.learner).unwrap();
+    placement.load(blob, config.fingerprint()).unwrap();
+    let report = run(bus.port(), config, placement);
+    let mut node = node.finish();
+    while node.poll().unwrap() > 0 {}
+    let trial = report.trials[0];
+    let walked_m = node.sim().world().state().q[0];
+    println!(
+        "learned policy over the bus: {:?} after {} steps, {walked_m:.2} m",
+        trial.outcome, trial.steps
+    );
+    assert_eq!((trial.outcome, trial.steps), (TrialOutcome::Success, 50));
+    assert!(walked_m > WALKED_50_STEPS_M, "50 steps cover {walked_m} m");
+}

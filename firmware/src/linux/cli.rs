@@ -111,6 +111,12 @@ pub struct ControllerArgs {
     /// docs/choices.md, "Learning on this plant"). A blob learned at another scale is refused.
     #[arg(long)]
     pub servo_gain_scale: Option<f32>,
+    /// The torque your drives deliver, N·m, at every joint: the servo saturates there, so that
+    /// no drive clips a command the controller does not know about [default: the built-in boom
+    /// robot's 5 N·m, what `footfall-sim can-node` simulates]. Part of the blob's fingerprint:
+    /// learn with the robot's limits (a robot file's `hip_torque_limit_nm`, `knee_torque_limit_nm`).
+    #[arg(long, value_name = "NM")]
+    pub torque_limit_nm: Option<f32>,
 }
 
 impl ControllerArgs {
@@ -133,6 +139,15 @@ impl ControllerArgs {
                 return Err(format!("--servo-gain-scale {scale}: must be > 0").into());
             }
             profile = profile.with_servo_gain_scale(scale);
+        }
+        if let Some(limit) = self.torque_limit_nm {
+            if !(limit.is_finite() && limit > 0.0) {
+                return Err(format!(
+                    "--torque-limit-nm {limit}: give the torque your drives deliver, N·m (> 0)"
+                )
+                .into());
+            }
+            profile = profile.with_torque_limits([limit; 4]);
         }
         Ok(profile)
     }

@@ -212,17 +212,20 @@ impl LearnConfig {
     }
 
     /// This configuration on another robot and slope: the controller takes the robot's link
-    /// lengths.
+    /// lengths and torque limits.
     pub fn on(self, model: RobotModel, slope_rad: f64) -> Result<Self, LearnError> {
         let geometry = stability::five_link_controller(&model)
             .map_err(|e| LearnError::Config(e.to_string()))?
             .geometry;
+        let limits = model.torque_limits_nm();
         let mut config = LearnConfig {
             model,
             slope_rad,
             ..self
         };
         config.controller.geometry = geometry;
+        // The servo saturates where this robot's motors do.
+        config.controller.servo.torque_limit_nm = limits;
         config.validate()?;
         Ok(config)
     }

@@ -210,6 +210,8 @@ pub fn three_link_controller(adaptive: bool) -> ControllerConfig {
     let mut config = ControllerConfig::three_link();
     // As for learning: the paper's k = 5 cannot carry this model over its stance foot.
     config.servo = config.servo.with_gains_scaled(SERVO_GAIN_SCALE);
+    // The servo saturates where the 3-link robot's motors do.
+    config.servo.torque_limit_nm = RobotModel::three_link().torque_limits_nm();
     if adaptive {
         config.oscillator = OscillatorConfig::three_link_adaptive();
     }
