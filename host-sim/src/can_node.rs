@@ -38,7 +38,7 @@ use std::fmt;
 use std::sync::{Arc, Mutex};
 
 pub use footfall_hal::bus::MemoryFrame;
-use footfall_hal::bus::switch_drive;
+use footfall_hal::bus::{BusConfig, BusRobot, switch_drive};
 use footfall_hal::embedded_can;
 use footfall_hal::embedded_can::nb::Can;
 use footfall_hal::protocol::ids::Node;
@@ -48,7 +48,7 @@ use footfall_hal::protocol::{
     JointCommand, Message, NodeState, RawFrame,
 };
 use footfall_hal::robot::{Boom, FootContacts, JointEncoders, JointMotors};
-use footfall_hal::types::{Joint, JointTorques, Leg, Topology};
+use footfall_hal::types::{Instant, Joint, JointTorques, Leg, Topology};
 
 use crate::robot::SimRobot;
 use crate::world::{State, WorldError};
@@ -135,6 +135,8 @@ pub enum NodeError<E> {
     Can(E),
     /// The simulation failed (a non-finite state).
     Sim(WorldError),
+    /// A reading lies outside what a feedback frame can carry.
+    Unencodable,
 }
 
 impl<E: fmt::Debug> fmt::Display for NodeError<E> {
@@ -142,6 +144,9 @@ impl<E: fmt::Debug> fmt::Display for NodeError<E> {
         match self {
             NodeError::Can(e) => write!(f, "CAN driver error: {e:?}"),
             NodeError::Sim(e) => write!(f, "simulation failed: {e}"),
+            NodeError::Unencodable => {
+                f.write_str("a reading lies outside the range of its feedback frame")
+            }
         }
     }
 }
@@ -586,6 +591,13 @@ impl MemoryBus {
         }
     }
 
+    /// Forgets the wire's log, keeping its memory (a long run that does not read it).
+    pub fn clear_log(&self) {
+        if let Ok(mut wire) = self.wire.lock() {
+            wire.log.clear();
+        }
+    }
+
     /// Every frame on the wire since the last call, in order.
     pub fn take_log(&self) -> Vec<MemoryFrame> {
         self.wire
@@ -629,6 +641,109 @@ impl Can for MemoryPort {
             .get_mut(self.index)
             .and_then(VecDeque::pop_front)
             .ok_or(nb::Error::WouldBlock)
+    }
+}
+
+/// The simulated robot as the controller sees it through the bus, in one thread: the
+/// simulator's nodes ([`CanNode`], lockstep) and the controller's client ([`BusRobot`]) on a
+/// [`MemoryBus`]. Each COMMAND is answered by the drives' readings sampled before it acts, so
+/// the controller reads every joint one period old, quantised by the codec (0.1 mrad, 0.01
+/// rad/s), and the hip (10 µm, 0.1 mm) from the boom board every second period (500 Hz): the
+/// sensing `footfall-controller` gets from `can-node`, without threads or sockets.
+pub struct BusPlant {
+    bus: MemoryBus,
+    node: CanNode<MemoryPort>,
+    robot: BusRobot<MemoryPort>,
+    period_us: u64,
+    now_us: u64,
+}
+
+impl BusPlant {
+    /// `sim` behind the bus, with the protocol's node and client settings.
+    pub fn new(sim: SimRobot) -> BusPlant {
+        let bus = MemoryBus::new();
+        let topology = sim.topology();
+        let node = CanNode::new(bus.port(), sim, NodeConfig::default());
+        let period_us = node.control_period_us().max(1);
+        let robot = BusRobot::new(
+            bus.port(),
+            BusConfig {
+                topology,
+                ..BusConfig::default()
+            },
+        );
+        BusPlant {
+            bus,
+            node,
+            robot,
+            period_us,
+            now_us: 0,
+        }
+    }
+
+    /// Puts the robot in `state` behind a fresh bus, nodes and client (as a robot powered up
+    /// for the trial: no frame, heartbeat phase or boom phase of the last trial carries over,
+    /// so a trial is the same whatever ran before it), and gives the controller its readings of
+    /// it, stamped now, as the drives' and the boom's first answers.
+    pub fn reset(&mut self, state: State) -> Result<(), NodeError<MemoryBusPoisoned>> {
+        let mut sim = self.node.sim().clone();
+        sim.set_state(state).map_err(NodeError::Sim)?;
+        let now_us = self.now_us;
+        *self = BusPlant::new(sim);
+        self.now_us = now_us;
+        let Some((drives, boom)) = quantised_readings(self.node.sim_mut()) else {
+            return Err(NodeError::Unencodable);
+        };
+        for &joint in self.node.sim().topology().joints() {
+            let feedback = drives[joint.index()];
+            self.send_as_node(Message::DriveFeedback { joint, feedback })?;
+        }
+        self.send_as_node(Message::BoomFeedback(boom))?;
+        let now = self.now();
+        let _ = self.robot.poll(now);
+        self.bus.clear_log();
+        Ok(())
+    }
+
+    fn send_as_node(&mut self, message: Message) -> Result<(), NodeError<MemoryBusPoisoned>> {
+        let frame = message
+            .emit()
+            .to_can::<MemoryFrame>()
+            .ok_or(NodeError::Unencodable)?;
+        self.node.can_mut().transmit(&frame).map_err(|e| match e {
+            nb::Error::Other(e) => NodeError::Can(e),
+            nb::Error::WouldBlock => NodeError::Can(MemoryBusPoisoned),
+        })?;
+        Ok(())
+    }
+
+    fn now(&self) -> Instant {
+        Instant::from_ticks(self.now_us)
+    }
+
+    /// The controller's client (the HAL robot the controller reads and commands).
+    pub fn robot(&mut self) -> &mut BusRobot<MemoryPort> {
+        &mut self.robot
+    }
+
+    /// The simulated robot.
+    pub fn sim(&self) -> &SimRobot {
+        self.node.sim()
+    }
+
+    /// One period: the node answers the COMMAND the client sent (sampling, then applying it),
+    /// the simulation advances, and the client receives the answers, stamped with the new time.
+    pub fn step(&mut self) -> Result<(), NodeError<MemoryBusPoisoned>> {
+        let commands = self.node.poll()?;
+        if commands == 0 {
+            // No COMMAND this period: time passes for the nodes all the same.
+            self.node.advance()?;
+        }
+        self.now_us += self.period_us;
+        let now = self.now();
+        let _ = self.robot.poll(now);
+        self.bus.clear_log();
+        Ok(())
     }
 }
 
@@ -936,5 +1051,64 @@ mod tests {
             .collect();
         assert_eq!(joints.len(), 6);
         assert!(!joints.contains(&Joint::KneeR));
+    }
+
+    /// Through the bus the controller reads each joint one period old and at the codec's
+    /// resolution, the hip every second period. The reference is the simulator's own state,
+    /// recorded before each step, rounded as the DBC's scales say (0.1 mrad, 0.01 rad/s, 10 µm).
+    #[test]
+    fn a_bus_plant_reads_every_joint_one_period_old_at_the_codecs_resolution() {
+        use footfall_hal::robot::{Boom, JointEncoders, JointMotors, Robot};
+        let mut plant = BusPlant::new(five_link_sim());
+        let start = plant.sim().world().state();
+        plant.reset(start).unwrap();
+        let mut truth = Vec::new();
+        let mut hip_stamps = Vec::new();
+        let mut behind = 0;
+        for k in 0..40u32 {
+            // What the simulator is at before this period's step.
+            let mut sim = plant.sim().clone();
+            truth.push((
+                sim.read_joint(Joint::HipL).unwrap().value,
+                sim.read_hip().unwrap().value,
+            ));
+            let torques = JointTorques([0.3, -0.2, 0.1, 0.4]);
+            plant.robot().set_torques(&torques).unwrap();
+            plant.step().unwrap();
+            let robot = plant.robot();
+            let read = robot.read_joint(Joint::HipL).unwrap();
+            // The answer to this period's COMMAND: the state before the step, now one period old.
+            let (then, hip_then) = truth[k as usize];
+            assert!(
+                (read.value.angle_rad - then.angle_rad).abs() <= 0.5e-4 + 1e-7,
+                "{k}"
+            );
+            assert!(
+                (read.value.velocity_rad_s - then.velocity_rad_s).abs() <= 0.5e-2 + 1e-6,
+                "{k}"
+            );
+            // Exactly on the codec's grid.
+            let counts = read.value.angle_rad / 1e-4;
+            assert!((counts - counts.round()).abs() < 1e-2, "{counts}");
+            let hip = robot.read_hip().unwrap();
+            if hip.stamp == robot.now() {
+                hip_stamps.push(k);
+                assert!((hip.value.x_m - hip_then.x_m).abs() <= 0.5e-5 + 1e-8, "{k}");
+            }
+            assert_eq!(read.stamp, robot.now(), "stamped when it arrived");
+            // And not the state after the step (the velocity moves the angle each period).
+            let mut sim = plant.sim().clone();
+            let now_state = sim.read_joint(Joint::HipL).unwrap().value;
+            if (read.value.angle_rad - now_state.angle_rad).abs() > 1e-4 {
+                behind += 1;
+            }
+        }
+        assert!(
+            behind > 30,
+            "only {behind} of 40 readings were behind the simulator"
+        );
+        // The boom answers every second COMMAND (500 Hz).
+        assert_eq!(hip_stamps.len(), 20, "{hip_stamps:?}");
+        assert!(hip_stamps.windows(2).all(|w| w[1] - w[0] == 2));
     }
 }

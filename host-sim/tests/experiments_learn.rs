@@ -339,3 +339,29 @@ fn the_servo_saturates_where_the_motors_do_so_the_plant_never_clips_a_command() 
         "with the old limit the motors clipped silently"
     );
 }
+
+/// Learning through the bus (`--sensing bus`) is as deterministic as learning on ideal readings:
+/// a resumed run equals a straight one, since each trial starts behind a fresh bus. And it is
+/// not ideal sensing: the same seed's trials differ (the readings are one period old and
+/// quantised).
+#[test]
+fn learning_through_the_bus_resumes_bit_identically_and_differs_from_ideal_sensing() {
+    use footfall_sim::experiments::walk::Sensing;
+    let config = LearnConfig {
+        sensing: Sensing::Bus,
+        ..LearnConfig::section_iv_a()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let first = straight(&config, 3, 4);
+    first.save_checkpoint(dir.path()).unwrap();
+    drop(first);
+    let mut second = resumed(&config, 3, dir.path());
+    for _ in 0..4 {
+        second.run_trial().unwrap();
+    }
+    let reference = straight(&config, 3, 8);
+    assert_eq!(records(&second), records(&reference));
+    assert_eq!(second.encode().unwrap(), reference.encode().unwrap());
+    let ideal = straight(&LearnConfig::section_iv_a(), 3, 8);
+    assert_ne!(records(&ideal), records(&reference));
+}

@@ -44,7 +44,7 @@ use serde::{Deserialize, Serialize};
 
 use super::plots;
 use super::stability::{self, StabilityEstimate};
-use super::walk::{self, InitialStep, TrialError, ground_sim};
+use super::walk::{self, InitialStep, Sensing, Testbed, TrialError, ground_sim};
 use crate::model::RobotModel;
 use crate::robot::SimRobot;
 
@@ -150,6 +150,9 @@ pub struct LearnConfig {
     pub learner: LearnerConfig,
     /// The manual initial step of every trial.
     pub initial_step: InitialStep,
+    /// How the controller reads the robot: ideally (the default) or through the bus, as on the
+    /// robot.
+    pub sensing: Sensing,
     /// A trial that neither falls nor reaches the step limit stops after this much simulated
     /// time, s. 60 s: three times the 20 s that 50 steps take at T = 0.79 s.
     pub max_trial_duration_s: f64,
@@ -181,6 +184,7 @@ impl LearnConfig {
             controller: profile.controller,
             learner: profile.learner,
             initial_step: InitialStep::default(),
+            sensing: Sensing::default(),
             max_trial_duration_s: 60.0,
         }
     }
@@ -271,7 +275,7 @@ impl LearnConfig {
             seed: 0,
             ..self.learner
         };
-        let text = format!(
+        let mut text = format!(
             "{:?}|{:?}|{:?}|{:?}|{:?}|{:?}",
             self.model,
             self.slope_rad.to_bits(),
@@ -280,6 +284,10 @@ impl LearnConfig {
             self.initial_step,
             self.max_trial_duration_s.to_bits()
         );
+        // Ideal sensing adds nothing, so checkpoints from before the option still resume.
+        if self.sensing != Sensing::Ideal {
+            text.push_str(&format!("|{:?}", self.sensing));
+        }
         format!("{:016x}", IDENTITY_CRC.checksum(text.as_bytes()))
     }
 
@@ -415,7 +423,7 @@ pub fn acquisition_trial(trials: &[TrialSummary], run: u32) -> Option<u32> {
 pub struct SeedRun {
     config: LearnConfig,
     seed: u64,
-    robot: SimRobot,
+    robot: Testbed,
     controller: Controller<Learner<Box<Models>>>,
     trials: Vec<TrialSummary>,
     frames: Vec<TrialFrames>,
@@ -564,11 +572,13 @@ impl SeedRun {
         kept: Vec<KeptPolicy>,
     ) -> Result<Self, LearnError> {
         let initial = config.initial_step.state(&config.model, config.slope_rad);
-        let robot = SimRobot::new(ground_sim(config.model.clone(), config.slope_rad, initial))
-            .map_err(|e| LearnError::Trial {
-                trial: trials.len() as u32 + 1,
-                source: TrialError::World(e),
-            })?;
+        let fail = |source| LearnError::Trial {
+            trial: trials.len() as u32 + 1,
+            source,
+        };
+        let sim = SimRobot::new(ground_sim(config.model.clone(), config.slope_rad, initial))
+            .map_err(|e| fail(TrialError::World(e)))?;
+        let robot = Testbed::new(sim, config.sensing).map_err(fail)?;
         Ok(SeedRun {
             config: config.clone(),
             seed,
@@ -608,8 +618,8 @@ impl SeedRun {
         let c = &self.config;
         let fail = |source| LearnError::Trial { trial, source };
         self.robot
-            .set_state(c.initial_step.state(&c.model, c.slope_rad))
-            .map_err(|e| fail(TrialError::World(e)))?;
+            .reset(c.initial_step.state(&c.model, c.slope_rad))
+            .map_err(fail)?;
         self.controller.reset_fault();
         // Reseeds the exploration noise from (seed, N): a resumed run draws what a straight one does.
         self.controller.placement_mut().set_trials(trial - 1);
@@ -618,12 +628,12 @@ impl SeedRun {
         let sample = FrameSample::of;
         let mut frames = Vec::new();
         if keep {
-            frames.push(sample(&self.robot, 0));
+            frames.push(sample(self.robot.sim(), 0));
         }
         let window_ticks = (FIGURE_WINDOW_S * 1000.0) as u32;
         let mut tick = 0u32;
         let record = walk::run_trial(
-            &mut self.robot,
+            self.robot.plant(),
             &mut self.controller,
             c.initial_step.trial_start(),
             c.max_trial_duration_s,
@@ -1116,17 +1126,18 @@ pub fn walk_policy(
 ) -> Result<PolicyWalk, LearnError> {
     let fail = |source| LearnError::Trial { trial: 0, source };
     let initial = config.initial_step.state(&config.model, config.slope_rad);
-    let mut robot = SimRobot::new(ground_sim(config.model.clone(), config.slope_rad, initial))
+    let sim = SimRobot::new(ground_sim(config.model.clone(), config.slope_rad, initial))
         .map_err(|e| fail(TrialError::World(e)))?;
+    let mut robot = Testbed::new(sim, config.sensing).map_err(fail)?;
     let mut controller_config = config.controller;
     controller_config.gait.steps_per_trial = None;
     let policy = PolicyOnly::new(policy, config.learner.action_range_rad());
     let mut controller = Controller::new(controller_config, policy);
     let sample = FrameSample::of;
-    let mut frames = vec![sample(&robot, 0)];
+    let mut frames = vec![sample(robot.sim(), 0)];
     let mut tick = 0u32;
     let record = walk::run_trial(
-        &mut robot,
+        robot.plant(),
         &mut controller,
         config.initial_step.trial_start(),
         duration_s,
@@ -1240,6 +1251,9 @@ pub struct Settings {
     /// P₀ = p_init·I of the value function's and the policy's fields.
     #[serde(default)]
     pub value_policy_p_init: f32,
+    /// How the controller read the robot (`ideal` or `bus`).
+    #[serde(default)]
+    pub sensing: Sensing,
     /// Steps that make a successful trial.
     pub steps_per_trial: Option<u32>,
     /// Trials per seed.
@@ -1364,6 +1378,7 @@ pub fn summarize(
             gamma: config.learner.gamma,
             start_speed_m_s: config.initial_step.forward_velocity_m_s,
             value_policy_p_init: config.learner.state_grid.p_init,
+            sensing: config.sensing,
             steps_per_trial: config.controller.gait.steps_per_trial,
             trials,
             acquisition_run: ACQUISITION_RUN,
@@ -1504,6 +1519,11 @@ pub struct LearnArgs {
     /// Write summary.json and the policies but no figures.
     #[arg(long)]
     pub no_plots: bool,
+    /// How the controller reads the robot: `ideal` (the simulator's exact state, no delay) or
+    /// `bus`, as `footfall-controller` reads `can-node` (the codec's resolution, the drives'
+    /// readings one period old, the boom at 500 Hz; fewer seeds learn, docs/choices.md).
+    #[arg(long, value_enum, default_value_t = Sensing::Ideal)]
+    pub sensing: Sensing,
     /// Start from the paper's printed servo gains and exploration schedule instead of this
     /// project's (docs/choices.md, "Learning on this plant"); the options below still apply.
     #[arg(long)]
@@ -1552,6 +1572,7 @@ impl LearnArgs {
         let mut config = base
             .on(model, self.slope.to_radians())
             .context("--slope/--robot")?;
+        config.sensing = self.sensing;
         let check = |name: &str, value: f32, ok: bool, range: &str| {
             if value.is_finite() && ok {
                 Ok(value)

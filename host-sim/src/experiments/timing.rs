@@ -42,7 +42,7 @@ use super::learn::{
     FRAME_INTERVAL_TICKS, FrameSample, LearnConfig, SERVO_GAIN_SCALE, SeedRun, write_atomic,
 };
 use super::plots::{self, TimePlot};
-use super::walk::{InitialStep, Touchdown, TrialError, ground_sim, run_trial};
+use super::walk::{InitialStep, Sensing, Touchdown, TrialError, ground_sim, run_trial};
 use crate::contact::ContactParams;
 use crate::model::RobotModel;
 use crate::robot::SimRobot;
@@ -552,7 +552,13 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
     }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let learn = LearnConfig::section_iv_a();
+    // Ideal sensing, as the walks below read the simulator: the policy learned when none is
+    // given is then the board's default (`learn`, seed 1). A policy learned through the bus may
+    // behave otherwise on 4° (docs/choices.md, "Sensing").
+    let learn = LearnConfig {
+        sensing: Sensing::Ideal,
+        ..LearnConfig::section_iv_a()
+    };
     let policy_path = match &args.policy {
         Some(path) => path.clone(),
         None => {

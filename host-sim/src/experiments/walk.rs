@@ -8,8 +8,11 @@ use footfall_firmware::controller::{
 };
 use footfall_firmware::learner::FootPlacement;
 use footfall_hal::robot::{apply, read_sensors};
-use footfall_hal::types::{Command, Leg};
+use footfall_hal::types::{Command, Leg, Sensors};
 
+use serde::{Deserialize, Serialize};
+
+use crate::can_node::BusPlant;
 use crate::model::RobotModel;
 use crate::robot::{SensorConfig, SimConfig, SimError, SimRobot};
 use crate::world::{FootClearance, Mode as WorldMode, State, WorldConfig, WorldError};
@@ -92,6 +95,9 @@ pub enum TrialError {
     /// The controller refused to start (a latched fault).
     #[error("the controller refused to start the trial: {0:?}")]
     Start(StartError),
+    /// The bus between the controller and the simulated robot failed.
+    #[error("the in-memory bus failed: {0}")]
+    Bus(String),
 }
 
 /// What happened in one trial.
@@ -140,17 +146,121 @@ pub struct TickView<'a> {
     pub omega_hat_rad_s: f32,
 }
 
+/// What a trial runs on: the simulated robot read directly (ideal sensing), or through the bus
+/// ([`BusPlant`]: the codec's resolution, readings one period old).
+pub trait Plant {
+    /// The controller's readings now.
+    fn sense(&mut self) -> Result<Sensors, TrialError>;
+    /// Applies the controller's command.
+    fn command(&mut self, command: &Command) -> Result<(), TrialError>;
+    /// One control period.
+    fn step(&mut self) -> Result<(), TrialError>;
+    /// The simulated robot (for records and figures).
+    fn sim(&self) -> &SimRobot;
+}
+
+impl Plant for SimRobot {
+    fn sense(&mut self) -> Result<Sensors, TrialError> {
+        Ok(read_sensors(self)?)
+    }
+    fn command(&mut self, command: &Command) -> Result<(), TrialError> {
+        Ok(apply(self, command)?)
+    }
+    fn step(&mut self) -> Result<(), TrialError> {
+        Ok(SimRobot::step(self)?)
+    }
+    fn sim(&self) -> &SimRobot {
+        self
+    }
+}
+
+impl Plant for BusPlant {
+    fn sense(&mut self) -> Result<Sensors, TrialError> {
+        read_sensors(self.robot()).map_err(|e| TrialError::Bus(format!("{e:?}")))
+    }
+    fn command(&mut self, command: &Command) -> Result<(), TrialError> {
+        apply(self.robot(), command).map_err(|e| TrialError::Bus(format!("{e:?}")))
+    }
+    fn step(&mut self) -> Result<(), TrialError> {
+        BusPlant::step(self).map_err(|e| TrialError::Bus(e.to_string()))
+    }
+    fn sim(&self) -> &SimRobot {
+        BusPlant::sim(self)
+    }
+}
+
+/// How the controller reads the simulated robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Sensing {
+    /// The simulator's exact state, with no delay (the default: what learning is measured with;
+    /// docs/choices.md, "Sensing").
+    #[default]
+    Ideal,
+    /// Through the bus, as on the robot ([`BusPlant`]): the codec's resolution (angles 0.1 mrad,
+    /// velocities 0.01 rad/s, hip x 10 µm, z 0.1 mm), the drives' readings one period old, the
+    /// boom's at 500 Hz.
+    Bus,
+}
+
+/// A simulated robot and the way the controller reads it.
+pub enum Testbed {
+    /// Read directly.
+    Ideal(Box<SimRobot>),
+    /// Read through the in-memory bus.
+    Bus(Box<BusPlant>),
+}
+
+impl Testbed {
+    /// `sim` read with `sensing`, in `state`.
+    pub fn new(sim: SimRobot, sensing: Sensing) -> Result<Testbed, TrialError> {
+        let mut bed = match sensing {
+            Sensing::Ideal => Testbed::Ideal(Box::new(sim)),
+            Sensing::Bus => Testbed::Bus(Box::new(BusPlant::new(sim))),
+        };
+        let state = bed.sim().world().state();
+        bed.reset(state)?;
+        Ok(bed)
+    }
+
+    /// Puts the robot in `state` (and, through the bus, gives the controller its readings).
+    pub fn reset(&mut self, state: State) -> Result<(), TrialError> {
+        match self {
+            Testbed::Ideal(sim) => Ok(sim.set_state(state)?),
+            Testbed::Bus(plant) => plant
+                .reset(state)
+                .map_err(|e| TrialError::Bus(e.to_string())),
+        }
+    }
+
+    /// The simulated robot.
+    pub fn sim(&self) -> &SimRobot {
+        match self {
+            Testbed::Ideal(sim) => sim.as_ref(),
+            Testbed::Bus(plant) => plant.sim(),
+        }
+    }
+
+    /// What the trial runs on.
+    pub fn plant(&mut self) -> &mut dyn Plant {
+        match self {
+            Testbed::Ideal(sim) => sim.as_mut(),
+            Testbed::Bus(plant) => plant.as_mut(),
+        }
+    }
+}
+
 /// Runs one trial from the robot's current state until it ends or `max_duration_s` passes.
-pub fn run_trial<P: FootPlacement>(
-    robot: &mut SimRobot,
+pub fn run_trial<P: FootPlacement, R: Plant + ?Sized>(
+    robot: &mut R,
     controller: &mut Controller<P>,
     start: TrialStart,
     max_duration_s: f64,
     mut observe: impl FnMut(TickView<'_>),
 ) -> Result<TrialRecord, TrialError> {
     controller.start_trial(start).map_err(TrialError::Start)?;
-    let t0 = robot.time_s();
-    let x0_m = robot.world().state().q[0];
+    let t0 = robot.sim().time_s();
+    let x0_m = robot.sim().world().state().q[0];
     let mut record = TrialRecord {
         outcome: None,
         steps: 0,
@@ -160,15 +270,15 @@ pub fn run_trial<P: FootPlacement>(
         touchdowns: Vec::new(),
         sections: Vec::new(),
     };
-    while robot.time_s() - t0 < max_duration_s {
-        let sensors = read_sensors(robot)?;
+    while robot.sim().time_s() - t0 < max_duration_s {
+        let sensors = robot.sense()?;
         let out = controller.tick(sensors.now, &sensors);
         for event in &out.events {
             match *event {
                 Event::Touchdown { leg, .. } => {
                     let oscillator = controller.oscillator();
                     record.touchdowns.push(Touchdown {
-                        time_s: robot.time_s(),
+                        time_s: robot.sim().time_s(),
                         leg,
                         omega_hat_rad_s: oscillator.omega_hat_rad_s(),
                         phase_rad: oscillator.phase_rad(),
@@ -181,7 +291,7 @@ pub fn run_trial<P: FootPlacement>(
                 Event::Fault(_) => {}
             }
         }
-        apply(robot, &out.command)?;
+        robot.command(&out.command)?;
         if record.outcome.is_some() {
             break;
         }
@@ -189,7 +299,7 @@ pub fn run_trial<P: FootPlacement>(
         let omega_hat_rad_s = controller.telemetry().omega_hat_rad_s;
         robot.step()?;
         observe(TickView {
-            robot,
+            robot: robot.sim(),
             command: &out.command,
             phase_rad,
             omega_hat_rad_s,
@@ -200,8 +310,8 @@ pub fn run_trial<P: FootPlacement>(
     }
     record.steps = controller.steps();
     record.total_reward = controller.total_reward();
-    record.duration_s = robot.time_s() - t0;
-    record.distance_m = robot.world().state().q[0] - x0_m;
+    record.duration_s = robot.sim().time_s() - t0;
+    record.distance_m = robot.sim().world().state().q[0] - x0_m;
     Ok(record)
 }
 
