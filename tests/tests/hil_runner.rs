@@ -185,17 +185,18 @@ fn spawn_runner(
     })
 }
 
-#[test]
-fn the_runner_and_the_node_walk_50_steps_on_vcan_as_they_do_on_the_in_memory_bus() {
-    // The trial walks in process, with no bus at all.
-    assert_walks_in_process(THETA_A_RAD);
-    let vcan = Vcan::new("ffwalk");
-    let dir = temp_dir("hil-walk");
-    let policy = policy_file(&dir, THETA_A_RAD);
-    let cli = Cli::parse_from([
+/// `footfall-controller` for one lockstep trial on `iface` with `policy`, writing to `dir`, with
+/// `extra` arguments.
+fn lockstep_trial(
+    iface: &str,
+    policy: &std::path::Path,
+    dir: &std::path::Path,
+    extra: &[&str],
+) -> Cli {
+    let mut args = vec![
         "footfall-controller",
         "--iface",
-        vcan.name(),
+        iface,
         "--policy",
         policy.to_str().unwrap(),
         "--lockstep",
@@ -203,11 +204,22 @@ fn the_runner_and_the_node_walk_50_steps_on_vcan_as_they_do_on_the_in_memory_bus
         "2000",
         "--trials",
         "1",
-        "--servo-gain-scale",
-        &GAIN_SCALE.to_string(),
         "--out",
         dir.to_str().unwrap(),
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    Cli::parse_from(args)
+}
+
+#[test]
+fn the_runner_and_the_node_walk_50_steps_on_vcan_as_they_do_on_the_in_memory_bus() {
+    // The trial walks in process, with no bus at all.
+    assert_walks_in_process(THETA_A_RAD);
+    let vcan = Vcan::new("ffwalk");
+    let dir = temp_dir("hil-walk");
+    let policy = policy_file(&dir, THETA_A_RAD);
+    let scale = GAIN_SCALE.to_string();
+    let cli = lockstep_trial(vcan.name(), &policy, &dir, &["--servo-gain-scale", &scale]);
 
     // The reference: the same configuration, the same code, on the in-memory bus.
     let reference = {
@@ -287,20 +299,7 @@ fn the_policy_learn_wrote_walks_50_steps_on_vcan_with_the_runners_defaults() {
         include_bytes!("../../firmware/boards/nucleo-f446re/policy/default.fflp"),
     )
     .unwrap();
-    let cli = Cli::parse_from([
-        "footfall-controller",
-        "--iface",
-        vcan.name(),
-        "--policy",
-        policy.to_str().unwrap(),
-        "--lockstep",
-        "--feedback-timeout-ms",
-        "2000",
-        "--trials",
-        "1",
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let cli = lockstep_trial(vcan.name(), &policy, &dir, &[]);
     let monitor = Monitor::start(vcan.name());
     let node = NodeCli::spawn(vcan.name(), true);
     let report = controller_cli::run(&cli.args, &AtomicBool::new(false)).expect("controller");
