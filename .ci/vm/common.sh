@@ -43,6 +43,23 @@ vm_cargo_test() {
 	esac
 }
 
+# cargo build of the workspace's programs with the same features, profile and target as
+# vm_cargo_test, so that they land beside the test binaries (target/<profile>/, found by
+# tests/tests/hil_programs.rs):  vm_cargo_build_bins ARGS...  (e.g. "${vm_sel_base[@]}")
+vm_cargo_build_bins() {
+	case "${FOOTFALL_HIL_LINK:=dynamic}" in
+	dynamic)
+		cargo build --locked --profile test --bins "$@"
+		;;
+	static)
+		CARGO_PROFILE_TEST_DEBUG="${CARGO_PROFILE_TEST_DEBUG:-line-tables-only}" \
+			RUSTFLAGS="${RUSTFLAGS:+$RUSTFLAGS }-C target-feature=+crt-static" \
+			cargo build --locked --profile test --target "$vm_target" --bins "$@"
+		;;
+	*) vm_die "FOOTFALL_HIL_LINK must be dynamic or static, not '$FOOTFALL_HIL_LINK'" ;;
+	esac
+}
+
 # Reads cargo's --message-format=json on stdin; prints "TARGET-NAME<TAB>EXECUTABLE" per test binary.
 vm_executables() {
 	python3 -c '

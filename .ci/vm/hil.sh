@@ -36,6 +36,9 @@ sed 's/^/  /' <<<"$vm_sel_list"
 # test with --no-fail-fast, so one failing binary does not hide the others.
 t=$(vm_now)
 vm_cargo_test "${vm_sel_base[@]}" "${vm_sel_tests[@]}" --no-run
+# The programs a user starts (footfall-controller, footfall-sim), beside the test binaries, for
+# tests/tests/hil_programs.rs.
+vm_cargo_build_bins "${vm_sel_base[@]}"
 phase "build (${FOOTFALL_HIL_LINK:-dynamic})" "$t"
 
 t=$(vm_now)

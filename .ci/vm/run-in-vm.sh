@@ -85,11 +85,19 @@ done
 } >"$tmp/extra/etc/footfall/cmd"
 # A dynamically linked program gets the host's loader and the libraries ldd finds for it, at their
 # host paths (plus libgcc_s and libm, which Rust programs it starts will want too).
+# The workspace's programs beside a test binary (target/<profile>/footfall-*, which a test may
+# start: tests/tests/hil_programs.rs) get theirs too (footfall-sim's plots want fontconfig).
 if ldd "$bin" >/dev/null 2>&1; then
+	programs=("$bin")
+	for p in "$(dirname "$bin")"/../footfall-*; do
+		[ -f "$p" ] && [ -x "$p" ] && ldd "$p" >/dev/null 2>&1 && programs+=("$p")
+	done
 	while read -r lib; do
 		[ -e "$lib" ] && cp -L --parents "$lib" "$tmp/extra/"
 	done < <({
-		ldd "$bin" | awk '$2 == "=>" && $3 ~ /^\// { print $3 } $1 ~ /^\// { print $1 }'
+		for p in "${programs[@]}"; do
+			ldd "$p" | awk '$2 == "=>" && $3 ~ /^\// { print $3 } $1 ~ /^\// { print $1 }'
+		done
 		ldconfig -p | awk '$1 ~ /^lib(gcc_s|m)\.so\.[0-9]+$/ && $NF ~ /x86_64-linux-gnu/ { print $NF }'
 	} | sort -u)
 fi
