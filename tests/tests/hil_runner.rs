@@ -185,6 +185,17 @@ fn spawn_runner(
     })
 }
 
+/// The tests of this binary run one at a time. Side by side on the VM's two emulated CPUs, one
+/// run in fourteen here lost two COMMANDs between the runner's successful write and the bus: the monitor
+/// proved it dropped nothing (its socket's and the input backlog's drop counts were 0, its log
+/// ended at the per-CPU flush), and the runner's own socket refused one write (a send buffer
+/// full of frames the kernel had not yet delivered). One at a time, every run passed (issue #12
+/// keeps the cause open).
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: Mutex<()> = Mutex::new(());
+    LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
 /// `footfall-controller` for one lockstep trial on `iface` with `policy`, writing to `dir`, with
 /// `extra` arguments.
 fn lockstep_trial(
@@ -213,6 +224,7 @@ fn lockstep_trial(
 
 #[test]
 fn the_runner_and_the_node_walk_50_steps_on_vcan_as_they_do_on_the_in_memory_bus() {
+    let _one_at_a_time = one_at_a_time();
     // The trial walks in process, with no bus at all.
     assert_walks_in_process(THETA_A_RAD);
     let vcan = Vcan::new("ffwalk");
@@ -260,11 +272,16 @@ fn the_runner_and_the_node_walk_50_steps_on_vcan_as_they_do_on_the_in_memory_bus
 
     // (c) The monitor saw every COMMAND the runner sent: nothing was lost.
     let commands = log.iter().filter(|f| command_of(f).is_some()).count() as u64;
+    let sent = report.torque_commands + report.torque_off_commands;
     assert_eq!(
-        commands,
-        report.torque_commands + report.torque_off_commands
+        (commands, node_report.stats.commands),
+        (sent, sent),
+        "COMMANDs on the bus (monitor), received by the node, and sent by the runner ({} \
+         torque, {} torque-off, {} writes refused)",
+        report.torque_commands,
+        report.torque_off_commands,
+        report.command_errors
     );
-    assert_eq!(node_report.stats.commands, commands);
     // Every frame decodes with the DBC, to the codec's values.
     let checked = assert_log_decodes_with_the_dbc(&log);
     assert!(
@@ -291,6 +308,7 @@ fn the_runner_and_the_node_walk_50_steps_on_vcan_as_they_do_on_the_in_memory_bus
 /// and on the in-memory bus (runner_memory.rs) walk 50 steps; every COMMAND is on the bus.
 #[test]
 fn the_policy_learn_wrote_walks_50_steps_on_vcan_with_the_runners_defaults() {
+    let _one_at_a_time = one_at_a_time();
     let vcan = Vcan::new("fflearned");
     let dir = temp_dir("hil-learned");
     let policy = dir.join("policy-1.fflp");
@@ -323,6 +341,7 @@ fn the_policy_learn_wrote_walks_50_steps_on_vcan_with_the_runners_defaults() {
 
 #[test]
 fn a_policy_blob_sent_on_vcan_is_used_by_the_running_controller_from_the_next_trial() {
+    let _one_at_a_time = one_at_a_time();
     let vcan = Vcan::new("ffblob");
     let monitor = Monitor::start(vcan.name());
     let node = NodeThread::spawn(node(node_cli::open(vcan.name()).unwrap()), |_| {});
@@ -443,6 +462,7 @@ fn walk_with_fault(
 
 #[test]
 fn a_drive_that_stops_answering_gets_torque_off_within_the_stale_timeout() {
+    let _one_at_a_time = one_at_a_time();
     let vcan = Vcan::new("ffsilent");
     let (report, log) = walk_with_fault(vcan.name(), IMPATIENT, |node, n| {
         if n == 0 {
@@ -489,6 +509,7 @@ fn config_stale_timeout_us() -> u32 {
 
 #[test]
 fn an_emergency_stop_frame_stops_torque_within_one_cycle() {
+    let _one_at_a_time = one_at_a_time();
     let vcan = Vcan::new("ffestop");
     let tool = CanSocket::open(vcan.name()).unwrap();
     let stop = EmergencyStopRepr {
@@ -521,6 +542,7 @@ fn an_emergency_stop_frame_stops_torque_within_one_cycle() {
 
 #[test]
 fn malformed_frames_on_the_bus_are_counted_and_ignored_while_the_robot_walks_on() {
+    let _one_at_a_time = one_at_a_time();
     let vcan = Vcan::new("ffjunk");
     // The clean run on the in-memory bus: what the walk must still be.
     let clean = {
