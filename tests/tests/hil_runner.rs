@@ -185,12 +185,12 @@ fn spawn_runner(
     })
 }
 
-/// The tests of this binary run one at a time. Side by side on the VM's two emulated CPUs, one
-/// run in fourteen here lost two COMMANDs between the runner's successful write and the bus: the monitor
-/// proved it dropped nothing (its socket's and the input backlog's drop counts were 0, its log
-/// ended at the per-CPU flush), and the runner's own socket refused one write (a send buffer
-/// full of frames the kernel had not yet delivered). One at a time, every run passed (issue #12
-/// keeps the cause open).
+/// The tests of this binary run one at a time. Side by side on the VM's two emulated CPUs,
+/// one run in fourteen here lost two COMMANDs between the runner's successful write and the
+/// bus: the monitor proved it dropped nothing (its socket's and the input backlog's drop
+/// counts were 0, its log ended at the per-CPU flush), and the runner's own socket refused one
+/// write (a send buffer full of frames the kernel had not yet delivered). Every test run alone
+/// has passed, here and in issue #12, which keeps the cause open.
 fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     static LOCK: Mutex<()> = Mutex::new(());
     LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
