@@ -2,9 +2,9 @@
 //! one SocketCAN bus, with a monitor socket logging every frame (a second socket on the same
 //! interface, as `candump` would), and a tool socket sending blobs, e-stops and junk.
 //!
-//! Each test makes its own vcan interface, so the tests of this binary run side by side. They
-//! need root and a kernel with vcan: `.ci/vm/hil.sh` runs them in a QEMU VM (`required-features
-//! = ["vcan"]`).
+//! Each test makes its own vcan interface, but the tests run one at a time ([`one_at_a_time`]:
+//! side by side they once lost frames in the kernel, issue #12). They need root and a kernel
+//! with vcan: `.ci/vm/hil.sh` runs them in a QEMU VM (`required-features = ["vcan"]`).
 //!
 //! References: the same trial in process (no bus) must walk too; the same runner and node code
 //! on the in-memory bus must give the same run bit for bit (lockstep: the wire is only a
