@@ -150,9 +150,9 @@ impl Models {
     }
 
     /// Freshly configured models on the heap, never on the stack.
-    #[cfg(any(feature = "std", test))]
-    pub fn new_boxed(config: &LearnerConfig) -> Result<std::boxed::Box<Models>, ConfigError> {
-        let mut models: std::boxed::Box<Models> = bytemuck::zeroed_box();
+    #[cfg(feature = "alloc")]
+    pub fn new_boxed(config: &LearnerConfig) -> Result<alloc::boxed::Box<Models>, ConfigError> {
+        let mut models: alloc::boxed::Box<Models> = bytemuck::zeroed_box();
         models.reset(config)?;
         Ok(models)
     }

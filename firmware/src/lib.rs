@@ -24,17 +24,19 @@
 //! - [`params`]: the learned state as a versioned, checksummed postcard blob.
 //! - [`profile`]: the one named configuration (servo, exploration, priors) a policy is learned
 //!   and run with, everywhere.
-//! - `linux` (feature `linux`, std): the Linux runner of the `footfall-controller` binary — the
-//!   tick on a 1 kHz absolute-deadline loop over SocketCAN, learning on the bus.
+//!
+//! Nothing here knows of an operating system: the programs around the controller are crates of
+//! their own, `firmware/linux` (`footfall-controller`, the Linux runner over SocketCAN) and
+//! `firmware/boards/*` (board firmware).
 #![no_std]
 
-#[cfg(any(feature = "std", test))]
+#[cfg(feature = "alloc")]
+extern crate alloc;
+#[cfg(test)]
 extern crate std;
 
 pub mod controller;
 pub mod learner;
-#[cfg(all(feature = "linux", target_os = "linux"))]
-pub mod linux;
 pub mod oscillator;
 pub mod params;
 pub mod profile;
@@ -43,6 +45,3 @@ pub mod safety;
 pub mod servo;
 pub mod stability;
 pub mod trajectory;
-
-#[cfg(all(feature = "linux", not(target_os = "linux")))]
-compile_error!("the `linux` feature needs Linux (SocketCAN, clock_nanosleep, SCHED_FIFO)");

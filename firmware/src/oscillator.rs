@@ -332,8 +332,7 @@ impl core::fmt::Display for OscillatorConfigError {
     }
 }
 
-#[cfg(feature = "std")]
-impl std::error::Error for OscillatorConfigError {}
+impl core::error::Error for OscillatorConfigError {}
 
 /// The oscillator's learned and running state: what [`Oscillator::state`] saves and
 /// [`Oscillator::set_state`] restores (serialised with the learned parameters).
@@ -357,8 +356,7 @@ impl core::fmt::Display for InvalidOscillatorState {
     }
 }
 
-#[cfg(feature = "std")]
-impl std::error::Error for InvalidOscillatorState {}
+impl core::error::Error for InvalidOscillatorState {}
 
 /// Why a measured half period was not used by eq. (1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

@@ -218,8 +218,7 @@ impl core::fmt::Display for ServoConfigError {
     }
 }
 
-#[cfg(feature = "std")]
-impl std::error::Error for ServoConfigError {}
+impl core::error::Error for ServoConfigError {}
 
 /// The servo's output for one tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

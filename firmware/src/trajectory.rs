@@ -159,8 +159,7 @@ impl core::fmt::Display for PatternConfigError {
     }
 }
 
-#[cfg(feature = "std")]
-impl std::error::Error for PatternConfigError {}
+impl core::error::Error for PatternConfigError {}
 
 /// One piece of a joint's pattern: a minimum-jerk move (a hold when `from == to`) over
 /// `[start_rad, start_rad + length_rad]` of the leg's phase.

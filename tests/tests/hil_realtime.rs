@@ -13,8 +13,8 @@ mod runner_rig;
 use std::sync::atomic::AtomicBool;
 
 use clap::Parser;
-use footfall_firmware::linux::cli::{self as controller_cli, Cli};
-use footfall_firmware::linux::runner::StopReason;
+use footfall_controller::cli::{self as controller_cli, Cli};
+use footfall_controller::runner::StopReason;
 
 use runner_rig::vcan::{Monitor, NodeCli, Vcan};
 use runner_rig::*;

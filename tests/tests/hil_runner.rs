@@ -20,8 +20,8 @@ use std::time::Duration;
 
 use can_dbc::{ByteOrder, Dbc, MessageId as DbcId, Signal, ValueType};
 use clap::Parser;
-use footfall_firmware::linux::cli::{self as controller_cli, Cli};
-use footfall_firmware::linux::runner::{Limits, RunReport, Runner, StopReason, TrialOutcome};
+use footfall_controller::cli::{self as controller_cli, Cli};
+use footfall_controller::runner::{Limits, RunReport, Runner, StopReason, TrialOutcome};
 use footfall_hal::protocol::ids::Node;
 use footfall_hal::protocol::schedule::{LOAD_BUDGET, LoadMeter};
 use footfall_hal::protocol::segmented::{BlobKind, Sender, TransferStatus};
@@ -166,10 +166,10 @@ fn load_per_cycle(frames: &[RawFrame]) -> (f32, f32, u64) {
 /// callback may set `stop` when a trial ends.
 fn spawn_runner(
     iface: &str,
-    config: footfall_firmware::linux::runner::RunnerConfig,
+    config: footfall_controller::runner::RunnerConfig,
     theta: f32,
     stop: Arc<AtomicBool>,
-    stop_when: impl Fn(&footfall_firmware::linux::runner::TrialRecord) -> bool + Send + 'static,
+    stop_when: impl Fn(&footfall_controller::runner::TrialRecord) -> bool + Send + 'static,
 ) -> JoinHandle<RunReport> {
     let can = controller_cli::open(iface).expect("controller socket");
     std::thread::spawn(move || {

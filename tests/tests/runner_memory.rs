@@ -1,4 +1,4 @@
-//! The Linux runner (`footfall_firmware::linux::runner`) against the simulator's bus nodes on the
+//! The Linux runner (`footfall_controller::runner`) against the simulator's bus nodes on the
 //! in-memory bus, without a kernel: the same runner code as `footfall-controller`, the same node
 //! code as `footfall-sim can-node`, joined by `MemoryBus` instead of vcan
 //! (`hil_runner.rs` is the same over SocketCAN).
@@ -13,7 +13,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use footfall_firmware::linux::runner::{Limits, Runner, StopReason, TrialOutcome};
+use footfall_controller::runner::{Limits, Runner, StopReason, TrialOutcome};
 use footfall_hal::embedded_can::nb::Can;
 use footfall_hal::protocol::segmented::{BlobKind, Sender, TransferStatus};
 use footfall_hal::protocol::{Message, RawFrame};
@@ -198,9 +198,9 @@ fn a_stop_request_ends_the_trial_with_torque_off_as_the_last_command() {
 
 #[test]
 fn learning_on_the_bus_saves_the_learned_state_after_every_trial() {
+    use footfall_controller::cli::PolicySaver;
+    use footfall_controller::runner::Placement;
     use footfall_firmware::learner::Models;
-    use footfall_firmware::linux::cli::PolicySaver;
-    use footfall_firmware::linux::runner::Placement;
     use footfall_firmware::params::{self, Contents, Target};
 
     let dir = temp_dir("learn-bus");
@@ -251,7 +251,7 @@ fn learning_on_the_bus_saves_the_learned_state_after_every_trial() {
 /// reference is the same policy in process (`tests/tests/learning.rs`: 50 steps).
 #[test]
 fn the_policy_learn_wrote_walks_50_steps_over_the_bus_with_the_default_profile() {
-    use footfall_firmware::linux::runner::{Pacing, Placement, RunnerConfig};
+    use footfall_controller::runner::{Pacing, Placement, RunnerConfig};
     let blob = include_bytes!("../../firmware/boards/nucleo-f446re/policy/default.fflp");
     let bus = MemoryBus::new();
     let node = NodeThread::spawn(node(bus.port()), |_| {});

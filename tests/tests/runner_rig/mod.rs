@@ -18,11 +18,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use footfall_firmware::controller::{ControllerConfig, FixedPlacement, Outcome};
-use footfall_firmware::linux::runner::{
+use footfall_controller::runner::{
     Limits, Pacing, Placement, RunReport, Runner, RunnerConfig, SectionRecord, TrialRecord,
     constant_policy_blob,
 };
+use footfall_firmware::controller::{ControllerConfig, FixedPlacement, Outcome};
 use footfall_firmware::profile::Profile;
 use footfall_hal::embedded_can::nb::Can;
 use footfall_hal::protocol::{CommandRepr, Message, RawFrame};

@@ -13,10 +13,7 @@
 //! writer thread, as a temporary file renamed over the old one: a crash never leaves half a file.
 
 // A no_std crate: this std module names its prelude and macros itself.
-use std::prelude::rust_2024::*;
 #[allow(unused_imports)]
-use std::{format, vec};
-
 use std::fs;
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
@@ -32,9 +29,9 @@ use footfall_hal::socketcan::{SocketBus, SocketError};
 
 use super::realtime::{lock_memory, set_fifo_priority};
 use super::runner::{Limits, Pacing, Placement, RunReport, Runner, RunnerConfig, TrialRecord};
-use crate::controller::{Controller, ControllerConfig};
-use crate::params::{self, Contents, Snapshot};
-use crate::profile::{Profile, ProfileName, UnknownProfile};
+use footfall_firmware::controller::{Controller, ControllerConfig};
+use footfall_firmware::params::{self, Contents, Snapshot};
+use footfall_firmware::profile::{Profile, ProfileName, UnknownProfile};
 
 /// The boxed error of the command line.
 pub type CliError = Box<dyn std::error::Error + Send + Sync>;

@@ -27,10 +27,7 @@
 //! record buffers are sized at start; a record that does not fit is counted, not stored.
 
 // A no_std crate: this std module names its prelude and macros itself.
-use std::prelude::rust_2024::*;
 #[allow(unused_imports)]
-use std::{format, vec};
-
 use std::io;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration as StdDuration;
@@ -43,14 +40,16 @@ use footfall_hal::robot::{Boom, JointEncoders, JointMotors, apply, read_sensors}
 use footfall_hal::types::{Command, Instant};
 use serde::Serialize;
 
-use crate::controller::{Controller, ControllerConfig, Event, Mode, Outcome, TrialStart};
-use crate::learner::{
+use footfall_firmware::controller::{
+    Controller, ControllerConfig, Event, Mode, Outcome, TrialStart,
+};
+use footfall_firmware::learner::{
     Decision, FootPlacement, Learner, LearnerConfig, Models, Policy, PolicyOnly, State, TrialEnd,
 };
-use crate::params::{self, Contents, Loaded, ParamsError, Target};
-use crate::profile::Profile;
-use crate::rfwr::ConfigError;
-use crate::safety::FaultCode;
+use footfall_firmware::params::{self, Contents, Loaded, ParamsError, Target};
+use footfall_firmware::profile::Profile;
+use footfall_firmware::rfwr::ConfigError;
+use footfall_firmware::safety::FaultCode;
 
 use super::jitter::{JitterHistogram, JitterReport};
 use super::realtime::{monotonic_us, sleep_until_us};
@@ -938,7 +937,10 @@ pub fn constant_policy_blob(
         &params::Snapshot {
             models: &models,
             contents: Contents::POLICY,
-            oscillator: crate::oscillator::Oscillator::new(config.controller.oscillator).state(),
+            oscillator: footfall_firmware::oscillator::Oscillator::new(
+                config.controller.oscillator,
+            )
+            .state(),
             trials: 0,
             fingerprint: config.fingerprint(),
         },

@@ -1,12 +1,12 @@
-//! `footfall-controller`: the firmware controller on a CAN bus at 1 kHz (feature `linux`).
+//! `footfall-controller`: the firmware controller on a CAN bus at 1 kHz.
 //!
-//! The logic is `footfall_firmware::linux` (so tests run it in a thread); this is the process:
+//! The logic is the library `footfall_controller` (so tests run it in a thread); this is the process:
 //! arguments, signals, the report, the exit status.
 
 use std::process::ExitCode;
 
 use clap::Parser;
-use footfall_firmware::linux::cli::{self, Cli};
+use footfall_controller::cli::{self, Cli};
 
 fn main() -> ExitCode {
     let cli = Cli::parse();

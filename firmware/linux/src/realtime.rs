@@ -9,10 +9,7 @@
 //! `RLIMIT_MEMLOCK`); they are options, and a refusal is reported, not ignored.
 
 // A no_std crate: this std module names its prelude and macros itself.
-use std::prelude::rust_2024::*;
 #[allow(unused_imports)]
-use std::{format, vec};
-
 use std::io;
 
 use nix::sys::mman::{MlockAllFlags, mlockall};

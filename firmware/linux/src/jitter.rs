@@ -5,10 +5,7 @@
 //! exact to the microsecond below the overflow.
 
 // A no_std crate: this std module names its prelude and macros itself.
-use std::prelude::rust_2024::*;
 #[allow(unused_imports)]
-use std::{format, vec};
-
 use serde::Serialize;
 
 /// Histogram bins, 1 µs each: 20 ms, twenty control periods; later is an overrun anyway.

@@ -1,4 +1,4 @@
-//! The Linux controller runner (feature `linux`): the firmware controller on a real-time loop
+//! The Linux controller runner `footfall-controller`: the firmware controller on a real-time loop
 //! over SocketCAN — `can0` on the boom robot, `vcan0` against the simulator's bus nodes.
 //!
 //! ```text
@@ -15,7 +15,7 @@
 //! - [`cli`]: `footfall-controller`'s arguments, policy files, signals, `--out` (report.json,
 //!   policy.bin saved atomically as learning goes).
 //!
-//! This is the only std part of the firmware crate; the controller itself is the same no_std
+//! A crate of its own (std), around the no_std `footfall-firmware`: the controller itself is the same
 //! code that runs on a board.
 
 pub mod cli;
