@@ -51,4 +51,17 @@ rc=$?
 # Each cat's last close of its tty waits until the UART has sent everything.
 wait $out_pid
 wait $err_pid
+# What the kernel said that a test cannot see: an allocation that failed (a frame the CAN core
+# could not clone is lost without any counter), the OOM killer; and, when the command failed, the
+# log's tail.
+{
+	dmesg | grep -iE 'allocation failure|unable to allocate|out of memory|oom-kill|invoked oom'
+	if [ "$rc" -ne 0 ]; then dmesg | tail -n 30; fi
+} >/tmp/kernel-log
+if [ -s /tmp/kernel-log ]; then
+	{
+		echo "vm: the guest kernel's log:"
+		sed 's/^/  kernel| /' /tmp/kernel-log
+	} >/dev/ttyS3
+fi
 report $rc

@@ -155,7 +155,7 @@ cp "$busybox" "$init/bin/busybox"
 for a in $("$busybox" --list); do
 	[ "$a" = busybox ] || ln -s busybox "$init/bin/$a"
 done
-for a in sh insmod mount ip stty mkfifo cat poweroff sync; do
+for a in sh insmod mount ip stty mkfifo cat poweroff sync dmesg grep sed tail; do
 	[ -e "$init/bin/$a" ] || vm_die "busybox lacks the applet $a"
 done
 # The kernel opens /dev/console for init's stdio before devtmpfs is mounted.

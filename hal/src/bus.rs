@@ -132,7 +132,7 @@ impl<E: fmt::Debug> fmt::Display for BusError<E> {
             BusError::Encode(e) => write!(f, "cannot encode the command ({e}); torque-off sent"),
             BusError::DriveFault(j) => write!(f, "the {j:?} drive reports a fault"),
             BusError::EmergencyStop(e) => {
-                write!(f, "emergency stop from {} ({})", e.source.name(), e.reason)
+                write!(f, "emergency stop from {} ({})", e.source_name(), e.reason)
             }
             BusError::FrameType => f.write_str("the driver's frame type refused a CAN frame"),
         }
@@ -234,11 +234,16 @@ impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
     fn handle(&mut self, frame: &C::Frame) {
         self.stats.frames_received = self.stats.frames_received.saturating_add(1);
         let message = RawFrame::from_can(frame).and_then(|raw| Message::parse(&raw));
-        let message = match message {
-            Ok(m) => m,
-            Err(e) => {
-                self.stats.malformed = self.stats.malformed.saturating_add(1);
-                self.stats.last_malformed = Some(e);
+        let message = match (message, protocol::emergency_stop_of(frame)) {
+            (Ok(m), _) => m,
+            // Any frame on the e-stop's identifier is a stop: a malformed one is obeyed (with
+            // the reason "unknown") and counted as malformed as well.
+            (Err(e), Some(stop)) => {
+                self.count_malformed(e);
+                Message::EmergencyStop(stop)
+            }
+            (Err(e), None) => {
+                self.count_malformed(e);
                 return;
             }
         };
@@ -307,7 +312,7 @@ impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
         // The controller's own e-stop is repeated while it is latched, for nodes that start
         // later (another node's e-stop is that node's to repeat).
         if let Some(stop) = self.emergency_stop
-            && stop.source == Node::Controller
+            && stop.source == Some(Node::Controller)
             && due(self.last_emergency_stop, now, EMERGENCY_STOP_REPEAT_US)
         {
             match self.transmit(Message::EmergencyStop(stop).emit()) {
@@ -360,6 +365,11 @@ impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
         }
     }
 
+    fn count_malformed(&mut self, e: protocol::Error) {
+        self.stats.malformed = self.stats.malformed.saturating_add(1);
+        self.stats.last_malformed = Some(e);
+    }
+
     fn count_sent(&mut self) {
         self.stats.frames_sent = self.stats.frames_sent.saturating_add(1);
     }
@@ -400,7 +410,7 @@ impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
     /// stop is already latched, that one is kept (and sent).
     pub fn send_emergency_stop(&mut self, reason: ErrorCode) -> Result<(), BusError<C::Error>> {
         let stop = EmergencyStopRepr {
-            source: Node::Controller,
+            source: Some(Node::Controller),
             // An e-stop always has a reason.
             reason: match reason {
                 ErrorCode::None => ErrorCode::Gate(FaultCode::EmergencyStop),
@@ -967,12 +977,95 @@ mod tests {
     }
 
     #[test]
+    fn any_frame_on_the_emergency_stop_identifier_stops_the_robot_in_the_same_poll() {
+        use embedded_can::Frame as _;
+        let e_stop_id = StandardId::new(0x000).unwrap();
+        let tool = Node::Tool.id();
+        let stop_code = ErrorCode::Gate(FaultCode::EmergencyStop).code();
+        // (frame, the stop it must latch, whether it is malformed), the rule of docs/protocol.md
+        // written out: two bytes say source and reason where they decode; any other length
+        // says neither.
+        let mut cases: Vec<(MemoryFrame, (Option<Node>, ErrorCode), bool)> = Vec::new();
+        for len in 0..=8usize {
+            for fill in [0x00u8, 0xFF, tool] {
+                let data = [fill; 8];
+                let frame = MemoryFrame::new(e_stop_id, &data[..len]).unwrap();
+                cases.push((frame, (None, ErrorCode::Unknown), true));
+            }
+        }
+        let two = |data: [u8; 2]| MemoryFrame::new(e_stop_id, &data).unwrap();
+        cases[2 * 3 + 2] = (
+            two([tool, tool]),
+            (Some(Node::Tool), ErrorCode::Gate(FaultCode::EmergencyStop)),
+            false,
+        );
+        cases.extend([
+            (
+                two([tool, stop_code]),
+                (Some(Node::Tool), ErrorCode::Gate(FaultCode::EmergencyStop)),
+                false,
+            ),
+            (two([tool, 0]), (Some(Node::Tool), ErrorCode::Unknown), true),
+            (
+                two([tool, 99]),
+                (Some(Node::Tool), ErrorCode::Unknown),
+                true,
+            ),
+            (
+                two([0, stop_code]),
+                (None, ErrorCode::Gate(FaultCode::EmergencyStop)),
+                true,
+            ),
+            (two([42, 99]), (None, ErrorCode::Unknown), true),
+            (
+                MemoryFrame::new_remote(e_stop_id, 2).unwrap(),
+                (None, ErrorCode::Unknown),
+                true,
+            ),
+        ]);
+        for (frame, (source, reason), malformed) in cases {
+            let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
+            let mut nodes = Nodes::new(Topology::HipsAndKnees);
+            tick(&mut robot, &mut nodes, 0);
+            robot.can_mut().inbox.push_back(Ok(frame));
+            robot.poll(at_ms(1)).unwrap();
+            let what = std::format!("{frame:?}");
+            assert_eq!(
+                robot.emergency_stop(),
+                Some(EmergencyStopRepr { source, reason }),
+                "{what}"
+            );
+            assert_eq!(robot.stats().malformed, u32::from(malformed), "{what}");
+            // Torque-off went out in the same poll, and no torque command gets through.
+            let sent = robot.can_mut().wire();
+            assert_eq!(sent[0], Message::Command(CommandRepr::TORQUE_OFF), "{what}");
+            assert!(
+                matches!(
+                    robot.set_torques(&JointTorques::ZERO),
+                    Err(BusError::EmergencyStop(_))
+                ),
+                "{what}"
+            );
+        }
+        // An extended identifier 0 is not the e-stop's: it is refused, and nothing stops.
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
+        let extended = embedded_can::ExtendedId::new(0).unwrap();
+        robot
+            .can_mut()
+            .inbox
+            .push_back(Ok(MemoryFrame::new(extended, &[tool, stop_code]).unwrap()));
+        robot.poll(at_ms(1)).unwrap();
+        assert_eq!(robot.emergency_stop(), None);
+        assert_eq!(robot.stats().malformed, 1);
+    }
+
+    #[test]
     fn an_emergency_stop_frame_latches_torque_off() {
         let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
         let mut nodes = Nodes::new(Topology::HipsAndKnees);
         tick(&mut robot, &mut nodes, 0);
         let stop = EmergencyStopRepr {
-            source: Node::Tool,
+            source: Some(Node::Tool),
             reason: ErrorCode::Gate(FaultCode::EmergencyStop),
         };
         robot.can_mut().push(Message::EmergencyStop(stop).emit());
@@ -1014,7 +1107,7 @@ mod tests {
                 if let Message::EmergencyStop(e) = m {
                     assert_eq!(
                         (e.source, e.reason),
-                        (Node::Controller, ErrorCode::Gate(FaultCode::Fall))
+                        (Some(Node::Controller), ErrorCode::Gate(FaultCode::Fall))
                     );
                     stops.push(ms);
                 }

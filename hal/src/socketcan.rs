@@ -42,7 +42,7 @@ use ::socketcan::{
     CanError, CanFilter, CanFrame, CanSocket, NonBlockingCan, Socket, SocketOptions,
 };
 
-use crate::protocol::ids::{Filter, Role};
+use crate::protocol::ids::{self, Filter, Role};
 
 pub use ::socketcan as socketcan_crate;
 
@@ -129,15 +129,18 @@ impl From<io::Error> for SocketError {
 }
 
 /// The kernel filter `(can_id, can_mask)` for a protocol filter: 11-bit data frames only,
-/// unless it takes everything (mask 0).
+/// unless it takes everything (mask 0), and but for the e-stop's: any frame on 0x000 stops the
+/// robot, a remote frame too ([`crate::protocol::emergency_stop_of`]).
 pub const fn kernel_filter(filter: Filter) -> (u32, u32) {
     if filter.mask == 0 {
         return (0, 0);
     }
-    (
-        filter.id as u32,
-        filter.mask as u32 | CAN_EFF_FLAG | CAN_RTR_FLAG,
-    )
+    let remote = if filter.id == ids::EMERGENCY_STOP && filter.mask == 0x7FF {
+        0
+    } else {
+        CAN_RTR_FLAG
+    };
+    (filter.id as u32, filter.mask as u32 | CAN_EFF_FLAG | remote)
 }
 
 /// A raw CAN socket set up for one role of the protocol; an [`embedded_can::nb::Can`].
@@ -341,6 +344,14 @@ mod tests {
         assert!(passes(0x023) && passes(0x028) && passes(0x000) && passes(0x705));
         assert!(!passes(0x023 | CAN_EFF_FLAG), "extended");
         assert!(!passes(0x023 | CAN_RTR_FLAG), "remote");
+        assert!(
+            passes(CAN_RTR_FLAG),
+            "a remote frame on the e-stop's identifier is a stop"
+        );
+        assert!(
+            !passes(CAN_EFF_FLAG),
+            "extended 0 is not the e-stop's identifier"
+        );
         assert!(!passes(0x010), "the controller's own COMMAND");
         assert!(!passes(0x030));
         assert_eq!(kernel_filter(Role::Monitor.filters()[0]), (0, 0));

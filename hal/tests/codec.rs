@@ -71,7 +71,12 @@ fn message() -> impl Strategy<Value = Message> {
         node(),
         code().prop_filter("an e-stop has a reason", |c| *c != ErrorCode::None),
     )
-        .prop_map(|(source, reason)| Message::EmergencyStop(EmergencyStopRepr { source, reason }));
+        .prop_map(|(source, reason)| {
+            Message::EmergencyStop(EmergencyStopRepr {
+                source: Some(source),
+                reason,
+            })
+        });
     let segment =
         prop_oneof![
             (kind(), 1u32..=0xFF_FFFF, any::<u32>())

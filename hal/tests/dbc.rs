@@ -434,7 +434,7 @@ proptest! {
         let Ok(Message::EmergencyStop(stop)) = parsed else {
             return Err(TestCaseError::fail(format!("{parsed:?}")));
         };
-        prop_assert_eq!((stop.source, stop.reason), (source, reason));
+        prop_assert_eq!((stop.source, stop.reason), (Some(source), reason));
     }
 
     #[test]

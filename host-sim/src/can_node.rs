@@ -45,7 +45,7 @@ use footfall_hal::protocol::ids::Node;
 use footfall_hal::protocol::schedule::{CYCLE_PERIOD_US, HEARTBEAT_PERIOD_US};
 use footfall_hal::protocol::{
     BoomFeedbackRepr, CommandRepr, DriveFeedbackRepr, EmergencyStopRepr, ErrorCode, HeartbeatRepr,
-    JointCommand, Message, NodeState, RawFrame,
+    JointCommand, Message, NodeState, RawFrame, emergency_stop_of,
 };
 use footfall_hal::robot::{Boom, FootContacts, JointEncoders, JointMotors};
 use footfall_hal::types::{Instant, Joint, JointTorques, Leg, Topology};
@@ -248,7 +248,14 @@ impl<C: Can> CanNode<C> {
                 }
                 // Feedback and heartbeats of other nodes, blob traffic: not for the drives.
                 Ok(_) => {}
-                Err(_) => self.stats.malformed += 1,
+                Err(_) => {
+                    self.stats.malformed += 1;
+                    // Any frame on the e-stop's identifier stops the drives, malformed or not.
+                    if let Some(stop) = emergency_stop_of(&frame) {
+                        self.emergency_stop.get_or_insert(stop);
+                        self.remove_torque();
+                    }
+                }
             }
         }
         Ok(commands)
@@ -490,7 +497,8 @@ pub struct ServeReport {
 /// periods have gone by.
 ///
 /// - [`Pacing::Lockstep`]: answers COMMANDs as they arrive, one period each; sleeps `idle` when
-///   the bus is quiet, so a waiting node does not spin.
+///   the bus is quiet, so a waiting node does not spin. On `stop` it answers what has already
+///   arrived, then returns.
 /// - [`Pacing::Realtime`]: one period per tick of a 1 ms clock on absolute deadlines
 ///   (`start + k · period`, so sleep errors do not add up); COMMANDs that arrived in between set
 ///   the torques. A tick woken more than a period late is an overrun; the periods it missed are
@@ -513,6 +521,9 @@ pub fn serve<C: Can>(
                     std::thread::sleep(idle);
                 }
             }
+            // Asked to stop: first answer what has already arrived (the controller's last
+            // torque-off, say), so that no COMMAND received before the stop goes unanswered.
+            while node.poll()? > 0 {}
         }
         Pacing::Realtime => {
             let period = Duration::from_micros(node.control_period_us());
@@ -912,7 +923,7 @@ mod tests {
         node.poll().unwrap();
         assert!(node.is_torque_on());
         let stop = EmergencyStopRepr {
-            source: Node::Tool,
+            source: Some(Node::Tool),
             reason: ErrorCode::Gate(FaultCode::EmergencyStop),
         };
         bus.inject(Message::EmergencyStop(stop).emit().to_can().unwrap());
@@ -935,6 +946,35 @@ mod tests {
             .collect();
         assert_eq!(faults.len(), 8);
         assert!(faults[4..].iter().all(|&f| f));
+    }
+
+    #[test]
+    fn a_malformed_frame_on_the_emergency_stop_identifier_stops_the_drives_too() {
+        use embedded_can::Frame as _;
+        let id = embedded_can::StandardId::new(0x000).unwrap();
+        for frame in [
+            MemoryFrame::new(id, &[]).unwrap(),
+            MemoryFrame::new(id, &[Node::Tool.id()]).unwrap(),
+            MemoryFrame::new(id, &[0xFF, 0xFF]).unwrap(),
+            MemoryFrame::new(id, &[Node::Tool.id(), 7, 0, 0, 0, 0, 0, 0]).unwrap(),
+            MemoryFrame::new_remote(id, 2).unwrap(),
+        ] {
+            let (bus, mut node, mut controller) = rig();
+            controller.transmit(&command([1.0; 4])).unwrap();
+            node.poll().unwrap();
+            assert!(node.is_torque_on());
+            bus.inject(frame);
+            controller.transmit(&command([1.0; 4])).unwrap();
+            node.poll().unwrap();
+            assert!(!node.is_torque_on(), "{frame:?}");
+            assert!(node.sim().is_torque_off(), "{frame:?}");
+            assert_eq!(
+                node.emergency_stop().map(|s| s.source),
+                Some(None),
+                "{frame:?}"
+            );
+            assert_eq!(node.stats().malformed, 1, "{frame:?}");
+        }
     }
 
     #[test]

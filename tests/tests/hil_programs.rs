@@ -46,7 +46,7 @@ fn the_two_programs_walk_the_policy_learn_wrote_50_steps_on_vcan() {
         include_bytes!("../../firmware/boards/nucleo-f446re/policy/default.fflp"),
     )
     .unwrap();
-    let monitor = Monitor::start(vcan.name());
+    let mut monitor = Monitor::start(vcan.name());
     let mut node = Command::new(program("footfall-sim"))
         .args(["can-node", "--iface", vcan.name(), "--robot", "five-link"])
         .arg("--lockstep")
@@ -83,7 +83,8 @@ fn the_two_programs_walk_the_policy_learn_wrote_50_steps_on_vcan() {
         std::thread::sleep(std::time::Duration::from_millis(50));
     };
     let stderr = std::fs::read_to_string(dir.join("controller.stderr")).unwrap_or_default();
-    // Ctrl-C for the node, as a user stops it.
+    // Ctrl-C for the node, as a user stops it, once it has been handed every frame.
+    monitor.sync();
     kill(Pid::from_raw(node.id() as i32), Signal::SIGTERM).expect("SIGTERM to can-node");
     let node_status = node.wait().expect("can-node exits");
     let log = monitor.finish();

@@ -34,7 +34,7 @@ use footfall_sim::can_node::MemoryBus;
 use footfall_sim::can_node::cli as node_cli;
 use socketcan::{CanFrame, CanSocket, Socket};
 
-use runner_rig::vcan::{Monitor, NodeCli, Vcan};
+use runner_rig::vcan::{Monitor, MonitorLog, NodeCli, Vcan};
 use runner_rig::*;
 
 /// The lockstep wait for a cycle's answers when every node answers: long, so that a guest under
@@ -185,12 +185,17 @@ fn spawn_runner(
     })
 }
 
-/// The tests of this binary run one at a time. Side by side on the VM's two emulated CPUs,
-/// one run in fourteen here lost two COMMANDs between the runner's successful write and the
-/// bus: the monitor proved it dropped nothing (its socket's and the input backlog's drop
-/// counts were 0, its log ended at the per-CPU flush), and the runner's own socket refused one
-/// write (a send buffer full of frames the kernel had not yet delivered). Every test run alone
-/// has passed, here and in issue #12, which keeps the cause open.
+/// The tests of this binary run one at a time, so that a lockstep walk has the VM's two emulated
+/// CPUs to itself and the monitors' large receive buffers do not add up in the guest's memory.
+///
+/// Issue #12's short counts were the rig's: a monitor that stopped reading before the kernel had
+/// delivered the runner's last frames (now the per-CPU flush, [`Monitor::finish_counted`]), and a
+/// node stopped before it had been handed the runner's final torque-off (one run here: monitor and
+/// runner 20,209 COMMANDs, node 20,208; now [`Monitor::sync`] first, and a lockstep node answers
+/// what has arrived before it stops). One earlier run, with the tests side by side, had the
+/// monitor two COMMANDs short of the runner and one write refused, with no drop counted; so the
+/// walk test also holds every frame the programs count as written against the interface's own
+/// count, and the monitor every frame the interface carried, so that a loss says where it lies.
 fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
     static LOCK: Mutex<()> = Mutex::new(());
     LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
@@ -244,11 +249,16 @@ fn the_runner_and_the_node_walk_50_steps_on_vcan_as_they_do_on_the_in_memory_bus
     };
 
     // The two programs' code paths, each in a thread, on vcan.
-    let monitor = Monitor::start(vcan.name());
+    let mut monitor = Monitor::start(vcan.name());
     let node = NodeCli::spawn(vcan.name(), true);
     let report = controller_cli::run(&cli.args, &AtomicBool::new(false)).expect("controller");
+    // The node is handed every frame the runner sent before it is stopped.
+    monitor.sync();
     let node_report = node.finish();
-    let log = monitor.finish();
+    let MonitorLog {
+        frames: log,
+        device,
+    } = monitor.finish_counted();
 
     // (a) 50 steps, with the policy's action at every section, and the same run bit for bit.
     let trial = report.trials[0];
@@ -270,7 +280,16 @@ fn the_runner_and_the_node_walk_50_steps_on_vcan_as_they_do_on_the_in_memory_bus
     let json = std::fs::read_to_string(dir.join("report.json")).unwrap();
     assert!(json.contains("\"pacing\": \"lockstep\"") && json.contains("\"Success\""));
 
-    // (c) The monitor saw every COMMAND the runner sent: nothing was lost.
+    // (c) Every frame the two programs count as written is one the interface carried (the
+    // kernel's own count; the monitor has checked that it received each of those).
+    assert_eq!(
+        device.tx_packets,
+        u64::from(report.bus.frames_sent) + node_report.stats.frames_sent,
+        "frames vcan carried, and frames the runner ({}) and the node ({}) count as written",
+        report.bus.frames_sent,
+        node_report.stats.frames_sent
+    );
+    // The monitor saw every COMMAND the runner sent: nothing was lost.
     let commands = log.iter().filter(|f| command_of(f).is_some()).count() as u64;
     let sent = report.torque_commands + report.torque_off_commands;
     assert_eq!(
@@ -318,9 +337,10 @@ fn the_policy_learn_wrote_walks_50_steps_on_vcan_with_the_runners_defaults() {
     )
     .unwrap();
     let cli = lockstep_trial(vcan.name(), &policy, &dir, &[]);
-    let monitor = Monitor::start(vcan.name());
+    let mut monitor = Monitor::start(vcan.name());
     let node = NodeCli::spawn(vcan.name(), true);
     let report = controller_cli::run(&cli.args, &AtomicBool::new(false)).expect("controller");
+    monitor.sync();
     let node_report = node.finish();
     let log = monitor.finish();
     let trial = report.trials[0];
@@ -513,7 +533,7 @@ fn an_emergency_stop_frame_stops_torque_within_one_cycle() {
     let vcan = Vcan::new("ffestop");
     let tool = CanSocket::open(vcan.name()).unwrap();
     let stop = EmergencyStopRepr {
-        source: Node::Tool,
+        source: Some(Node::Tool),
         reason: ErrorCode::Gate(FaultCode::EmergencyStop),
     };
     let (report, log) = walk_with_fault(vcan.name(), PATIENT, move |_, n| {

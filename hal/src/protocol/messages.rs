@@ -197,12 +197,15 @@ pub enum ErrorCode {
     BusError,
     /// Node (22): an internal error (watchdog reset, failed self-test).
     Internal,
+    /// Any (23): the reason is not known: the reason of an e-stop frame that did not decode (a
+    /// wrong length, no reason, an unknown code), which is obeyed all the same.
+    Unknown,
 }
 
 impl ErrorCode {
     /// Every code, in the order of their numbers.
-    pub const ALL: [ErrorCode; 15] = {
-        let mut all = [ErrorCode::None; 15];
+    pub const ALL: [ErrorCode; 16] = {
+        let mut all = [ErrorCode::None; 16];
         let (mut n, mut code) = (0, 0u8);
         loop {
             if let Some(c) = ErrorCode::from_code(code) {
@@ -229,6 +232,7 @@ impl ErrorCode {
             20 => ErrorCode::CommandTimeout,
             21 => ErrorCode::BusError,
             22 => ErrorCode::Internal,
+            23 => ErrorCode::Unknown,
             _ => match FaultCode::from_code(code) {
                 Some(fault) => ErrorCode::Gate(fault),
                 None => return None,
@@ -248,6 +252,7 @@ impl ErrorCode {
             ErrorCode::CommandTimeout => 20,
             ErrorCode::BusError => 21,
             ErrorCode::Internal => 22,
+            ErrorCode::Unknown => 23,
         }
     }
 
@@ -271,6 +276,7 @@ impl ErrorCode {
             ErrorCode::CommandTimeout => "CommandTimeout",
             ErrorCode::BusError => "BusError",
             ErrorCode::Internal => "Internal",
+            ErrorCode::Unknown => "Unknown",
         }
     }
 
@@ -286,6 +292,7 @@ impl ErrorCode {
             ErrorCode::CommandTimeout => "no command within the watchdog time",
             ErrorCode::BusError => "CAN bus-off or error-passive",
             ErrorCode::Internal => "internal error",
+            ErrorCode::Unknown => "unknown reason (a malformed e-stop frame)",
         }
     }
 }
@@ -359,8 +366,9 @@ impl<T: AsRef<[u8]> + AsMut<[u8]>> EmergencyStopPacket<T> {
 /// that a node that starts later sees it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct EmergencyStopRepr {
-    /// Who asked for the stop.
-    pub source: Node,
+    /// Who asked for the stop; `None` when the frame did not say (a malformed e-stop, see
+    /// [`EmergencyStopRepr::of_any`]).
+    pub source: Option<Node>,
     /// Why (never [`ErrorCode::None`]).
     pub reason: ErrorCode,
 }
@@ -381,7 +389,36 @@ impl EmergencyStopRepr {
             }
             Some(code) => code,
         };
-        Ok(EmergencyStopRepr { source, reason })
+        Ok(EmergencyStopRepr {
+            source: Some(source),
+            reason,
+        })
+    }
+
+    /// The stop that a frame on the e-stop identifier stands for, whatever it holds: any frame
+    /// on 0x000 stops the robot (docs/protocol.md). The frame's source and reason where its
+    /// two bytes say, else `None` and [`ErrorCode::Unknown`]; a frame of any other length
+    /// (a remote frame is one of length 0) says neither. A frame that [`EmergencyStopRepr::parse`]
+    /// accepts gives the same stop here.
+    pub fn of_any(data: &[u8]) -> EmergencyStopRepr {
+        let [source, reason] = *data else {
+            return EmergencyStopRepr {
+                source: None,
+                reason: ErrorCode::Unknown,
+            };
+        };
+        EmergencyStopRepr {
+            source: Node::from_id(source),
+            reason: match ErrorCode::from_code(reason) {
+                Some(ErrorCode::None) | None => ErrorCode::Unknown,
+                Some(code) => code,
+            },
+        }
+    }
+
+    /// Who asked, for messages: the node's name, or "an unknown node".
+    pub fn source_name(&self) -> &'static str {
+        self.source.map_or("an unknown node", Node::name)
     }
 
     /// The data length, bytes.
@@ -391,7 +428,8 @@ impl EmergencyStopRepr {
 
     /// Encodes into `packet`.
     pub fn emit<T: AsRef<[u8]> + AsMut<[u8]>>(&self, packet: &mut EmergencyStopPacket<T>) {
-        packet.set_source(self.source.id());
+        // No source is 0, which no node has: the frame reads back as a malformed stop, a stop.
+        packet.set_source(self.source.map_or(0, Node::id));
         packet.set_reason(self.reason.code());
     }
 }
@@ -1029,7 +1067,7 @@ mod tests {
     fn emergency_stop_fixture() {
         // From the tool (7), reason EmergencyStop (7).
         let msg = Message::EmergencyStop(EmergencyStopRepr {
-            source: Node::Tool,
+            source: Some(Node::Tool),
             reason: ErrorCode::Gate(FaultCode::EmergencyStop),
         });
         assert_eq!(Message::parse(&frame(0x000, &[7, 7])), Ok(msg));

@@ -273,6 +273,24 @@ pub enum Message {
     BlobStatus(TransferStatusRepr),
 }
 
+/// The e-stop that a received frame is, if it is on the e-stop identifier (standard 0x000):
+/// any frame there stops the robot, whatever its length or payload, data or remote
+/// ([`EmergencyStopRepr::of_any`]). Every receiver that obeys e-stops (the bus client, a drive)
+/// asks this before it decodes, so that a malformed stop is a stop (and counted as malformed
+/// too), never a frame dropped.
+pub fn emergency_stop_of<F: embedded_can::Frame>(frame: &F) -> Option<EmergencyStopRepr> {
+    match frame.id() {
+        Id::Standard(id) if id.as_raw() == ids::EMERGENCY_STOP => {
+            Some(EmergencyStopRepr::of_any(if frame.is_remote_frame() {
+                &[]
+            } else {
+                frame.data()
+            }))
+        }
+        _ => None,
+    }
+}
+
 impl Message {
     /// Decodes a frame. Never panics: unknown identifiers, wrong lengths and out-of-range
     /// values are errors.

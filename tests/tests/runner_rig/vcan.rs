@@ -1,6 +1,6 @@
 //! What the vcan tests share: an interface of each test's own, and a monitor socket.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
@@ -57,12 +57,72 @@ const MONITOR_RCVBUF_BYTES: usize = 64 << 20;
 /// the rig's fault, never as a frame the programs did not send.
 pub struct Monitor {
     iface: String,
-    /// Set by [`Monitor::finish`]: the number of flush markers it sent.
+    /// Set by [`Monitor::finish`]: the number of flush markers sent in all.
     expect: Arc<Mutex<Option<usize>>>,
+    /// Flush markers the monitor's thread has received.
+    markers_seen: Arc<AtomicUsize>,
+    /// Flush markers sent ([`Monitor::sync`], [`Monitor::finish`]).
+    markers_sent: usize,
     handle: JoinHandle<(Vec<RawFrame>, u32)>,
     socket: Arc<CanSocket>,
     rcvbuf: usize,
     backlog_drops_at_start: Option<u64>,
+    device_at_start: DeviceCounts,
+}
+
+/// The kernel's own counts for one interface (`/sys/class/net/IF/statistics`), kept by the vcan
+/// driver under its transmit lock: with the driver's echo off (the default), every frame a
+/// socket's `write` handed to the interface is one `tx_packets`, and the CAN core's local
+/// loopback of it, which is what every other socket receives, one `rx_packets`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct DeviceCounts {
+    /// Frames the interface carried.
+    pub tx_packets: u64,
+    /// Frames looped back to the interface's receivers.
+    pub rx_packets: u64,
+    /// Frames the driver refused (invalid).
+    pub tx_dropped: u64,
+    /// Frames dropped on their way in (the input backlog full).
+    pub rx_dropped: u64,
+}
+
+impl DeviceCounts {
+    /// Reads `iface`'s counters; panics if the kernel has none (not a network interface).
+    pub fn read(iface: &str) -> DeviceCounts {
+        let read = |name: &str| -> u64 {
+            let path = format!("/sys/class/net/{iface}/statistics/{name}");
+            let text = std::fs::read_to_string(&path)
+                .unwrap_or_else(|e| panic!("{path}: {e} (is {iface} up, and sysfs mounted?)"));
+            text.trim()
+                .parse()
+                .unwrap_or_else(|e| panic!("{path}: {text:?} is not a count ({e})"))
+        };
+        DeviceCounts {
+            tx_packets: read("tx_packets"),
+            rx_packets: read("rx_packets"),
+            tx_dropped: read("tx_dropped"),
+            rx_dropped: read("rx_dropped"),
+        }
+    }
+
+    /// The counts since `start`.
+    pub fn since(self, start: DeviceCounts) -> DeviceCounts {
+        DeviceCounts {
+            tx_packets: self.tx_packets - start.tx_packets,
+            rx_packets: self.rx_packets - start.rx_packets,
+            tx_dropped: self.tx_dropped - start.tx_dropped,
+            rx_dropped: self.rx_dropped - start.rx_dropped,
+        }
+    }
+}
+
+/// What [`Monitor::finish_counted`] gives: the bus's frames, and what the kernel counted.
+pub struct MonitorLog {
+    /// Every frame on the bus while the monitor ran, in order (the rig's flush markers left out).
+    pub frames: Vec<RawFrame>,
+    /// The interface's counts while the monitor ran, the rig's flush markers left out: its
+    /// `tx_packets` is the number of frames the programs' successful writes put on the bus.
+    pub device: DeviceCounts,
 }
 
 /// The frames the kernel's per-CPU input backlog has dropped since boot (the second column of
@@ -82,6 +142,8 @@ impl Monitor {
     /// Starts logging `iface`.
     pub fn start(iface: &str) -> Monitor {
         let socket = CanSocket::open(iface).expect("monitor socket");
+        // Read after the socket is bound: every frame counted from here on reaches it.
+        let device_at_start = DeviceCounts::read(iface);
         let wanted = match std::env::var("FOOTFALL_MONITOR_RCVBUF") {
             Ok(v) => v.parse().unwrap_or_else(|_| {
                 panic!("FOOTFALL_MONITOR_RCVBUF={v:?}: give a size in bytes, or 0 for the kernel's default")
@@ -99,16 +161,17 @@ impl Monitor {
             .expect("read timeout");
         let socket = Arc::new(socket);
         let expect = Arc::new(Mutex::new(None));
+        let markers_seen = Arc::new(AtomicUsize::new(0));
         let reader = Arc::clone(&socket);
         let expected = Arc::clone(&expect);
+        let seen = Arc::clone(&markers_seen);
         let handle = std::thread::spawn(move || {
             let mut log = Vec::new();
             let mut dropped = 0;
-            let mut markers = 0;
-            let mut take = |r: footfall_hal::socketcan::Received, markers: &mut usize| {
+            let mut take = |r: footfall_hal::socketcan::Received| {
                 dropped = dropped.max(r.dropped_before);
                 if is_marker(&r.frame) {
-                    *markers += 1;
+                    seen.fetch_add(1, Ordering::Release);
                 } else {
                     log.push(RawFrame::from_can(&r.frame).expect("a classic data frame"));
                 }
@@ -117,18 +180,19 @@ impl Monitor {
             // sent before them is then in the log, whatever the kernel's delay.
             let deadline = loop {
                 if let Ok(r) = receive_with_meta(&reader) {
-                    take(r, &mut markers);
+                    take(r);
                 }
                 if let Some(n) = *expected.lock().unwrap() {
                     break (n, std::time::Instant::now() + FLUSH_TIMEOUT);
                 }
             };
             let (wanted, deadline) = deadline;
-            while markers < wanted && std::time::Instant::now() < deadline {
+            while seen.load(Ordering::Acquire) < wanted && std::time::Instant::now() < deadline {
                 if let Ok(r) = receive_with_meta(&reader) {
-                    take(r, &mut markers);
+                    take(r);
                 }
             }
+            let markers = seen.load(Ordering::Acquire);
             assert_eq!(
                 markers, wanted,
                 "the monitor's flush markers did not come back within {FLUSH_TIMEOUT:?}: the \
@@ -139,26 +203,54 @@ impl Monitor {
         Monitor {
             iface: iface.to_string(),
             expect,
+            markers_seen,
+            markers_sent: 0,
             handle,
             socket,
             rcvbuf,
             backlog_drops_at_start: backlog_drops(),
+            device_at_start,
         }
     }
 
-    /// Stops and returns every frame seen, in order. Call it once the programs under test have
-    /// stopped sending. Panics if the kernel dropped any frame before the monitor could read it:
-    /// the log would not be the bus.
+    /// Returns once every frame sent on the interface so far has reached every socket on it
+    /// (the flush of [`Monitor::finish_counted`], without ending the log): call it before
+    /// stopping a program whose count of received frames is checked, so that it has been handed
+    /// everything the others sent.
+    pub fn sync(&mut self) {
+        self.markers_sent += send_flush_markers(&self.iface);
+        let deadline = std::time::Instant::now() + FLUSH_TIMEOUT;
+        while self.markers_seen.load(Ordering::Acquire) < self.markers_sent {
+            assert!(
+                std::time::Instant::now() < deadline,
+                "the monitor's flush markers did not come back within {FLUSH_TIMEOUT:?}: the \
+                 rig's kernel stopped delivering frames"
+            );
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    /// Stops and returns every frame seen, in order ([`Monitor::finish_counted`] without the
+    /// kernel's counts).
+    pub fn finish(self) -> Vec<RawFrame> {
+        self.finish_counted().frames
+    }
+
+    /// Stops and returns every frame seen, in order, with the interface's counts. Call it once
+    /// the programs under test have stopped sending. Panics if the log is not the bus: if the
+    /// kernel dropped a frame before the monitor could read it, or if the interface carried a
+    /// frame the monitor never received.
     ///
     /// The end of the log is not a matter of time. A frame written to vcan waits in the input
     /// backlog of the CPU that wrote it until that CPU's softirq delivers it, which a loaded guest
     /// can delay past any fixed wait. So a marker frame is sent from a thread pinned to each CPU
     /// this process may run on, after the programs' last frame; each backlog is first in, first
     /// out, so when every marker has reached the monitor, every earlier frame has too.
-    pub fn finish(self) -> Vec<RawFrame> {
-        let cpus = send_flush_markers(&self.iface);
-        *self.expect.lock().unwrap() = Some(cpus);
+    pub fn finish_counted(self) -> MonitorLog {
+        let markers = self.markers_sent + send_flush_markers(&self.iface);
+        *self.expect.lock().unwrap() = Some(markers);
         let (log, seen_dropped) = self.handle.join().expect("monitor thread");
+        let mut device = DeviceCounts::read(&self.iface).since(self.device_at_start);
         let dropped = socket_drops(&self.socket).expect("SO_MEMINFO of the monitor");
         let backlog = match (self.backlog_drops_at_start, backlog_drops()) {
             (Some(a), Some(b)) => b.saturating_sub(a),
@@ -167,9 +259,16 @@ impl Monitor {
         println!(
             "monitor: {} frames logged, {dropped} dropped by its socket (SO_MEMINFO; \
              SO_RXQ_OVFL said {seen_dropped}), {backlog} by the kernel's input backlog; \
-             receive buffer {} B",
+             receive buffer {} B; {}: {} frames carried ({} flush markers), {} looped back, \
+             {} dropped in, {} refused out",
             log.len(),
-            self.rcvbuf
+            self.rcvbuf,
+            self.iface,
+            device.tx_packets,
+            markers,
+            device.rx_packets,
+            device.rx_dropped,
+            device.tx_dropped,
         );
         assert!(
             dropped == 0 && seen_dropped == 0,
@@ -184,7 +283,24 @@ impl Monitor {
             "the rig lost frames, not the programs: the kernel's input backlog dropped {backlog} \
              frames while this test ran (/proc/net/softnet_stat; raise net.core.netdev_max_backlog)"
         );
-        log
+        let carried = device.tx_packets;
+        assert_eq!(
+            carried,
+            (log.len() + markers) as u64,
+            "the rig lost frames, not the programs: {} carried {carried} frames but the monitor \
+             received {} (and {markers} flush markers) with no drop counted anywhere: the kernel \
+             failed to deliver some after the interface took them (in the test VM, an allocation \
+             the CAN core makes for each receiver; the guest kernel's log follows the test's \
+             output). Give the VM more memory (FOOTFALL_VM_MEM) or run fewer tests at once",
+            self.iface,
+            log.len(),
+        );
+        device.tx_packets -= markers as u64;
+        device.rx_packets = device.rx_packets.saturating_sub(markers as u64);
+        MonitorLog {
+            frames: log,
+            device,
+        }
     }
 }
 

@@ -38,11 +38,9 @@ use defmt_rtt as _;
 use panic_probe as _;
 
 use footfall_firmware::controller::{Controller, Event, Mode, TrialStart};
-use footfall_firmware::profile::Profile;
-use footfall_firmware::learner::{
-    Decision, FootPlacement, LearnerConfig, Policy, PolicyOnly, State, TrialEnd,
-};
+use footfall_firmware::learner::{Decision, FootPlacement, Policy, PolicyOnly, State, TrialEnd};
 use footfall_firmware::params::{self, Contents, Target};
+use footfall_firmware::profile::Profile;
 use footfall_hal::bus::{BusConfig, BusRobot};
 use footfall_hal::protocol::segmented::BlobKind;
 use footfall_hal::robot::{apply, read_sensors};
