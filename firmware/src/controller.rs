@@ -23,7 +23,7 @@
 //! the foot lies at x_hip − l₁ sin θ_h − l₂ sin(θ_h + θ_k).
 
 use footfall_hal::types::{
-    Command, Instant, Joint, JointState, JointTorques, Leg, Sensors, Topology,
+    Command, Instant, Joint, JointState, JointTorques, Leg, Sample, Sensors, Topology,
 };
 use heapless::Vec;
 
@@ -98,6 +98,12 @@ pub struct ControllerConfig {
     pub geometry: LegGeometry,
     /// The nominal control period, s (1 ms); the first tick of a trial advances by this.
     pub control_period_s: f32,
+    /// How old a reading is when it arrives, s: 0 for readings of the robot's state now (the
+    /// simulator read directly), one control period over the bus, whose nodes answer each
+    /// COMMAND with the state they sampled when it arrived (docs/protocol.md). The servo and
+    /// the section state use the joints predicted forward by this (plus the time since they
+    /// arrived); 0 uses them as they are.
+    pub reading_delay_s: f32,
     /// The phase oscillator.
     pub oscillator: OscillatorConfig,
     /// The trajectory generator.
@@ -120,6 +126,7 @@ impl ControllerConfig {
                 shin_m: 0.2,
             },
             control_period_s: 0.001,
+            reading_delay_s: 0.0,
             oscillator: OscillatorConfig::five_link_fixed(),
             pattern: Pattern::FiveLink(FiveLinkPattern::default()),
             servo: ServoConfig::five_link(),
@@ -137,11 +144,24 @@ impl ControllerConfig {
                 shin_m: 0.0,
             },
             control_period_s: 0.001,
+            reading_delay_s: 0.0,
             oscillator: OscillatorConfig::three_link_fixed(),
             pattern: Pattern::ThreeLink(ThreeLinkPattern::default()),
             servo: ServoConfig::three_link(),
             safety: SafetyConfig::default(),
             gait: GaitConfig::default(),
+        }
+    }
+
+    /// This configuration for a controller that reads the robot over the CAN bus (the Linux
+    /// runner, a board, `learn --sensing bus`): every drive answers a `COMMAND` with the state
+    /// it sampled when the command arrived, so at the next tick the reading is one control
+    /// period old ([`ControllerConfig::reading_delay_s`]). Not part of a blob's fingerprint: it
+    /// says how the robot is read, not what was learned, so a policy runs either way.
+    pub fn reading_over_the_bus(self) -> Self {
+        ControllerConfig {
+            reading_delay_s: self.control_period_s,
+            ..self
         }
     }
 }
@@ -315,6 +335,10 @@ pub struct Controller<P> {
     total_reward: f32,
     sections_in_trial: u32,
     telemetry: Telemetry,
+    // Per joint, the last reading (by its measurement stamp) and the acceleration estimated
+    // from the last two: the predictor's memory.
+    last_reading: [Option<Sample<JointState>>; 4],
+    acceleration_rad_s2: [f32; 4],
 }
 
 impl<P: FootPlacement> Controller<P> {
@@ -336,7 +360,50 @@ impl<P: FootPlacement> Controller<P> {
             total_reward: 0.0,
             sections_in_trial: 0,
             telemetry: Telemetry::default(),
+            last_reading: [None; 4],
+            acceleration_rad_s2: [0.0; 4],
         }
+    }
+
+    /// The joints predicted to `now` from readings measured earlier
+    /// ([`ControllerConfig::reading_delay_s`]: over a bus, one period old at the next tick). A
+    /// reading measured `age` ago is carried forward with its velocity, and the velocity with
+    /// the acceleration of the last two readings; a reading of now is used as it is.
+    fn predicted(&mut self, now: Instant, sensors: &Sensors) -> Sensors {
+        let mut out = *sensors;
+        let max_age_us = u64::from(self.config.safety.stale_timeout_us);
+        let delay_us = (self.config.reading_delay_s * 1.0e6) as u64;
+        for &joint in self.config.topology.joints() {
+            let i = joint.index();
+            let reading = sensors.joints[i];
+            if let Some(prev) = self.last_reading[i]
+                && let Some(dt) = reading.stamp.checked_duration_since(prev.stamp)
+                && dt.as_ticks() > 0
+            {
+                let dt_s = dt.as_ticks() as f32 * 1.0e-6;
+                self.acceleration_rad_s2[i] =
+                    (reading.value.velocity_rad_s - prev.value.velocity_rad_s) / dt_s;
+                self.last_reading[i] = Some(reading);
+            } else if self.last_reading[i].is_none() {
+                self.last_reading[i] = Some(reading);
+            }
+            let age_us = (delay_us
+                + now
+                    .checked_duration_since(reading.stamp)
+                    .map_or(0, |d| d.as_ticks()))
+            .min(max_age_us);
+            if age_us == 0 {
+                continue;
+            }
+            let age_s = age_us as f32 * 1.0e-6;
+            let v = reading.value.velocity_rad_s;
+            let a = self.acceleration_rad_s2[i];
+            out.joints[i].value = JointState {
+                angle_rad: reading.value.angle_rad + age_s * v + 0.5 * age_s * age_s * a,
+                velocity_rad_s: v + age_s * a,
+            };
+        }
+        out
     }
 
     /// The configuration.
@@ -407,6 +474,8 @@ impl<P: FootPlacement> Controller<P> {
         self.steps = 0;
         self.total_reward = 0.0;
         self.sections_in_trial = 0;
+        self.last_reading = [None; 4];
+        self.acceleration_rad_s2 = [0.0; 4];
         self.mode = Mode::Walking;
         Ok(())
     }
@@ -465,6 +534,8 @@ impl<P: FootPlacement> Controller<P> {
         if self.mode != Mode::Walking {
             return self.torque_off(events);
         }
+        let predicted = self.predicted(now, sensors);
+        let sensors = &predicted;
 
         let dt_s = match self.last_tick {
             Some(prev) => now
@@ -710,6 +781,55 @@ mod tests {
             });
             read_sensors(r).unwrap()
         }
+    }
+
+    #[test]
+    fn readings_one_period_old_are_predicted_to_now_exactly_under_constant_acceleration() {
+        // θ(t) = θ₀ + ω₀t + ½αt², read over the bus: the reading that arrives at tick k (stamped
+        // then) is the state of tick k − 1. The predictor carries it forward by one period with
+        // its velocity and the acceleration of the last two readings: exact for this motion
+        // (the closed form), from the second reading on, to f32 rounding.
+        let config = ControllerConfig::five_link().reading_over_the_bus();
+        assert_eq!(config.reading_delay_s, config.control_period_s);
+        let mut c = Controller::new(config, FixedPlacement { theta_act_rad: 0.1 });
+        let (theta0, omega0, alpha) = (0.2f32, -1.5f32, 12.0f32);
+        let state = |t_s: f32| JointState {
+            angle_rad: theta0 + omega0 * t_s + 0.5 * alpha * t_s * t_s,
+            velocity_rad_s: omega0 + alpha * t_s,
+        };
+        let mut robot = ScriptedRobot::new(Topology::HipsAndKnees);
+        let mut worst = (0.0f32, 0.0f32);
+        for k in 1..200u64 {
+            let now = Instant::from_ticks(k * PERIOD_US);
+            robot.set_time(now);
+            let measured_s = (k - 1) as f32 * 1e-3;
+            for j in Joint::ALL {
+                robot.set_joint(j, state(measured_s));
+            }
+            let sensors = read_sensors(&mut robot).unwrap();
+            let predicted = c.predicted(now, &sensors);
+            let exact = state(k as f32 * 1e-3);
+            let p = predicted.joints[0].value;
+            if k == 1 {
+                // No acceleration known yet: carried forward with the velocity only.
+                let by_velocity = state(0.0).angle_rad + 1e-3 * omega0;
+                assert!((p.angle_rad - by_velocity).abs() < 1e-6, "{p:?}");
+                continue;
+            }
+            worst.0 = worst.0.max((p.angle_rad - exact.angle_rad).abs());
+            worst.1 = worst.1.max((p.velocity_rad_s - exact.velocity_rad_s).abs());
+        }
+        assert!(worst.0 < 2e-6 && worst.1 < 1e-3, "worst error {worst:?}");
+        // A reading of now (the simulator read directly) is used as it is.
+        let mut direct = Controller::new(
+            ControllerConfig::five_link(),
+            FixedPlacement { theta_act_rad: 0.1 },
+        );
+        let now = Instant::from_ticks(PERIOD_US);
+        robot.set_time(now);
+        robot.set_joint(Joint::HipL, state(0.3));
+        let sensors = read_sensors(&mut robot).unwrap();
+        assert_eq!(direct.predicted(now, &sensors).joints, sensors.joints);
     }
 
     fn start() -> TrialStart {

@@ -150,7 +150,7 @@ impl Models {
     }
 
     /// Freshly configured models on the heap, never on the stack.
-    #[cfg(feature = "alloc")]
+    #[cfg(any(feature = "alloc", test))]
     pub fn new_boxed(config: &LearnerConfig) -> Result<alloc::boxed::Box<Models>, ConfigError> {
         let mut models: alloc::boxed::Box<Models> = bytemuck::zeroed_box();
         models.reset(config)?;

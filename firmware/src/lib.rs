@@ -30,7 +30,7 @@
 //! `firmware/boards/*` (board firmware).
 #![no_std]
 
-#[cfg(feature = "alloc")]
+#[cfg(any(feature = "alloc", test))]
 extern crate alloc;
 #[cfg(test)]
 extern crate std;

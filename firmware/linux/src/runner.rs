@@ -128,7 +128,8 @@ impl RunnerConfig {
     /// The runner of `profile`'s controller and learner, with the defaults for everything else.
     pub fn of_profile(profile: Profile) -> Self {
         RunnerConfig {
-            controller: profile.controller,
+            // The runner reads the robot over the bus: its readings are one period old.
+            controller: profile.controller.reading_over_the_bus(),
             learner: profile.learner,
             profile,
             trial_start: TrialStart {

@@ -583,7 +583,10 @@ impl SeedRun {
             config: config.clone(),
             seed,
             robot,
-            controller: Controller::new(config.controller, learner),
+            controller: Controller::new(
+                config.sensing.controller_config(config.controller),
+                learner,
+            ),
             trials,
             frames,
             wall_s,
@@ -1129,7 +1132,7 @@ pub fn walk_policy(
     let sim = SimRobot::new(ground_sim(config.model.clone(), config.slope_rad, initial))
         .map_err(|e| fail(TrialError::World(e)))?;
     let mut robot = Testbed::new(sim, config.sensing).map_err(fail)?;
-    let mut controller_config = config.controller;
+    let mut controller_config = config.sensing.controller_config(config.controller);
     controller_config.gait.steps_per_trial = None;
     let policy = PolicyOnly::new(policy, config.learner.action_range_rad());
     let mut controller = Controller::new(controller_config, policy);

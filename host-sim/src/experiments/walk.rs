@@ -203,6 +203,18 @@ pub enum Sensing {
     Bus,
 }
 
+impl Sensing {
+    /// `base` for a controller reading the robot this way: over the bus its readings are one
+    /// period old when they arrive, and it predicts them forward by that
+    /// ([`ControllerConfig::reading_delay_s`]).
+    pub fn controller_config(self, base: ControllerConfig) -> ControllerConfig {
+        match self {
+            Sensing::Ideal => base,
+            Sensing::Bus => base.reading_over_the_bus(),
+        }
+    }
+}
+
 /// A simulated robot and the way the controller reads it.
 pub enum Testbed {
     /// Read directly.

@@ -273,7 +273,8 @@ fn main() -> ! {
     let (policy, blob) = unsafe { (&mut *addr_of_mut!(POLICY), &mut *addr_of_mut!(BLOB)) };
     // The configuration walking is learned with in the simulator (the fingerprint checks it).
     let profile = Profile::learning();
-    let controller_config = profile.controller;
+    // The board reads the robot over the bus: its readings are one period old.
+    let controller_config = profile.controller.reading_over_the_bus();
     let learner_config = profile.learner;
     let fingerprint = profile.fingerprint();
     defmt::assert!(params::max_encoded_len(Contents::POLICY) <= BLOB_CAPACITY);
