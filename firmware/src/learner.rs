@@ -29,9 +29,9 @@ use core::borrow::{Borrow, BorrowMut};
 
 use bytemuck::Zeroable;
 use nalgebra::{SVector, Vector1, Vector2, Vector3};
-use rand_core::SeedableRng;
+use rand_core::{Rng as _, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
-use rand_xoshiro::Xoshiro128PlusPlus;
+use rand_xoshiro::{SplitMix64, Xoshiro128PlusPlus};
 
 use crate::rfwr::{ConfigError, FieldSlice, GridAxis, Rfwr, RfwrConfig, UpdateStats};
 
@@ -92,7 +92,8 @@ pub struct LearnerConfig {
     pub alpha: f32,
     /// The exploration schedule (eqs. 13–14).
     pub exploration: Exploration,
-    /// Seed of the exploration noise.
+    /// Seed of the exploration noise. A run's seed goes through
+    /// [`LearnerConfig::with_run_seed`] to get here.
     pub seed: u64,
 }
 
@@ -121,6 +122,16 @@ impl LearnerConfig {
     pub fn action_range_rad(&self) -> (f32, f32) {
         let axis: GridAxis = self.map_grid.axes[2];
         (axis.min, axis.max)
+    }
+
+    /// This configuration with the exploration seed of the run called `run_seed` (`learn`'s
+    /// seed N, `footfall-controller --seed N`): [`mix_seed`] of it, so that the same run seed
+    /// draws the same noise wherever the learner runs.
+    pub fn with_run_seed(self, run_seed: u64) -> Self {
+        LearnerConfig {
+            seed: mix_seed(run_seed),
+            ..self
+        }
     }
 
     fn clamp_action(&self, u: f32) -> f32 {
@@ -288,6 +299,14 @@ fn next_slice(slice: FieldSlice, stats: UpdateStats) -> Option<FieldSlice> {
         skip: slice.skip + slice.take,
         take: slice.take,
     })
+}
+
+/// The exploration seed of the run called `run_seed`: one SplitMix64 output, a bijection of u64
+/// that spreads neighbouring seeds apart. The learner seeds trial N with `seed ^ (N − 1)`, under
+/// which small raw seeds collide (1 ^ 2 = 3 ^ 0: seed 1's trial 3 would draw seed 3's trial 1);
+/// mixed seeds do not.
+pub fn mix_seed(run_seed: u64) -> u64 {
+    SplitMix64::seed_from_u64(run_seed).next_u64()
 }
 
 /// The learner of Section III, over models stored in `S` (`Box<Models>`, `&mut Models`).

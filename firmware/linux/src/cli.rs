@@ -94,7 +94,9 @@ pub struct ControllerArgs {
     /// Lockstep: the longest wait for one cycle's answers, ms.
     #[arg(long, default_value_t = 100)]
     pub feedback_timeout_ms: u64,
-    /// The learner's seed.
+    /// The learning run's seed, as `footfall-sim learn`'s seeds are numbered: with the same
+    /// seed and configuration, on a simulator node in lockstep, --learn runs the trials `learn
+    /// --sensing bus` runs (LearnerConfig::with_run_seed mixes it, for both).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// The configuration the policy was learned with (`firmware/src/profile.rs`): `learning`
@@ -154,7 +156,7 @@ impl ControllerArgs {
         let mut config = RunnerConfig::of_profile(self.profile()?);
         config.controller.gait.steps_per_trial =
             (self.steps_per_trial > 0).then_some(self.steps_per_trial);
-        config.learner.seed = self.seed;
+        config.learner = config.learner.with_run_seed(self.seed);
         let period_ms = config.period_us() as f64 / 1000.0;
         config.rest_cycles = (f64::from(self.rest_ms) / period_ms).round() as u32;
         config.pacing = if self.lockstep {

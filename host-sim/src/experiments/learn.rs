@@ -38,8 +38,6 @@ use footfall_firmware::oscillator::OscillatorState;
 use footfall_firmware::params::{self, Contents, ParamsError, Snapshot, Target};
 use footfall_firmware::profile::{FingerprintMismatch, LoadError, Profile, ProfileName};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
-use rand_core::{Rng as _, SeedableRng as _};
-use rand_xoshiro::SplitMix64;
 use serde::{Deserialize, Serialize};
 
 use super::plots;
@@ -258,15 +256,11 @@ impl LearnConfig {
         Ok(())
     }
 
-    /// The learner of the run with `seed`.
-    ///
-    /// The seed goes through SplitMix64 first: the learner reseeds its noise per trial with
-    /// `seed ^ trial`, under which small seeds collide (1 ^ 2 = 3 ^ 0); mixed seeds do not.
+    /// The learner of the run with `seed`: [`LearnerConfig::with_run_seed`], as
+    /// `footfall-controller --learn --seed` has it (the seed mixed by SplitMix64, so that small
+    /// seeds do not collide under the learner's per-trial `seed ^ trial`).
     pub fn learner_for(&self, seed: u64) -> LearnerConfig {
-        LearnerConfig {
-            seed: splitmix64(seed),
-            ..self.learner
-        }
+        self.learner.with_run_seed(seed)
     }
 
     /// A hash of every setting (seed aside), to tell whether a checkpoint belongs to this run.
@@ -301,11 +295,6 @@ impl Default for LearnConfig {
     fn default() -> Self {
         Self::section_iv_a()
     }
-}
-
-// One SplitMix64 output: a bijection of u64 that spreads neighbouring seeds apart.
-fn splitmix64(seed: u64) -> u64 {
-    SplitMix64::seed_from_u64(seed).next_u64()
 }
 
 /// The checksum behind [`LearnConfig::identity`].
@@ -1822,6 +1811,7 @@ fn progress_message(trials: &[TrialSummary]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use footfall_firmware::learner::mix_seed;
 
     fn trial(n: u32, success: bool) -> TrialSummary {
         TrialSummary {
@@ -1866,7 +1856,7 @@ mod tests {
             .collect();
         assert!(raw.len() < 20 * 150);
         let mixed: std::collections::HashSet<u64> = (1..=20u64)
-            .flat_map(|s| (0..150u64).map(move |n| splitmix64(s) ^ n))
+            .flat_map(|s| (0..150u64).map(move |n| mix_seed(s) ^ n))
             .collect();
         assert_eq!(mixed.len(), 20 * 150);
     }
