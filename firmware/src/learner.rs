@@ -92,8 +92,8 @@ pub struct LearnerConfig {
     pub alpha: f32,
     /// The exploration schedule (eqs. 13–14).
     pub exploration: Exploration,
-    /// Seed of the exploration noise. A run's seed goes through
-    /// [`LearnerConfig::with_run_seed`] to get here.
+    /// Seed of the exploration noise: after [`Learner::set_trials`]`(N − 1)` trial N draws from
+    /// `seed ^ (N − 1)`. A run's seed goes through [`LearnerConfig::with_run_seed`] to get here.
     pub seed: u64,
 }
 
@@ -563,6 +563,31 @@ mod tests {
     fn learner(config: LearnerConfig) -> Learner<Box<Models>> {
         let models: Box<Models> = bytemuck::zeroed_box();
         Learner::new(config, models).unwrap()
+    }
+
+    #[test]
+    fn after_set_trials_trial_n_draws_its_noise_from_the_seed_and_n_alone() {
+        // However many sections earlier trials had, trial N started after set_trials(N − 1)
+        // (as learn and the runner start every trial) chooses first the untrained policy's 0
+        // plus σ(N) times the first normal draw of a generator seeded seed ^ (N − 1).
+        let config = LearnerConfig::default().with_run_seed(7);
+        let (lo, hi) = config.action_range_rad();
+        let x = state(0.01, -0.4);
+        let mut l = learner(config);
+        for trial in 1..=4u32 {
+            l.set_trials(l.trials());
+            l.start_trial();
+            let first = l.section(x, None).theta_act_rad;
+            let mut rng = Xoshiro128PlusPlus::seed_from_u64(config.seed ^ u64::from(trial - 1));
+            let n: f32 = StandardNormal.sample(&mut rng);
+            let want = (config.exploration.std_rad(trial) * n).clamp(lo, hi);
+            assert_eq!(first.to_bits(), want.to_bits(), "trial {trial}");
+            // Sections without a reward learn nothing; they only draw noise.
+            for _ in 0..3 * trial {
+                l.section(x, None);
+            }
+            l.end_trial(TrialEnd::Stopped);
+        }
     }
 
     #[test]

@@ -246,6 +246,10 @@ impl Placement {
 impl FootPlacement for Placement {
     fn start_trial(&mut self) {
         if let Placement::Learner(l) = self {
+            // As `footfall-sim learn` starts each trial: trial N's exploration noise is drawn
+            // from (seed, N − 1) alone, whatever the trials before it drew, so that a run resumed
+            // from a checkpoint draws what a straight one does.
+            l.set_trials(l.trials());
             l.start_trial();
         }
     }

@@ -610,7 +610,7 @@ impl SeedRun {
             .reset(c.initial_step.state(&c.model, c.slope_rad))
             .map_err(fail)?;
         self.controller.reset_fault();
-        // Reseeds the exploration noise from (seed, N): a resumed run draws what a straight one does.
+        // The learner's trial count is the run's (it draws trial N's noise from (seed, N − 1)).
         self.controller.placement_mut().set_trials(trial - 1);
 
         let keep = FIGURE_TRIALS.contains(&trial);
