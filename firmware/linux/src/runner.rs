@@ -16,7 +16,8 @@
 //! k·period + period in lockstep, so a reading's stamp is never 0 and a stamp of 0 means "never
 //! received".
 //!
-//! Between trials the runner holds torque-off for [`RunnerConfig::rest_cycles`]; the simulator
+//! Between trials the runner holds torque-off for [`RunnerConfig::rest_cycles`] (and one cycle
+//! more if need be: a trial starts on a cycle whose COMMAND the boom board answers); the simulator
 //! node puts the robot back on its initial step during that rest, as the operator of the real
 //! robot would (docs/protocol.md, "Trials"). A latched Fall or JointLimit fault — the robot lying
 //! on the ground at the end of a trial — is cleared when the next trial starts; any other fault
@@ -682,6 +683,15 @@ impl<C: Can> Runner<C> {
         }
     }
 
+    // Whether the boom board will answer this cycle's COMMAND, as far as the runner knows its
+    // phase (lockstep: it did not answer the last one; unknown: yes). A trial starts on such a
+    // cycle, so that its first COMMAND is answered by every node, as by nodes powered up for the
+    // trial (the simulator's `BusPlant`): the hip is read fresh in the trial's second tick and
+    // every second one after, whatever the length of the trials and rests before it.
+    fn boom_answers_this_command(&self) -> bool {
+        self.boom_fresh_last_cycle != Some(true)
+    }
+
     fn every_node_answered(&mut self) -> bool {
         let joints = self.config.controller.topology.joints();
         let drives = joints.iter().all(|&j| {
@@ -711,6 +721,7 @@ impl<C: Can> Runner<C> {
         }
         if let Phase::Rest { until } = self.phase
             && self.cycle >= until
+            && self.boom_answers_this_command()
         {
             self.start_trial();
         }
