@@ -419,6 +419,8 @@ pub struct SeedRun {
     wall_s: f64,
     // The newest policies that walked their check, oldest first ([`KEPT_POLICIES`]).
     kept: Vec<KeptPolicy>,
+    // The last trial's sections: x = (d, ḋ) and θ_act.
+    last_sections: Vec<([f32; 2], f32)>,
 }
 
 /// How many of the newest walking policies a checkpoint holds: two, because its records may be
@@ -577,6 +579,7 @@ impl SeedRun {
             frames,
             wall_s,
             kept,
+            last_sections: Vec::new(),
         })
     }
 
@@ -598,6 +601,12 @@ impl SeedRun {
     /// The learned models so far.
     pub fn models(&self) -> &Models {
         self.controller.placement().models()
+    }
+
+    /// The Poincaré sections of the last trial run (none before the first, or after a resume):
+    /// x = (d, ḋ) in m and m/s, and the θ_act chosen there, rad.
+    pub fn last_sections(&self) -> &[([f32; 2], f32)] {
+        &self.last_sections
     }
 
     /// Runs the next trial and learns from it.
@@ -661,6 +670,7 @@ impl SeedRun {
         if keep {
             self.frames.push(TrialFrames { trial, frames });
         }
+        self.last_sections = record.sections;
         self.trials.push(summary);
         self.wall_s += started.elapsed().as_secs_f64();
         Ok(self.trials.last().expect("a trial was just pushed"))

@@ -1,0 +1,162 @@
+//! `footfall-controller --learn` learns as `footfall-sim learn --sensing bus` does (issue #13).
+//!
+//! The runner, configured by its own command line (`--learn --lockstep --seed S`, everything else
+//! its defaults: the `learning` profile, 50 steps a trial, 500 ms of rest), learns against the
+//! simulator's bus nodes (`footfall-sim can-node`'s code, with its trial reset) on the in-memory
+//! bus. The reference is `learn`'s own run of seed S through the bus's sensing (`SeedRun`, the
+//! code of `footfall-sim learn --sensing bus`), trial by trial. They must agree bit for bit: the
+//! steps, the outcome, the reward, the trial's length in control periods, and at every Poincaré
+//! section the state x = (d, ḋ) and the action θ_act, as f32 bits.
+//!
+//! What is not the same, and why it does not matter: between trials the runner rests 500 ms
+//! with torque off and the node puts the robot back on its initial step, where `learn` puts it
+//! back at once behind a fresh bus; the runner's clock runs on across trials. Neither reaches
+//! the controller: the robot is held still on the same initial step, the learner has finished
+//! its updates when a trial ends, and the controller uses differences of times only. The trial
+//! starts on a cycle whose COMMAND the boom board answers, as on `learn`'s fresh nodes.
+
+mod runner_rig;
+
+use clap::Parser as _;
+use footfall_controller::cli::Cli;
+use footfall_controller::runner::{Pacing, TrialOutcome};
+use footfall_firmware::safety::FaultCode;
+use footfall_sim::can_node::MemoryBus;
+use footfall_sim::experiments::learn::{self, LearnConfig, SeedRun};
+use footfall_sim::experiments::walk::Sensing;
+
+use runner_rig::*;
+
+/// The seed: `learn`'s first default seed.
+const SEED: u64 = 1;
+/// Trials compared: enough for the learner to have learned from several falls, few enough for a
+/// few seconds of test.
+const TRIALS: u32 = 10;
+
+/// A trial as both sides report it. Sections: x = (d, ḋ) and θ_act, as f32 bits.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct Trial {
+    steps: u32,
+    outcome: String,
+    reward_bits: u32,
+    periods: u64,
+    sections: Vec<([u32; 2], u32)>,
+}
+
+fn bits(sections: impl Iterator<Item = ([f32; 2], f32)>) -> Vec<([u32; 2], u32)> {
+    sections
+        .map(|(x, theta)| (x.map(f32::to_bits), theta.to_bits()))
+        .collect()
+}
+
+/// `learn`'s run of `SEED` through the bus's sensing.
+fn learn_trials() -> Vec<Trial> {
+    let config = LearnConfig {
+        sensing: Sensing::Bus,
+        ..LearnConfig::default()
+    };
+    let mut run = SeedRun::new(&config, SEED).unwrap();
+    (1..=TRIALS)
+        .map(|_| {
+            let t = run.run_trial().unwrap().clone();
+            Trial {
+                steps: t.steps,
+                outcome: match t.outcome {
+                    learn::TrialOutcome::Success => "Success".into(),
+                    learn::TrialOutcome::Fell => "Fell".into(),
+                    learn::TrialOutcome::Fault(name) => name,
+                    learn::TrialOutcome::TimeLimit => "TimeLimit".into(),
+                },
+                reward_bits: t.reward.to_bits(),
+                // Whole milliseconds of simulated time: control periods after the first tick.
+                periods: (t.duration_s * 1000.0).round() as u64,
+                sections: bits(run.last_sections().iter().copied()),
+            }
+        })
+        .collect()
+}
+
+/// `footfall-controller --learn --lockstep --seed SEED --trials TRIALS` against the node.
+fn runner_trials() -> (Vec<Trial>, footfall_controller::runner::RunReport) {
+    let seed = SEED.to_string();
+    let trials = TRIALS.to_string();
+    let cli = Cli::try_parse_from([
+        "footfall-controller",
+        "--learn",
+        "--lockstep",
+        "--seed",
+        &seed,
+        "--trials",
+        &trials,
+    ])
+    .unwrap();
+    let mut config = cli.args.config().unwrap();
+    let placement = cli.args.placement(&config).unwrap();
+    // A lockstep run must not depend on how the machine schedules the node's thread.
+    config.pacing = Pacing::Lockstep {
+        feedback_timeout: std::time::Duration::from_secs(5),
+    };
+    let bus = MemoryBus::new();
+    let node = NodeThread::spawn(node(bus.port()), |_| {});
+    let report = run(bus.port(), config, placement);
+    node.finish();
+    let trials = report
+        .trials
+        .iter()
+        .map(|t| Trial {
+            steps: t.steps,
+            outcome: match t.outcome {
+                TrialOutcome::Success => "Success".into(),
+                TrialOutcome::Fell => "Fell".into(),
+                TrialOutcome::Fault(code) => FaultCode::ALL
+                    .into_iter()
+                    .find(|c| c.code() == code)
+                    .map_or_else(|| format!("fault {code}"), |c| format!("{c:?}")),
+                other => format!("{other:?}"),
+            },
+            reward_bits: t.total_reward.to_bits(),
+            periods: t.end_cycle.map_or(0, |end| end - t.start_cycle),
+            sections: bits(
+                report
+                    .sections
+                    .iter()
+                    .filter(|s| s.trial == t.trial)
+                    .map(|s| (s.x, s.theta_act_rad)),
+            ),
+        })
+        .collect();
+    (trials, report)
+}
+
+#[test]
+fn the_runner_learning_on_the_bus_runs_the_trials_learn_runs_through_the_bus_bit_for_bit() {
+    let (runner, report) = runner_trials();
+    let reference = learn_trials();
+    assert_eq!(report.trials_ended, TRIALS);
+    assert_eq!(report.feedback_timeouts, 0);
+    assert!(
+        !report.halted,
+        "the runner halted: fault {:?}",
+        report.fault
+    );
+    for (n, (got, want)) in runner.iter().zip(&reference).enumerate() {
+        assert_eq!(got, want, "trial {}: the runner, then learn", n + 1);
+    }
+    assert_eq!(runner.len(), reference.len());
+    // Not a comparison of nothing: trials with sections, explored actions, and trials that
+    // differ from each other (the learner learned between them).
+    let sections: usize = reference.iter().map(|t| t.sections.len()).sum();
+    assert!(sections >= 2 * TRIALS as usize, "only {sections} sections");
+    assert!(
+        reference
+            .iter()
+            .flat_map(|t| &t.sections)
+            .any(|s| f32::from_bits(s.1).abs() > 1e-3),
+        "no action was explored"
+    );
+    assert!(reference.windows(2).any(|w| w[0] != w[1]));
+    println!(
+        "{TRIALS} trials of seed {SEED}, {sections} sections: steps {:?}",
+        reference.iter().map(|t| t.steps).collect::<Vec<_>>()
+    );
+}
