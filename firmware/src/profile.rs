@@ -58,6 +58,11 @@ pub const LEARNING_VALUE_POLICY_P_INIT: f32 = 10.0;
 /// [`Joint::ALL`]: footfall_hal::types::Joint::ALL
 pub const ROBOT_TORQUE_LIMIT_NM: [f32; 4] = [5.0; 4];
 
+/// The longest trial, s: a trial that neither falls nor reaches the step limit is stopped after
+/// this long — three times the 20 s that 50 steps take at T = 0.79 s — by `footfall-sim learn`
+/// and by the Linux runner alike, counted in whole control periods (60 000 at 1 kHz).
+pub const TRIAL_TIME_LIMIT_S: f32 = 60.0;
+
 /// Which profile.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum ProfileName {

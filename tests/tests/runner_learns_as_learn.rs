@@ -49,14 +49,18 @@ fn bits(sections: impl Iterator<Item = ([f32; 2], f32)>) -> Vec<([u32; 2], u32)>
         .collect()
 }
 
-/// `learn`'s run of `SEED` through the bus's sensing.
-fn learn_trials() -> Vec<Trial> {
-    let config = LearnConfig {
+/// `learn`'s run of `SEED` through the bus's sensing: `trials` trials of at most
+/// `time_limit_s` (`None`: `learn`'s default).
+fn learn_trials(trials: u32, time_limit_s: Option<f64>) -> Vec<Trial> {
+    let mut config = LearnConfig {
         sensing: Sensing::Bus,
         ..LearnConfig::default()
     };
+    if let Some(s) = time_limit_s {
+        config.max_trial_duration_s = s;
+    }
     let mut run = SeedRun::new(&config, SEED).unwrap();
-    (1..=TRIALS)
+    (1..=trials)
         .map(|_| {
             let t = run.run_trial().unwrap().clone();
             Trial {
@@ -76,19 +80,27 @@ fn learn_trials() -> Vec<Trial> {
         .collect()
 }
 
-/// `footfall-controller --learn --lockstep --seed SEED --trials TRIALS` against the node.
-fn runner_trials() -> (Vec<Trial>, footfall_controller::runner::RunReport) {
+/// `footfall-controller --learn --lockstep --seed SEED --trials <trials> <args>` against the
+/// node.
+fn runner_trials(
+    trials: u32,
+    args: &[&str],
+) -> (Vec<Trial>, footfall_controller::runner::RunReport) {
     let seed = SEED.to_string();
-    let trials = TRIALS.to_string();
-    let cli = Cli::try_parse_from([
-        "footfall-controller",
-        "--learn",
-        "--lockstep",
-        "--seed",
-        &seed,
-        "--trials",
-        &trials,
-    ])
+    let trials = trials.to_string();
+    let cli = Cli::try_parse_from(
+        [
+            "footfall-controller",
+            "--learn",
+            "--lockstep",
+            "--seed",
+            &seed,
+            "--trials",
+            &trials,
+        ]
+        .iter()
+        .chain(args),
+    )
     .unwrap();
     let mut config = cli.args.config().unwrap();
     let placement = cli.args.placement(&config).unwrap();
@@ -130,8 +142,8 @@ fn runner_trials() -> (Vec<Trial>, footfall_controller::runner::RunReport) {
 
 #[test]
 fn the_runner_learning_on_the_bus_runs_the_trials_learn_runs_through_the_bus_bit_for_bit() {
-    let (runner, report) = runner_trials();
-    let reference = learn_trials();
+    let (runner, report) = runner_trials(TRIALS, &[]);
+    let reference = learn_trials(TRIALS, None);
     assert_eq!(report.trials_ended, TRIALS);
     assert_eq!(report.feedback_timeouts, 0);
     assert!(
@@ -158,5 +170,35 @@ fn the_runner_learning_on_the_bus_runs_the_trials_learn_runs_through_the_bus_bit
     println!(
         "{TRIALS} trials of seed {SEED}, {sections} sections: steps {:?}",
         reference.iter().map(|t| t.steps).collect::<Vec<_>>()
+    );
+}
+
+/// With a time limit shorter than most trials (1 s; three steps take about 1.1 s), trials end
+/// by it, on both sides after the same number of periods, and learning goes on the same.
+#[test]
+fn trials_that_reach_the_time_limit_end_alike_in_the_runner_and_in_learn() {
+    const LIMITED: u32 = 6;
+    let (runner, report) = runner_trials(LIMITED, &["--trial-time-limit-s", "1"]);
+    let reference = learn_trials(LIMITED, Some(1.0));
+    assert_eq!(report.trials_ended, LIMITED);
+    assert!(
+        !report.halted,
+        "the runner halted: fault {:?}",
+        report.fault
+    );
+    for (n, (got, want)) in runner.iter().zip(&reference).enumerate() {
+        assert_eq!(got, want, "trial {}: the runner, then learn", n + 1);
+    }
+    assert_eq!(runner.len(), reference.len());
+    let limited = reference
+        .iter()
+        .filter(|t| t.outcome == "TimeLimit")
+        .count();
+    assert!(limited >= 2, "only {limited} trials reached the limit");
+    assert!(
+        reference
+            .iter()
+            .filter(|t| t.outcome == "TimeLimit")
+            .all(|t| t.periods == 1000)
     );
 }

@@ -83,6 +83,11 @@ pub struct ControllerArgs {
     /// Steps after which a trial succeeds (the paper: 50); 0 walks on.
     #[arg(long, default_value_t = 50)]
     pub steps_per_trial: u32,
+    /// Stop a trial that has neither fallen nor reached --steps-per-trial after this long, s,
+    /// and start the next (`footfall-sim learn`'s limit); 0: never [default: 60, none with
+    /// --steps-per-trial 0].
+    #[arg(long, value_name = "S")]
+    pub trial_time_limit_s: Option<f32>,
     /// Torque-off time before the first trial and between trials, ms (the simulator node puts the
     /// robot back after 100 ms of it; on the real robot, the operator's time).
     #[arg(long, default_value_t = 500)]
@@ -157,6 +162,13 @@ impl ControllerArgs {
         config.controller.gait.steps_per_trial =
             (self.steps_per_trial > 0).then_some(self.steps_per_trial);
         config.learner = config.learner.with_run_seed(self.seed);
+        config.max_trial_cycles = match self.trial_time_limit_s {
+            Some(s) if !(s.is_finite() && s >= 0.0) => {
+                return Err(format!("--trial-time-limit-s {s}: must be a number of s ≥ 0").into());
+            }
+            Some(s) => (s > 0.0).then(|| config.cycles_of_s(s)),
+            None => config.max_trial_cycles.filter(|_| self.steps_per_trial > 0),
+        };
         let period_ms = config.period_us() as f64 / 1000.0;
         config.rest_cycles = (f64::from(self.rest_ms) / period_ms).round() as u32;
         config.pacing = if self.lockstep {

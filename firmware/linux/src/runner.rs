@@ -48,7 +48,7 @@ use footfall_firmware::learner::{
     Decision, FootPlacement, Learner, LearnerConfig, Models, Policy, PolicyOnly, State, TrialEnd,
 };
 use footfall_firmware::params::{self, Contents, Loaded, ParamsError, Target};
-use footfall_firmware::profile::Profile;
+use footfall_firmware::profile::{Profile, TRIAL_TIME_LIMIT_S};
 use footfall_firmware::rfwr::ConfigError;
 use footfall_firmware::safety::FaultCode;
 
@@ -113,6 +113,10 @@ pub struct RunnerConfig {
     pub rest_cycles: u32,
     /// When the run ends by itself.
     pub limits: Limits,
+    /// A trial that neither falls nor reaches the step limit is stopped after this many control
+    /// cycles (and the next one follows), `None`: never. Default: [`TRIAL_TIME_LIMIT_S`] in
+    /// periods, 60 000 at 1 kHz, as `footfall-sim learn` stops its trials.
+    pub max_trial_cycles: Option<u64>,
     /// Trials kept in the report; later ones are counted only.
     pub max_trial_records: usize,
     /// Poincaré sections kept in the report (x and θ_act of each); later ones are counted only.
@@ -128,7 +132,7 @@ impl RunnerConfig {
 
     /// The runner of `profile`'s controller and learner, with the defaults for everything else.
     pub fn of_profile(profile: Profile) -> Self {
-        RunnerConfig {
+        let mut config = RunnerConfig {
             controller: profile.controller,
             learner: profile.learner,
             profile,
@@ -139,9 +143,20 @@ impl RunnerConfig {
             pacing: Pacing::Deadlines,
             rest_cycles: 500,
             limits: Limits::default(),
+            max_trial_cycles: None,
             max_trial_records: 4096,
             max_section_records: 1 << 16,
-        }
+        };
+        config.max_trial_cycles = Some(config.cycles_of_s(TRIAL_TIME_LIMIT_S));
+        config
+    }
+
+    /// Whole control cycles in `duration_s` seconds, rounded (0 for a duration that is not a
+    /// positive number).
+    pub fn cycles_of_s(&self, duration_s: f32) -> u64 {
+        let cycles = (f64::from(duration_s) * 1.0e6 / self.period_us() as f64).round();
+        // `as` saturates; NaN gives 0.
+        if cycles > 0.0 { cycles as u64 } else { 0 }
     }
 
     /// The runner of `controller` with the `learning` profile's learner.
@@ -302,6 +317,9 @@ pub enum TrialOutcome {
     Fault(u8),
     /// Stopped by the runner (a limit, a signal).
     Stopped,
+    /// Neither a fall nor the step limit within [`RunnerConfig::max_trial_cycles`]; the next
+    /// trial follows.
+    TimeLimit,
 }
 
 impl TrialOutcome {
@@ -317,7 +335,7 @@ impl TrialOutcome {
     /// Whether the next trial may follow: the gait's own endings, not a fault of the robot.
     pub fn allows_next_trial(self) -> bool {
         match self {
-            TrialOutcome::Success | TrialOutcome::Fell => true,
+            TrialOutcome::Success | TrialOutcome::Fell | TrialOutcome::TimeLimit => true,
             TrialOutcome::Fault(code) => {
                 code == FaultCode::Fall.code() || code == FaultCode::JointLimit.code()
             }
@@ -478,6 +496,8 @@ pub struct Runner<C: Can> {
     config: RunnerConfig,
     phase: Phase,
     cycle: u64,
+    // The cycle of the current (or last) trial's first tick.
+    trial_start_cycle: u64,
     boom_fresh_last_cycle: Option<bool>,
     blob_pending: bool,
     jitter: JitterHistogram,
@@ -522,6 +542,7 @@ impl<C: Can> Runner<C> {
             config,
             phase: Phase::Startup,
             cycle: 0,
+            trial_start_cycle: 0,
             boom_fresh_last_cycle: None,
             blob_pending: false,
             jitter: JitterHistogram::new(),
@@ -725,6 +746,16 @@ impl<C: Can> Runner<C> {
         {
             self.start_trial();
         }
+        if self.phase == Phase::Trial
+            && self
+                .config
+                .max_trial_cycles
+                .is_some_and(|n| self.cycle - self.trial_start_cycle >= n)
+        {
+            // As `learn`: the trial has had its ticks; this cycle's tick finds it ended.
+            self.controller.stop_trial();
+            self.end_trial(TrialOutcome::TimeLimit, on_trial_end);
+        }
         let command = match read_sensors(&mut self.robot) {
             Ok(sensors) => {
                 let out = self.controller.tick(now, &sensors);
@@ -867,6 +898,7 @@ impl<C: Can> Runner<C> {
             return;
         }
         self.phase = Phase::Trial;
+        self.trial_start_cycle = self.cycle;
         let blobs_loaded = self
             .report
             .blobs

@@ -36,7 +36,9 @@ use footfall_firmware::controller::{Controller, ControllerConfig, Outcome};
 use footfall_firmware::learner::{Learner, LearnerConfig, Models, Policy, PolicyOnly};
 use footfall_firmware::oscillator::OscillatorState;
 use footfall_firmware::params::{self, Contents, ParamsError, Snapshot, Target};
-use footfall_firmware::profile::{FingerprintMismatch, LoadError, Profile, ProfileName};
+use footfall_firmware::profile::{
+    FingerprintMismatch, LoadError, Profile, ProfileName, TRIAL_TIME_LIMIT_S,
+};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
@@ -152,7 +154,8 @@ pub struct LearnConfig {
     /// robot.
     pub sensing: Sensing,
     /// A trial that neither falls nor reaches the step limit stops after this much simulated
-    /// time, s. 60 s: three times the 20 s that 50 steps take at T = 0.79 s.
+    /// time, s, in whole control periods ([`TRIAL_TIME_LIMIT_S`], 60 s: three times the 20 s
+    /// that 50 steps take at T = 0.79 s).
     pub max_trial_duration_s: f64,
 }
 
@@ -183,7 +186,7 @@ impl LearnConfig {
             learner: profile.learner,
             initial_step: InitialStep::default(),
             sensing: Sensing::default(),
-            max_trial_duration_s: 60.0,
+            max_trial_duration_s: f64::from(TRIAL_TIME_LIMIT_S),
         }
     }
 

@@ -250,7 +250,10 @@ impl Testbed {
     }
 }
 
-/// Runs one trial from the robot's current state until it ends or `max_duration_s` passes.
+/// Runs one trial from the robot's current state until it ends or `max_duration_s` passes:
+/// at most [`trial_ticks`]`(max_duration_s, period)` control ticks, counted, so that the limit
+/// does not depend on how long the robot has run before (the Linux runner's
+/// `max_trial_cycles` is the same count).
 pub fn run_trial<P: FootPlacement, R: Plant + ?Sized>(
     robot: &mut R,
     controller: &mut Controller<P>,
@@ -270,7 +273,13 @@ pub fn run_trial<P: FootPlacement, R: Plant + ?Sized>(
         touchdowns: Vec::new(),
         sections: Vec::new(),
     };
-    while robot.sim().time_s() - t0 < max_duration_s {
+    let max_ticks = trial_ticks(
+        max_duration_s,
+        robot.sim().world().config().control_period_s,
+    );
+    let mut ticks = 0u64;
+    while ticks < max_ticks {
+        ticks += 1;
         let sensors = robot.sense()?;
         let out = controller.tick(sensors.now, &sensors);
         for event in &out.events {
@@ -313,6 +322,15 @@ pub fn run_trial<P: FootPlacement, R: Plant + ?Sized>(
     record.duration_s = robot.sim().time_s() - t0;
     record.distance_m = robot.sim().world().state().q[0] - x0_m;
     Ok(record)
+}
+
+/// The control ticks a trial of at most `max_duration_s` runs with a control period of
+/// `period_s` (both s): the duration in whole periods, rounded (60 s at 1 ms: 60 000). 0 for a
+/// duration or period that is not a positive number.
+pub fn trial_ticks(max_duration_s: f64, period_s: f64) -> u64 {
+    let ticks = (max_duration_s / period_s).round();
+    // `as` saturates; NaN gives 0.
+    if ticks > 0.0 { ticks as u64 } else { 0 }
 }
 
 /// A fresh robot and a trial with `placement`, for one-off walks.
