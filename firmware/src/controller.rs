@@ -790,7 +790,10 @@ mod tests {
         // its velocity and the acceleration of the last two readings: exact for this motion
         // (the closed form), from the second reading on, to f32 rounding.
         let config = ControllerConfig::five_link().reading_over_the_bus();
-        assert_eq!(config.reading_delay_s, config.control_period_s);
+        assert_eq!(
+            config.reading_delay_s.to_bits(),
+            config.control_period_s.to_bits()
+        );
         let mut c = Controller::new(config, FixedPlacement { theta_act_rad: 0.1 });
         let (theta0, omega0, alpha) = (0.2f32, -1.5f32, 12.0f32);
         let state = |t_s: f32| JointState {

@@ -29,9 +29,9 @@ use core::borrow::{Borrow, BorrowMut};
 
 use bytemuck::Zeroable;
 use nalgebra::{SVector, Vector1, Vector2, Vector3};
-use rand_core::SeedableRng;
+use rand_core::{Rng as _, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
-use rand_xoshiro::Xoshiro128PlusPlus;
+use rand_xoshiro::{SplitMix64, Xoshiro128PlusPlus};
 
 use crate::rfwr::{ConfigError, FieldSlice, GridAxis, Rfwr, RfwrConfig, UpdateStats};
 
@@ -92,7 +92,8 @@ pub struct LearnerConfig {
     pub alpha: f32,
     /// The exploration schedule (eqs. 13–14).
     pub exploration: Exploration,
-    /// Seed of the exploration noise.
+    /// Seed of the exploration noise: after [`Learner::set_trials`]`(N − 1)` trial N draws from
+    /// `seed ^ (N − 1)`. A run's seed goes through [`LearnerConfig::with_run_seed`] to get here.
     pub seed: u64,
 }
 
@@ -121,6 +122,16 @@ impl LearnerConfig {
     pub fn action_range_rad(&self) -> (f32, f32) {
         let axis: GridAxis = self.map_grid.axes[2];
         (axis.min, axis.max)
+    }
+
+    /// This configuration with the exploration seed of the run called `run_seed` (`learn`'s
+    /// seed N, `footfall-controller --seed N`): [`mix_seed`] of it, so that the same run seed
+    /// draws the same noise wherever the learner runs.
+    pub fn with_run_seed(self, run_seed: u64) -> Self {
+        LearnerConfig {
+            seed: mix_seed(run_seed),
+            ..self
+        }
     }
 
     fn clamp_action(&self, u: f32) -> f32 {
@@ -288,6 +299,14 @@ fn next_slice(slice: FieldSlice, stats: UpdateStats) -> Option<FieldSlice> {
         skip: slice.skip + slice.take,
         take: slice.take,
     })
+}
+
+/// The exploration seed of the run called `run_seed`: one SplitMix64 output, a bijection of u64
+/// that spreads neighbouring seeds apart. The learner seeds trial N with `seed ^ (N − 1)`, under
+/// which small raw seeds collide (1 ^ 2 = 3 ^ 0: seed 1's trial 3 would draw seed 3's trial 1);
+/// mixed seeds do not.
+pub fn mix_seed(run_seed: u64) -> u64 {
+    SplitMix64::seed_from_u64(run_seed).next_u64()
 }
 
 /// The learner of Section III, over models stored in `S` (`Box<Models>`, `&mut Models`).
@@ -544,6 +563,31 @@ mod tests {
     fn learner(config: LearnerConfig) -> Learner<Box<Models>> {
         let models: Box<Models> = bytemuck::zeroed_box();
         Learner::new(config, models).unwrap()
+    }
+
+    #[test]
+    fn after_set_trials_trial_n_draws_its_noise_from_the_seed_and_n_alone() {
+        // However many sections earlier trials had, trial N started after set_trials(N − 1)
+        // (as learn and the runner start every trial) chooses first the untrained policy's 0
+        // plus σ(N) times the first normal draw of a generator seeded seed ^ (N − 1).
+        let config = LearnerConfig::default().with_run_seed(7);
+        let (lo, hi) = config.action_range_rad();
+        let x = state(0.01, -0.4);
+        let mut l = learner(config);
+        for trial in 1..=4u32 {
+            l.set_trials(l.trials());
+            l.start_trial();
+            let first = l.section(x, None).theta_act_rad;
+            let mut rng = Xoshiro128PlusPlus::seed_from_u64(config.seed ^ u64::from(trial - 1));
+            let n: f32 = StandardNormal.sample(&mut rng);
+            let want = (config.exploration.std_rad(trial) * n).clamp(lo, hi);
+            assert_eq!(first.to_bits(), want.to_bits(), "trial {trial}");
+            // Sections without a reward learn nothing; they only draw noise.
+            for _ in 0..3 * trial {
+                l.section(x, None);
+            }
+            l.end_trial(TrialEnd::Stopped);
+        }
     }
 
     #[test]

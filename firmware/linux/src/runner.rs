@@ -16,7 +16,8 @@
 //! k·period + period in lockstep, so a reading's stamp is never 0 and a stamp of 0 means "never
 //! received".
 //!
-//! Between trials the runner holds torque-off for [`RunnerConfig::rest_cycles`]; the simulator
+//! Between trials the runner holds torque-off for [`RunnerConfig::rest_cycles`] (and one cycle
+//! more if need be: a trial starts on a cycle whose COMMAND the boom board answers); the simulator
 //! node puts the robot back on its initial step during that rest, as the operator of the real
 //! robot would (docs/protocol.md, "Trials"). A latched Fall or JointLimit fault — the robot lying
 //! on the ground at the end of a trial — is cleared when the next trial starts; any other fault
@@ -47,7 +48,7 @@ use footfall_firmware::learner::{
     Decision, FootPlacement, Learner, LearnerConfig, Models, Policy, PolicyOnly, State, TrialEnd,
 };
 use footfall_firmware::params::{self, Contents, Loaded, ParamsError, Target};
-use footfall_firmware::profile::Profile;
+use footfall_firmware::profile::{Profile, TRIAL_TIME_LIMIT_S};
 use footfall_firmware::rfwr::ConfigError;
 use footfall_firmware::safety::FaultCode;
 
@@ -112,6 +113,10 @@ pub struct RunnerConfig {
     pub rest_cycles: u32,
     /// When the run ends by itself.
     pub limits: Limits,
+    /// A trial that neither falls nor reaches the step limit is stopped after this many control
+    /// cycles (and the next one follows), `None`: never. Default: [`TRIAL_TIME_LIMIT_S`] in
+    /// periods, 60 000 at 1 kHz, as `footfall-sim learn` stops its trials.
+    pub max_trial_cycles: Option<u64>,
     /// Trials kept in the report; later ones are counted only.
     pub max_trial_records: usize,
     /// Poincaré sections kept in the report (x and θ_act of each); later ones are counted only.
@@ -127,7 +132,7 @@ impl RunnerConfig {
 
     /// The runner of `profile`'s controller and learner, with the defaults for everything else.
     pub fn of_profile(profile: Profile) -> Self {
-        RunnerConfig {
+        let mut config = RunnerConfig {
             // The runner reads the robot over the bus: its readings are one period old.
             controller: profile.controller.reading_over_the_bus(),
             learner: profile.learner,
@@ -139,9 +144,20 @@ impl RunnerConfig {
             pacing: Pacing::Deadlines,
             rest_cycles: 500,
             limits: Limits::default(),
+            max_trial_cycles: None,
             max_trial_records: 4096,
             max_section_records: 1 << 16,
-        }
+        };
+        config.max_trial_cycles = Some(config.cycles_of_s(TRIAL_TIME_LIMIT_S));
+        config
+    }
+
+    /// Whole control cycles in `duration_s` seconds, rounded (0 for a duration that is not a
+    /// positive number).
+    pub fn cycles_of_s(&self, duration_s: f32) -> u64 {
+        let cycles = (f64::from(duration_s) * 1.0e6 / self.period_us() as f64).round();
+        // `as` saturates; NaN gives 0.
+        if cycles > 0.0 { cycles as u64 } else { 0 }
     }
 
     /// The runner of `controller` with the `learning` profile's learner.
@@ -247,6 +263,10 @@ impl Placement {
 impl FootPlacement for Placement {
     fn start_trial(&mut self) {
         if let Placement::Learner(l) = self {
+            // As `footfall-sim learn` starts each trial: trial N's exploration noise is drawn
+            // from (seed, N − 1) alone, whatever the trials before it drew, so that a run resumed
+            // from a checkpoint draws what a straight one does.
+            l.set_trials(l.trials());
             l.start_trial();
         }
     }
@@ -298,6 +318,9 @@ pub enum TrialOutcome {
     Fault(u8),
     /// Stopped by the runner (a limit, a signal).
     Stopped,
+    /// Neither a fall nor the step limit within [`RunnerConfig::max_trial_cycles`]; the next
+    /// trial follows.
+    TimeLimit,
 }
 
 impl TrialOutcome {
@@ -313,7 +336,7 @@ impl TrialOutcome {
     /// Whether the next trial may follow: the gait's own endings, not a fault of the robot.
     pub fn allows_next_trial(self) -> bool {
         match self {
-            TrialOutcome::Success | TrialOutcome::Fell => true,
+            TrialOutcome::Success | TrialOutcome::Fell | TrialOutcome::TimeLimit => true,
             TrialOutcome::Fault(code) => {
                 code == FaultCode::Fall.code() || code == FaultCode::JointLimit.code()
             }
@@ -474,6 +497,8 @@ pub struct Runner<C: Can> {
     config: RunnerConfig,
     phase: Phase,
     cycle: u64,
+    // The cycle of the current (or last) trial's first tick.
+    trial_start_cycle: u64,
     boom_fresh_last_cycle: Option<bool>,
     blob_pending: bool,
     jitter: JitterHistogram,
@@ -518,6 +543,7 @@ impl<C: Can> Runner<C> {
             config,
             phase: Phase::Startup,
             cycle: 0,
+            trial_start_cycle: 0,
             boom_fresh_last_cycle: None,
             blob_pending: false,
             jitter: JitterHistogram::new(),
@@ -679,6 +705,15 @@ impl<C: Can> Runner<C> {
         }
     }
 
+    // Whether the boom board will answer this cycle's COMMAND, as far as the runner knows its
+    // phase (lockstep: it did not answer the last one; unknown: yes). A trial starts on such a
+    // cycle, so that its first COMMAND is answered by every node, as by nodes powered up for the
+    // trial (the simulator's `BusPlant`): the hip is read fresh in the trial's second tick and
+    // every second one after, whatever the length of the trials and rests before it.
+    fn boom_answers_this_command(&self) -> bool {
+        self.boom_fresh_last_cycle != Some(true)
+    }
+
     fn every_node_answered(&mut self) -> bool {
         let joints = self.config.controller.topology.joints();
         let drives = joints.iter().all(|&j| {
@@ -708,8 +743,19 @@ impl<C: Can> Runner<C> {
         }
         if let Phase::Rest { until } = self.phase
             && self.cycle >= until
+            && self.boom_answers_this_command()
         {
             self.start_trial();
+        }
+        if self.phase == Phase::Trial
+            && self
+                .config
+                .max_trial_cycles
+                .is_some_and(|n| self.cycle - self.trial_start_cycle >= n)
+        {
+            // As `learn`: the trial has had its ticks; this cycle's tick finds it ended.
+            self.controller.stop_trial();
+            self.end_trial(TrialOutcome::TimeLimit, on_trial_end);
         }
         let command = match read_sensors(&mut self.robot) {
             Ok(sensors) => {
@@ -853,6 +899,7 @@ impl<C: Can> Runner<C> {
             return;
         }
         self.phase = Phase::Trial;
+        self.trial_start_cycle = self.cycle;
         let blobs_loaded = self
             .report
             .blobs

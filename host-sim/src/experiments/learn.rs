@@ -36,10 +36,10 @@ use footfall_firmware::controller::{Controller, ControllerConfig, Outcome};
 use footfall_firmware::learner::{Learner, LearnerConfig, Models, Policy, PolicyOnly};
 use footfall_firmware::oscillator::OscillatorState;
 use footfall_firmware::params::{self, Contents, ParamsError, Snapshot, Target};
-use footfall_firmware::profile::{FingerprintMismatch, LoadError, Profile, ProfileName};
+use footfall_firmware::profile::{
+    FingerprintMismatch, LoadError, Profile, ProfileName, TRIAL_TIME_LIMIT_S,
+};
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
-use rand_core::{Rng as _, SeedableRng as _};
-use rand_xoshiro::SplitMix64;
 use serde::{Deserialize, Serialize};
 
 use super::plots;
@@ -154,7 +154,8 @@ pub struct LearnConfig {
     /// robot.
     pub sensing: Sensing,
     /// A trial that neither falls nor reaches the step limit stops after this much simulated
-    /// time, s. 60 s: three times the 20 s that 50 steps take at T = 0.79 s.
+    /// time, s, in whole control periods ([`TRIAL_TIME_LIMIT_S`], 60 s: three times the 20 s
+    /// that 50 steps take at T = 0.79 s).
     pub max_trial_duration_s: f64,
 }
 
@@ -185,7 +186,7 @@ impl LearnConfig {
             learner: profile.learner,
             initial_step: InitialStep::default(),
             sensing: Sensing::default(),
-            max_trial_duration_s: 60.0,
+            max_trial_duration_s: f64::from(TRIAL_TIME_LIMIT_S),
         }
     }
 
@@ -258,15 +259,11 @@ impl LearnConfig {
         Ok(())
     }
 
-    /// The learner of the run with `seed`.
-    ///
-    /// The seed goes through SplitMix64 first: the learner reseeds its noise per trial with
-    /// `seed ^ trial`, under which small seeds collide (1 ^ 2 = 3 ^ 0); mixed seeds do not.
+    /// The learner of the run with `seed`: [`LearnerConfig::with_run_seed`], as
+    /// `footfall-controller --learn --seed` has it (the seed mixed by SplitMix64, so that small
+    /// seeds do not collide under the learner's per-trial `seed ^ trial`).
     pub fn learner_for(&self, seed: u64) -> LearnerConfig {
-        LearnerConfig {
-            seed: splitmix64(seed),
-            ..self.learner
-        }
+        self.learner.with_run_seed(seed)
     }
 
     /// A hash of every setting (seed aside), to tell whether a checkpoint belongs to this run.
@@ -301,11 +298,6 @@ impl Default for LearnConfig {
     fn default() -> Self {
         Self::section_iv_a()
     }
-}
-
-// One SplitMix64 output: a bijection of u64 that spreads neighbouring seeds apart.
-fn splitmix64(seed: u64) -> u64 {
-    SplitMix64::seed_from_u64(seed).next_u64()
 }
 
 /// The checksum behind [`LearnConfig::identity`].
@@ -430,6 +422,8 @@ pub struct SeedRun {
     wall_s: f64,
     // The newest policies that walked their check, oldest first ([`KEPT_POLICIES`]).
     kept: Vec<KeptPolicy>,
+    // The last trial's sections: x = (d, ḋ) and θ_act.
+    last_sections: Vec<([f32; 2], f32)>,
 }
 
 /// How many of the newest walking policies a checkpoint holds: two, because its records may be
@@ -591,6 +585,7 @@ impl SeedRun {
             frames,
             wall_s,
             kept,
+            last_sections: Vec::new(),
         })
     }
 
@@ -614,6 +609,12 @@ impl SeedRun {
         self.controller.placement().models()
     }
 
+    /// The Poincaré sections of the last trial run (none before the first, or after a resume):
+    /// x = (d, ḋ) in m and m/s, and the θ_act chosen there, rad.
+    pub fn last_sections(&self) -> &[([f32; 2], f32)] {
+        &self.last_sections
+    }
+
     /// Runs the next trial and learns from it.
     pub fn run_trial(&mut self) -> Result<&TrialSummary, LearnError> {
         let started = Instant::now();
@@ -624,7 +625,7 @@ impl SeedRun {
             .reset(c.initial_step.state(&c.model, c.slope_rad))
             .map_err(fail)?;
         self.controller.reset_fault();
-        // Reseeds the exploration noise from (seed, N): a resumed run draws what a straight one does.
+        // The learner's trial count is the run's (it draws trial N's noise from (seed, N − 1)).
         self.controller.placement_mut().set_trials(trial - 1);
 
         let keep = FIGURE_TRIALS.contains(&trial);
@@ -675,6 +676,7 @@ impl SeedRun {
         if keep {
             self.frames.push(TrialFrames { trial, frames });
         }
+        self.last_sections = record.sections;
         self.trials.push(summary);
         self.wall_s += started.elapsed().as_secs_f64();
         Ok(self.trials.last().expect("a trial was just pushed"))
@@ -1825,6 +1827,7 @@ fn progress_message(trials: &[TrialSummary]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use footfall_firmware::learner::mix_seed;
 
     fn trial(n: u32, success: bool) -> TrialSummary {
         TrialSummary {
@@ -1869,7 +1872,7 @@ mod tests {
             .collect();
         assert!(raw.len() < 20 * 150);
         let mixed: std::collections::HashSet<u64> = (1..=20u64)
-            .flat_map(|s| (0..150u64).map(move |n| splitmix64(s) ^ n))
+            .flat_map(|s| (0..150u64).map(move |n| mix_seed(s) ^ n))
             .collect();
         assert_eq!(mixed.len(), 20 * 150);
     }
