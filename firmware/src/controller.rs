@@ -534,8 +534,15 @@ impl<P: FootPlacement> Controller<P> {
         if self.mode != Mode::Walking {
             return self.torque_off(events);
         }
-        let predicted = self.predicted(now, sensors);
-        let sensors = &predicted;
+        // Readings that arrive a period old are predicted to now; readings of now (the
+        // simulator read directly) are used as they are, at no cost.
+        let predicted;
+        let sensors = if self.config.reading_delay_s > 0.0 {
+            predicted = self.predicted(now, sensors);
+            &predicted
+        } else {
+            sensors
+        };
 
         let dt_s = match self.last_tick {
             Some(prev) => now

@@ -1181,23 +1181,31 @@ pub fn load_policy(config: &LearnConfig, blob: &[u8]) -> Result<Box<Policy>, Lea
 }
 
 // One trial of `policy` alone (no noise, no learning) from the initial step, with the trial's
-// step limit.
+// step limit, read as `config.sensing` reads the robot (the policy check of a run learned
+// through the bus goes through the bus too).
 fn walk_policy_trial(
     config: &LearnConfig,
     policy: &footfall_firmware::learner::Policy,
     max_duration_s: f64,
 ) -> Result<walk::TrialRecord, LearnError> {
+    let fail = |source| LearnError::Trial { trial: 0, source };
+    let initial = config.initial_step.state(&config.model, config.slope_rad);
+    let sim = SimRobot::new(ground_sim(config.model.clone(), config.slope_rad, initial))
+        .map_err(|e| fail(TrialError::World(e)))?;
+    let mut robot = Testbed::new(sim, config.sensing).map_err(fail)?;
     let placement = PolicyOnly::new(policy, config.learner.action_range_rad());
-    let (record, _, _) = walk::walk_once(
-        config.model.clone(),
-        config.slope_rad,
-        config.controller,
+    let mut controller = Controller::new(
+        config.sensing.controller_config(config.controller),
         placement,
-        &config.initial_step,
+    );
+    walk::run_trial(
+        robot.plant(),
+        &mut controller,
+        config.initial_step.trial_start(),
         max_duration_s,
+        |_| {},
     )
-    .map_err(|source| LearnError::Trial { trial: 0, source })?;
-    Ok(record)
+    .map_err(fail)
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -163,7 +163,7 @@ fn main() -> ! {
     let n_board = run_board(
         &log,
         &mut bus,
-        &mut replay::policy_controller(&models.policy),
+        &mut replay::board_controller(&models.policy),
         &mut kinds[2],
     );
     let stack_board = stack::used(sp);
