@@ -362,6 +362,10 @@ fn learning_through_the_bus_resumes_bit_identically_and_differs_from_ideal_sensi
     let reference = straight(&config, 3, 8);
     assert_eq!(records(&second), records(&reference));
     assert_eq!(second.encode().unwrap(), reference.encode().unwrap());
-    let ideal = straight(&LearnConfig::section_iv_a(), 3, 8);
+    let ideal = LearnConfig {
+        sensing: Sensing::Ideal,
+        ..LearnConfig::section_iv_a()
+    };
+    let ideal = straight(&ideal, 3, 8);
     assert_ne!(records(&ideal), records(&reference));
 }

@@ -1532,10 +1532,10 @@ pub struct LearnArgs {
     /// Write summary.json and the policies but no figures.
     #[arg(long)]
     pub no_plots: bool,
-    /// How the controller reads the robot: `ideal` (the simulator's exact state, no delay) or
-    /// `bus`, as `footfall-controller` reads `can-node` (the codec's resolution, the drives'
-    /// readings one period old, the boom at 500 Hz; fewer seeds learn, docs/choices.md).
-    #[arg(long, value_enum, default_value_t = Sensing::Ideal)]
+    /// How the controller reads the robot: `bus`, as `footfall-controller` reads `can-node` (the
+    /// codec's resolution, the drives' readings one period old and predicted to now, the boom at
+    /// 500 Hz), or `ideal` (the simulator's exact state, no delay; docs/choices.md, "Sensing").
+    #[arg(long, value_enum, default_value_t = Sensing::Bus)]
     pub sensing: Sensing,
     /// Start from the paper's printed servo gains and exploration schedule instead of this
     /// project's (docs/choices.md, "Learning on this plant"); the options below still apply.

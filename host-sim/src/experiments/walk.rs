@@ -193,13 +193,13 @@ impl Plant for BusPlant {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum Sensing {
-    /// The simulator's exact state, with no delay (the default: what learning is measured with;
-    /// docs/choices.md, "Sensing").
-    #[default]
+    /// The simulator's exact state, with no delay (docs/choices.md, "Sensing").
     Ideal,
     /// Through the bus, as on the robot ([`BusPlant`]): the codec's resolution (angles 0.1 mrad,
     /// velocities 0.01 rad/s, hip x 10 µm, z 0.1 mm), the drives' readings one period old, the
-    /// boom's at 500 Hz.
+    /// boom's at 500 Hz; the controller predicts the joints to now. The default: what learns is
+    /// what the robot will read.
+    #[default]
     Bus,
 }
 
