@@ -12,7 +12,8 @@
 #
 # Environment: FOOTFALL_*, RUST_BACKTRACE, RUST_LOG, RUST_TEST_* and RUST_MIN_STACK are passed into
 # the guest, and the names listed in FOOTFALL_VM_ENV. Settings:
-#   FOOTFALL_VM_MEM (512M), FOOTFALL_VM_SMP (2), FOOTFALL_VM_TIMEOUT (seconds, 600),
+#   FOOTFALL_VM_MEM (512M), FOOTFALL_VM_SMP (2), FOOTFALL_VM_TIMEOUT (seconds, 1800: hil_runner's
+#   tests run one at a time, 473 s on a loaded 2-core machine and once over 600 s),
 #   FOOTFALL_VM_ACCEL (kvm where the CPU shows vmx/svm and /dev/kvm opens, else tcg),
 #   FOOTFALL_VM_VERBOSE=1 (print the guest's console), FOOTFALL_VM_DIR (the VM's cache).
 #   FOOTFALL_VM_KERNEL_ARGS (appended to the kernel command line, e.g. "loglevel=7" to debug),
@@ -128,7 +129,7 @@ pids+=($!)
 
 set +e
 # --foreground: QEMU stays in our process group, so Ctrl-C reaches it.
-timeout --foreground -k 10 "${FOOTFALL_VM_TIMEOUT:-600}" qemu-system-x86_64 \
+timeout --foreground -k 10 "${FOOTFALL_VM_TIMEOUT:-1800}" qemu-system-x86_64 \
 	-nodefaults -display none -no-reboot -accel "$accel" \
 	-m "${FOOTFALL_VM_MEM:-512M}" -smp "${FOOTFALL_VM_SMP:-2}" \
 	-kernel "$vm/vmlinux" -initrd "$tmp/initrd" \
@@ -150,7 +151,7 @@ if [ "${FOOTFALL_VM_VERBOSE:-0}" = 1 ] || [ -z "$rc" ]; then
 fi
 if [ -z "$rc" ]; then
 	if [ "$qemu_rc" -eq 124 ]; then
-		vm_log "${bin##*/}: VM timed out after ${FOOTFALL_VM_TIMEOUT:-600} s"
+		vm_log "${bin##*/}: VM timed out after ${FOOTFALL_VM_TIMEOUT:-1800} s"
 		exit 124
 	fi
 	vm_log "${bin##*/}: the VM reported no exit status (qemu exit $qemu_rc)"

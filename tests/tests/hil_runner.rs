@@ -545,7 +545,12 @@ fn an_emergency_stop_frame_stops_torque_within_one_cycle() {
     assert!(report.emergency_stop);
     assert_eq!(report.fault, Some(7), "EmergencyStop");
     assert_eq!(report.trials[0].outcome, TrialOutcome::Fault(7));
-    // After the e-stop frame on the wire, the very next COMMAND is torque-off, and all after it.
+    // After the e-stop frame, at most one COMMAND with torque, then torque-off only: the runner
+    // sends torque-off in the cycle it receives the stop. vcan has no single wire: each CPU's
+    // frames reach the monitor through that CPU's backlog, so a COMMAND the runner wrote before
+    // the stop reached it (the node's thread may move between CPUs between writing the stop and
+    // its feedback) can be logged after the stop. One, not more: in lockstep the runner sends the
+    // next COMMAND only once that cycle's answers, and with them the stop, have arrived.
     let at = log
         .iter()
         .position(|f| matches!(Message::parse(f), Ok(Message::EmergencyStop(_))))
@@ -553,10 +558,12 @@ fn an_emergency_stop_frame_stops_torque_within_one_cycle() {
     let before = log[..at].iter().rev().find_map(command_of).unwrap();
     assert!(!before.is_torque_off(), "the robot was walking");
     let after: Vec<_> = log[at..].iter().filter_map(command_of).collect();
-    assert!(!after.is_empty());
+    let in_flight = after.iter().take_while(|c| !c.is_torque_off()).count();
+    assert!(in_flight <= 1, "{in_flight} COMMANDs with torque after the e-stop");
+    assert!(after.len() > in_flight, "no torque-off after the e-stop");
     assert!(
-        after.iter().all(|c| c.is_torque_off()),
-        "torque after the e-stop"
+        after[in_flight..].iter().all(|c| c.is_torque_off()),
+        "torque after the e-stop's torque-off"
     );
 }
 
