@@ -559,7 +559,10 @@ fn an_emergency_stop_frame_stops_torque_within_one_cycle() {
     assert!(!before.is_torque_off(), "the robot was walking");
     let after: Vec<_> = log[at..].iter().filter_map(command_of).collect();
     let in_flight = after.iter().take_while(|c| !c.is_torque_off()).count();
-    assert!(in_flight <= 1, "{in_flight} COMMANDs with torque after the e-stop");
+    assert!(
+        in_flight <= 1,
+        "{in_flight} COMMANDs with torque after the e-stop"
+    );
     assert!(after.len() > in_flight, "no torque-off after the e-stop");
     assert!(
         after[in_flight..].iter().all(|c| c.is_torque_off()),
