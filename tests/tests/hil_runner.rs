@@ -271,9 +271,21 @@ fn the_runner_and_the_node_walk_50_steps_on_vcan_as_they_do_on_the_in_memory_bus
         trials_and_sections(&reference),
         "vcan and memory runs differ"
     );
-    assert_eq!(
-        report.cycles - report.startup_cycles,
-        reference.cycles - reference.startup_cycles
+    // The trial lasts as long, cycle for cycle. The rest before it may be one cycle longer on
+    // one bus than on the other: a trial starts on a cycle the boom board answers (every
+    // second), and the boom's phase then is set by how long the start-up took on that bus.
+    let length = |r: &RunReport| {
+        r.trials[0]
+            .end_cycle
+            .map(|end| end - r.trials[0].start_cycle)
+    };
+    assert_eq!(length(&report), length(&reference));
+    let rest = |r: &RunReport| r.trials[0].start_cycle - r.startup_cycles;
+    assert!(
+        rest(&report).abs_diff(rest(&reference)) <= 1,
+        "rest before the trial: {} cycles on vcan, {} on the in-memory bus",
+        rest(&report),
+        rest(&reference)
     );
     assert_eq!(node_report.stats.malformed, 0);
     // report.json says the same.
