@@ -142,19 +142,8 @@ fn runner_trials(
 
 #[test]
 fn the_runner_learning_on_the_bus_runs_the_trials_learn_runs_through_the_bus_bit_for_bit() {
-    let (runner, report) = runner_trials(TRIALS, &[]);
-    let reference = learn_trials(TRIALS, None);
-    assert_eq!(report.trials_ended, TRIALS);
+    let (reference, report) = same_trials(TRIALS, &[], None);
     assert_eq!(report.feedback_timeouts, 0);
-    assert!(
-        !report.halted,
-        "the runner halted: fault {:?}",
-        report.fault
-    );
-    for (n, (got, want)) in runner.iter().zip(&reference).enumerate() {
-        assert_eq!(got, want, "trial {}: the runner, then learn", n + 1);
-    }
-    assert_eq!(runner.len(), reference.len());
     // Not a comparison of nothing: trials with sections, explored actions, and trials that
     // differ from each other (the learner learned between them).
     let sections: usize = reference.iter().map(|t| t.sections.len()).sum();
@@ -173,14 +162,17 @@ fn the_runner_learning_on_the_bus_runs_the_trials_learn_runs_through_the_bus_bit
     );
 }
 
-/// With a time limit shorter than most trials (1 s; three steps take about 1.1 s), trials end
-/// by it, on both sides after the same number of periods, and learning goes on the same.
-#[test]
-fn trials_that_reach_the_time_limit_end_alike_in_the_runner_and_in_learn() {
-    const LIMITED: u32 = 6;
-    let (runner, report) = runner_trials(LIMITED, &["--trial-time-limit-s", "1"]);
-    let reference = learn_trials(LIMITED, Some(1.0));
-    assert_eq!(report.trials_ended, LIMITED);
+/// Runs `trials` trials in the runner (with `args`) and in learn (with `time_limit_s`), and
+/// asserts that every one ended and that they are the same, trial for trial; gives learn's
+/// trials and the runner's report.
+fn same_trials(
+    trials: u32,
+    args: &[&str],
+    time_limit_s: Option<f64>,
+) -> (Vec<Trial>, footfall_controller::runner::RunReport) {
+    let (runner, report) = runner_trials(trials, args);
+    let reference = learn_trials(trials, time_limit_s);
+    assert_eq!(report.trials_ended, trials);
     assert!(
         !report.halted,
         "the runner halted: fault {:?}",
@@ -190,6 +182,15 @@ fn trials_that_reach_the_time_limit_end_alike_in_the_runner_and_in_learn() {
         assert_eq!(got, want, "trial {}: the runner, then learn", n + 1);
     }
     assert_eq!(runner.len(), reference.len());
+    (reference, report)
+}
+
+/// With a time limit shorter than most trials (1 s; three steps take about 1.1 s), trials end
+/// by it, on both sides after the same number of periods, and learning goes on the same.
+#[test]
+fn trials_that_reach_the_time_limit_end_alike_in_the_runner_and_in_learn() {
+    const LIMITED: u32 = 6;
+    let (reference, _) = same_trials(LIMITED, &["--trial-time-limit-s", "1"], Some(1.0));
     let limited = reference
         .iter()
         .filter(|t| t.outcome == "TimeLimit")
