@@ -40,12 +40,7 @@ fn program(name: &str) -> PathBuf {
 fn the_two_programs_walk_the_policy_learn_wrote_50_steps_on_vcan() {
     let vcan = Vcan::new("ffprocs");
     let dir = temp_dir("hil-programs");
-    let policy = dir.join("policy-1.fflp");
-    std::fs::write(
-        &policy,
-        include_bytes!("../../firmware/boards/nucleo-f446re/policy/default.fflp"),
-    )
-    .unwrap();
+    let policy = write_board_default_policy(&dir);
     let mut monitor = Monitor::start(vcan.name());
     let mut node = Command::new(program("footfall-sim"))
         .args(["can-node", "--iface", vcan.name(), "--robot", "five-link"])

@@ -342,12 +342,7 @@ fn the_policy_learn_wrote_walks_50_steps_on_vcan_with_the_runners_defaults() {
     let _one_at_a_time = one_at_a_time();
     let vcan = Vcan::new("fflearned");
     let dir = temp_dir("hil-learned");
-    let policy = dir.join("policy-1.fflp");
-    std::fs::write(
-        &policy,
-        include_bytes!("../../firmware/boards/nucleo-f446re/policy/default.fflp"),
-    )
-    .unwrap();
+    let policy = write_board_default_policy(&dir);
     let cli = lockstep_trial(vcan.name(), &policy, &dir, &[]);
     let mut monitor = Monitor::start(vcan.name());
     let node = NodeCli::spawn(vcan.name(), true);

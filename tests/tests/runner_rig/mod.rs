@@ -242,3 +242,15 @@ pub fn trials_and_sections(report: &RunReport) -> (Vec<TrialRecord>, Vec<Section
         .collect();
     (trials, sections)
 }
+
+/// Writes the board's default policy (`policy-1.fflp` of `learn --sensing ideal`, seed 1) into
+/// `dir` as `policy-1.fflp`, as a user would pass it to `footfall-controller --policy`.
+pub fn write_board_default_policy(dir: &std::path::Path) -> std::path::PathBuf {
+    let policy = dir.join("policy-1.fflp");
+    std::fs::write(
+        &policy,
+        include_bytes!("../../../firmware/boards/nucleo-f446re/policy/default.fflp"),
+    )
+    .expect("write the board's default policy");
+    policy
+}
