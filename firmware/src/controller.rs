@@ -29,7 +29,7 @@ use heapless::Vec;
 
 use crate::learner::{Decision, FootPlacement, State, TrialEnd};
 use crate::oscillator::{Oscillator, OscillatorConfig, Section};
-use crate::safety::{Fault, FaultCode, SafetyConfig, SafetyGate, Source};
+use crate::safety::{Fault, FaultCode, Recovery, SafetyConfig, SafetyGate, Source, Stage};
 use crate::servo::ServoConfig;
 use crate::trajectory::{FiveLinkPattern, ThreeLinkPattern};
 
@@ -488,17 +488,56 @@ impl<P: FootPlacement> Controller<P> {
         }
     }
 
-    /// Latches an emergency stop: torque off from the next tick until [`reset_fault`](Self::reset_fault).
-    pub fn emergency_stop(&mut self, now: Instant) {
-        self.gate.trip(FaultCode::EmergencyStop, Source::Robot, now);
+    /// Latches an emergency stop: torque off from the next tick until an operator clears it
+    /// ([`reset_fault`](Self::reset_fault)). A trial under way ends, as at any fault: the
+    /// events say so (the fault, then the trial's end), as a tick's would.
+    #[must_use = "the fault and the trial's end are events to report"]
+    pub fn emergency_stop(&mut self, now: Instant) -> Vec<Event, 4> {
+        self.fault_from_outside(FaultCode::EmergencyStop, Source::Robot, now)
     }
 
-    /// Latches a fault of the robot implementation (a bus error).
-    pub fn robot_error(&mut self, now: Instant) {
-        self.gate.trip(FaultCode::RobotError, Source::Robot, now);
+    /// Latches a fault of the robot implementation (a drive fault, a bus error), as
+    /// [`emergency_stop`](Self::emergency_stop) does.
+    #[must_use = "the fault and the trial's end are events to report"]
+    pub fn robot_error(&mut self, now: Instant) -> Vec<Event, 4> {
+        self.fault_from_outside(FaultCode::RobotError, Source::Robot, now)
     }
 
-    /// Clears a latched fault. The robot stays torque-off until a trial starts.
+    fn fault_from_outside(
+        &mut self,
+        code: FaultCode,
+        source: Source,
+        now: Instant,
+    ) -> Vec<Event, 4> {
+        let mut events = Vec::new();
+        self.latch(code, source, now, &mut events);
+        events
+    }
+
+    // Latches `code` (the first fault stays the one reported) and, if it is the first, reports
+    // it and ends a trial under way: a fall or a joint limit is the gait failing, and the
+    // learner is punished as for a fall; anything else is not the policy's doing and the
+    // option is dropped.
+    fn latch(&mut self, code: FaultCode, source: Source, now: Instant, events: &mut Vec<Event, 4>) {
+        if self.gate.fault().is_some() {
+            return;
+        }
+        let fault = self.gate.trip(code, source, now);
+        let _ = events.push(Event::Fault(fault));
+        if self.mode == Mode::Walking {
+            let end = if Recovery::of(code) == Recovery::AfterRest {
+                let reward = self.config.gait.fall_reward;
+                self.total_reward += reward;
+                TrialEnd::Fell { reward }
+            } else {
+                TrialEnd::Stopped
+            };
+            self.end_trial(Outcome::Fault(code), end, events);
+        }
+    }
+
+    /// Clears a latched fault, whatever it is: an operator's act (the runner's restart, the
+    /// board's reset). The robot stays torque-off until a trial starts.
     pub fn reset_fault(&mut self) {
         self.gate.reset();
         if matches!(self.mode, Mode::Ended(Outcome::Fault(_))) {
@@ -506,29 +545,27 @@ impl<P: FootPlacement> Controller<P> {
         }
     }
 
+    /// After the rest between trials: clears a fault that the fault policy clears then
+    /// ([`Recovery::AfterRest`]: a fall, a joint limit), so the next trial may start; refuses,
+    /// and keeps latched, one that needs an operator. `Ok` with nothing latched.
+    pub fn rearm(&mut self) -> Result<(), Fault> {
+        self.gate.rearm()?;
+        if matches!(self.mode, Mode::Ended(Outcome::Fault(_))) {
+            self.mode = Mode::Idle;
+        }
+        Ok(())
+    }
+
     /// One control tick at time `now`.
     pub fn tick(&mut self, now: Instant, sensors: &Sensors) -> TickOutput {
         let mut events = Vec::new();
 
         // 1. Safety gate.
-        let was_faulted = self.gate.fault().is_some();
-        if let Err(fault) = self.gate.check(now, sensors) {
-            if !was_faulted {
-                let _ = events.push(Event::Fault(fault));
-                if self.mode == Mode::Walking {
-                    // A joint driven past its limit or a collapse is the gait failing: the
-                    // learner is punished as for a fall. A sensor or bus fault is not the
-                    // policy's doing: the option is dropped.
-                    let end = if matches!(fault.code, FaultCode::Fall | FaultCode::JointLimit) {
-                        let reward = self.config.gait.fall_reward;
-                        self.total_reward += reward;
-                        TrialEnd::Fell { reward }
-                    } else {
-                        TrialEnd::Stopped
-                    };
-                    self.end_trial(Outcome::Fault(fault.code), end, &mut events);
-                }
-            }
+        if self.gate.fault().is_some() {
+            return self.torque_off(events);
+        }
+        if let Some((code, source)) = self.gate.problem(now, sensors) {
+            self.latch(code, source, now, &mut events);
             return self.torque_off(events);
         }
         if self.mode != Mode::Walking {
@@ -630,6 +667,15 @@ impl<P: FootPlacement> Controller<P> {
                         Some(r)
                     };
                     let d = self.placement.section(x, reward);
+                    if !d.theta_act_rad.is_finite() {
+                        self.latch(
+                            FaultCode::NonFinite,
+                            Source::Stage(Stage::Placement),
+                            now,
+                            &mut events,
+                        );
+                        return self.torque_off(events);
+                    }
                     self.theta_act_rad[section.swing_leg().index()] = d.theta_act_rad;
                     d
                 }
@@ -653,13 +699,42 @@ impl<P: FootPlacement> Controller<P> {
             Pattern::ThreeLink(p) => p.desired(phase_rad),
         };
 
+        let topology = self.config.topology;
+        if topology
+            .joints()
+            .iter()
+            .any(|j| !desired_rad[j.index()].is_finite())
+        {
+            self.latch(
+                FaultCode::NonFinite,
+                Source::Stage(Stage::Trajectory),
+                now,
+                &mut events,
+            );
+            return self.torque_off(events);
+        }
+
         // 7. Servo.
         let joints: [JointState; 4] = sensors.joints.map(|s| s.value);
         let stance = FiveLinkPattern::stance_leg(phase_rad);
         let out = self
             .config
             .servo
-            .torques(desired_rad, &joints, stance, self.config.topology);
+            .torques(desired_rad, &joints, stance, topology);
+        if out.any_non_finite()
+            || topology
+                .joints()
+                .iter()
+                .any(|j| !out.torques.get(*j).is_finite())
+        {
+            self.latch(
+                FaultCode::NonFinite,
+                Source::Stage(Stage::Servo),
+                now,
+                &mut events,
+            );
+            return self.torque_off(events);
+        }
         self.telemetry = Telemetry {
             phase_rad,
             omega_hat_rad_s: self.oscillator.omega_hat_rad_s(),
@@ -1107,7 +1182,17 @@ mod tests {
                 Command::TorqueOff
             );
             assert_eq!(c.start_trial(start()), Err(StartError::Faulted(code)));
-            c.reset_fault();
+            // The fault policy: a fall or a joint limit re-arms after the rest; the rest
+            // stay latched until an operator clears them.
+            if punished {
+                assert_eq!(Recovery::of(code), Recovery::AfterRest);
+                c.rearm().unwrap();
+            } else {
+                assert_eq!(Recovery::of(code), Recovery::Operator);
+                assert_eq!(c.rearm().map_err(|f| f.code), Err(code));
+                assert_eq!(c.start_trial(start()), Err(StartError::Faulted(code)));
+                c.reset_fault();
+            }
             c.start_trial(start()).unwrap();
             let s = script.sensors(t + 2_000);
             assert!(matches!(
@@ -1117,20 +1202,136 @@ mod tests {
         }
     }
 
+    // An e-stop and a robot error end the trial with the events of any other fault, latch
+    // until an operator clears them, and take effect on the next tick.
     #[test]
-    fn an_emergency_stop_takes_effect_on_the_next_tick() {
+    fn an_emergency_stop_or_a_robot_error_ends_the_trial_and_latches() {
+        type Trip = fn(&mut Controller<FixedPlacement>, Instant) -> Vec<Event, 4>;
+        let cases: [(FaultCode, Trip); 2] = [
+            (FaultCode::EmergencyStop, |c, now| c.emergency_stop(now)),
+            (FaultCode::RobotError, |c, now| c.robot_error(now)),
+        ];
+        for (code, trip) in cases {
+            let mut c = Controller::new(
+                ControllerConfig::five_link(),
+                FixedPlacement { theta_act_rad: 0.0 },
+            );
+            c.start_trial(start()).unwrap();
+            let mut script = Script::new(390_000);
+            run(&mut c, &mut script, 10);
+            let events = trip(&mut c, Instant::from_ticks(10_000));
+            assert!(
+                matches!(events[0], Event::Fault(f) if f.code == code && f.source == Source::Robot),
+                "{code:?}: {events:?}"
+            );
+            assert!(matches!(
+                events[1],
+                Event::TrialEnded { outcome: Outcome::Fault(c), .. } if c == code
+            ));
+            assert_eq!(events.len(), 2);
+            assert_eq!(c.mode(), Mode::Ended(Outcome::Fault(code)));
+            // Not the gait's doing: no fall reward.
+            assert_eq!(c.total_reward(), 0.0);
+            let s = script.sensors(10_000);
+            let out = c.tick(Instant::from_ticks(10_000), &s);
+            assert_eq!(out.command, Command::TorqueOff);
+            assert!(out.events.is_empty(), "reported once: {:?}", out.events);
+            // A second trip reports nothing: the first fault stays the one latched.
+            assert!(c.robot_error(Instant::from_ticks(11_000)).is_empty());
+            assert_eq!(c.fault().unwrap().code, code);
+            assert!(c.rearm().is_err());
+            c.reset_fault();
+            assert_eq!(c.mode(), Mode::Idle);
+            c.start_trial(start()).unwrap();
+        }
+    }
+
+    // A foot placement that answers NaN: a policy gone bad.
+    struct NanPlacement;
+    impl FootPlacement for NanPlacement {
+        fn start_trial(&mut self) {}
+        fn section(&mut self, _x: State, _reward: Option<f32>) -> Decision {
+            Decision::fixed(f32::NAN)
+        }
+        fn end_trial(&mut self, _end: TrialEnd) {}
+        fn policy_mean(&self, _x: State) -> f32 {
+            f32::NAN
+        }
+        fn work(&mut self) {}
+    }
+
+    // Runs `c` on the script until the first fault; returns it and the tick's command.
+    fn first_fault<P: FootPlacement>(c: &mut Controller<P>) -> (Fault, u64, Command) {
+        let mut script = Script::new(390_000);
+        for i in 0..2_000 {
+            let t = i * PERIOD_US;
+            let out = c.tick(Instant::from_ticks(t), &script.sensors(t));
+            if let Some(Event::Fault(f)) = out.events.first() {
+                assert!(
+                    matches!(
+                        out.events[1],
+                        Event::TrialEnded {
+                            outcome: Outcome::Fault(FaultCode::NonFinite),
+                            ..
+                        }
+                    ),
+                    "{:?}",
+                    out.events
+                );
+                return (*f, t, out.command);
+            }
+            assert!(
+                matches!(out.command, Command::Torques(t) if t.0.iter().all(|v| v.is_finite()))
+            );
+        }
+        panic!("no fault in 2 s");
+    }
+
+    // A non-finite value anywhere after the gate is a fault of the stage that made it, in the
+    // tick that made it: θ_act from the placement, a joint target from the trajectory, a torque
+    // from the servo. None reaches a motor.
+    #[test]
+    fn a_non_finite_value_at_any_stage_trips_the_gate_in_that_tick() {
+        // The placement: at the first section (φ = π/2, 390 ms into the first half period).
+        let mut c = Controller::new(ControllerConfig::five_link(), NanPlacement);
+        c.start_trial(start()).unwrap();
+        let (f, t, command) = first_fault(&mut c);
+        assert_eq!(
+            (f.code, f.source),
+            (FaultCode::NonFinite, Source::Stage(Stage::Placement))
+        );
+        assert_eq!(command, Command::TorqueOff);
+        assert!(t > 0, "at the first section, not before: {t} µs");
+        assert!(c.rearm().is_err());
+
+        // The trajectory: a NaN θ_act at the start reaches the swing knee's target at once.
         let mut c = Controller::new(
             ControllerConfig::five_link(),
             FixedPlacement { theta_act_rad: 0.0 },
         );
+        c.start_trial(TrialStart {
+            phase_rad: 0.0,
+            theta_act_rad: [f32::NAN, f32::NAN],
+        })
+        .unwrap();
+        let (f, t, command) = first_fault(&mut c);
+        assert_eq!(
+            (f.code, f.source),
+            (FaultCode::NonFinite, Source::Stage(Stage::Trajectory))
+        );
+        assert_eq!((t, command), (0, Command::TorqueOff));
+
+        // The servo: a NaN gain makes NaN torques from finite targets and readings.
+        let mut config = ControllerConfig::five_link();
+        config.servo.hip.k_nm_per_rad = f32::NAN;
+        let mut c = Controller::new(config, FixedPlacement { theta_act_rad: 0.0 });
         c.start_trial(start()).unwrap();
-        let mut script = Script::new(390_000);
-        run(&mut c, &mut script, 10);
-        c.emergency_stop(Instant::from_ticks(10_000));
-        let s = script.sensors(10_000);
-        let out = c.tick(Instant::from_ticks(10_000), &s);
-        assert_eq!(out.command, Command::TorqueOff);
-        assert_eq!(c.fault().unwrap().code, FaultCode::EmergencyStop);
+        let (f, t, command) = first_fault(&mut c);
+        assert_eq!(
+            (f.code, f.source),
+            (FaultCode::NonFinite, Source::Stage(Stage::Servo))
+        );
+        assert_eq!((t, command), (0, Command::TorqueOff));
     }
 
     #[test]

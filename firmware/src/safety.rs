@@ -30,6 +30,48 @@ pub enum Source {
     Hip,
     /// Not a reading: the robot itself, or an operator.
     Robot,
+    /// Not a reading: what the controller computed from them was not finite.
+    Stage(Stage),
+}
+
+/// The controller's stages after the gate, for a fault in what they computed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Stage {
+    /// The foot placement's θ_act.
+    Placement,
+    /// The trajectory's joint targets.
+    Trajectory,
+    /// The servo's torques.
+    Servo,
+}
+
+/// What it takes to walk again after a fault: the one fault policy, asked by every program that
+/// runs the controller (the runner, the board, the simulator; docs/protocol.md, "Faults").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Recovery {
+    /// The gait failed (a fall, a joint driven past its limit): the robot lies where it fell,
+    /// nothing is broken. The fault clears after the rest between trials, when the robot has
+    /// been put back on its initial step, and the next trial may start.
+    AfterRest,
+    /// Something cannot be trusted (a reading non-finite, out of range or stale, a computed
+    /// value non-finite, a drive or bus error, an emergency stop): torque stays off until an
+    /// operator clears the fault ([`SafetyGate::reset`]: the runner's restart, the board's
+    /// reset button or power cycle).
+    Operator,
+}
+
+impl Recovery {
+    /// The recovery of `code`.
+    pub const fn of(code: FaultCode) -> Recovery {
+        match code {
+            FaultCode::Fall | FaultCode::JointLimit => Recovery::AfterRest,
+            FaultCode::NonFinite
+            | FaultCode::OutOfRange
+            | FaultCode::Stale
+            | FaultCode::RobotError
+            | FaultCode::EmergencyStop => Recovery::Operator,
+        }
+    }
 }
 
 /// A latched fault: what and where, and when it was seen.
@@ -130,9 +172,22 @@ impl SafetyGate {
         self.latched
     }
 
-    /// Clears a latched fault. The next [`check`](Self::check) decides afresh.
+    /// Clears a latched fault, whatever its [`Recovery`]: an operator's act. The next
+    /// [`check`](Self::check) decides afresh.
     pub fn reset(&mut self) {
         self.latched = None;
+    }
+
+    /// Clears a latched fault that clears after the rest ([`Recovery::AfterRest`]); refuses,
+    /// and keeps, one that needs an operator. `Ok` with nothing latched.
+    pub fn rearm(&mut self) -> Result<(), Fault> {
+        match self.latched {
+            Some(fault) if Recovery::of(fault.code) == Recovery::Operator => Err(fault),
+            _ => {
+                self.latched = None;
+                Ok(())
+            }
+        }
     }
 
     /// Latches `code` from outside the sensor checks (a robot error, an e-stop). An earlier
@@ -150,6 +205,11 @@ impl SafetyGate {
             None => Ok(()),
             Some((code, source)) => Err(self.trip(code, source, now)),
         }
+    }
+
+    /// What is wrong with a snapshot, by the checks of the module doc, without latching it.
+    pub fn problem(&self, now: Instant, sensors: &Sensors) -> Option<(FaultCode, Source)> {
+        self.first_problem(now, sensors)
     }
 
     fn first_problem(&self, now: Instant, s: &Sensors) -> Option<(FaultCode, Source)> {

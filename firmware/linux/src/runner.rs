@@ -50,7 +50,7 @@ use footfall_firmware::learner::{
 use footfall_firmware::params::{self, Contents, Loaded, ParamsError, Target};
 use footfall_firmware::profile::{Profile, TRIAL_TIME_LIMIT_S};
 use footfall_firmware::rfwr::ConfigError;
-use footfall_firmware::safety::FaultCode;
+use footfall_firmware::safety::{FaultCode, Recovery};
 
 use super::jitter::{JitterHistogram, JitterReport};
 use super::realtime::{monotonic_us, sleep_until_us};
@@ -337,9 +337,8 @@ impl TrialOutcome {
     pub fn allows_next_trial(self) -> bool {
         match self {
             TrialOutcome::Success | TrialOutcome::Fell | TrialOutcome::TimeLimit => true,
-            TrialOutcome::Fault(code) => {
-                code == FaultCode::Fall.code() || code == FaultCode::JointLimit.code()
-            }
+            TrialOutcome::Fault(code) => FaultCode::from_code(code)
+                .is_some_and(|code| Recovery::of(code) == Recovery::AfterRest),
             TrialOutcome::Running | TrialOutcome::Stopped => false,
         }
     }
@@ -757,35 +756,31 @@ impl<C: Can> Runner<C> {
             self.controller.stop_trial();
             self.end_trial(TrialOutcome::TimeLimit, on_trial_end);
         }
-        let command = match read_sensors(&mut self.robot) {
+        let (command, events) = match read_sensors(&mut self.robot) {
             Ok(sensors) => {
                 let out = self.controller.tick(now, &sensors);
-                for event in &out.events {
-                    match *event {
-                        Event::Section { x, decision, .. } => self.on_section(x, decision),
-                        Event::TrialEnded { outcome, .. } => {
-                            self.end_trial(TrialOutcome::of(outcome), on_trial_end);
-                        }
-                        Event::Touchdown { .. } | Event::Fault(_) => {}
-                    }
-                }
-                out.command
+                (out.command, out.events)
             }
+            // No readings to tick with: an e-stop on the bus, or a drive's fault bit. The
+            // controller latches it and ends the trial, as at any fault.
             Err(_) => {
-                // No readings to tick with: an e-stop on the bus, or a drive's fault bit.
-                if self.robot.emergency_stop().is_some() {
-                    self.controller.emergency_stop(now);
+                let events = if self.robot.emergency_stop().is_some() {
+                    self.controller.emergency_stop(now)
                 } else {
-                    self.controller.robot_error(now);
-                }
-                if self.controller.mode() == Mode::Walking {
-                    self.controller.stop_trial();
-                    let code = self.controller.fault().map_or(0, |f| f.code.code());
-                    self.end_trial(TrialOutcome::Fault(code), on_trial_end);
-                }
-                Command::TorqueOff
+                    self.controller.robot_error(now)
+                };
+                (Command::TorqueOff, events)
             }
         };
+        for event in &events {
+            match *event {
+                Event::Section { x, decision, .. } => self.on_section(x, decision),
+                Event::TrialEnded { outcome, .. } => {
+                    self.end_trial(TrialOutcome::of(outcome), on_trial_end);
+                }
+                Event::Touchdown { .. } | Event::Fault(_) => {}
+            }
+        }
         let code = self
             .controller
             .fault()
@@ -880,15 +875,11 @@ impl<C: Can> Runner<C> {
             self.robot.release_blob();
             self.blob_pending = false;
         }
-        // The robot lying where the last trial left it tripped these; it has been put back.
-        if let Some(fault) = self.controller.fault() {
-            match fault.code {
-                FaultCode::Fall | FaultCode::JointLimit => self.controller.reset_fault(),
-                _ => {
-                    self.phase = Phase::Halted;
-                    return;
-                }
-            }
+        // The fault policy (`Recovery`): a fall or a joint limit clears after the rest, the
+        // robot having been put back; anything else holds torque off until a restart.
+        if self.controller.rearm().is_err() {
+            self.phase = Phase::Halted;
+            return;
         }
         if self
             .controller

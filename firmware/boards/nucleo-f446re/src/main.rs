@@ -14,6 +14,7 @@
 //!   control  read_sensors → Controller::tick (safety, oscillator, policy, trajectory, servo)
 //!   command  apply: one COMMAND frame (packed torques, or torque-off)
 //!   trials   after REST_MS torque-off (the operator re-seats the robot), the next trial starts
+//!            if the fault policy re-arms (`Controller::rearm`: after a fall or a joint limit)
 //!   IWDG     fed here and nowhere else: a tick that stops coming resets the board
 //! ```
 //!
@@ -162,13 +163,23 @@ impl App {
                 out.command
             }
             Err(_) => {
-                // A drive's fault or an emergency stop: latched by the controller too.
-                self.controller.robot_error(now);
+                // An emergency stop or a drive's fault: latched by the controller, which ends
+                // the trial as at any fault.
+                let events = if self.bus.emergency_stop().is_some() {
+                    self.controller.emergency_stop(now)
+                } else {
+                    self.controller.robot_error(now)
+                };
+                for event in &events {
+                    log_event(event);
+                }
                 Command::TorqueOff
             }
         };
         if apply(&mut self.bus, &command).is_err() {
-            self.controller.robot_error(now);
+            for event in &self.controller.robot_error(now) {
+                log_event(event);
+            }
         }
         self.next_trial(now, &command);
         self.watchdog.feed();
@@ -204,8 +215,9 @@ impl App {
         self.bus.release_blob();
     }
 
-    // Torque off for REST_MS between trials; a latched fault is cleared then, unless the bus
-    // latched an emergency stop (only a power cycle clears that).
+    // Torque off for REST_MS between trials; then the fault policy (`Recovery`) decides: a fall
+    // or a joint limit clears, anything else (stale or non-finite readings, a drive or bus
+    // error, an emergency stop) holds torque off until the board is reset.
     fn next_trial(&mut self, now: Instant, command: &Command) {
         if self.controller.mode() == Mode::Walking || !matches!(command, Command::TorqueOff) {
             self.off_since = None;
@@ -218,7 +230,9 @@ impl App {
         if !(rested && self.policy_ok && self.bus.emergency_stop().is_none()) {
             return;
         }
-        self.controller.reset_fault();
+        if self.controller.rearm().is_err() {
+            return;
+        }
         let start = TrialStart {
             phase_rad: 0.0,
             theta_act_rad: [0.0, 0.0],
