@@ -54,6 +54,9 @@ enum Command {
     Timing(footfall_sim::experiments::timing::TimingArgs),
     /// The learned cycle's fixed point, its Jacobian (eq. 21) and eigenvalues (Section IV-C).
     Stability(footfall_sim::experiments::stability::StabilityArgs),
+    /// The policies `learn` wrote, walked under worse sensing than they learned with: coarser
+    /// encoders, velocity noise, older readings.
+    Robustness(footfall_sim::experiments::robustness::RobustnessArgs),
     /// The simulated robot as the drives and boom board on a CAN bus (docs/protocol.md), until
     /// SIGINT or SIGTERM.
     #[cfg(all(feature = "socketcan", target_os = "linux"))]
@@ -136,6 +139,7 @@ fn main() -> ExitCode {
         Command::Learn(args) => footfall_sim::experiments::learn::run(args),
         Command::Timing(args) => footfall_sim::experiments::timing::run(args),
         Command::Stability(args) => footfall_sim::experiments::stability::run(args),
+        Command::Robustness(args) => footfall_sim::experiments::robustness::main(args),
         #[cfg(all(feature = "socketcan", target_os = "linux"))]
         Command::CanNode(args) => can_node(args),
     };

@@ -10,8 +10,9 @@
 //! The hardware boundary converts the physics' f64 to the controller's f32, and models:
 //! - motors: torque saturation at the model's limits (the clamped torques are visible in
 //!   [`SimRobot::last_applied_torques`]), and torque-off, which leaves the joints free;
-//! - encoders: optional seeded Gaussian noise on angle and velocity, and quantization of the
-//!   angle to the encoder's counts per revolution;
+//! - encoders: optional seeded Gaussian noise on angle and velocity, quantization of the angle
+//!   to the encoder's counts per revolution, the drive's velocity estimate from those counts
+//!   ([`VelocityEstimate`]), and readings held back a number of periods;
 //! - foot switches: closed while the ground pushes on the foot harder than a threshold;
 //! - the boom: hip x (world) and hip height above the ground below it.
 //!
@@ -27,6 +28,7 @@ use rand_core::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
 
 /// The sensors' imperfections.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -34,6 +36,9 @@ use serde::{Deserialize, Serialize};
 pub struct SensorConfig {
     /// Encoder resolution: the angle is rounded to the nearest count. `None`: exact angles.
     pub encoder_counts_per_rev: Option<u32>,
+    /// How the drive obtains each joint's velocity.
+    #[serde(default)]
+    pub velocity_estimate: VelocityEstimate,
     /// Standard deviation of the Gaussian noise on each joint angle, rad.
     pub angle_noise_std_rad: f64,
     /// Standard deviation of the Gaussian noise on each joint velocity, rad/s.
@@ -42,6 +47,56 @@ pub struct SensorConfig {
     pub contact_force_threshold_n: f64,
     /// Seed of the noise generator.
     pub seed: u64,
+    /// Whole control periods the readings lag the robot (a slow sensor pipeline), on top of
+    /// whatever the bus adds: 0 reads the state of now.
+    #[serde(default)]
+    pub delay_periods: u32,
+}
+
+/// How a drive turns its encoder into a velocity.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum VelocityEstimate {
+    /// The joint's true velocity (plus the configured noise): a perfect tachometer.
+    #[default]
+    True,
+    /// A tracking loop on the encoder's counts, run `samples_per_period` times per control
+    /// period: ODrive's encoder estimator, `pos += h·vel; e = θ_counts − pos; pos += h·kp·e;
+    /// vel += h·ki·e` with kp = 2·ω and ki = ω² (critically damped at `bandwidth_rad_s`) and
+    /// h = T / `samples_per_period`. Between the simulator's states at the period's ends the
+    /// encoder reads the cubic (Hermite) through their angles and velocities. The velocity
+    /// lags a changing speed by about 2/ω and smooths the counts' steps; any velocity noise is
+    /// added to the estimate, any angle noise only to the angle reported.
+    Pll {
+        /// ω, rad/s; ω·h must stay below 1 for the loop to be stable.
+        bandwidth_rad_s: f64,
+        /// Encoder samples per control period (8: 8 kHz at the 1 kHz control rate).
+        samples_per_period: u32,
+    },
+}
+
+/// The drive model of Footfall's own drives (docs/choices.md, "Sensing"): a 14-bit absolute
+/// encoder on the joint (16 384 counts per revolution, 0.38 mrad) and a velocity from
+/// [`VelocityEstimate::Pll`] as ODrive's defaults run it: 1000 rad/s, at 8 kHz.
+pub const FOOTFALL_DRIVE_COUNTS_PER_REV: u32 = 16_384;
+/// See [`FOOTFALL_DRIVE_COUNTS_PER_REV`].
+pub const FOOTFALL_DRIVE_PLL_BANDWIDTH_RAD_S: f64 = 1000.0;
+/// See [`FOOTFALL_DRIVE_COUNTS_PER_REV`].
+pub const FOOTFALL_DRIVE_SAMPLES_PER_PERIOD: u32 = 8;
+
+impl SensorConfig {
+    /// The readings of Footfall's drives: [`FOOTFALL_DRIVE_COUNTS_PER_REV`] and the velocity
+    /// from [`FOOTFALL_DRIVE_PLL_BANDWIDTH_RAD_S`]; no noise beyond the counts' own.
+    pub fn footfall_drive() -> Self {
+        SensorConfig {
+            encoder_counts_per_rev: Some(FOOTFALL_DRIVE_COUNTS_PER_REV),
+            velocity_estimate: VelocityEstimate::Pll {
+                bandwidth_rad_s: FOOTFALL_DRIVE_PLL_BANDWIDTH_RAD_S,
+                samples_per_period: FOOTFALL_DRIVE_SAMPLES_PER_PERIOD,
+            },
+            ..SensorConfig::default()
+        }
+    }
 }
 
 impl Default for SensorConfig {
@@ -49,6 +104,8 @@ impl Default for SensorConfig {
     fn default() -> Self {
         SensorConfig {
             encoder_counts_per_rev: None,
+            velocity_estimate: VelocityEstimate::True,
+            delay_periods: 0,
             angle_noise_std_rad: 0.0,
             velocity_noise_std_rad_s: 0.0,
             // ~6 % of the robot's 35 N weight: ignores grazing scuffs, closes within ~0.2 ms of a
@@ -74,6 +131,33 @@ impl SensorConfig {
                 "a positive integer, or absent",
             ));
         }
+        if let VelocityEstimate::Pll {
+            bandwidth_rad_s,
+            samples_per_period,
+        } = self.velocity_estimate
+        {
+            if !(bandwidth_rad_s.is_finite() && bandwidth_rad_s > 0.0) {
+                return Err(invalid(
+                    "sensors.velocity_estimate.pll.bandwidth_rad_s",
+                    bandwidth_rad_s,
+                    "a finite number > 0 (Footfall's drive: 1000)",
+                ));
+            }
+            if !(1..=64).contains(&samples_per_period) {
+                return Err(invalid(
+                    "sensors.velocity_estimate.pll.samples_per_period",
+                    f64::from(samples_per_period),
+                    "an integer in 1..=64 (Footfall's drive: 8)",
+                ));
+            }
+        }
+        if self.delay_periods > MAX_DELAY_PERIODS {
+            return Err(invalid(
+                "sensors.delay_periods",
+                f64::from(self.delay_periods),
+                "an integer in 0..=100",
+            ));
+        }
         for (field, value) in [
             ("sensors.angle_noise_std_rad", self.angle_noise_std_rad),
             (
@@ -91,7 +175,29 @@ impl SensorConfig {
         }
         Ok(())
     }
+
+    /// Checks what depends on the control period `period_s`, s: a tracking loop must be stable
+    /// at it.
+    fn validate_at(&self, period_s: f64) -> Result<(), WorldError> {
+        if let VelocityEstimate::Pll {
+            bandwidth_rad_s,
+            samples_per_period,
+        } = self.velocity_estimate
+            && bandwidth_rad_s * period_s / f64::from(samples_per_period) >= 1.0
+        {
+            return Err(WorldError::Config {
+                field: "sensors.velocity_estimate.pll.bandwidth_rad_s",
+                value: bandwidth_rad_s,
+                allowed: "below samples_per_period / control period (8000 rad/s at 8 samples \
+                          per 1 ms): faster is unstable",
+            });
+        }
+        Ok(())
+    }
 }
+
+/// The most periods [`SensorConfig::delay_periods`] may hold readings back.
+pub const MAX_DELAY_PERIODS: u32 = 100;
 
 /// Everything that defines a simulated robot run: the one constructor's argument.
 #[derive(Debug, Clone, PartialEq)]
@@ -143,12 +249,61 @@ struct Readings {
     stamp: Instant,
 }
 
+/// A drive's tracking loop per joint: position and velocity estimates, rad and rad/s.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Tracker {
+    angle_rad: f64,
+    velocity_rad_s: f64,
+}
+
+impl Tracker {
+    /// One step `h_s` of [`VelocityEstimate::Pll`] at `bandwidth_rad_s` with the encoder
+    /// reading `measured_rad`; returns the velocity estimate, rad/s.
+    fn update(&mut self, measured_rad: f64, h_s: f64, bandwidth_rad_s: f64) -> f64 {
+        let kp = 2.0 * bandwidth_rad_s;
+        let ki = bandwidth_rad_s * bandwidth_rad_s;
+        self.angle_rad += h_s * self.velocity_rad_s;
+        let error = measured_rad - self.angle_rad;
+        self.angle_rad += h_s * kp * error;
+        self.velocity_rad_s += h_s * ki * error;
+        self.velocity_rad_s
+    }
+}
+
+/// The cubic through (0, `a0`) and (`period`, `a1`) with slopes `v0` and `v1` there, at
+/// `s`·`period` (0 ≤ s ≤ 1): a joint's angle within a control period.
+fn hermite(a0: f64, v0: f64, a1: f64, v1: f64, period: f64, s: f64) -> f64 {
+    let (s2, s3) = (s * s, s * s * s);
+    (2.0 * s3 - 3.0 * s2 + 1.0) * a0
+        + (s3 - 2.0 * s2 + s) * period * v0
+        + (-2.0 * s3 + 3.0 * s2) * a1
+        + (s3 - s2) * period * v1
+}
+
+// The encoder's reading of `angle`: the nearest count, or `angle` without an encoder model.
+fn counts(angle_rad: f64, counts_per_rev: Option<u32>) -> f64 {
+    match counts_per_rev {
+        Some(counts) => {
+            let count_rad = core::f64::consts::TAU / f64::from(counts);
+            (angle_rad / count_rad).round() * count_rad
+        }
+        None => angle_rad,
+    }
+}
+
 /// The simulated robot.
 #[derive(Debug, Clone)]
 pub struct SimRobot {
     world: World,
     sensors: SensorConfig,
     rng: Xoshiro256PlusPlus,
+    /// [`VelocityEstimate::Pll`]'s state, per joint in [`Joint::ALL`] order.
+    trackers: [Tracker; 4],
+    /// The true state at the last sample: where the encoder's motion within the next period
+    /// starts.
+    last_true: State,
+    /// The samples of the last `delay_periods + 1` periods, oldest first.
+    history: VecDeque<Readings>,
     /// The command as given, `None` for torque-off.
     commanded: Option<[f64; 4]>,
     applied: [f64; 4],
@@ -160,11 +315,15 @@ impl SimRobot {
     /// A robot at time zero in state `config.initial`, motors torque-off.
     pub fn new(config: SimConfig) -> Result<Self, WorldError> {
         config.sensors.validate()?;
+        config.sensors.validate_at(config.world.control_period_s)?;
         let world = World::new(config.model, config.world, config.initial)?;
         let mut robot = SimRobot {
             world,
             sensors: config.sensors,
             rng: Xoshiro256PlusPlus::seed_from_u64(config.sensors.seed),
+            trackers: [Tracker::default(); 4],
+            last_true: State::default(),
+            history: VecDeque::new(),
             commanded: None,
             applied: [0.0; 4],
             limited: [false; 4],
@@ -175,8 +334,25 @@ impl SimRobot {
                 stamp: Instant::from_ticks(0),
             },
         };
-        robot.sample();
+        robot.restart_sensors();
         Ok(robot)
+    }
+
+    /// This robot read with `sensors` instead (the noise generator reseeded from
+    /// `sensors.seed`, the drives' estimators started on the current state), or why `sensors`
+    /// will not do.
+    pub fn with_sensors(mut self, sensors: SensorConfig) -> Result<Self, WorldError> {
+        sensors.validate()?;
+        sensors.validate_at(self.world.config().control_period_s)?;
+        self.sensors = sensors;
+        self.rng = Xoshiro256PlusPlus::seed_from_u64(sensors.seed);
+        self.restart_sensors();
+        Ok(self)
+    }
+
+    /// How the sensors read.
+    pub fn sensors(&self) -> &SensorConfig {
+        &self.sensors
     }
 
     /// Advances one control period with the last command held, then samples the sensors.
@@ -189,7 +365,7 @@ impl SimRobot {
             self.limited[j] = commanded[j].abs() > limit;
         }
         self.world.step_tick(&self.applied)?;
-        self.sample();
+        self.sample(true);
         Ok(())
     }
 
@@ -230,8 +406,33 @@ impl SimRobot {
     /// Replaces the true state (a push, a reset between trials) and re-samples the sensors.
     pub fn set_state(&mut self, state: State) -> Result<(), WorldError> {
         self.world.set_state(state)?;
-        self.sample();
+        self.restart_sensors();
         Ok(())
+    }
+
+    // The sensors after a jump of the state (power-up, a reset between trials): each drive's
+    // estimator starts on the joint's true angle and velocity, as if it had tracked the motion
+    // that led there, and the delay line holds the new state's sample as if it had stood.
+    fn restart_sensors(&mut self) {
+        let state = self.world.state();
+        let model = self.world.model();
+        for joint in Joint::ALL {
+            self.trackers[joint.index()] = match model.coordinate_index(joint) {
+                Some(i) => Tracker {
+                    angle_rad: state.q[i],
+                    velocity_rad_s: state.qd[i],
+                },
+                None => Tracker::default(),
+            };
+        }
+        self.last_true = state;
+        self.history.clear();
+        self.sample(false);
+        let now = self.readings;
+        self.history.clear();
+        for _ in 0..=self.sensors.delay_periods {
+            self.history.push_back(now);
+        }
     }
 
     /// Simulated time, s.
@@ -244,8 +445,11 @@ impl SimRobot {
         Instant::from_ticks(us as u64)
     }
 
-    /// Takes the sensor snapshot of the current state (noise drawn in a fixed order).
-    fn sample(&mut self) {
+    /// Takes the sensor snapshot of the current state (noise drawn in a fixed order), runs the
+    /// drives' estimators over the period just simulated (if `period_passed`: not after a jump
+    /// of the state), and exposes the snapshot of `delay_periods` ago.
+    fn sample(&mut self, period_passed: bool) {
+        let period_s = self.world.config().control_period_s;
         let state = self.world.state();
         let model = self.world.model();
         let mut joints = [JointState::default(); 4];
@@ -254,19 +458,35 @@ impl SimRobot {
                 continue;
             };
             let mut angle = state.q[i];
-            let mut velocity = state.qd[i];
             if self.sensors.angle_noise_std_rad > 0.0 {
                 let n: f64 = StandardNormal.sample(&mut self.rng);
                 angle += self.sensors.angle_noise_std_rad * n;
             }
+            let mut velocity_noise = 0.0;
             if self.sensors.velocity_noise_std_rad_s > 0.0 {
                 let n: f64 = StandardNormal.sample(&mut self.rng);
-                velocity += self.sensors.velocity_noise_std_rad_s * n;
+                velocity_noise = self.sensors.velocity_noise_std_rad_s * n;
             }
-            if let Some(counts) = self.sensors.encoder_counts_per_rev {
-                let count_rad = core::f64::consts::TAU / f64::from(counts);
-                angle = (angle / count_rad).round() * count_rad;
+            let mut velocity = state.qd[i] + velocity_noise;
+            let encoder = self.sensors.encoder_counts_per_rev;
+            if let VelocityEstimate::Pll {
+                bandwidth_rad_s,
+                samples_per_period,
+            } = self.sensors.velocity_estimate
+            {
+                let (a0, v0) = (self.last_true.q[i], self.last_true.qd[i]);
+                let (a1, v1) = (state.q[i], state.qd[i]);
+                let n = f64::from(samples_per_period);
+                let h = period_s / n;
+                let tracker = &mut self.trackers[joint.index()];
+                let mut estimate = tracker.velocity_rad_s;
+                for k in (1..=samples_per_period).filter(|_| period_passed) {
+                    let at = hermite(a0, v0, a1, v1, period_s, f64::from(k) / n);
+                    estimate = tracker.update(counts(at, encoder), h, bandwidth_rad_s);
+                }
+                velocity = estimate + velocity_noise;
             }
+            angle = counts(angle, encoder);
             joints[joint.index()] = JointState {
                 angle_rad: angle as f32,
                 velocity_rad_s: velocity as f32,
@@ -281,12 +501,18 @@ impl SimRobot {
             x_m: state.q[0] as f32,
             z_m: self.world.hip_height_above_ground_m() as f32,
         };
-        self.readings = Readings {
+        let now = Readings {
             joints,
             contacts,
             hip,
             stamp: self.stamp(),
         };
+        self.last_true = state;
+        self.history.push_back(now);
+        while self.history.len() > self.sensors.delay_periods as usize + 1 {
+            self.history.pop_front();
+        }
+        self.readings = self.history.front().copied().unwrap_or(now);
     }
 }
 
@@ -353,6 +579,112 @@ impl JointMotors for SimRobot {
 
 impl footfall_hal::robot::Robot for SimRobot {
     fn now(&self) -> Instant {
-        self.readings.stamp
+        // The simulated time, whatever the readings' delay.
+        self.stamp()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    // Footfall's drive: 1000 rad/s, 8 samples per 1 ms.
+    const T: f64 = 0.001 / FOOTFALL_DRIVE_SAMPLES_PER_PERIOD as f64;
+    const W: f64 = FOOTFALL_DRIVE_PLL_BANDWIDTH_RAD_S;
+
+    // A type-2 loop follows a ramp with no velocity error: after the transient the estimate
+    // is the ramp's slope.
+    #[test]
+    fn the_tracking_loop_reads_a_constant_speed_exactly_once_settled() {
+        let v = 3.7;
+        let mut t = Tracker::default();
+        let mut estimate = 0.0;
+        for k in 1..=400 {
+            estimate = t.update(v * T * f64::from(k), T, W);
+        }
+        // 400 samples is 50 time constants 1/ω.
+        assert!((estimate - v).abs() < 1e-9 * v, "{estimate} against {v}");
+    }
+
+    // The continuous critically damped loop answers a position step Δ with the velocity
+    // Δ·ω²·t·e^(−ωt): its peak Δ·ω/e at t = 1/ω, and its integral Δ. The discrete loop at
+    // ω·h = 0.125 comes within 10 % of the peak and integrates to Δ exactly.
+    #[test]
+    fn the_tracking_loop_answers_a_step_as_the_critically_damped_loop_does() {
+        let step = 0.01;
+        let mut t = Tracker::default();
+        let velocities: Vec<f64> = (0..2000).map(|_| t.update(step, T, W)).collect();
+        let peak = velocities.iter().cloned().fold(f64::MIN, f64::max);
+        let at = velocities.iter().position(|&v| v == peak).unwrap() as f64 * T;
+        let expected = step * W / std::f64::consts::E;
+        assert!(
+            (peak - expected).abs() < 0.1 * expected,
+            "peak {peak} against {expected}"
+        );
+        assert!(
+            (at - 1.0 / W).abs() <= 2.0 * T,
+            "peak at {at} s against {} s",
+            1.0 / W
+        );
+        let moved: f64 = velocities.iter().sum::<f64>() * T;
+        assert!(
+            (moved - step).abs() < 1e-9,
+            "integral {moved} against {step}"
+        );
+        assert!((t.angle_rad - step).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_tracking_loop_too_fast_for_the_period_and_an_absurd_delay_are_refused() {
+        let too_fast = SensorConfig {
+            velocity_estimate: VelocityEstimate::Pll {
+                bandwidth_rad_s: 8000.0,
+                samples_per_period: 8,
+            },
+            ..SensorConfig::default()
+        };
+        assert!(too_fast.validate().is_ok());
+        let err = too_fast.validate_at(0.001).unwrap_err().to_string();
+        assert!(err.contains("bandwidth_rad_s"), "{err}");
+        let nan = SensorConfig {
+            velocity_estimate: VelocityEstimate::Pll {
+                bandwidth_rad_s: f64::NAN,
+                samples_per_period: 8,
+            },
+            ..SensorConfig::default()
+        };
+        assert!(nan.validate().is_err());
+        let none = SensorConfig {
+            velocity_estimate: VelocityEstimate::Pll {
+                bandwidth_rad_s: 100.0,
+                samples_per_period: 0,
+            },
+            ..SensorConfig::default()
+        };
+        assert!(none.validate().is_err());
+        let slow = SensorConfig {
+            delay_periods: MAX_DELAY_PERIODS + 1,
+            ..SensorConfig::default()
+        };
+        assert!(slow.validate().is_err());
+    }
+}
+
+#[cfg(test)]
+mod hermite_tests {
+    use super::hermite;
+
+    // A cubic is its own Hermite interpolant: the angle within a period of uniformly
+    // accelerated (and jerked) motion is exact.
+    #[test]
+    fn the_motion_within_a_period_is_exact_for_a_cubic() {
+        let f = |t: f64| 0.3 - 2.0 * t + 40.0 * t * t + 900.0 * t * t * t;
+        let df = |t: f64| -2.0 + 80.0 * t + 2700.0 * t * t;
+        let period = 0.001;
+        for k in 0..=8 {
+            let s = f64::from(k) / 8.0;
+            let got = hermite(f(0.0), df(0.0), f(period), df(period), period, s);
+            assert!((got - f(s * period)).abs() < 1e-15, "s = {s}: {got}");
+        }
     }
 }

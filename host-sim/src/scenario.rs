@@ -39,6 +39,9 @@
 //! velocity_noise_std_rad_s = 0.0
 //! contact_force_threshold_n = 2.0
 //! seed = 0
+//! velocity_pll_bandwidth_rad_s = 1000.0  # the drive's velocity estimate; absent: true velocity
+//! velocity_pll_samples_per_period = 8     # its encoder samples per control period
+//! delay_periods = 0               # readings held back this many control periods
 //! ```
 //!
 //! The initial state (`q`, `qd`) gives every coordinate of the robot by name (`x`, `z`, `hip_l`,
@@ -74,7 +77,7 @@ use serde::de::{self, MapAccess, Visitor};
 use serde::{Deserialize, Deserializer};
 
 use crate::model::{BUILTIN_NAMES, RobotModel};
-use crate::robot::{SensorConfig, SimConfig, SimRobot};
+use crate::robot::{SensorConfig, SimConfig, SimRobot, VelocityEstimate};
 use crate::trace::TraceRow;
 use crate::world::{FootClearance, Mode, State, WorldConfig, WorldError};
 
@@ -376,6 +379,14 @@ pub struct SensorSpec {
     pub contact_force_threshold_n: Option<f64>,
     /// Seed of the noise generator.
     pub seed: Option<u64>,
+    /// The drive's velocity from a tracking loop on the encoder's angle with this bandwidth,
+    /// rad/s ([`crate::robot::VelocityEstimate::Pll`]; Footfall's drive: 200); absent: the
+    /// true velocity.
+    pub velocity_pll_bandwidth_rad_s: Option<f64>,
+    /// Encoder samples per control period of that loop; absent: 8 (8 kHz at 1 kHz).
+    pub velocity_pll_samples_per_period: Option<u32>,
+    /// Whole control periods the readings lag the robot; absent: 0.
+    pub delay_periods: Option<u32>,
 }
 
 impl SensorSpec {
@@ -392,6 +403,16 @@ impl SensorSpec {
                 .contact_force_threshold_n
                 .unwrap_or(d.contact_force_threshold_n),
             seed: self.seed.unwrap_or(d.seed),
+            velocity_estimate: match self.velocity_pll_bandwidth_rad_s {
+                Some(bandwidth_rad_s) => VelocityEstimate::Pll {
+                    bandwidth_rad_s,
+                    samples_per_period: self
+                        .velocity_pll_samples_per_period
+                        .unwrap_or(crate::robot::FOOTFALL_DRIVE_SAMPLES_PER_PERIOD),
+                },
+                None => d.velocity_estimate,
+            },
+            delay_periods: self.delay_periods.unwrap_or(d.delay_periods),
         }
     }
 }

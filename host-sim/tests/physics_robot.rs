@@ -206,3 +206,72 @@ fn the_boom_reads_the_hip_and_stamps_are_simulated_time() {
     let above = s.q[1] + s.q[0] * slope_rad.tan();
     assert!((f64::from(hip.value.z_m) - above).abs() < 1e-6);
 }
+
+// A robot whose readings lag 3 periods reads, each period, what an identical robot without the
+// lag read 3 periods before (the same motion: both get the same torques), stamp and all; and
+// its clock is still now.
+#[test]
+fn readings_held_back_n_periods_are_the_readings_of_n_periods_before() {
+    let lag = 3;
+    let model = RobotModel::five_link();
+    let mut prompt = hanging(model.clone(), SensorConfig::default());
+    let mut late = hanging(
+        model,
+        SensorConfig {
+            delay_periods: lag,
+            ..SensorConfig::default()
+        },
+    );
+    let torques = JointTorques([0.5, -0.3, 0.8, -0.2]);
+    prompt.set_torques(&torques).unwrap();
+    late.set_torques(&torques).unwrap();
+    let mut history = vec![read_sensors(&mut prompt).unwrap()];
+    for k in 1..=50usize {
+        prompt.step().unwrap();
+        late.step().unwrap();
+        history.push(read_sensors(&mut prompt).unwrap());
+        let read = read_sensors(&mut late).unwrap();
+        // Before the lag has passed, the delay line holds the start's sample.
+        let then = &history[k.saturating_sub(lag as usize)];
+        // Everything but `now`, the time of the read.
+        assert_eq!(read.joints, then.joints, "period {k}");
+        assert_eq!(read.hip, then.hip, "period {k}");
+        assert_eq!(read.contacts, then.contacts, "period {k}");
+        assert_eq!(late.now(), prompt.now());
+    }
+    // The motion is real: the knees have moved by more than a count of any encoder.
+    let moved = history[50].joints[Joint::KneeL.index()].value.angle_rad
+        - history[0].joints[Joint::KneeL.index()].value.angle_rad;
+    assert!(moved.abs() > 1e-3, "knee moved {moved} rad");
+}
+
+// Footfall's drive (16 384 counts, the velocity from a 1000 rad/s tracking loop at 8 kHz) on a
+// joint swinging freely: the estimate follows the true velocity to within what its lag of
+// about 2/ω = 2 ms and the counts allow, and never reads the true velocity exactly.
+#[test]
+fn the_drive_estimates_the_velocity_from_its_counts() {
+    let model = RobotModel::five_link();
+    let mut truth = hanging(model.clone(), SensorConfig::default());
+    let mut drive = hanging(model, SensorConfig::footfall_drive());
+    let torques = JointTorques([0.0, 0.02, 0.0, -0.02]);
+    truth.set_torques(&torques).unwrap();
+    drive.set_torques(&torques).unwrap();
+    let (mut worst, mut exact) = (0.0f32, 0);
+    let mut peak = 0.0f32;
+    for _ in 0..200 {
+        truth.step().unwrap();
+        drive.step().unwrap();
+        let v = truth.read_joint(Joint::KneeL).unwrap().value;
+        let d = drive.read_joint(Joint::KneeL).unwrap().value;
+        // The angle is the true one to within half a count.
+        let count = core::f32::consts::TAU / 16_384.0;
+        assert!((d.angle_rad - v.angle_rad).abs() <= 0.5 * count + 1e-6);
+        peak = peak.max(v.velocity_rad_s.abs());
+        worst = worst.max((d.velocity_rad_s - v.velocity_rad_s).abs());
+        exact += usize::from(d.velocity_rad_s == v.velocity_rad_s);
+    }
+    assert!(peak > 1.0, "the knee swings at up to {peak} rad/s");
+    // Acceleration a lags the estimate by about 2a/ω: bounded by a fraction of the swing.
+    assert!(worst < 0.1 * peak, "worst error {worst} rad/s of {peak}");
+    assert!(worst > 0.0 && exact < 10, "{exact} exact readings");
+}

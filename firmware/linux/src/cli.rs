@@ -250,18 +250,12 @@ pub fn stop_on_signals() -> io::Result<Arc<AtomicBool>> {
     Ok(stop)
 }
 
-/// Writes `bytes` to `path` atomically: a temporary file in the same folder, synced, renamed
-/// over `path`.
+/// Writes `bytes` to `path` whole or not at all ([`atomic_write_file`]: a temporary file in the
+/// same folder, synced, renamed over `path`, the folder synced).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = PathBuf::from(tmp);
-    {
-        let mut file = fs::File::create(&tmp)?;
-        file.write_all(bytes)?;
-        file.sync_all()?;
-    }
-    fs::rename(&tmp, path)
+    let mut file = atomic_write_file::AtomicWriteFile::open(path)?;
+    file.write_all(bytes)?;
+    file.commit()
 }
 
 /// Saves the learned state after each trial: encoded in the loop into a buffer taken from a

@@ -20,9 +20,8 @@ use footfall_hal::protocol::ids::Role;
 use footfall_hal::socketcan::{SocketBus, SocketError};
 
 use super::{CanNode, NodeConfig, Pacing, TrialReset, serve};
-use crate::experiments::walk::{InitialStep, ground_sim};
+use crate::experiments::walk::{InitialStep, drive_sim};
 use crate::model::load_robot;
-use crate::robot::SimRobot;
 
 /// `footfall-sim can-node`'s arguments.
 #[derive(Debug, Clone, Args)]
@@ -82,8 +81,8 @@ pub fn node_for<C: footfall_hal::embedded_can::nb::Can>(
     }
     let slope_rad = args.slope.to_radians();
     let initial = InitialStep::default().state(&model, slope_rad);
-    let sim = SimRobot::new(ground_sim(model, slope_rad, initial))
-        .context("building the simulated robot")?;
+    // Footfall's drives: their encoders and velocity estimate (docs/choices.md, "Sensing").
+    let sim = drive_sim(model, slope_rad, initial).context("building the simulated robot")?;
     let config = NodeConfig {
         pacing: if args.realtime {
             Pacing::Realtime

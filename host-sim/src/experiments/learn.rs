@@ -46,7 +46,7 @@ use super::plots;
 use super::stability::{self, StabilityEstimate};
 use super::walk::{self, InitialStep, Sensing, Testbed, TrialError, ground_sim};
 use crate::model::RobotModel;
-use crate::robot::SimRobot;
+use crate::robot::{SensorConfig, SimRobot};
 
 /// Consecutive successful trials that make walking "acquired" (issue 4: 10).
 pub const ACQUISITION_RUN: u32 = 10;
@@ -62,6 +62,9 @@ pub const POLICY_WALK_S: f64 = 6.0;
 pub const CHECKPOINT_FORMAT: u32 = 2;
 /// The version of `summary.json`.
 pub const SUMMARY_FORMAT: u32 = 2;
+/// The noise seed of a policy's checks and walks under [`Sensing::Noisy`] (a learning run's
+/// trials draw theirs from the run's seed).
+pub const CHECK_NOISE_SEED: u64 = 0;
 
 /// Why learning could not run or be saved.
 #[derive(Debug, thiserror::Error)]
@@ -281,9 +284,14 @@ impl LearnConfig {
             self.initial_step,
             self.max_trial_duration_s.to_bits()
         );
-        // Ideal sensing adds nothing, so checkpoints from before the option still resume.
+        // Ideal sensing adds nothing, so checkpoints from before the option still resume; the
+        // others add their drive model, so a change of it starts afresh.
         if self.sensing != Sensing::Ideal {
-            text.push_str(&format!("|{:?}", self.sensing));
+            text.push_str(&format!(
+                "|{:?}|{:?}",
+                self.sensing,
+                self.sensing.sensors(0)
+            ));
         }
         format!("{:016x}", IDENTITY_CRC.checksum(text.as_bytes()))
     }
@@ -490,7 +498,17 @@ pub struct PolicyCheck {
 impl PolicyCheck {
     /// Walks `policy` as [`PolicyCheck`] says.
     pub fn of(config: &LearnConfig, policy: &Policy) -> Result<Self, LearnError> {
-        let record = walk_policy_trial(config, policy, config.max_trial_duration_s)?;
+        Self::read_with(config, policy, config.sensing.sensors(CHECK_NOISE_SEED))
+    }
+
+    /// Walks `policy` as [`PolicyCheck`] says, the robot read with `sensors` (over the bus if
+    /// `config.sensing` is): a policy under other sensing than it learned with.
+    pub fn read_with(
+        config: &LearnConfig,
+        policy: &Policy,
+        sensors: SensorConfig,
+    ) -> Result<Self, LearnError> {
+        let record = walk_policy_read(config, policy, config.max_trial_duration_s, sensors)?;
         Ok(PolicyCheck {
             steps: record.steps,
             walks: record.outcome == Some(Outcome::Success),
@@ -572,7 +590,7 @@ impl SeedRun {
         };
         let sim = SimRobot::new(ground_sim(config.model.clone(), config.slope_rad, initial))
             .map_err(|e| fail(TrialError::World(e)))?;
-        let robot = Testbed::new(sim, config.sensing).map_err(fail)?;
+        let robot = Testbed::new(sim, config.sensing, seed).map_err(fail)?;
         Ok(SeedRun {
             config: config.clone(),
             seed,
@@ -729,10 +747,7 @@ impl SeedRun {
     pub fn resume(config: &LearnConfig, seed: u64, dir: &Path) -> Result<Option<Self>, LearnError> {
         let records_path = records_path(dir, seed);
         let blob_path = policy_path(dir, seed);
-        // A write the kill interrupted: never renamed into place, so never part of the checkpoint.
-        for path in [&records_path, &blob_path] {
-            let _ = std::fs::remove_file(tmp_path(path));
-        }
+        // A write a kill interrupted was never renamed into place, so is never read here.
         let records = match std::fs::read(&records_path) {
             Ok(bytes) => bytes,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
@@ -1080,23 +1095,20 @@ pub fn records_path(dir: &Path, seed: u64) -> PathBuf {
     dir.join(format!("trials-{seed}.json"))
 }
 
-/// Writes `bytes` to `<path>.tmp`, then renames it to `path`: a reader (or a killed writer)
-/// never sees a half-written `path`.
+/// Writes `bytes` to `path` whole or not at all ([`atomic_write_file`]: a temporary file in the
+/// same folder, synced, renamed over `path`, the folder synced): a reader, a killed writer or a
+/// power cut never leaves a half-written `path`.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), LearnError> {
-    let tmp = tmp_path(path);
-    let io = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| LearnError::Io { path, source }
+    use std::io::Write as _;
+    let write = || -> std::io::Result<()> {
+        let mut file = atomic_write_file::AtomicWriteFile::open(path)?;
+        file.write_all(bytes)?;
+        file.commit()
     };
-    std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
-    std::fs::rename(&tmp, path).map_err(io(path))
-}
-
-// `<path>.tmp`.
-fn tmp_path(path: &Path) -> PathBuf {
-    let mut name = path.file_name().unwrap_or_default().to_os_string();
-    name.push(".tmp");
-    path.with_file_name(name)
+    write().map_err(|source| LearnError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Runs `trials` trials of `seed` from fresh models, calling `on_trial` after each.
@@ -1133,7 +1145,7 @@ pub fn walk_policy(
     let initial = config.initial_step.state(&config.model, config.slope_rad);
     let sim = SimRobot::new(ground_sim(config.model.clone(), config.slope_rad, initial))
         .map_err(|e| fail(TrialError::World(e)))?;
-    let mut robot = Testbed::new(sim, config.sensing).map_err(fail)?;
+    let mut robot = Testbed::new(sim, config.sensing, CHECK_NOISE_SEED).map_err(fail)?;
     let mut controller_config = config.sensing.controller_config(config.controller);
     controller_config.gait.steps_per_trial = None;
     let policy = PolicyOnly::new(policy, config.learner.action_range_rad());
@@ -1188,11 +1200,27 @@ fn walk_policy_trial(
     policy: &footfall_firmware::learner::Policy,
     max_duration_s: f64,
 ) -> Result<walk::TrialRecord, LearnError> {
+    walk_policy_read(
+        config,
+        policy,
+        max_duration_s,
+        config.sensing.sensors(CHECK_NOISE_SEED),
+    )
+}
+
+// `walk_policy_trial` with the robot read with `sensors`.
+fn walk_policy_read(
+    config: &LearnConfig,
+    policy: &footfall_firmware::learner::Policy,
+    max_duration_s: f64,
+    sensors: SensorConfig,
+) -> Result<walk::TrialRecord, LearnError> {
     let fail = |source| LearnError::Trial { trial: 0, source };
     let initial = config.initial_step.state(&config.model, config.slope_rad);
     let sim = SimRobot::new(ground_sim(config.model.clone(), config.slope_rad, initial))
         .map_err(|e| fail(TrialError::World(e)))?;
-    let mut robot = Testbed::new(sim, config.sensing).map_err(fail)?;
+    let mut robot =
+        Testbed::with_sensors(sim, config.sensing.over_the_bus(), sensors).map_err(fail)?;
     let placement = PolicyOnly::new(policy, config.learner.action_range_rad());
     let mut controller = Controller::new(
         config.sensing.controller_config(config.controller),
@@ -1264,9 +1292,13 @@ pub struct Settings {
     /// P₀ = p_init·I of the value function's and the policy's fields.
     #[serde(default)]
     pub value_policy_p_init: f32,
-    /// How the controller read the robot (`ideal` or `bus`).
+    /// How the controller read the robot (`ideal`, `bus` or `noisy`).
     #[serde(default)]
     pub sensing: Sensing,
+    /// The simulated sensors of `sensing`: the drives' encoder resolution and velocity
+    /// estimate, noise and extra delay (a run's trials seed the noise with the run's seed).
+    #[serde(default)]
+    pub sensors: Option<SensorConfig>,
     /// Steps that make a successful trial.
     pub steps_per_trial: Option<u32>,
     /// Trials per seed.
@@ -1392,6 +1424,7 @@ pub fn summarize(
             start_speed_m_s: config.initial_step.forward_velocity_m_s,
             value_policy_p_init: config.learner.state_grid.p_init,
             sensing: config.sensing,
+            sensors: Some(config.sensing.sensors(0)),
             steps_per_trial: config.controller.gait.steps_per_trial,
             trials,
             acquisition_run: ACQUISITION_RUN,

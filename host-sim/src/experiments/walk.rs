@@ -83,6 +83,17 @@ pub fn ground_sim(model: RobotModel, slope_rad: f64, initial: State) -> SimConfi
     }
 }
 
+/// The robot of [`ground_sim`] as Footfall's drives read it ([`Sensing::Bus`]'s sensors): what
+/// `footfall-sim can-node` plays, so that the runner over the bus reads what `learn` learned
+/// with.
+pub fn drive_sim(
+    model: RobotModel,
+    slope_rad: f64,
+    initial: State,
+) -> Result<SimRobot, WorldError> {
+    SimRobot::new(ground_sim(model, slope_rad, initial))?.with_sensors(Sensing::Bus.sensors(0))
+}
+
 /// Why a trial could not run.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TrialError {
@@ -195,23 +206,61 @@ impl Plant for BusPlant {
 pub enum Sensing {
     /// The simulator's exact state, with no delay (docs/choices.md, "Sensing").
     Ideal,
-    /// Through the bus, as on the robot ([`BusPlant`]): the codec's resolution (angles 0.1 mrad,
-    /// velocities 0.01 rad/s, hip x 10 µm, z 0.1 mm), the drives' readings one period old, the
-    /// boom's at 500 Hz; the controller predicts the joints to now. The default: what learns is
-    /// what the robot will read.
+    /// Through the bus, as on the robot ([`BusPlant`]) from Footfall's drives
+    /// ([`SensorConfig::footfall_drive`]: 16 384 counts per revolution, the velocity from a
+    /// 200 rad/s tracking loop on them); the codec's resolution (angles 0.1 mrad, velocities
+    /// 0.01 rad/s, hip x 10 µm, z 0.1 mm), the drives' readings one period old, the boom's at
+    /// 500 Hz; the controller predicts the joints to now. The default: what learns is what the
+    /// robot will read.
     #[default]
     Bus,
+    /// `bus` from worse drives ([`Sensing::noisy_sensors`]): 4 096 counts per revolution,
+    /// 0.1 rad/s of velocity noise, and the readings one period older than the controller
+    /// predicts for.
+    Noisy,
 }
+
+/// [`Sensing::Noisy`]'s encoder, counts per revolution (12 bits: 1.5 mrad).
+pub const NOISY_COUNTS_PER_REV: u32 = 4_096;
+/// [`Sensing::Noisy`]'s velocity noise, rad/s (standard deviation, Gaussian, per reading).
+pub const NOISY_VELOCITY_NOISE_RAD_S: f64 = 0.1;
+/// [`Sensing::Noisy`]'s extra delay, control periods.
+pub const NOISY_DELAY_PERIODS: u32 = 1;
 
 impl Sensing {
     /// `base` for a controller reading the robot this way: over the bus its readings are one
     /// period old when they arrive, and it predicts them forward by that
-    /// ([`ControllerConfig::reading_delay_s`]).
+    /// ([`ControllerConfig::reading_delay_s`]); it knows nothing of a delay beyond the bus's.
     pub fn controller_config(self, base: ControllerConfig) -> ControllerConfig {
         match self {
             Sensing::Ideal => base,
-            Sensing::Bus => base.reading_over_the_bus(),
+            Sensing::Bus | Sensing::Noisy => base.reading_over_the_bus(),
         }
+    }
+
+    /// The simulated sensors this way of reading has, their noise seeded with `seed`.
+    pub fn sensors(self, seed: u64) -> SensorConfig {
+        match self {
+            Sensing::Ideal => SensorConfig::default(),
+            Sensing::Bus => SensorConfig::footfall_drive(),
+            Sensing::Noisy => Self::noisy_sensors(seed),
+        }
+    }
+
+    /// [`Sensing::Noisy`]'s sensors.
+    pub fn noisy_sensors(seed: u64) -> SensorConfig {
+        SensorConfig {
+            encoder_counts_per_rev: Some(NOISY_COUNTS_PER_REV),
+            velocity_noise_std_rad_s: NOISY_VELOCITY_NOISE_RAD_S,
+            delay_periods: NOISY_DELAY_PERIODS,
+            seed,
+            ..SensorConfig::footfall_drive()
+        }
+    }
+
+    /// Whether the readings come through the bus.
+    pub fn over_the_bus(self) -> bool {
+        self != Sensing::Ideal
     }
 }
 
@@ -224,11 +273,23 @@ pub enum Testbed {
 }
 
 impl Testbed {
-    /// `sim` read with `sensing`, in `state`.
-    pub fn new(sim: SimRobot, sensing: Sensing) -> Result<Testbed, TrialError> {
-        let mut bed = match sensing {
-            Sensing::Ideal => Testbed::Ideal(Box::new(sim)),
-            Sensing::Bus => Testbed::Bus(Box::new(BusPlant::new(sim))),
+    /// `sim` read with `sensing` (its sensors replaced by [`Sensing::sensors`]`(noise_seed)`),
+    /// in its current state.
+    pub fn new(sim: SimRobot, sensing: Sensing, noise_seed: u64) -> Result<Testbed, TrialError> {
+        Self::with_sensors(sim, sensing.over_the_bus(), sensing.sensors(noise_seed))
+    }
+
+    /// `sim` read with `sensors`, through the bus if `over_the_bus`.
+    pub fn with_sensors(
+        sim: SimRobot,
+        over_the_bus: bool,
+        sensors: SensorConfig,
+    ) -> Result<Testbed, TrialError> {
+        let sim = sim.with_sensors(sensors)?;
+        let mut bed = if over_the_bus {
+            Testbed::Bus(Box::new(BusPlant::new(sim)))
+        } else {
+            Testbed::Ideal(Box::new(sim))
         };
         let state = bed.sim().world().state();
         bed.reset(state)?;

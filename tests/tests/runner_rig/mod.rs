@@ -27,9 +27,8 @@ use footfall_firmware::profile::Profile;
 use footfall_hal::embedded_can::nb::Can;
 use footfall_hal::protocol::{CommandRepr, Message, RawFrame};
 use footfall_sim::can_node::{CanNode, NodeConfig, NodeError, TrialReset};
-use footfall_sim::experiments::walk::{InitialStep, ground_sim, walk_once};
+use footfall_sim::experiments::walk::{InitialStep, drive_sim, walk_once};
 use footfall_sim::model::RobotModel;
-use footfall_sim::robot::SimRobot;
 
 /// The servo gain scale under which a constant θ_act walks (docs/choices.md, "Learning on this plant").
 pub const GAIN_SCALE: f32 = 6.0;
@@ -99,7 +98,7 @@ pub fn placement(config: &RunnerConfig, theta_act_rad: f32) -> Placement {
 pub fn node<C: Can>(can: C) -> CanNode<C> {
     let model = RobotModel::five_link();
     let initial = InitialStep::default().state(&model, 0.0);
-    let sim = SimRobot::new(ground_sim(model, 0.0, initial)).unwrap();
+    let sim = drive_sim(model, 0.0, initial).unwrap();
     CanNode::new(can, sim, NodeConfig::default())
         .with_trial_reset(TrialReset {
             initial,
