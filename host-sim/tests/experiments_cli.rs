@@ -398,3 +398,56 @@ fn learn_scales_the_servo_gains_on_request_and_refuses_a_scale_that_is_not_posit
         assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
     }
 }
+
+// `robustness` walks the policies `learn` wrote; its first row (the sensing they learned with)
+// is `learn`'s own policy check, walk for walk, noise and all; a directory without a summary
+// is refused with the command that makes one.
+#[test]
+fn robustness_repeats_learns_policy_check_in_its_first_row() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = learn(
+        dir.path(),
+        &["--trials", "3", "--no-plots", "--sensing", "noisy"],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let ran = sim()
+        .args(["robustness", "--from"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        ran.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ran.stderr)
+    );
+    let table = String::from_utf8_lossy(&ran.stdout);
+    assert!(table.contains("as learned"), "{table}");
+    let r: footfall_sim::experiments::robustness::Robustness =
+        serde_json::from_slice(&std::fs::read(dir.path().join("robustness.json")).unwrap())
+            .unwrap();
+    let s = summary(dir.path());
+    assert_eq!(r.variants.len(), 8);
+    let first = &r.variants[0];
+    assert_eq!(first.walks.len(), s.seeds.len());
+    for ((seed, check), learned) in first.walks.iter().zip(&s.seeds) {
+        assert_eq!(*seed, learned.seed);
+        assert_eq!(*check, learned.board_policy.check, "seed {seed}");
+    }
+    // The others read worse: a coarser encoder is coarser.
+    let coarse = &r.variants[2].variant.sensors;
+    assert_eq!(coarse.encoder_counts_per_rev, Some(1_024));
+
+    let empty = tempfile::tempdir().unwrap();
+    let refused = sim()
+        .args(["robustness", "--from"])
+        .arg(empty.path())
+        .output()
+        .unwrap();
+    assert!(!refused.status.success());
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(err.contains("footfall-sim learn --out"), "{err}");
+}

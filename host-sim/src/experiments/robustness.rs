@@ -35,7 +35,8 @@ pub struct RobustnessArgs {
 pub struct Variant {
     /// What changes.
     pub name: String,
-    /// The simulated sensors (the noise seed is each policy's seed).
+    /// The simulated sensors, their noise seeded with [`CHECK_NOISE_SEED`] as `learn`'s
+    /// policy check seeds it: the first row is that check, walk for walk.
     pub sensors: SensorConfig,
 }
 
@@ -58,15 +59,15 @@ pub fn variants(sensing: Sensing) -> Vec<Variant> {
         with("10-bit encoder (1 024 counts/rev)", &|s| {
             s.encoder_counts_per_rev = Some(1_024)
         }),
-        with("velocity noise 0.05 rad/s", &|s| {
+        with("velocity noise +0.05 rad/s", &|s| {
             s.velocity_noise_std_rad_s += 0.05
         }),
-        with("velocity noise 0.2 rad/s", &|s| {
+        with("velocity noise +0.2 rad/s", &|s| {
             s.velocity_noise_std_rad_s += 0.2
         }),
-        with("one extra period of delay", &|s| s.delay_periods += 1),
-        with("two extra periods of delay", &|s| s.delay_periods += 2),
-        with("all three (4 096, 0.1 rad/s, +1 period)", &|s| {
+        with("+1 period of delay", &|s| s.delay_periods += 1),
+        with("+2 periods of delay", &|s| s.delay_periods += 2),
+        with("12-bit, +0.1 rad/s and +1 period", &|s| {
             *s = SensorConfig {
                 encoder_counts_per_rev: Some(super::walk::NOISY_COUNTS_PER_REV),
                 velocity_noise_std_rad_s: s.velocity_noise_std_rad_s
@@ -130,11 +131,7 @@ pub fn run(args: &RobustnessArgs) -> anyhow::Result<Robustness> {
                     let i = next.fetch_add(1, Ordering::Relaxed);
                     let Some(&(v, p)) = jobs.get(i) else { break };
                     let (seed, policy) = &policies[p];
-                    let sensors = SensorConfig {
-                        seed: *seed,
-                        ..variants[v].sensors
-                    };
-                    let check = PolicyCheck::read_with(&config, policy, sensors)
+                    let check = PolicyCheck::read_with(&config, policy, variants[v].sensors)
                         .with_context(|| format!("policy of seed {seed}, {}", variants[v].name));
                     results.lock().expect("no worker panics holding the lock")[i] = Some(check);
                     bar.inc(1);
