@@ -66,7 +66,9 @@ macro_rules! scaled_signal {
             #[doc = concat!("The nearest value to `value` (", $unit, "); NaN, infinity and values \
                              outside the range are errors.")]
             pub fn $from_si(value: f32) -> Result<$name, Error> {
-                let counts = round_counts(value, Self::PER_UNIT, $signal)?;
+                // PER_UNIT is a whole number of counts per unit.
+                const PER_UNIT_INT: u32 = $per_unit as u32;
+                let counts = round_counts(value, PER_UNIT_INT, $signal)?;
                 if counts < Self::MIN_RAW as i64 || counts > Self::MAX_RAW as i64 {
                     return Err(Error::OutOfRange {
                         signal: $signal,
@@ -87,18 +89,67 @@ macro_rules! scaled_signal {
 /// `value · per_unit` rounded to the nearest integer (half away from zero), in i64 so that any
 /// finite f32 that could be in range is represented; far-out values saturate, and the caller's
 /// range check refuses them.
-fn round_counts(value: f32, per_unit: f32, signal: &'static str) -> Result<i64, Error> {
+///
+/// In integers only (the Cortex-M4F has no double-precision FPU): a finite f32 is m·2^e with
+/// m < 2^24, and `per_unit` < 2^32, so m·per_unit is exact in a u64 and the rounding a shift.
+/// The result is the exactly rounded product, which is also what the f64 formula
+/// `(value as f64 · per_unit as f64 ± 0.5) as i64` gives for every f32 ([`round_counts_f64`],
+/// the reference the tests hold this to: the f64 product of two f32 is exact, and adding 0.5
+/// to it is exact whenever the result can differ from 0).
+fn round_counts(value: f32, per_unit: u32, signal: &'static str) -> Result<i64, Error> {
     if !value.is_finite() {
         return Err(Error::NonFinite { signal });
     }
+    let bits = value.to_bits();
+    let negative = bits >> 31 != 0;
+    let biased = ((bits >> 23) & 0xff) as i32;
+    let fraction = bits & 0x7f_ffff;
+    // value = m · 2^e; subnormals have no implicit bit.
+    let (m, e) = if biased == 0 {
+        (fraction, -149)
+    } else {
+        (fraction | 0x80_0000, biased - 150)
+    };
+    let product = u64::from(m) * u64::from(per_unit);
+    let magnitude = if e >= 0 {
+        // Saturate where the shift would overflow the u64.
+        let e = e.unsigned_abs();
+        if e < product.leading_zeros() {
+            product << e
+        } else {
+            u64::MAX
+        }
+    } else {
+        let shift = e.unsigned_abs();
+        if shift >= 64 {
+            0
+        } else {
+            // Half away from zero on the magnitude: add half the dropped unit, then drop it.
+            (product + (1u64 << (shift - 1))) >> shift
+        }
+    };
+    // `as` in the f64 formula saturates at i64::MIN and i64::MAX.
+    Ok(if negative {
+        if magnitude > i64::MAX as u64 {
+            i64::MIN
+        } else {
+            -(magnitude as i64)
+        }
+    } else {
+        magnitude.min(i64::MAX as u64) as i64
+    })
+}
+
+/// The f64 formula [`round_counts`] replaces: the reference of its tests.
+#[cfg(test)]
+fn round_counts_f64(value: f32, per_unit: f32) -> i64 {
     let scaled = f64::from(value) * f64::from(per_unit);
     let rounded = if scaled >= 0.0 {
         scaled + 0.5
     } else {
         scaled - 0.5
     };
-    // `as` truncates toward zero and saturates: together with ±0.5, round half away from zero.
-    Ok(rounded as i64)
+    rounded as i64
 }
 
 scaled_signal! {
@@ -207,6 +258,79 @@ mod tests {
         assert!(HipX::from_m(1e9).is_err());
         assert!(Angle::from_raw(31_417).is_err());
         assert!(Angle::from_raw(-31_416).is_ok());
+    }
+
+    // The integer rounding against the f64 formula it replaced, for each signal's scale: every
+    // f32 whose bit pattern is a multiple of 61 (all exponents, both signs, 70 million values),
+    // and around every rounding edge of every count in the signal's range (the ten f32 on
+    // either side of (k ± ½)/per_unit), and the specials.
+    fn agrees_with_f64(per_unit: f32, counts: core::ops::RangeInclusive<i64>, stride: u32) {
+        let n = per_unit as u32;
+        assert_eq!(n as f32, per_unit);
+        let check = |v: f32| {
+            if v.is_finite() {
+                assert_eq!(
+                    round_counts(v, n, "test").unwrap(),
+                    round_counts_f64(v, per_unit),
+                    "{v:e} ({:#010x}) at {per_unit}",
+                    v.to_bits()
+                );
+            } else {
+                assert!(round_counts(v, n, "test").is_err());
+            }
+        };
+        let mut bits = 0u32;
+        while let Some(next) = bits.checked_add(stride) {
+            check(f32::from_bits(bits));
+            bits = next;
+        }
+        for k in counts.step_by(1) {
+            for edge in [k as f64 - 0.5, k as f64 + 0.5] {
+                let centre = (edge / f64::from(per_unit)) as f32;
+                let mut v = centre;
+                let mut w = centre;
+                for _ in 0..10 {
+                    check(v);
+                    check(w);
+                    v = v.next_up();
+                    w = w.next_down();
+                }
+            }
+        }
+        for v in [
+            0.0,
+            -0.0,
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+            f32::MAX,
+            f32::MIN,
+        ] {
+            check(v);
+        }
+        check(f32::from_bits(1));
+        check(f32::NAN);
+        check(f32::INFINITY);
+    }
+
+    #[test]
+    fn the_integer_rounding_gives_the_f64_formulas_counts_for_the_small_signals() {
+        agrees_with_f64(Torque::PER_UNIT, -32_768..=32_768, 61);
+        agrees_with_f64(Angle::PER_UNIT, -31_417..=31_417, 61);
+        agrees_with_f64(Velocity::PER_UNIT, -8_193..=8_192, 61);
+    }
+
+    #[test]
+    fn the_integer_rounding_gives_the_f64_formulas_counts_for_the_hip() {
+        agrees_with_f64(HipZ::PER_UNIT, -32_769..=32_768, 61);
+        // HipX's range is ±2^31 counts: its edges near zero, near the boom's few metres, and at
+        // the ends of the range.
+        agrees_with_f64(HipX::PER_UNIT, -70_000..=70_000, 61);
+        agrees_with_f64(HipX::PER_UNIT, 1_000_000..=1_070_000, 61);
+        agrees_with_f64(
+            HipX::PER_UNIT,
+            i64::from(i32::MAX) - 10_000..=i64::from(i32::MAX) + 10,
+            61,
+        );
     }
 
     proptest! {
