@@ -54,7 +54,7 @@ fuzz_target!(|input: &[u8]| {
                     if n > 0 {
                         data[usize::from(x) % n] ^= x;
                     }
-                    *frame = RawFrame::from_parts(frame.id(), &data[..n]).unwrap();
+                    *frame = RawFrame::from_parts(frame.id().as_raw(), &data[..n]).unwrap();
                 }
             }
         }
