@@ -1231,7 +1231,7 @@ mod tests {
             assert_eq!(events.len(), 2);
             assert_eq!(c.mode(), Mode::Ended(Outcome::Fault(code)));
             // Not the gait's doing: no fall reward.
-            assert_eq!(c.total_reward(), 0.0);
+            assert_eq!(c.total_reward().to_bits(), 0.0f32.to_bits());
             let s = script.sensors(10_000);
             let out = c.tick(Instant::from_ticks(10_000), &s);
             assert_eq!(out.command, Command::TorqueOff);

@@ -614,8 +614,16 @@ mod tests {
         let step = 0.01;
         let mut t = Tracker::default();
         let velocities: Vec<f64> = (0..2000).map(|_| t.update(step, T, W)).collect();
-        let peak = velocities.iter().cloned().fold(f64::MIN, f64::max);
-        let at = velocities.iter().position(|&v| v == peak).unwrap() as f64 * T;
+        let (at, peak) =
+            velocities
+                .iter()
+                .copied()
+                .enumerate()
+                .fold(
+                    (0, f64::MIN),
+                    |best, (i, v)| if v > best.1 { (i, v) } else { best },
+                );
+        let at = at as f64 * T;
         let expected = step * W / std::f64::consts::E;
         assert!(
             (peak - expected).abs() < 0.1 * expected,

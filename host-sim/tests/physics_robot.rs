@@ -268,7 +268,7 @@ fn the_drive_estimates_the_velocity_from_its_counts() {
         assert!((d.angle_rad - v.angle_rad).abs() <= 0.5 * count + 1e-6);
         peak = peak.max(v.velocity_rad_s.abs());
         worst = worst.max((d.velocity_rad_s - v.velocity_rad_s).abs());
-        exact += usize::from(d.velocity_rad_s == v.velocity_rad_s);
+        exact += usize::from(d.velocity_rad_s.to_bits() == v.velocity_rad_s.to_bits());
     }
     assert!(peak > 1.0, "the knee swings at up to {peak} rad/s");
     // Acceleration a lags the estimate by about 2a/ω: bounded by a fraction of the swing.

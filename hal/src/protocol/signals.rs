@@ -266,7 +266,11 @@ mod tests {
     // either side of (k ± ½)/per_unit), and the specials.
     fn agrees_with_f64(per_unit: f32, counts: core::ops::RangeInclusive<i64>, stride: u32) {
         let n = per_unit as u32;
-        assert_eq!(n as f32, per_unit);
+        assert_eq!(
+            (n as f32).to_bits(),
+            per_unit.to_bits(),
+            "a whole number of counts"
+        );
         let check = |v: f32| {
             if v.is_finite() {
                 assert_eq!(
