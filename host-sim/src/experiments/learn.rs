@@ -153,8 +153,8 @@ pub struct LearnConfig {
     pub learner: LearnerConfig,
     /// The manual initial step of every trial.
     pub initial_step: InitialStep,
-    /// How the controller reads the robot: ideally (the default) or through the bus, as on the
-    /// robot.
+    /// How the controller reads the robot: through the bus, as on the robot (the default), from
+    /// worse drives, or ideally.
     pub sensing: Sensing,
     /// A trial that neither falls nor reaches the step limit stops after this much simulated
     /// time, s, in whole control periods ([`TRIAL_TIME_LIMIT_S`], 60 s: three times the 20 s
@@ -1565,9 +1565,11 @@ pub struct LearnArgs {
     /// Write summary.json and the policies but no figures.
     #[arg(long)]
     pub no_plots: bool,
-    /// How the controller reads the robot: `bus`, as `footfall-controller` reads `can-node` (the
-    /// codec's resolution, the drives' readings one period old and predicted to now, the boom at
-    /// 500 Hz), or `ideal` (the simulator's exact state, no delay; docs/choices.md, "Sensing").
+    /// How the controller reads the robot: `bus`, as `footfall-controller` reads `can-node`
+    /// (Footfall's drives: 14-bit encoders and the velocity from their counts; the codec's
+    /// resolution, the drives' readings one period old and predicted to now, the boom at
+    /// 500 Hz), `noisy` (worse drives: 12-bit, 0.1 rad/s velocity noise, a period more delay),
+    /// or `ideal` (the simulator's exact state, no delay; docs/choices.md, "Sensing").
     #[arg(long, value_enum, default_value_t = Sensing::Bus)]
     pub sensing: Sensing,
     /// Start from the paper's printed servo gains and exploration schedule instead of this
