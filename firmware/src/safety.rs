@@ -201,18 +201,15 @@ impl SafetyGate {
         if let Some(fault) = self.latched {
             return Err(fault);
         }
-        match self.first_problem(now, sensors) {
+        match self.problem(now, sensors) {
             None => Ok(()),
             Some((code, source)) => Err(self.trip(code, source, now)),
         }
     }
 
-    /// What is wrong with a snapshot, by the checks of the module doc, without latching it.
-    pub fn problem(&self, now: Instant, sensors: &Sensors) -> Option<(FaultCode, Source)> {
-        self.first_problem(now, sensors)
-    }
-
-    fn first_problem(&self, now: Instant, s: &Sensors) -> Option<(FaultCode, Source)> {
+    /// What is wrong with a snapshot, by the checks of the module doc (the first that fails),
+    /// without latching it.
+    pub fn problem(&self, now: Instant, s: &Sensors) -> Option<(FaultCode, Source)> {
         let c = &self.config;
         let joints = s.topology.joints();
         let hip = s.hip.value;
