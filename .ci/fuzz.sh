@@ -2,8 +2,10 @@
 # The fuzz stage of CI: every cargo-fuzz target of hal/fuzz, firmware/fuzz and host-sim/fuzz for
 # FOOTFALL_FUZZ_SECONDS each (60), from the corpus kept in the repo (<crate>/corpus/<target>,
 # read only; what the run finds goes to target/fuzz-corpus/), on the nightly toolchain it
-# installs with cargo-fuzz; then the exhaustive blob test (every single-byte change of the
-# board's policy blob) in release. Prints each target's executions; a crash fails the stage and
+# installs with cargo-fuzz, all three crates building into one target directory (target/fuzz);
+# then the exhaustive blob test (every single-byte change of the board's policy blob) in the
+# test profile, on the test stage's build (a release build of the workspace would cost another
+# gigabyte of disk for 10 % less time). Prints each target's executions; a crash fails the stage and
 # leaves its input in <crate>/artifacts/<target>/.
 #   bash .ci/fuzz.sh
 set -euo pipefail
@@ -26,7 +28,7 @@ for crate in hal/fuzz firmware/fuzz host-sim/fuzz; do
 		log=$root/target/fuzz-corpus/$crate/$target.log
 		echo "fuzz: $crate $target, $secs s"
 		rc=0
-		(cd "$crate" && cargo +nightly fuzz run "$target" "$found" "corpus/$target" -- \
+		(cd "$crate" && cargo +nightly fuzz run --target-dir "$root/target/fuzz" "$target" "$found" "corpus/$target" -- \
 			-max_total_time="$secs" -print_final_stats=1) >"$log" 2>&1 || rc=$?
 		# libFuzzer's final line: "Done N runs in S second(s)"; its stats: stat::number_of_executed_units.
 		runs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -1)
@@ -41,7 +43,7 @@ for crate in hal/fuzz firmware/fuzz host-sim/fuzz; do
 done
 
 echo "fuzz: the exhaustive blob test (every single-byte change of the board's policy)"
-cargo test --release --locked -p footfall-tests --test blob_exhaustive -- --ignored --nocapture
+cargo test --locked -p footfall-tests --test blob_exhaustive -- --ignored --nocapture
 
 echo
 echo "fuzz: executions (no crash)"

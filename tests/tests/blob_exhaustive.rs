@@ -8,8 +8,8 @@
 //!
 //! Truncations (19,633 loads) run with the tests. The single-byte changes (255 per byte:
 //! 5,006,415 loads of ~20 KB, each checked by its CRC first) take minutes, so that test is
-//! ignored in `cargo test` and run in release by `.ci/run fuzz`:
-//! `cargo test --release -p footfall-tests --test blob_exhaustive -- --ignored`.
+//! ignored in `cargo test` and run by `.ci/run fuzz`:
+//! `cargo test -p footfall-tests --test blob_exhaustive -- --ignored` (3 minutes).
 #![cfg(target_os = "linux")]
 
 use footfall_controller::runner::Placement;
