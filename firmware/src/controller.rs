@@ -98,11 +98,13 @@ pub struct ControllerConfig {
     pub geometry: LegGeometry,
     /// The nominal control period, s (1 ms); the first tick of a trial advances by this.
     pub control_period_s: f32,
-    /// How old a reading is when it arrives, s: 0 for readings of the robot's state now (the
-    /// simulator read directly), one control period over the bus, whose nodes answer each
-    /// COMMAND with the state they sampled when it arrived (docs/protocol.md). The servo and
-    /// the section state use the joints predicted forward by this (plus the time since they
-    /// arrived); 0 uses them as they are.
+    /// How old a reading is when it arrives, s: from the drive's sample to the frame's arrival.
+    /// A reading's stamp is its arrival (docs/protocol.md), so its age at a tick is this plus
+    /// the time since the stamp; the servo and the section state use the joints predicted
+    /// forward by that age. 0 here: the simulator read directly gives the state of now, and
+    /// Footfall's drives sample when a `COMMAND` arrives and answer at once, so their
+    /// feedback, stamped when the controller takes it in, is a frame time old (~0.1 ms,
+    /// neglected) plus the wait until the next tick, which the stamp measures.
     pub reading_delay_s: f32,
     /// The phase oscillator.
     pub oscillator: OscillatorConfig,
@@ -150,18 +152,6 @@ impl ControllerConfig {
             servo: ServoConfig::three_link(),
             safety: SafetyConfig::default(),
             gait: GaitConfig::default(),
-        }
-    }
-
-    /// This configuration for a controller that reads the robot over the CAN bus (the Linux
-    /// runner, a board, `learn --sensing bus`): every drive answers a `COMMAND` with the state
-    /// it sampled when the command arrived, so at the next tick the reading is one control
-    /// period old ([`ControllerConfig::reading_delay_s`]). Not part of a blob's fingerprint: it
-    /// says how the robot is read, not what was learned, so a policy runs either way.
-    pub fn reading_over_the_bus(self) -> Self {
-        ControllerConfig {
-            reading_delay_s: self.control_period_s,
-            ..self
         }
     }
 }
@@ -365,8 +355,8 @@ impl<P: FootPlacement> Controller<P> {
         }
     }
 
-    /// The joints predicted to `now` from readings measured earlier
-    /// ([`ControllerConfig::reading_delay_s`]: over a bus, one period old at the next tick). A
+    /// The joints predicted to `now` from readings measured earlier (over a bus, one period
+    /// old at the next tick: the stamp's age, plus [`ControllerConfig::reading_delay_s`]). A
     /// reading measured `age` ago is carried forward with its velocity, and the velocity with
     /// the acceleration of the last two readings; a reading of now is used as it is.
     fn predicted(&mut self, now: Instant, sensors: &Sensors) -> Sensors {
@@ -571,10 +561,12 @@ impl<P: FootPlacement> Controller<P> {
         if self.mode != Mode::Walking {
             return self.torque_off(events);
         }
-        // Readings that arrive a period old are predicted to now; readings of now (the
-        // simulator read directly) are used as they are, at no cost.
+        // Readings older than now (over the bus: one period, at the next tick) are predicted
+        // to now; readings of now (the simulator read directly) are used as they are.
         let predicted;
-        let sensors = if self.config.reading_delay_s > 0.0 {
+        let sensors = if self.config.reading_delay_s > 0.0
+            || sensors.joints.iter().any(|joint| joint.stamp < now)
+        {
             predicted = self.predicted(now, sensors);
             &predicted
         } else {
@@ -867,16 +859,21 @@ mod tests {
 
     #[test]
     fn readings_one_period_old_are_predicted_to_now_exactly_under_constant_acceleration() {
-        // θ(t) = θ₀ + ω₀t + ½αt², read over the bus: the reading that arrives at tick k (stamped
-        // then) is the state of tick k − 1. The predictor carries it forward by one period with
-        // its velocity and the acceleration of the last two readings: exact for this motion
-        // (the closed form), from the second reading on, to f32 rounding.
-        let config = ControllerConfig::five_link().reading_over_the_bus();
-        assert_eq!(
-            config.reading_delay_s.to_bits(),
-            config.control_period_s.to_bits()
-        );
+        // θ(t) = θ₀ + ω₀t + ½αt², read over the bus: the reading used at tick k is the state
+        // of tick k − 1, stamped when it arrived, then. The predictor carries it forward by its
+        // age with its velocity and the acceleration of the last two readings: exact for this
+        // motion (the closed form), from the second reading on, to f32 rounding.
+        let config = ControllerConfig::five_link();
         let mut c = Controller::new(config, FixedPlacement { theta_act_rad: 0.1 });
+        // The same readings stamped a period late, with that period as their age at arrival
+        // (reading_delay_s), are predicted the same.
+        let mut late = Controller::new(
+            ControllerConfig {
+                reading_delay_s: config.control_period_s,
+                ..config
+            },
+            FixedPlacement { theta_act_rad: 0.1 },
+        );
         let (theta0, omega0, alpha) = (0.2f32, -1.5f32, 12.0f32);
         let state = |t_s: f32| JointState {
             angle_rad: theta0 + omega0 * t_s + 0.5 * alpha * t_s * t_s,
@@ -886,13 +883,22 @@ mod tests {
         let mut worst = (0.0f32, 0.0f32);
         for k in 1..200u64 {
             let now = Instant::from_ticks(k * PERIOD_US);
-            robot.set_time(now);
+            let arrived = Instant::from_ticks((k - 1) * PERIOD_US);
+            robot.set_time(arrived);
             let measured_s = (k - 1) as f32 * 1e-3;
             for j in Joint::ALL {
                 robot.set_joint(j, state(measured_s));
             }
             let sensors = read_sensors(&mut robot).unwrap();
             let predicted = c.predicted(now, &sensors);
+            let mut stamped_late = sensors;
+            for joint in &mut stamped_late.joints {
+                joint.stamp = now;
+            }
+            assert_eq!(
+                late.predicted(now, &stamped_late).joints[0].value,
+                predicted.joints[0].value
+            );
             let exact = state(k as f32 * 1e-3);
             let p = predicted.joints[0].value;
             if k == 1 {

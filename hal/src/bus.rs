@@ -6,14 +6,19 @@
 //!
 //! ```text
 //!  each tick (1 kHz):
-//!    bus.poll(now)            drain received frames (bounded), stamp each reading with `now`;
+//!    bus.poll(now)            drain received frames (bounded), stamp each reading with its
+//!                             arrival (the driver's, else `now`);
 //!                             send the controller's heartbeat and blob status when due
 //!    read_sensors(&mut bus)   the newest reading of every node, with its stamp
 //!    controller.tick(…)
 //!    apply(&mut bus, &cmd)    one COMMAND frame: all torques packed, or torque-off
 //! ```
 //!
-//! Time is passed in: the client has no clock. A node that stops answering is not an error
+//! Time is passed in: the client has no clock. A reading's time is its arrival: the driver
+//! tells it ([`StampedReceive`]: the kernel's receive stamp on SocketCAN, the RX interrupt's on a
+//! board), so a frame that waited in a queue through a stall is as old as it is, not fresh;
+//! a driver that cannot tell ([`Unstamped`]) stamps with the poll's `now`. A node that stops
+//! answering is not an error
 //! here: its last reading stays, with its old stamp, and the controller's safety gate turns the
 //! stale reading into torque-off. A drive that reports a fault makes reads of its joint fail
 //! ([`ErrorKind::DeviceFault`]); an `EMERGENCY_STOP` frame from any node latches: the client
@@ -71,6 +76,48 @@ impl Default for BusConfig {
     /// The 5-link robot, the paper's main one.
     fn default() -> Self {
         BusConfig::new(Topology::HipsAndKnees)
+    }
+}
+
+/// The receive side of a CAN driver that knows when each frame arrived.
+///
+/// embedded-can's `receive` carries no time, and a reading's time is its arrival
+/// (docs/protocol.md): a frame that waited in a queue is as old as its wait. Drivers that can
+/// tell implement this: SocketCAN (the kernel's receive stamp), a board's RX queue (the
+/// interrupt's stamp). [`Unstamped`] wraps a driver that cannot.
+pub trait StampedReceive: Can {
+    /// The next frame and when it arrived, on the clock of `now` (the caller's time of this
+    /// call); `None` when the driver cannot tell, and the frame counts as arrived `now`.
+    fn receive_stamped(
+        &mut self,
+        now: Instant,
+    ) -> nb::Result<(Self::Frame, Option<Instant>), Self::Error>;
+}
+
+/// A CAN driver that cannot tell when frames arrived (a peripheral polled in the tick, an
+/// in-memory test double): every frame it gives counts as arrived when it was polled.
+#[derive(Debug, Clone, Default)]
+pub struct Unstamped<C>(pub C);
+
+impl<C: Can> Can for Unstamped<C> {
+    type Frame = C::Frame;
+    type Error = C::Error;
+
+    fn transmit(&mut self, frame: &C::Frame) -> nb::Result<Option<C::Frame>, C::Error> {
+        self.0.transmit(frame)
+    }
+
+    fn receive(&mut self) -> nb::Result<C::Frame, C::Error> {
+        self.0.receive()
+    }
+}
+
+impl<C: Can> StampedReceive for Unstamped<C> {
+    fn receive_stamped(
+        &mut self,
+        _now: Instant,
+    ) -> nb::Result<(C::Frame, Option<Instant>), C::Error> {
+        self.0.receive().map(|frame| (frame, None))
     }
 }
 
@@ -145,7 +192,7 @@ impl<E: fmt::Debug> core::error::Error for BusError<E> {}
 ///
 /// `B` is the storage of the segmented-transfer reassembler (no storage by default: every
 /// transfer is refused as too large).
-pub struct BusRobot<C: Can, B = [u8; 0]> {
+pub struct BusRobot<C: StampedReceive, B = [u8; 0]> {
     can: C,
     config: BusConfig,
     now: Instant,
@@ -167,14 +214,14 @@ pub struct BusRobot<C: Can, B = [u8; 0]> {
     stats: BusStats,
 }
 
-impl<C: Can> BusRobot<C> {
+impl<C: StampedReceive> BusRobot<C> {
     /// A client on `can` that refuses blob transfers.
     pub fn new(can: C, config: BusConfig) -> Self {
         BusRobot::with_blob_storage(can, config, [])
     }
 }
 
-impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
+impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
     /// A client on `can` that accepts blobs up to `storage.len()` bytes.
     pub fn with_blob_storage(can: C, config: BusConfig, storage: B) -> Self {
         BusRobot {
@@ -201,18 +248,41 @@ impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
     }
 
     /// Drains received frames (at most [`BusConfig::max_frames_per_poll`]), stamping every
-    /// reading with `now`, and sends what is due: a frame the driver displaced earlier, the
+    /// reading with its frame's arrival as the driver tells it (`now` if it cannot, and never
+    /// later than `now`), and sends what is due: a frame the driver displaced earlier, the
     /// heartbeat, a blob status. Returns the number of frames drained, or the first driver
     /// error met (the frames around it are still processed).
     pub fn poll(&mut self, now: Instant) -> Result<usize, BusError<C::Error>> {
+        self.poll_stamping(now, None)
+    }
+
+    /// [`BusRobot::poll`] on a simulated clock (lockstep): every frame drained counts as arrived
+    /// at `arrival` (at most `now`), whatever the driver says. The caller knows when the nodes
+    /// sent what is there (in lockstep, at the COMMAND they answer), and the driver's stamps
+    /// are on the wall clock, not the simulated one.
+    pub fn poll_arrived(
+        &mut self,
+        now: Instant,
+        arrival: Instant,
+    ) -> Result<usize, BusError<C::Error>> {
+        self.poll_stamping(now, Some(arrival))
+    }
+
+    fn poll_stamping(
+        &mut self,
+        now: Instant,
+        arrival: Option<Instant>,
+    ) -> Result<usize, BusError<C::Error>> {
         self.now = now;
         let mut first_error = None;
         let mut drained = 0;
         while drained < self.config.max_frames_per_poll {
-            match self.can.receive() {
-                Ok(frame) => {
+            match self.can.receive_stamped(now) {
+                Ok((frame, stamp)) => {
                     drained += 1;
-                    self.handle(&frame);
+                    // A stamp from the future is a clock bug of the driver: it counts as now.
+                    let at = arrival.or(stamp).map_or(now, |at| at.min(now));
+                    self.handle(&frame, at);
                 }
                 Err(nb::Error::WouldBlock) => break,
                 Err(nb::Error::Other(e)) => {
@@ -231,7 +301,7 @@ impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
         }
     }
 
-    fn handle(&mut self, frame: &C::Frame) {
+    fn handle(&mut self, frame: &C::Frame, stamp: Instant) {
         self.stats.frames_received = self.stats.frames_received.saturating_add(1);
         let message = RawFrame::from_can(frame).and_then(|raw| Message::parse(&raw));
         let message = match (message, protocol::emergency_stop_of(frame)) {
@@ -247,7 +317,6 @@ impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
                 return;
             }
         };
-        let stamp = self.now;
         let topology = self.config.topology;
         match message {
             Message::DriveFeedback { joint, feedback } if topology.has(joint) => {
@@ -488,7 +557,7 @@ impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
     }
 }
 
-impl<C: Can, B> fmt::Debug for BusRobot<C, B> {
+impl<C: StampedReceive, B> fmt::Debug for BusRobot<C, B> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("BusRobot")
             .field("config", &self.config)
@@ -529,11 +598,11 @@ fn due(last: Option<Instant>, now: Instant, period_us: u32) -> bool {
     }
 }
 
-impl<C: Can, B> ErrorType for BusRobot<C, B> {
+impl<C: StampedReceive, B> ErrorType for BusRobot<C, B> {
     type Error = BusError<C::Error>;
 }
 
-impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> JointEncoders for BusRobot<C, B> {
+impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> JointEncoders for BusRobot<C, B> {
     fn topology(&self) -> Topology {
         self.config.topology
     }
@@ -550,21 +619,21 @@ impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> JointEncoders for BusRobot<C, B> {
     }
 }
 
-impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> FootContacts for BusRobot<C, B> {
+impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> FootContacts for BusRobot<C, B> {
     fn read_contact(&mut self, leg: Leg) -> Result<Sample<bool>, Self::Error> {
         self.check_stop()?;
         Ok(self.contacts[leg.index()])
     }
 }
 
-impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> Boom for BusRobot<C, B> {
+impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> Boom for BusRobot<C, B> {
     fn read_hip(&mut self) -> Result<Sample<HipPosition>, Self::Error> {
         self.check_stop()?;
         Ok(self.hip)
     }
 }
 
-impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> JointMotors for BusRobot<C, B> {
+impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> JointMotors for BusRobot<C, B> {
     /// Sends one `COMMAND` with every torque; joints the robot lacks get torque-off. A torque
     /// that cannot be encoded, or a latched e-stop, sends torque-off instead and fails.
     fn set_torques(&mut self, torques: &JointTorques) -> Result<(), Self::Error> {
@@ -591,7 +660,7 @@ impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> JointMotors for BusRobot<C, B> {
     }
 }
 
-impl<C: Can, B: AsRef<[u8]> + AsMut<[u8]>> Robot for BusRobot<C, B> {
+impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> Robot for BusRobot<C, B> {
     /// The `now` of the last [`BusRobot::poll`].
     fn now(&self) -> Instant {
         self.now
@@ -682,7 +751,7 @@ mod tests {
     /// transmit mailboxes (frames not yet on the wire); `wire()` puts them on the wire.
     #[derive(Debug, Default)]
     struct Loopback {
-        inbox: VecDeque<Result<MemoryFrame, TestError>>,
+        inbox: VecDeque<Result<(MemoryFrame, Option<Instant>), TestError>>,
         mailboxes: Vec<MemoryFrame>,
         capacity: usize,
         sent: Vec<MemoryFrame>,
@@ -697,7 +766,12 @@ mod tests {
         }
 
         fn push(&mut self, raw: RawFrame) {
-            self.inbox.push_back(Ok(raw.to_can().unwrap()));
+            self.inbox.push_back(Ok((raw.to_can().unwrap(), None)));
+        }
+
+        /// A frame the driver says arrived at `at`.
+        fn push_arrived(&mut self, raw: RawFrame, at: Instant) {
+            self.inbox.push_back(Ok((raw.to_can().unwrap(), Some(at))));
         }
 
         /// Moves the mailboxes onto the wire and returns what went out, decoded.
@@ -735,6 +809,15 @@ mod tests {
         }
 
         fn receive(&mut self) -> nb::Result<MemoryFrame, TestError> {
+            self.receive_stamped(Instant::from_ticks(0)).map(|(f, _)| f)
+        }
+    }
+
+    impl StampedReceive for Loopback {
+        fn receive_stamped(
+            &mut self,
+            _now: Instant,
+        ) -> nb::Result<(MemoryFrame, Option<Instant>), TestError> {
             match self.inbox.pop_front() {
                 Some(Ok(f)) => Ok(f),
                 Some(Err(e)) => Err(nb::Error::Other(e)),
@@ -822,6 +905,54 @@ mod tests {
     }
 
     #[test]
+    fn readings_are_stamped_with_their_arrival_and_a_wait_in_the_queue_ages_them() {
+        // Feedback of the hip that arrived at 3 ms, read after a 40 ms stall: it is 40 ms
+        // old, and the safety gate's 5 ms stale check sees it so; a frame the driver cannot
+        // stamp counts as arrived at the poll; a stamp from the future counts as now.
+        let feedback = |angle_rad| {
+            let state = JointState {
+                angle_rad,
+                velocity_rad_s: 0.0,
+            };
+            Message::DriveFeedback {
+                joint: Joint::HipR,
+                feedback: DriveFeedbackRepr::from_state(state, false, false).unwrap(),
+            }
+            .emit()
+        };
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
+        robot.can_mut().push_arrived(feedback(0.1), at_ms(3));
+        robot.can_mut().push(feedback(0.2));
+        robot.poll(at_ms(43)).unwrap();
+        // The newest frame wins; it had no stamp: the poll's time.
+        let s = robot.read_joint(Joint::HipR).unwrap();
+        assert_eq!(s.stamp, at_ms(43));
+        robot.can_mut().push_arrived(feedback(0.3), at_ms(3));
+        robot.poll(at_ms(44)).unwrap();
+        let s = robot.read_joint(Joint::HipR).unwrap();
+        assert_eq!(s.stamp, at_ms(3));
+        assert_eq!(
+            at_ms(44)
+                .checked_duration_since(s.stamp)
+                .unwrap()
+                .as_ticks(),
+            41_000
+        );
+        robot.can_mut().push_arrived(feedback(0.4), at_ms(99));
+        robot.poll(at_ms(45)).unwrap();
+        assert_eq!(robot.read_joint(Joint::HipR).unwrap().stamp, at_ms(45));
+        // On a simulated clock the caller says when everything drained arrived.
+        robot.can_mut().push_arrived(feedback(0.5), at_ms(3));
+        robot.poll_arrived(at_ms(47), at_ms(46)).unwrap();
+        assert_eq!(robot.read_joint(Joint::HipR).unwrap().stamp, at_ms(46));
+        // An unstamped driver, wrapped: the poll's time.
+        let mut robot = BusRobot::new(Unstamped(Loopback::new()), BusConfig::default());
+        robot.can_mut().0.push(feedback(0.1));
+        robot.poll(at_ms(8)).unwrap();
+        assert_eq!(robot.read_joint(Joint::HipR).unwrap().stamp, at_ms(8));
+    }
+
+    #[test]
     fn readings_arrive_with_the_poll_time_and_the_values_sent() {
         let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
         let mut nodes = Nodes::new(Topology::HipsAndKnees);
@@ -887,16 +1018,14 @@ mod tests {
         bus.push(RawFrame::from_parts(0x123, &[1, 2, 3]).unwrap());
         bus.push(RawFrame::from_parts(0x020, &[0, 0, 0]).unwrap());
         bus.push(RawFrame::from_parts(0x021, &[0xFF, 0x7F, 0, 0]).unwrap());
-        bus.inbox.push_back(Ok(MemoryFrame::new(
-            ExtendedId::new(0x020).unwrap(),
-            &[0, 0, 0, 0],
-        )
-        .unwrap()));
-        bus.inbox.push_back(Ok(MemoryFrame::new_remote(
-            StandardId::new(0x020).unwrap(),
-            4,
-        )
-        .unwrap()));
+        bus.inbox.push_back(Ok((
+            MemoryFrame::new(ExtendedId::new(0x020).unwrap(), &[0, 0, 0, 0]).unwrap(),
+            None,
+        )));
+        bus.inbox.push_back(Ok((
+            MemoryFrame::new_remote(StandardId::new(0x020).unwrap(), 4).unwrap(),
+            None,
+        )));
         bus.push(RawFrame::from_parts(0x702, &[9, 0, 0]).unwrap());
         robot.poll(at_ms(1)).unwrap();
         let stats = *robot.stats();
@@ -1027,7 +1156,7 @@ mod tests {
             let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
             let mut nodes = Nodes::new(Topology::HipsAndKnees);
             tick(&mut robot, &mut nodes, 0);
-            robot.can_mut().inbox.push_back(Ok(frame));
+            robot.can_mut().inbox.push_back(Ok((frame, None)));
             robot.poll(at_ms(1)).unwrap();
             let what = std::format!("{frame:?}");
             assert_eq!(
@@ -1050,10 +1179,10 @@ mod tests {
         // An extended identifier 0 is not the e-stop's: it is refused, and nothing stops.
         let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
         let extended = embedded_can::ExtendedId::new(0).unwrap();
-        robot
-            .can_mut()
-            .inbox
-            .push_back(Ok(MemoryFrame::new(extended, &[tool, stop_code]).unwrap()));
+        robot.can_mut().inbox.push_back(Ok((
+            MemoryFrame::new(extended, &[tool, stop_code]).unwrap(),
+            None,
+        )));
         robot.poll(at_ms(1)).unwrap();
         assert_eq!(robot.emergency_stop(), None);
         assert_eq!(robot.stats().malformed, 1);

@@ -10,7 +10,11 @@
 //! - the role's receive filters ([`Role::filters`]), with extended and remote frames refused
 //!   (the protocol sends none; a monitor takes everything);
 //! - error frames for every error class except lost arbitration, which is CAN working as
-//!   designed; each becomes a [`SocketError`] from `receive`, bus-off distinguished.
+//!   designed; each becomes a [`SocketError`] from `receive`, bus-off distinguished;
+//! - the kernel's receive time stamp on every frame (`SO_TIMESTAMPNS`) and its count of frames
+//!   lost to a full receive queue (`SO_RXQ_OVFL`): [`SocketBus`] is a
+//!   [`StampedReceive`](crate::bus::StampedReceive), so a reading's age is its age since it
+//!   came off the wire, not since it was read ([`SocketBus::kernel_drops`] counts the losses).
 //!
 //! ```no_run
 //! use footfall_hal::bus::{BusConfig, BusRobot};
@@ -42,7 +46,9 @@ use ::socketcan::{
     CanError, CanFilter, CanFrame, CanSocket, NonBlockingCan, Socket, SocketOptions,
 };
 
+use crate::bus::StampedReceive;
 use crate::protocol::ids::{self, Filter, Role};
+use crate::types::Instant;
 
 pub use ::socketcan as socketcan_crate;
 
@@ -143,10 +149,12 @@ pub const fn kernel_filter(filter: Filter) -> (u32, u32) {
     (filter.id as u32, filter.mask as u32 | CAN_EFF_FLAG | remote)
 }
 
-/// A raw CAN socket set up for one role of the protocol; an [`embedded_can::nb::Can`].
+/// A raw CAN socket set up for one role of the protocol; an [`embedded_can::nb::Can`] that
+/// stamps each frame with its arrival ([`StampedReceive`]).
 #[derive(Debug)]
 pub struct SocketBus {
     socket: CanSocket,
+    kernel_drops: u32,
 }
 
 impl SocketBus {
@@ -165,7 +173,33 @@ impl SocketBus {
         let kernel: Vec<CanFilter> = filters.iter().map(|&f| kernel_filter(f).into()).collect();
         socket.set_filters(&kernel)?;
         socket.set_error_filter(ERROR_MASK)?;
-        Ok(SocketBus { socket })
+        enable_receive_meta(&socket)?;
+        Ok(SocketBus {
+            socket,
+            kernel_drops: 0,
+        })
+    }
+
+    /// Frames the kernel dropped because this socket's receive queue was full, as of the last
+    /// frame received (`SO_RXQ_OVFL`): 0 on a socket that is read in time.
+    pub fn kernel_drops(&self) -> u32 {
+        self.kernel_drops
+    }
+
+    /// The next frame with its arrival on the wall clock (the kernel's stamp), or an error
+    /// frame as its error.
+    fn next(&mut self) -> nb::Result<(CanFrame, Option<SystemTime>), SocketError> {
+        let received = receive_with_meta(&self.socket).map_err(|e| match e.kind() {
+            io::ErrorKind::WouldBlock | io::ErrorKind::Interrupted => nb::Error::WouldBlock,
+            _ => nb::Error::Other(SocketError::Io(e)),
+        })?;
+        self.kernel_drops = self.kernel_drops.max(received.dropped_before);
+        match received.frame {
+            CanFrame::Error(frame) => Err(nb::Error::Other(SocketError::from_socketcan(
+                ::socketcan::Error::from(frame.into_error()),
+            ))),
+            frame => Ok((frame, received.arrival)),
+        }
     }
 
     /// The socket (for timestamps, loopback and other options).
@@ -190,8 +224,31 @@ impl embedded_can::nb::Can for SocketBus {
 
     /// The next frame; an error frame from the kernel is returned as an error.
     fn receive(&mut self) -> nb::Result<CanFrame, SocketError> {
-        NonBlockingCan::receive(&mut self.socket).map_err(|e| e.map(SocketError::from_socketcan))
+        self.next().map(|(frame, _)| frame)
     }
+}
+
+impl StampedReceive for SocketBus {
+    /// The next frame, stamped with the kernel's receive time moved onto the caller's clock:
+    /// `now` less the frame's age on the wall clock (clamped at 0 when the wall clock stepped
+    /// back between the two readings).
+    fn receive_stamped(
+        &mut self,
+        now: Instant,
+    ) -> nb::Result<(CanFrame, Option<Instant>), SocketError> {
+        let (frame, arrival) = self.next()?;
+        let stamp = arrival.map(|at| {
+            let age = SystemTime::now().duration_since(at).unwrap_or_default();
+            arrival_on(now, age)
+        });
+        Ok((frame, stamp))
+    }
+}
+
+/// The time `age` before `now` on the caller's clock (its start if `age` is longer).
+fn arrival_on(now: Instant, age: Duration) -> Instant {
+    let age_us = u64::try_from(age.as_micros()).unwrap_or(u64::MAX);
+    Instant::from_ticks(now.as_ticks().saturating_sub(age_us))
 }
 
 /// A frame as the kernel handed it over, with what the kernel knows of its arrival.
@@ -384,6 +441,22 @@ mod tests {
             panic!("an error frame")
         };
         assert_eq!(e.error_bits() & CAN_ERR_BUSOFF, CAN_ERR_BUSOFF);
+    }
+
+    #[test]
+    fn a_frame_s_age_on_the_wall_clock_moves_onto_the_caller_s_clock() {
+        let now = Instant::from_ticks(50_000);
+        assert_eq!(
+            arrival_on(now, Duration::from_micros(1_250)),
+            Instant::from_ticks(48_750)
+        );
+        assert_eq!(arrival_on(now, Duration::ZERO), now);
+        // Sub-microsecond ages round down to the tick; older than the clock: its start.
+        assert_eq!(arrival_on(now, Duration::from_nanos(999)), now);
+        assert_eq!(
+            arrival_on(now, Duration::from_secs(3600)),
+            Instant::from_ticks(0)
+        );
     }
 
     #[test]

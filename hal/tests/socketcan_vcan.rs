@@ -50,7 +50,7 @@ fn feedback_and_commands_cross_a_vcan_bus() {
     let mut node = SocketBus::open(&iface, Role::Node).expect("open node socket");
     let mut robot = BusRobot::new(controller, BusConfig::default());
 
-    // A drive answers: the controller sees it, stamped with its poll time.
+    // A drive answers: the controller sees it, stamped with its arrival (the kernel's stamp).
     let feedback = DriveFeedbackRepr::from_state(
         JointState {
             angle_rad: 0.25,
@@ -87,7 +87,7 @@ fn feedback_and_commands_cross_a_vcan_bus() {
         std::thread::sleep(Duration::from_millis(1));
     }
     let sample = robot.read_joint(Joint::HipR).unwrap();
-    assert_eq!(sample.stamp, Instant::from_ticks(t_us));
+    assert!(sample.stamp <= Instant::from_ticks(t_us));
     assert!((sample.value.angle_rad - 0.25).abs() < 1e-4);
     assert!((sample.value.velocity_rad_s + 1.5).abs() < 1e-2);
     // The kernel filtered 0x123 away; the short frame arrived and was counted.
@@ -103,6 +103,47 @@ fn feedback_and_commands_cross_a_vcan_bus() {
         panic!("no COMMAND on {iface}");
     };
     assert!(!command.is_torque_off());
+}
+
+/// A frame that waits in the socket through a stall is as old as its wait: the client stamps it
+/// with the kernel's receive time, not the poll's. The reference is the wall clock read around
+/// the transmit and the poll: the reading's age lies between the stall and the whole interval.
+#[test]
+fn a_reading_that_waited_through_a_stall_is_stamped_at_its_arrival() {
+    let iface = interface();
+    let controller = SocketBus::open(&iface, Role::Controller).expect("open controller socket");
+    let mut node = SocketBus::open(&iface, Role::Node).expect("open node socket");
+    let mut robot = BusRobot::new(controller, BusConfig::default());
+    let feedback = DriveFeedbackRepr::from_state(JointState::default(), false, false).unwrap();
+    let frame: CanFrame = Message::DriveFeedback {
+        joint: Joint::KneeL,
+        feedback,
+    }
+    .emit()
+    .to_can()
+    .unwrap();
+    let stall = Duration::from_millis(40);
+    let before = WallClock::now();
+    node.transmit(&frame).expect("transmit from the node");
+    let sent = WallClock::now();
+    std::thread::sleep(stall);
+    let now = Instant::from_ticks(10_000_000);
+    let polled_after = before.elapsed();
+    robot.poll(now).expect("poll");
+    let within = before.elapsed();
+    assert_eq!(robot.stats().frames_received, 1);
+    let age_us = now
+        .checked_duration_since(robot.read_joint(Joint::KneeL).unwrap().stamp)
+        .expect("a stamp before now")
+        .as_ticks();
+    let lowest = polled_after.saturating_sub(sent - before).as_micros() as u64;
+    let highest = within.as_micros() as u64 + 1;
+    assert!(
+        (lowest.saturating_sub(1)..=highest).contains(&age_us),
+        "age {age_us} µs, expected {lowest}..={highest} µs"
+    );
+    // The safety gate's 5 ms stale check would see it as the 40 ms old reading it is.
+    assert!(age_us > 5_000);
 }
 
 /// A socket that is not read while frames arrive: the kernel drops what its receive queue cannot

@@ -38,7 +38,7 @@ use std::fmt;
 use std::sync::{Arc, Mutex};
 
 pub use footfall_hal::bus::MemoryFrame;
-use footfall_hal::bus::{BusConfig, BusRobot, switch_drive};
+use footfall_hal::bus::{BusConfig, BusRobot, StampedReceive, switch_drive};
 use footfall_hal::embedded_can;
 use footfall_hal::embedded_can::nb::Can;
 use footfall_hal::protocol::ids::Node;
@@ -655,6 +655,17 @@ impl Can for MemoryPort {
     }
 }
 
+/// The bus has no clock: a frame's arrival is the poll's time, or the one the caller gives
+/// ([`BusRobot::poll_arrived`], as [`BusPlant`] does).
+impl StampedReceive for MemoryPort {
+    fn receive_stamped(
+        &mut self,
+        _now: Instant,
+    ) -> nb::Result<(MemoryFrame, Option<Instant>), Self::Error> {
+        self.receive().map(|frame| (frame, None))
+    }
+}
+
 /// The simulated robot as the controller sees it through the bus, in one thread: the
 /// simulator's nodes ([`CanNode`], lockstep) and the controller's client ([`BusRobot`]) on a
 /// [`MemoryBus`]. Each COMMAND is answered by the drives' readings sampled before it acts, so
@@ -688,14 +699,16 @@ impl BusPlant {
             node,
             robot,
             period_us,
-            now_us: 0,
+            // The controller's clock starts at one period, as the runner's: a stamp of 0 is
+            // "never received", and the first answers arrived a period before the first tick.
+            now_us: period_us,
         }
     }
 
     /// Puts the robot in `state` behind a fresh bus, nodes and client (as a robot powered up
     /// for the trial: no frame, heartbeat phase or boom phase of the last trial carries over,
     /// so a trial is the same whatever ran before it), and gives the controller its readings of
-    /// it, stamped now, as the drives' and the boom's first answers.
+    /// it as the drives' and the boom's first answers, arrived a period ago.
     pub fn reset(&mut self, state: State) -> Result<(), NodeError<MemoryBusPoisoned>> {
         let mut sim = self.node.sim().clone();
         sim.set_state(state).map_err(NodeError::Sim)?;
@@ -710,8 +723,11 @@ impl BusPlant {
             self.send_as_node(Message::DriveFeedback { joint, feedback })?;
         }
         self.send_as_node(Message::BoomFeedback(boom))?;
+        // The answers to the last COMMAND of the rest before the trial, as the runner reads
+        // them: arrived a period before the trial's first tick.
         let now = self.now();
-        let _ = self.robot.poll(now);
+        let sent = Instant::from_ticks(self.now_us.saturating_sub(self.period_us));
+        let _ = self.robot.poll_arrived(now, sent);
         self.bus.clear_log();
         Ok(())
     }
@@ -743,8 +759,11 @@ impl BusPlant {
     }
 
     /// One period: the node answers the COMMAND the client sent (sampling, then applying it),
-    /// the simulation advances, and the client receives the answers, stamped with the new time.
+    /// the simulation advances, and the client receives the answers at the new time, stamped
+    /// with their arrival: when they were sent, at the COMMAND (one period old, as on the
+    /// real bus, where the drives answer within a frame time of the COMMAND).
     pub fn step(&mut self) -> Result<(), NodeError<MemoryBusPoisoned>> {
+        let sent = self.now();
         let commands = self.node.poll()?;
         if commands == 0 {
             // No COMMAND this period: time passes for the nodes all the same.
@@ -752,7 +771,7 @@ impl BusPlant {
         }
         self.now_us += self.period_us;
         let now = self.now();
-        let _ = self.robot.poll(now);
+        let _ = self.robot.poll_arrived(now, sent);
         self.bus.clear_log();
         Ok(())
     }
@@ -1100,6 +1119,7 @@ mod tests {
     fn a_bus_plant_reads_every_joint_one_period_old_at_the_codecs_resolution() {
         use footfall_hal::robot::{Boom, JointEncoders, JointMotors, Robot};
         let mut plant = BusPlant::new(five_link_sim());
+        let plant_period_us = plant.period_us;
         let start = plant.sim().world().state();
         plant.reset(start).unwrap();
         let mut truth = Vec::new();
@@ -1130,12 +1150,15 @@ mod tests {
             // Exactly on the codec's grid.
             let counts = read.value.angle_rad / 1e-4;
             assert!((counts - counts.round()).abs() < 1e-2, "{counts}");
+            // Sent at this period's COMMAND, one period before the client read it: stamped at
+            // its arrival then.
+            let sent = Instant::from_ticks(robot.now().as_ticks() - plant_period_us);
             let hip = robot.read_hip().unwrap();
-            if hip.stamp == robot.now() {
+            if hip.stamp == sent {
                 hip_stamps.push(k);
                 assert!((hip.value.x_m - hip_then.x_m).abs() <= 0.5e-5 + 1e-8, "{k}");
             }
-            assert_eq!(read.stamp, robot.now(), "stamped when it arrived");
+            assert_eq!(read.stamp, sent, "stamped when it arrived");
             // And not the state after the step (the velocity moves the angle each period).
             let mut sim = plant.sim().clone();
             let now_state = sim.read_joint(Joint::HipL).unwrap().value;

@@ -48,7 +48,8 @@ pub struct SensorConfig {
     /// Seed of the noise generator.
     pub seed: u64,
     /// Whole control periods the readings lag the robot (a slow sensor pipeline), on top of
-    /// whatever the bus adds: 0 reads the state of now.
+    /// whatever the bus adds: 0 reads the state of now. Stamped when they come out, as a
+    /// reading is stamped at its arrival: the controller cannot see this delay.
     #[serde(default)]
     pub delay_periods: u32,
 }
@@ -512,7 +513,12 @@ impl SimRobot {
         while self.history.len() > self.sensors.delay_periods as usize + 1 {
             self.history.pop_front();
         }
-        self.readings = self.history.front().copied().unwrap_or(now);
+        // A reading held back arrives now, and is stamped so: a reading's time is its arrival
+        // (docs/protocol.md), and a delay the sensors add is one the controller cannot see.
+        self.readings = Readings {
+            stamp: now.stamp,
+            ..self.history.front().copied().unwrap_or(now)
+        };
     }
 }
 

@@ -208,8 +208,8 @@ fn the_boom_reads_the_hip_and_stamps_are_simulated_time() {
 }
 
 // A robot whose readings lag 3 periods reads, each period, what an identical robot without the
-// lag read 3 periods before (the same motion: both get the same torques), stamp and all; and
-// its clock is still now.
+// lag read 3 periods before (the same motion: both get the same torques), stamped now, when
+// they come out of the delay line (a reading's time is its arrival); its clock is still now.
 #[test]
 fn readings_held_back_n_periods_are_the_readings_of_n_periods_before() {
     let lag = 3;
@@ -233,10 +233,25 @@ fn readings_held_back_n_periods_are_the_readings_of_n_periods_before() {
         let read = read_sensors(&mut late).unwrap();
         // Before the lag has passed, the delay line holds the start's sample.
         let then = &history[k.saturating_sub(lag as usize)];
-        // Everything but `now`, the time of the read.
-        assert_eq!(read.joints, then.joints, "period {k}");
-        assert_eq!(read.hip, then.hip, "period {k}");
-        assert_eq!(read.contacts, then.contacts, "period {k}");
+        // The values of then, the stamps of now.
+        let value = |s: &footfall_hal::types::Sample<_>| s.value;
+        assert_eq!(
+            read.joints.map(|s| s.value),
+            then.joints.map(|s| s.value),
+            "period {k}"
+        );
+        assert_eq!(value(&read.hip), value(&then.hip), "period {k}");
+        assert_eq!(
+            read.contacts.map(|s| s.value),
+            then.contacts.map(|s| s.value),
+            "period {k}"
+        );
+        let stamps = read.joints.iter().map(|s| s.stamp).chain([read.hip.stamp]);
+        assert!(
+            stamps
+                .chain(read.contacts.map(|s| s.stamp))
+                .all(|t| t == prompt.now())
+        );
         assert_eq!(late.now(), prompt.now());
     }
     // The motion is real: the knees have moved by more than a count of any encoder.

@@ -14,7 +14,10 @@
 //!
 //! The controller's clock starts at one period: `now` = (wake − t0) + period with deadlines,
 //! k·period + period in lockstep, so a reading's stamp is never 0 and a stamp of 0 means "never
-//! received".
+//! received". A reading is stamped with its arrival: with deadlines, the kernel's receive stamp
+//! (SocketCAN), so a frame that waited in the socket through a stall is as old as it is; in
+//! lockstep, the simulated time of the COMMAND it answers (the node answers at once), one
+//! period before the tick that reads it, as `learn`'s in-memory bus stamps it.
 //!
 //! Between trials the runner holds torque-off for [`RunnerConfig::rest_cycles`] (and one cycle
 //! more if need be: a trial starts on a cycle whose COMMAND the boom board answers); the simulator
@@ -33,8 +36,7 @@ use std::io;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration as StdDuration;
 
-use footfall_hal::bus::{BusConfig, BusRobot, BusStats};
-use footfall_hal::embedded_can::nb::Can;
+use footfall_hal::bus::{BusConfig, BusRobot, BusStats, StampedReceive};
 use footfall_hal::protocol::ErrorCode;
 use footfall_hal::protocol::segmented::BlobKind;
 use footfall_hal::robot::{Boom, JointEncoders, JointMotors, apply, read_sensors};
@@ -133,8 +135,8 @@ impl RunnerConfig {
     /// The runner of `profile`'s controller and learner, with the defaults for everything else.
     pub fn of_profile(profile: Profile) -> Self {
         let mut config = RunnerConfig {
-            // The runner reads the robot over the bus: its readings are one period old.
-            controller: profile.controller.reading_over_the_bus(),
+            // Over the bus, the readings are stamped at arrival and predicted to now.
+            controller: profile.controller,
             learner: profile.learner,
             profile,
             trial_start: TrialStart {
@@ -490,7 +492,7 @@ enum Phase {
 }
 
 /// The runner: the bus client, the controller and the loop.
-pub struct Runner<C: Can> {
+pub struct Runner<C: StampedReceive> {
     robot: BusRobot<C, Vec<u8>>,
     controller: Controller<Placement>,
     config: RunnerConfig,
@@ -505,7 +507,7 @@ pub struct Runner<C: Can> {
     report: RunReport,
 }
 
-impl<C: Can> Runner<C> {
+impl<C: StampedReceive> Runner<C> {
     /// A runner on `can` with `placement`. Allocates everything the loop needs.
     pub fn new(can: C, config: RunnerConfig, placement: Placement) -> Self {
         let storage = vec![0u8; params::max_encoded_len(Contents::ALL)];
@@ -662,13 +664,18 @@ impl<C: Can> Runner<C> {
         self.report.total_steps + running
     }
 
-    // Lockstep: polls until every drive has answered the last COMMAND (stamped `now`), and the
-    // boom if this is its cycle, or the timeout passes.
+    // Lockstep: polls until every drive has answered the last COMMAND, and the boom if this is
+    // its cycle, or the timeout passes. The answers arrived (in simulated time) when that
+    // COMMAND was sent, one period ago; before the first COMMAND, what is there arrived now.
     fn wait_for_answers(&mut self, now: Instant, timeout: StdDuration) {
         let started = std::time::Instant::now();
+        let sent = match self.cycle {
+            0 => now,
+            _ => Instant::from_ticks(self.cycle * self.config.period_us()),
+        };
         loop {
-            let _ = self.robot.poll(now);
-            if self.cycle == 0 || self.answers_in(now) {
+            let _ = self.robot.poll_arrived(now, sent);
+            if self.cycle == 0 || self.answers_in(sent) {
                 break;
             }
             if started.elapsed() >= timeout {
@@ -680,7 +687,7 @@ impl<C: Can> Runner<C> {
             }
             std::thread::sleep(StdDuration::from_micros(10));
         }
-        let boom = self.robot.read_hip().is_ok_and(|s| s.stamp == now);
+        let boom = self.robot.read_hip().is_ok_and(|s| s.stamp == sent);
         self.boom_fresh_last_cycle = match self.boom_fresh_last_cycle {
             // Until the boom has answered once, its phase is unknown.
             None if !boom => None,
@@ -688,10 +695,11 @@ impl<C: Can> Runner<C> {
         };
     }
 
-    fn answers_in(&mut self, now: Instant) -> bool {
+    // Whether every answer to the COMMAND `sent` is in.
+    fn answers_in(&mut self, sent: Instant) -> bool {
         for &joint in self.config.controller.topology.joints() {
             match self.robot.read_joint(joint) {
-                Ok(s) if s.stamp == now => {}
+                Ok(s) if s.stamp == sent => {}
                 // A fault or an e-stop: nothing more will come; the tick handles it.
                 Err(_) => return true,
                 Ok(_) => return false,
@@ -699,7 +707,7 @@ impl<C: Can> Runner<C> {
         }
         // The boom answers every second COMMAND: expected if it did not answer last cycle.
         match self.boom_fresh_last_cycle {
-            Some(false) => self.robot.read_hip().is_ok_and(|s| s.stamp == now),
+            Some(false) => self.robot.read_hip().is_ok_and(|s| s.stamp == sent),
             Some(true) | None => true,
         }
     }

@@ -1,7 +1,10 @@
 //! An in-memory CAN controller for the bus client on QEMU (which has no bxCAN): frames pushed in
-//! are received in order; transmitted frames are counted and dropped.
+//! are received in order, with the arrival they were pushed with; transmitted frames are
+//! counted and dropped.
 
 use embedded_can::{ErrorKind, Frame as _, Id, StandardId};
+use footfall_hal::bus::StampedReceive;
+use footfall_hal::types::Instant;
 
 /// A classic CAN data frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -69,7 +72,7 @@ pub const INBOX: usize = 16;
 /// The controller: a receive queue and a transmit counter.
 #[derive(Debug, Default)]
 pub struct MemoryCan {
-    inbox: [Option<Frame>; INBOX],
+    inbox: [Option<(Frame, Option<Instant>)>; INBOX],
     head: usize,
     len: usize,
     /// Frames transmitted so far.
@@ -77,12 +80,22 @@ pub struct MemoryCan {
 }
 
 impl MemoryCan {
-    /// Queues `frame` for reception; false if the queue is full.
+    /// Queues `frame` for reception, arrived when it is polled; false if the queue is full.
     pub fn push(&mut self, frame: Frame) -> bool {
+        self.queue(frame, None)
+    }
+
+    /// Queues `frame` for reception, arrived at `at` (as a board's RX interrupt stamps it);
+    /// false if the queue is full.
+    pub fn push_arrived(&mut self, frame: Frame, at: Instant) -> bool {
+        self.queue(frame, Some(at))
+    }
+
+    fn queue(&mut self, frame: Frame, at: Option<Instant>) -> bool {
         if self.len == INBOX {
             return false;
         }
-        self.inbox[(self.head + self.len) % INBOX] = Some(frame);
+        self.inbox[(self.head + self.len) % INBOX] = Some((frame, at));
         self.len += 1;
         true
     }
@@ -99,6 +112,13 @@ impl embedded_can::nb::Can for MemoryCan {
     }
 
     fn receive(&mut self) -> nb::Result<Frame, Never> {
+        self.receive_stamped(Instant::from_ticks(0))
+            .map(|(frame, _)| frame)
+    }
+}
+
+impl StampedReceive for MemoryCan {
+    fn receive_stamped(&mut self, _now: Instant) -> nb::Result<(Frame, Option<Instant>), Never> {
         if self.len == 0 {
             return Err(nb::Error::WouldBlock);
         }

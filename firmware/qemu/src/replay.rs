@@ -266,13 +266,6 @@ pub fn policy_controller<P: Borrow<Policy>>(policy: P) -> Controller<PolicyOnly<
     Controller::new(profile().controller, placement)
 }
 
-/// [`policy_controller`] as the board runs it: reading the robot over the bus, its joints one
-/// period old and predicted to now (`ControllerConfig::reading_over_the_bus`).
-pub fn board_controller<P: Borrow<Policy>>(policy: P) -> Controller<PolicyOnly<P>> {
-    let placement = PolicyOnly::new(policy, learner_config().action_range_rad());
-    Controller::new(profile().controller.reading_over_the_bus(), placement)
-}
-
 /// The 5-link controller learning from fresh `models` (reset here).
 pub fn learner_controller<S: BorrowMut<Models>>(
     models: S,

@@ -595,10 +595,7 @@ impl SeedRun {
             config: config.clone(),
             seed,
             robot,
-            controller: Controller::new(
-                config.sensing.controller_config(config.controller),
-                learner,
-            ),
+            controller: Controller::new(config.controller, learner),
             trials,
             frames,
             wall_s,
@@ -1146,7 +1143,7 @@ pub fn walk_policy(
     let sim = SimRobot::new(ground_sim(config.model.clone(), config.slope_rad, initial))
         .map_err(|e| fail(TrialError::World(e)))?;
     let mut robot = Testbed::new(sim, config.sensing, CHECK_NOISE_SEED).map_err(fail)?;
-    let mut controller_config = config.sensing.controller_config(config.controller);
+    let mut controller_config = config.controller;
     controller_config.gait.steps_per_trial = None;
     let policy = PolicyOnly::new(policy, config.learner.action_range_rad());
     let mut controller = Controller::new(controller_config, policy);
@@ -1222,10 +1219,7 @@ fn walk_policy_read(
     let mut robot =
         Testbed::with_sensors(sim, config.sensing.over_the_bus(), sensors).map_err(fail)?;
     let placement = PolicyOnly::new(policy, config.learner.action_range_rad());
-    let mut controller = Controller::new(
-        config.sensing.controller_config(config.controller),
-        placement,
-    );
+    let mut controller = Controller::new(config.controller, placement);
     walk::run_trial(
         robot.plant(),
         &mut controller,

@@ -228,16 +228,6 @@ pub const NOISY_VELOCITY_NOISE_RAD_S: f64 = 0.1;
 pub const NOISY_DELAY_PERIODS: u32 = 1;
 
 impl Sensing {
-    /// `base` for a controller reading the robot this way: over the bus its readings are one
-    /// period old when they arrive, and it predicts them forward by that
-    /// ([`ControllerConfig::reading_delay_s`]); it knows nothing of a delay beyond the bus's.
-    pub fn controller_config(self, base: ControllerConfig) -> ControllerConfig {
-        match self {
-            Sensing::Ideal => base,
-            Sensing::Bus | Sensing::Noisy => base.reading_over_the_bus(),
-        }
-    }
-
     /// The simulated sensors this way of reading has, their noise seeded with `seed`.
     pub fn sensors(self, seed: u64) -> SensorConfig {
         match self {

@@ -24,6 +24,7 @@ use footfall_controller::runner::{
 };
 use footfall_firmware::controller::{ControllerConfig, FixedPlacement, Outcome};
 use footfall_firmware::profile::Profile;
+use footfall_hal::bus::StampedReceive;
 use footfall_hal::embedded_can::nb::Can;
 use footfall_hal::protocol::{CommandRepr, Message, RawFrame};
 use footfall_sim::can_node::{CanNode, NodeConfig, NodeError, TrialReset};
@@ -186,7 +187,7 @@ where
 }
 
 /// Runs the runner to its limit in this thread.
-pub fn run<C: Can>(can: C, config: RunnerConfig, placement: Placement) -> RunReport {
+pub fn run<C: StampedReceive>(can: C, config: RunnerConfig, placement: Placement) -> RunReport {
     let mut runner = Runner::new(can, config, placement);
     runner
         .run(&AtomicBool::new(false), |_, _| {})

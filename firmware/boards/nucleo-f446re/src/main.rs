@@ -42,7 +42,7 @@ use footfall_firmware::controller::{Controller, Event, Mode, TrialStart};
 use footfall_firmware::learner::{Decision, FootPlacement, Policy, PolicyOnly, State, TrialEnd};
 use footfall_firmware::params::{self, Contents, Target};
 use footfall_firmware::profile::Profile;
-use footfall_hal::bus::{BusConfig, BusRobot};
+use footfall_hal::bus::{BusConfig, BusRobot, Unstamped};
 use footfall_hal::protocol::segmented::BlobKind;
 use footfall_hal::robot::{apply, read_sensors};
 use footfall_hal::types::{Command, Duration, Instant};
@@ -84,7 +84,9 @@ static mut BLOB: [u8; BLOB_CAPACITY] = [0; BLOB_CAPACITY];
 // Handed from main to the TIM2 handler once.
 static APP: Mutex<RefCell<Option<App>>> = Mutex::new(RefCell::new(None));
 
-type CanBus = bxcan::Can<Can<CAN1>>;
+// bxCAN's FIFO is drained in the tick, with no time of its own for a frame (issue #14: RX
+// interrupts that stamp each frame are to come); see `App::tick`.
+type CanBus = Unstamped<bxcan::Can<Can<CAN1>>>;
 
 /// The policy run as is, over storage a blob from the bus can overwrite between trials.
 struct ReplaceablePolicy {
@@ -141,12 +143,18 @@ struct App {
     watchdog: IndependentWatchdog,
     off_since: Option<Instant>,
     bus_errors: u32,
+    last_tick: Option<Instant>,
 }
 
 impl App {
     fn tick(&mut self) {
         let now = self.clock.now();
-        if self.bus.poll(now).is_err() {
+        // What the FIFO holds came in since the last tick: the drives' and the boom's answers
+        // to its COMMAND, sent at once, so they count as arrived then. (The FIFO holds 3
+        // frames and is read every tick: nothing in it is older.)
+        let arrived = self.last_tick.unwrap_or(now);
+        self.last_tick = Some(now);
+        if self.bus.poll_arrived(now, arrived).is_err() {
             self.bus_errors = self.bus_errors.wrapping_add(1);
             if self.bus_errors.is_power_of_two() {
                 defmt::warn!("CAN receive errors: {}", self.bus_errors);
@@ -287,8 +295,8 @@ fn main() -> ! {
     let (policy, blob) = unsafe { (&mut *addr_of_mut!(POLICY), &mut *addr_of_mut!(BLOB)) };
     // The configuration walking is learned with in the simulator (the fingerprint checks it).
     let profile = Profile::learning();
-    // The board reads the robot over the bus: its readings are one period old.
-    let controller_config = profile.controller.reading_over_the_bus();
+    // Over the bus, the readings are stamped at arrival and predicted to now.
+    let controller_config = profile.controller;
     let learner_config = profile.learner;
     let fingerprint = profile.fingerprint();
     defmt::assert!(params::max_encoded_len(Contents::POLICY) <= BLOB_CAPACITY);
@@ -313,7 +321,11 @@ fn main() -> ! {
     let mut can = bxcan::Can::builder(can).set_bit_timing(CAN_BTR).enable();
     can.modify_filters()
         .enable_bank(0, Fifo::Fifo0, Mask32::accept_all());
-    let bus = BusRobot::with_blob_storage(can, BusConfig::new(controller_config.topology), blob);
+    let bus = BusRobot::with_blob_storage(
+        Unstamped(can),
+        BusConfig::new(controller_config.topology),
+        blob,
+    );
 
     let mut timer = dp.TIM2.counter_hz(&mut rcc);
     if timer.start(1.kHz()).is_err() {
@@ -340,6 +352,7 @@ fn main() -> ! {
         watchdog,
         off_since: None,
         bus_errors: 0,
+        last_tick: None,
     };
     critical_section::with(|cs| APP.borrow(cs).replace(Some(app)));
     defmt::info!("footfall: policy only, 1 kHz tick on TIM2");

@@ -20,11 +20,14 @@ use footfall_firmware::learner::{FootPlacement, Models};
 use footfall_hal::bus::{BusConfig, BusRobot, switch_drive};
 use footfall_hal::protocol::{BoomFeedbackRepr, DriveFeedbackRepr, Message};
 use footfall_hal::robot::{apply, read_sensors};
-use footfall_hal::types::Sensors;
+use footfall_hal::types::{Instant, Sensors};
 use footfall_qemu::memory_can::{Frame, MemoryCan};
 use footfall_qemu::replay::{self, Log};
 
 use footfall_qemu::{POLICY, SENSOR_LOG, exit, footfall_marker, stack};
+
+/// The control period, µs (1 kHz).
+const PERIOD_US: u64 = 1_000;
 
 #[allow(unsafe_code, reason = "a zeroed static too large for the stack")]
 static mut MODELS: Models = unsafe { core::mem::zeroed() };
@@ -73,23 +76,25 @@ fn run<P: FootPlacement>(
 }
 
 // The frames the drives and the boom board send for `sensors` (values the wire cannot carry are
-// left out: that reading goes stale).
+// left out: that reading goes stale), arrived one period before the tick, as they answer the
+// last COMMAND at once: the board's RX interrupt stamps them then.
 fn feed(can: &mut MemoryCan, sensors: &Sensors) {
     let topology = sensors.topology;
+    let arrived = Instant::from_ticks(sensors.now.as_ticks().saturating_sub(PERIOD_US));
     for &joint in topology.joints() {
         let leg = joint.leg();
         let switch = joint == switch_drive(topology, leg) && sensors.contact(leg);
         if let Ok(feedback) = DriveFeedbackRepr::from_state(sensors.joint(joint), switch, false) {
             let message = Message::DriveFeedback { joint, feedback };
             if let Some(f) = message.emit().to_can::<Frame>() {
-                can.push(f);
+                can.push_arrived(f, arrived);
             }
         }
     }
     if let Ok(boom) = BoomFeedbackRepr::from_hip(sensors.hip.value)
         && let Some(f) = Message::BoomFeedback(boom).emit().to_can::<Frame>()
     {
-        can.push(f);
+        can.push_arrived(f, arrived);
     }
 }
 
@@ -163,7 +168,7 @@ fn main() -> ! {
     let n_board = run_board(
         &log,
         &mut bus,
-        &mut replay::board_controller(&models.policy),
+        &mut replay::policy_controller(&models.policy),
         &mut kinds[2],
     );
     let stack_board = stack::used(sp);
