@@ -91,7 +91,7 @@ awk -v mhz="$mhz" '
     # Span 1 is an empty pair of calls: the markers themselves, subtracted from every span.
     # Then the ticks of each case, in the order the target ran them.
     oi = ins[1]; oc = cyc[1]
-    ncases = split("load policy learner board", cases, " ")
+    ncases = split("load policy learner board rx", cases, " ")
     total = 0
     for (j = 1; j <= ncases; j++) total += length(kinds[cases[j]])
     if (spans - 1 != total) { print "count.sh: " spans - 1 " spans for " total " ticks" > "/dev/stderr"; exit 1 }
@@ -112,7 +112,7 @@ awk -v mhz="$mhz" '
     period = mhz * 1000
     printf "| tick (fixture: %d ticks, replayed in each case) | ticks | instructions mean / max | modelled cycles max (CPI) | share of 1 ms at %d MHz | at CPI 1 |\n", length(kinds["policy"]), mhz
     print "| --- | ---: | ---: | ---: | ---: | ---: |"
-    nrows = split("load L,policy -,policy T,policy S,policy E,learner -,learner W,learner T,learner S,learner U,learner E,board -,board T,board S,board E,board x", rows, ",")
+    nrows = split("load L,policy -,policy T,policy S,policy E,learner -,learner W,learner T,learner S,learner U,learner E,board -,board T,board S,board E,board x,rx R,rx P", rows, ",")
     names["load L"] = "loading a policy blob (19.6 kB: params::decode checks, then writes)"
     names["policy -"] = "ordinary, policy only"
     names["policy T"] = "touchdown (oscillator reset), policy only"
@@ -129,6 +129,8 @@ awk -v mhz="$mhz" '
     names["board S"] = "board tick, Poincaré section"
     names["board E"] = "board tick, fall"
     names["board x"] = "board tick, a read refused"
+    names["rx R"] = "board RX interrupt, one frame queued with its stamp (hal::rx; the bxCAN register reads not counted)"
+    names["rx P"] = "board tick, one frame taken from the queue, its stamp turned into µs"
     for (r = 1; r <= nrows; r++) {
       split(rows[r], p, " "); key = p[1] SUBSEP p[2]
       if (!(key in cnt)) continue

@@ -51,6 +51,7 @@ extern crate std;
 pub mod bus;
 pub mod protocol;
 pub mod robot;
+pub mod rx;
 #[cfg(all(feature = "socketcan", target_os = "linux"))]
 pub mod socketcan;
 pub mod types;

@@ -32,8 +32,8 @@
 use core::cell::RefCell;
 use core::ptr::addr_of_mut;
 
-use bxcan::Fifo;
 use bxcan::filter::Mask32;
+use bxcan::{Fifo, Interrupts, Rx0, Rx1, StandardId, Tx};
 use critical_section::Mutex;
 use defmt_rtt as _;
 use panic_probe as _;
@@ -42,10 +42,14 @@ use footfall_firmware::controller::{Controller, Event, Mode, TrialStart};
 use footfall_firmware::learner::{Decision, FootPlacement, Policy, PolicyOnly, State, TrialEnd};
 use footfall_firmware::params::{self, Contents, Target};
 use footfall_firmware::profile::Profile;
-use footfall_hal::bus::{BusConfig, BusRobot, Unstamped};
+use footfall_hal::bus::{BusConfig, BusRobot, StampedReceive};
+use footfall_hal::protocol::ErrorCode;
+use footfall_hal::protocol::ids;
 use footfall_hal::protocol::segmented::BlobKind;
 use footfall_hal::robot::{apply, read_sensors};
+use footfall_hal::rx::{self, RxCounts, RxDrain, RxLosses, RxProducer};
 use footfall_hal::types::{Command, Duration, Instant};
+use heapless::spsc::Queue;
 
 use stm32f4xx_hal::can::Can;
 use stm32f4xx_hal::pac::{self, CAN1, Interrupt, TIM2, interrupt};
@@ -84,9 +88,91 @@ static mut BLOB: [u8; BLOB_CAPACITY] = [0; BLOB_CAPACITY];
 // Handed from main to the TIM2 handler once.
 static APP: Mutex<RefCell<Option<App>>> = Mutex::new(RefCell::new(None));
 
-// bxCAN's FIFO is drained in the tick, with no time of its own for a frame (issue #14: RX
-// interrupts that stamp each frame are to come); see `App::tick`.
-type CanBus = Unstamped<bxcan::Can<Can<CAN1>>>;
+type Can1 = Can<CAN1>;
+
+/// A received frame and the cycle counter when its RX interrupt took it from the FIFO.
+type Stamped = (bxcan::Frame, u32);
+
+/// Frames the urgent queue holds (FIFO 1: e-stops, heartbeats, blob segments). Worst case per
+/// 1 ms cycle: 6 heartbeats (if every node's 100 ms phase met), one segment, e-stops: 8; the
+/// queue holds two such cycles. (heapless: capacity N − 1.)
+const URGENT_QUEUE: usize = 17;
+/// Frames the feedback queue holds (FIFO 0: drive and boom feedback). Per cycle: 4 drives and
+/// the boom every second: 5 at most; the queue holds 6 cycles, past the 5 ms stale timeout, so a
+/// stalled tick loses no reading it could still use.
+const FEEDBACK_QUEUE: usize = 31;
+/// Frames lost on receive (FIFO overruns and full queues) the board tolerates before it treats
+/// its bus as broken: a fault with torque off, like a bus error (0: every frame counts).
+const RX_LOSS_LIMIT: u32 = 0;
+
+static RX_COUNTS: RxCounts = RxCounts::new();
+static mut URGENT: Queue<Stamped, URGENT_QUEUE> = Queue::new();
+static mut FEEDBACK: Queue<Stamped, FEEDBACK_QUEUE> = Queue::new();
+/// An RX interrupt's state: its FIFO and its queue's producer.
+type RxState<Fifo> = Option<(Fifo, RxProducer<'static, bxcan::Frame, u32>)>;
+// Handed from main to the RX interrupts once.
+static RX0: Mutex<RefCell<RxState<Rx0<Can1>>>> = Mutex::new(RefCell::new(None));
+static RX1: Mutex<RefCell<RxState<Rx1<Can1>>>> = Mutex::new(RefCell::new(None));
+
+/// The bus client's driver: bxCAN's transmit mailboxes, and the queues the RX interrupts fill,
+/// each frame stamped with its arrival.
+struct BoardCan {
+    tx: Tx<Can1>,
+    rx: RxDrain<'static, bxcan::Frame, u32>,
+    // The tick's time and the cycle counter it was read from.
+    tick_us: u64,
+    tick_cycles: u32,
+}
+
+/// bxCAN's transmit cannot fail (its error type is `Infallible`); this is what `Can` needs.
+#[derive(Debug)]
+enum Never {}
+
+impl footfall_hal::embedded_can::Error for Never {
+    fn kind(&self) -> footfall_hal::embedded_can::ErrorKind {
+        match *self {}
+    }
+}
+
+impl footfall_hal::embedded_can::nb::Can for BoardCan {
+    type Frame = bxcan::Frame;
+    type Error = Never;
+
+    fn transmit(&mut self, frame: &bxcan::Frame) -> nb::Result<Option<bxcan::Frame>, Never> {
+        // A lower-priority frame bxCAN took out of a mailbox for this one comes back: the
+        // client sends it later.
+        match self.tx.transmit(frame) {
+            Ok(status) => Ok(status.dequeued_frame().cloned()),
+            Err(nb::Error::WouldBlock) => Err(nb::Error::WouldBlock),
+            Err(nb::Error::Other(never)) => match never {},
+        }
+    }
+
+    fn receive(&mut self) -> nb::Result<bxcan::Frame, Never> {
+        self.rx
+            .pop()
+            .map(|(frame, _)| frame)
+            .ok_or(nb::Error::WouldBlock)
+    }
+}
+
+impl StampedReceive for BoardCan {
+    fn receive_stamped(
+        &mut self,
+        _now: Instant,
+    ) -> nb::Result<(bxcan::Frame, Option<Instant>), Never> {
+        let (frame, cycles) = self.rx.pop().ok_or(nb::Error::WouldBlock)?;
+        let us = rx::arrival_us(
+            self.tick_us,
+            self.tick_cycles,
+            cycles,
+            SYSCLK_HZ / 1_000_000,
+        );
+        Ok((frame, Some(Instant::from_ticks(us))))
+    }
+}
+
+type CanBus = BoardCan;
 
 /// The policy run as is, over storage a blob from the bus can overwrite between trials.
 struct ReplaceablePolicy {
@@ -123,8 +209,8 @@ struct Clock {
 }
 
 impl Clock {
-    fn now(&mut self) -> Instant {
-        let c = cortex_m::peripheral::DWT::cycle_count();
+    /// The time at cycle count `c`, read now.
+    fn at(&mut self, c: u32) -> Instant {
         if c < self.last {
             self.high += 1 << 32;
         }
@@ -143,24 +229,41 @@ struct App {
     watchdog: IndependentWatchdog,
     off_since: Option<Instant>,
     bus_errors: u32,
-    last_tick: Option<Instant>,
+    // The receive path's losses at the first tick (what was lost while the board started,
+    // before its interrupts ran, does not count) and the count last reported.
+    rx_losses: Option<(RxLosses, u32)>,
 }
 
 impl App {
     fn tick(&mut self) {
-        let now = self.clock.now();
-        // What the FIFO holds came in since the last tick: the drives' and the boom's answers
-        // to its COMMAND, sent at once, so they count as arrived then. (The FIFO holds 3
-        // frames and is read every tick: nothing in it is older.)
-        let arrived = self.last_tick.unwrap_or(now);
-        self.last_tick = Some(now);
-        if self.bus.poll_arrived(now, arrived).is_err() {
+        let cycles = cortex_m::peripheral::DWT::cycle_count();
+        let now = self.clock.at(cycles);
+        let can = self.bus.can_mut();
+        (can.tick_us, can.tick_cycles) = (now.as_ticks(), cycles);
+        if self.bus.poll(now).is_err() {
             self.bus_errors = self.bus_errors.wrapping_add(1);
             if self.bus_errors.is_power_of_two() {
                 defmt::warn!("CAN receive errors: {}", self.bus_errors);
             }
         }
         self.load_blob();
+        let losses = self.bus.can().rx.losses();
+        let (start, reported) = self.rx_losses.get_or_insert((losses, losses.lost()));
+        if losses.lost() > *reported {
+            *reported = losses.lost();
+            defmt::warn!(
+                "CAN receive since start: {} FIFO overruns, {} frames dropped from full queues",
+                losses.fifo_overruns - start.fifo_overruns,
+                losses.queue_overflows - start.queue_overflows
+            );
+            if losses.lost() - start.lost() > RX_LOSS_LIMIT {
+                // Readings were lost: the bus is not fit to walk on. The heartbeat says why.
+                self.bus.set_fault(ErrorCode::BusError);
+                for event in &self.controller.robot_error(now) {
+                    log_event(event);
+                }
+            }
+        }
 
         let command = match read_sensors(&mut self.bus) {
             Ok(sensors) => {
@@ -315,17 +418,58 @@ fn main() -> ! {
             }
         };
 
-    // CAN1 on PA12/PA11 at 1 Mbit/s, every frame into FIFO 0 (the bus client filters).
+    // CAN1 on PA12/PA11 at 1 Mbit/s. The controller's filters (Role::Controller) split over the
+    // two FIFOs: the e-stop, heartbeats and blob segments into FIFO 1 (its interrupt first),
+    // the drives' and the boom's feedback into FIFO 0. Each FIFO's interrupt empties it into
+    // its queue, stamping every frame.
     let gpioa = dp.GPIOA.split(&mut rcc);
     let can = dp.CAN1.can((gpioa.pa12, gpioa.pa11), &mut rcc);
     let mut can = bxcan::Can::builder(can).set_bit_timing(CAN_BTR).enable();
+    let std = |id: u16| StandardId::new(id).unwrap_or(StandardId::ZERO);
     can.modify_filters()
-        .enable_bank(0, Fifo::Fifo0, Mask32::accept_all());
-    let bus = BusRobot::with_blob_storage(
-        Unstamped(can),
-        BusConfig::new(controller_config.topology),
-        blob,
-    );
+        .enable_bank(
+            0,
+            Fifo::Fifo1,
+            Mask32::frames_with_std_id(std(ids::EMERGENCY_STOP), std(0x7FF)),
+        )
+        .enable_bank(
+            1,
+            Fifo::Fifo1,
+            Mask32::frames_with_std_id(std(ids::HEARTBEAT_BASE), std(0x780)),
+        )
+        .enable_bank(
+            2,
+            Fifo::Fifo1,
+            Mask32::frames_with_std_id(std(ids::BLOB_SEGMENT), std(0x7FF)),
+        )
+        .enable_bank(
+            3,
+            Fifo::Fifo0,
+            Mask32::frames_with_std_id(std(ids::DRIVE_FEEDBACK_BASE), std(0x7F0)),
+        );
+    can.enable_interrupts(Interrupts::FIFO0_MESSAGE_PENDING | Interrupts::FIFO1_MESSAGE_PENDING);
+    let (tx, rx0, rx1) = can.split();
+    #[allow(
+        unsafe_code,
+        reason = "the only references to the two receive queues, taken once"
+    )]
+    let (urgent, feedback) = unsafe { (&mut *addr_of_mut!(URGENT), &mut *addr_of_mut!(FEEDBACK)) };
+    let (urgent_in, urgent_out) = urgent.split();
+    let (feedback_in, feedback_out) = feedback.split();
+    critical_section::with(|cs| {
+        RX0.borrow(cs)
+            .replace(Some((rx0, RxProducer::new(feedback_in, &RX_COUNTS))));
+        RX1.borrow(cs)
+            .replace(Some((rx1, RxProducer::new(urgent_in, &RX_COUNTS))));
+    });
+    let board_can = BoardCan {
+        tx,
+        rx: RxDrain::new(urgent_out, feedback_out, &RX_COUNTS),
+        tick_us: 0,
+        tick_cycles: 0,
+    };
+    let bus =
+        BusRobot::with_blob_storage(board_can, BusConfig::new(controller_config.topology), blob);
 
     let mut timer = dp.TIM2.counter_hz(&mut rcc);
     if timer.start(1.kHz()).is_err() {
@@ -352,12 +496,22 @@ fn main() -> ! {
         watchdog,
         off_since: None,
         bus_errors: 0,
-        last_tick: None,
+        rx_losses: None,
     };
     critical_section::with(|cs| APP.borrow(cs).replace(Some(app)));
     defmt::info!("footfall: policy only, 1 kHz tick on TIM2");
-    #[allow(unsafe_code, reason = "unmasking TIM2 after its state is in place")]
+    // The RX interrupts preempt the tick (a lower number is a higher priority), FIFO 1's
+    // (the e-stop's) first: a frame waits in its FIFO for microseconds, never for a tick.
+    #[allow(
+        unsafe_code,
+        reason = "priorities and unmasking after the handlers' state is in place"
+    )]
     unsafe {
+        cp.NVIC.set_priority(Interrupt::CAN1_RX1, 0x10);
+        cp.NVIC.set_priority(Interrupt::CAN1_RX0, 0x20);
+        cp.NVIC.set_priority(Interrupt::TIM2, 0x80);
+        cortex_m::peripheral::NVIC::unmask(Interrupt::CAN1_RX1);
+        cortex_m::peripheral::NVIC::unmask(Interrupt::CAN1_RX0);
         cortex_m::peripheral::NVIC::unmask(Interrupt::TIM2);
     }
     loop {
@@ -374,5 +528,44 @@ fn TIM2() {
     if let Some(app) = STATE {
         let _ = app.timer.wait();
         app.tick();
+    }
+}
+
+/// Empties a receive FIFO into its queue, each frame stamped with the cycle counter. An overrun
+/// (a frame came with the FIFO full) is counted, and the FIFO read on.
+fn drain_fifo(
+    mut receive: impl FnMut() -> nb::Result<bxcan::Frame, bxcan::OverrunError>,
+    queue: &mut RxProducer<'static, bxcan::Frame, u32>,
+) {
+    loop {
+        match receive() {
+            Ok(frame) => {
+                queue.push(frame, cortex_m::peripheral::DWT::cycle_count());
+            }
+            Err(nb::Error::Other(_overrun)) => queue.counts().fifo_overrun(),
+            Err(nb::Error::WouldBlock) => break,
+        }
+    }
+}
+
+#[interrupt]
+fn CAN1_RX0() {
+    static mut STATE: RxState<Rx0<Can1>> = None;
+    if STATE.is_none() {
+        *STATE = critical_section::with(|cs| RX0.borrow(cs).take());
+    }
+    if let Some((fifo, queue)) = STATE {
+        drain_fifo(|| fifo.receive(), queue);
+    }
+}
+
+#[interrupt]
+fn CAN1_RX1() {
+    static mut STATE: RxState<Rx1<Can1>> = None;
+    if STATE.is_none() {
+        *STATE = critical_section::with(|cs| RX1.borrow(cs).take());
+    }
+    if let Some((fifo, queue)) = STATE {
+        drain_fifo(|| fifo.receive(), queue);
     }
 }

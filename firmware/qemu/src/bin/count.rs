@@ -20,7 +20,9 @@ use footfall_firmware::learner::{FootPlacement, Models};
 use footfall_hal::bus::{BusConfig, BusRobot, switch_drive};
 use footfall_hal::protocol::{BoomFeedbackRepr, DriveFeedbackRepr, Message};
 use footfall_hal::robot::{apply, read_sensors};
-use footfall_hal::types::{Instant, Sensors};
+use footfall_hal::rx::{self, RxCounts, RxDrain, RxProducer};
+use footfall_hal::types::{Instant, Joint, JointState, Sensors};
+use heapless::spsc::Queue;
 use footfall_qemu::memory_can::{Frame, MemoryCan};
 use footfall_qemu::replay::{self, Log};
 
@@ -124,6 +126,61 @@ fn run_board<P: FootPlacement>(
     })
 }
 
+/// Frames through the receive path, counted one by one.
+const RX_FRAMES: usize = 16;
+
+// Each frame into the queue as the RX interrupt puts it (`R`), then out as the tick takes it
+// (`P`): one span each.
+#[inline(never)]
+fn run_rx(kinds: &mut [u8]) -> usize {
+    static COUNTS: RxCounts = RxCounts::new();
+    let mut urgent: Queue<(Frame, u32), 4> = Queue::new();
+    let mut feedback: Queue<(Frame, u32), { RX_FRAMES + 1 }> = Queue::new();
+    let (_, urgent_out) = urgent.split();
+    let (feedback_in, feedback_out) = feedback.split();
+    let mut isr = RxProducer::new(feedback_in, &COUNTS);
+    let mut drain = RxDrain::new(urgent_out, feedback_out, &COUNTS);
+    let state = JointState {
+        angle_rad: 0.25,
+        velocity_rad_s: -1.5,
+    };
+    let Some(frame) = DriveFeedbackRepr::from_state(state, false, false)
+        .ok()
+        .and_then(|feedback| {
+            Message::DriveFeedback {
+                joint: Joint::HipL,
+                feedback,
+            }
+            .emit()
+            .to_can::<Frame>()
+        })
+    else {
+        return 0;
+    };
+    let mut n = 0;
+    for i in 0..RX_FRAMES as u32 {
+        let stamp = core::hint::black_box(168_000 * i);
+        footfall_marker(1);
+        let queued = isr.push(frame, stamp);
+        footfall_marker(2);
+        kinds[n] = if queued { b'R' } else { b'x' };
+        n += 1;
+    }
+    let mut arrived = 0u64;
+    for _ in 0..RX_FRAMES {
+        footfall_marker(1);
+        let got = drain
+            .pop()
+            .map(|(_, stamp)| rx::arrival_us(20_000, 168_000 * 20, stamp, 168));
+        footfall_marker(2);
+        arrived = arrived.wrapping_add(core::hint::black_box(got).unwrap_or(0));
+        kinds[n] = b'P';
+        n += 1;
+    }
+    core::hint::black_box(arrived);
+    n
+}
+
 #[entry]
 fn main() -> ! {
     #[allow(unsafe_code, reason = "the only reference to MODELS, taken once")]
@@ -132,6 +189,7 @@ fn main() -> ! {
         exit(false)
     };
     let mut kinds = [[0u8; MAX_TICKS]; 3];
+    let mut rx_kinds = [0u8; 2 * RX_FRAMES];
     // An empty span first: the markers' own cost, which count.sh subtracts.
     footfall_marker(1);
     footfall_marker(2);
@@ -173,6 +231,11 @@ fn main() -> ! {
     );
     let stack_board = stack::used(sp);
 
+    // The board's receive path (hal::rx): what an RX interrupt does with each frame (queue
+    // it with its cycle-counter stamp), then what the tick does (take it, stamp first, and
+    // turn the stamp into µs), per frame, for a cycle's worth of drive feedback.
+    let n_rx = run_rx(&mut rx_kinds);
+
     let Ok(mut out) = hio::hstdout() else {
         exit(false)
     };
@@ -182,6 +245,8 @@ fn main() -> ! {
     let _ = out.write_all(&kinds[1][..n_learner]);
     let _ = out.write_all(b"\nkinds board ");
     let _ = out.write_all(&kinds[2][..n_board]);
+    let _ = out.write_all(b"\nkinds rx ");
+    let _ = out.write_all(&rx_kinds[..n_rx]);
     let _ = out.write_all(b"\n");
     let _ = writeln!(out, "stack policy {stack_policy}");
     let _ = writeln!(out, "stack learner {stack_learner}");
