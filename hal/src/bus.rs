@@ -136,6 +136,8 @@ pub struct BusStats {
     pub receive_errors: u32,
     /// Frames the driver displaced from its transmit queue that could not be sent later.
     pub transmit_dropped: u32,
+    /// Times a node restarted: its heartbeat said `Boot`, or its sequence went back.
+    pub node_restarts: u32,
 }
 
 /// An error of the bus client.
@@ -152,6 +154,9 @@ pub enum BusError<E> {
     Encode(protocol::Error),
     /// The joint's drive reports a fault.
     DriveFault(Joint),
+    /// The joint's drive restarted (its heartbeat said `Boot`, or its sequence went back): what
+    /// it knew is gone, and it stays refused until a new client.
+    DriveRestarted(Joint),
     /// An emergency stop is latched.
     EmergencyStop(EmergencyStopRepr),
     /// The driver's frame type refused a classic CAN frame.
@@ -164,7 +169,9 @@ impl<E: embedded_can::Error> Error for BusError<E> {
             BusError::Can(_) | BusError::TransmitBusy => ErrorKind::Bus,
             BusError::Unsupported(_) => ErrorKind::Unsupported,
             BusError::Encode(_) => ErrorKind::OutOfRange,
-            BusError::DriveFault(_) | BusError::EmergencyStop(_) => ErrorKind::DeviceFault,
+            BusError::DriveFault(_) | BusError::DriveRestarted(_) | BusError::EmergencyStop(_) => {
+                ErrorKind::DeviceFault
+            }
             BusError::FrameType => ErrorKind::Other,
         }
     }
@@ -178,6 +185,11 @@ impl<E: fmt::Debug> fmt::Display for BusError<E> {
             BusError::Unsupported(j) => write!(f, "the robot has no {j:?}"),
             BusError::Encode(e) => write!(f, "cannot encode the command ({e}); torque-off sent"),
             BusError::DriveFault(j) => write!(f, "the {j:?} drive reports a fault"),
+            BusError::DriveRestarted(j) => write!(
+                f,
+                "the {j:?} drive restarted (its heartbeat sequence began again): check its \
+                 power and wiring, then restart the controller"
+            ),
             BusError::EmergencyStop(e) => {
                 write!(f, "emergency stop from {} ({})", e.source_name(), e.reason)
             }
@@ -198,6 +210,7 @@ pub struct BusRobot<C: StampedReceive, B = [u8; 0]> {
     now: Instant,
     joints: [Sample<JointState>; 4],
     drive_fault: [bool; 4],
+    drive_restarted: [bool; 4],
     contacts: [Sample<bool>; 2],
     hip: Sample<HipPosition>,
     heartbeats: [Option<Sample<HeartbeatRepr>>; 7],
@@ -230,6 +243,7 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
             now: Instant::from_ticks(0),
             joints: [Sample::default(); 4],
             drive_fault: [false; 4],
+            drive_restarted: [false; 4],
             contacts: [Sample::default(); 2],
             hip: Sample::default(),
             heartbeats: [None; 7],
@@ -340,7 +354,16 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
                 };
             }
             Message::Heartbeat { node, heartbeat } => {
-                self.heartbeats[node_slot(node)] = Some(Sample {
+                let slot = &mut self.heartbeats[node_slot(node)];
+                if restarted(slot.map(|last| last.value), heartbeat) {
+                    self.stats.node_restarts = self.stats.node_restarts.saturating_add(1);
+                    if let Node::Drive(joint) = node
+                        && topology.has(joint)
+                    {
+                        self.drive_restarted[joint.index()] = true;
+                    }
+                }
+                *slot = Some(Sample {
                     value: heartbeat,
                     stamp,
                 });
@@ -589,6 +612,18 @@ fn raw_id<F: embedded_can::Frame>(frame: &F) -> u32 {
     }
 }
 
+/// Whether a node whose last heartbeat was `last` restarted to send `now`: it says `Boot`, or its
+/// sequence went back (by less than half the counter: lost heartbeats move it forward, and 255 →
+/// 0 is the counter wrapping). The first heartbeat of a node is no restart, unless it says Boot
+/// after the client has heard it before.
+fn restarted(last: Option<HeartbeatRepr>, now: HeartbeatRepr) -> bool {
+    let Some(last) = last else {
+        return false;
+    };
+    let back = last.sequence.wrapping_sub(now.sequence);
+    now.state == NodeState::Boot || (1..128).contains(&back)
+}
+
 fn due(last: Option<Instant>, now: Instant, period_us: u32) -> bool {
     match last {
         None => true,
@@ -612,6 +647,9 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> JointEncoders for BusRobot
             return Err(BusError::Unsupported(joint));
         }
         self.check_stop()?;
+        if self.drive_restarted[joint.index()] {
+            return Err(BusError::DriveRestarted(joint));
+        }
         if self.drive_fault[joint.index()] {
             return Err(BusError::DriveFault(joint));
         }
@@ -1320,6 +1358,55 @@ mod tests {
                 stamp: at_ms(7)
             })
         );
+    }
+
+    #[test]
+    fn a_drive_whose_heartbeat_sequence_starts_again_is_refused_as_restarted() {
+        // Sequences 254, 255, 0 (the counter wraps), 3 (two heartbeats lost): one drive's life.
+        // Then 0 again: it rebooted. A drive that says Boot after being heard: the same.
+        let heartbeat = |sequence, state| {
+            Message::Heartbeat {
+                node: Node::Drive(Joint::HipL),
+                heartbeat: HeartbeatRepr {
+                    state,
+                    code: ErrorCode::None,
+                    sequence,
+                },
+            }
+            .emit()
+        };
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
+        let mut nodes = Nodes::new(Topology::HipsAndKnees);
+        tick(&mut robot, &mut nodes, 0);
+        for (ms, sequence) in [(1, 254), (2, 255), (3, 0), (4, 3)] {
+            robot
+                .can_mut()
+                .push(heartbeat(sequence, NodeState::Operational));
+            robot.poll(at_ms(ms)).unwrap();
+            assert!(robot.read_joint(Joint::HipL).is_ok(), "sequence {sequence}");
+        }
+        assert_eq!(robot.stats().node_restarts, 0);
+        robot.can_mut().push(heartbeat(0, NodeState::Ready));
+        robot.poll(at_ms(5)).unwrap();
+        assert_eq!(
+            robot.read_joint(Joint::HipL),
+            Err(BusError::DriveRestarted(Joint::HipL))
+        );
+        // Latched: later feedback without a fault bit does not clear it; other joints read on.
+        tick(&mut robot, &mut nodes, 6);
+        robot.poll(at_ms(7)).unwrap();
+        assert!(robot.read_joint(Joint::HipL).is_err());
+        assert!(robot.read_joint(Joint::KneeL).is_ok());
+        assert_eq!(robot.stats().node_restarts, 1);
+
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
+        robot.can_mut().push(heartbeat(0, NodeState::Boot));
+        robot.poll(at_ms(1)).unwrap();
+        assert_eq!(robot.stats().node_restarts, 0, "first heard while booting");
+        robot.can_mut().push(heartbeat(1, NodeState::Ready));
+        robot.can_mut().push(heartbeat(2, NodeState::Boot));
+        robot.poll(at_ms(2)).unwrap();
+        assert_eq!(robot.stats().node_restarts, 1);
     }
 
     #[test]

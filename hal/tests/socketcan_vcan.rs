@@ -17,6 +17,13 @@ use footfall_hal::socketcan::SocketBus;
 use footfall_hal::socketcan::socketcan_crate::CanFrame;
 use footfall_hal::types::{Instant, Joint, JointState, JointTorques};
 
+/// The tests share one interface: each holds this while it runs, so that one's frames do not
+/// land in another's sockets.
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
 fn interface() -> String {
     std::env::var("FOOTFALL_VCAN").unwrap_or_else(|_| "vcan0".to_owned())
 }
@@ -45,6 +52,7 @@ fn receive_until(bus: &mut SocketBus, mut want: impl FnMut(&Message) -> bool) ->
 
 #[test]
 fn feedback_and_commands_cross_a_vcan_bus() {
+    let _one_at_a_time = one_at_a_time();
     let iface = interface();
     let controller = SocketBus::open(&iface, Role::Controller).expect("open controller socket");
     let mut node = SocketBus::open(&iface, Role::Node).expect("open node socket");
@@ -110,6 +118,7 @@ fn feedback_and_commands_cross_a_vcan_bus() {
 /// the transmit and the poll: the reading's age lies between the stall and the whole interval.
 #[test]
 fn a_reading_that_waited_through_a_stall_is_stamped_at_its_arrival() {
+    let _one_at_a_time = one_at_a_time();
     let iface = interface();
     let controller = SocketBus::open(&iface, Role::Controller).expect("open controller socket");
     let mut node = SocketBus::open(&iface, Role::Node).expect("open node socket");
@@ -144,6 +153,7 @@ fn a_reading_that_waited_through_a_stall_is_stamped_at_its_arrival() {
     );
     // The safety gate's 5 ms stale check would see it as the 40 ms old reading it is.
     assert!(age_us > 5_000);
+    println!("a reading that waited {stall:?} in the socket: stamped {age_us} µs before the poll");
 }
 
 /// A socket that is not read while frames arrive: the kernel drops what its receive queue cannot
@@ -152,6 +162,7 @@ fn a_reading_that_waited_through_a_stall_is_stamped_at_its_arrival() {
 /// sequence it was sent in.
 #[test]
 fn a_socket_that_falls_behind_counts_every_frame_the_kernel_dropped_and_stamps_arrivals() {
+    let _one_at_a_time = one_at_a_time();
     use footfall_hal::socketcan::socketcan_crate::{
         CanFilter, CanSocket, EmbeddedFrame, Socket, SocketOptions, StandardId,
     };

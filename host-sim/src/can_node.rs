@@ -167,6 +167,9 @@ pub struct CanNode<C: Can> {
     silent_drives: [bool; 4],
     silent_boom: bool,
     heartbeat_sequence: u8,
+    // Per drive, the node's heartbeat count when it last restarted: its sequence counts from
+    // there (a drive restarted with `reboot_drive`).
+    heartbeat_base: [u8; 4],
     last_heartbeat_us: Option<u64>,
     reset: Option<TrialReset>,
     holding: bool,
@@ -197,6 +200,7 @@ impl<C: Can> CanNode<C> {
             silent_drives: [false; 4],
             silent_boom: false,
             heartbeat_sequence: 0,
+            heartbeat_base: [0; 4],
             last_heartbeat_us: None,
             reset: None,
             holding: false,
@@ -368,6 +372,12 @@ impl<C: Can> CanNode<C> {
         for &joint in self.topology.joints() {
             if !self.silent_drives[joint.index()] {
                 let node = Node::Drive(joint);
+                let heartbeat = HeartbeatRepr {
+                    sequence: heartbeat
+                        .sequence
+                        .wrapping_sub(self.heartbeat_base[joint.index()]),
+                    ..heartbeat
+                };
                 self.send(Message::Heartbeat { node, heartbeat })?;
             }
         }
@@ -433,6 +443,23 @@ impl<C: Can> CanNode<C> {
     /// Makes one drive stop answering (a fault test: cable cut), or answer again.
     pub fn set_drive_silent(&mut self, joint: Joint, silent: bool) {
         self.silent_drives[joint.index()] = silent;
+    }
+
+    /// Restarts one drive (a fault test: a brown-out, a watchdog reset) as fast as a drive can:
+    /// it sends its boot heartbeat at once (state `Boot`, sequence 0) and counts its heartbeats
+    /// from there; its feedback goes on. The controller must not take it for the drive it was.
+    pub fn reboot_drive(&mut self, joint: Joint) -> Result<(), NodeError<C::Error>> {
+        // The next periodic heartbeat is its second since boot: sequence 1.
+        self.heartbeat_base[joint.index()] = self.heartbeat_sequence.wrapping_sub(1);
+        let heartbeat = HeartbeatRepr {
+            state: NodeState::Boot,
+            code: ErrorCode::None,
+            sequence: 0,
+        };
+        self.send(Message::Heartbeat {
+            node: Node::Drive(joint),
+            heartbeat,
+        })
     }
 
     /// Makes the boom board stop answering, or answer again.

@@ -26,7 +26,8 @@ use footfall_hal::protocol::ids::Node;
 use footfall_hal::protocol::schedule::{LOAD_BUDGET, LoadMeter};
 use footfall_hal::protocol::segmented::{BlobKind, Sender, TransferStatus};
 use footfall_hal::protocol::{
-    EmergencyStopRepr, ErrorCode, FaultCode, JointCommand, Message, RawFrame,
+    EmergencyStopRepr, ErrorCode, FaultCode, HeartbeatRepr, JointCommand, Message, NodeState,
+    RawFrame,
 };
 use footfall_hal::socketcan::SocketBus;
 use footfall_hal::types::Joint;
@@ -517,7 +518,8 @@ fn a_drive_that_stops_answering_gets_torque_off_within_the_stale_timeout() {
     let last_answer = log.iter().rposition(knee_r).unwrap();
     let after: Vec<_> = log[last_answer..].iter().filter_map(command_of).collect();
     let with_torque = after.iter().take_while(|c| !c.is_torque_off()).count();
-    // The gate's 5 ms: the reading is stamped at the tick after it came, stale 5 ms later.
+    // The gate's 5 ms: the reading is stamped at its arrival (in lockstep, the COMMAND it
+    // answered), stale 5 ms later.
     let timeout_cycles = (config_stale_timeout_us() / 1_000) as usize;
     assert!(
         with_torque <= timeout_cycles + 1,
@@ -527,6 +529,58 @@ fn a_drive_that_stops_answering_gets_torque_off_within_the_stale_timeout() {
     println!(
         "silent drive: torque-off at the {}th COMMAND after its last answer",
         with_torque + 1
+    );
+}
+
+/// A drive that restarts mid-walk on vcan (its boot heartbeat: state Boot, sequence 0): the
+/// runner's bus client refuses its joint, the controller latches RobotError and sends torque-off
+/// within a cycle; the trials halt.
+#[test]
+fn a_drive_that_restarts_mid_walk_gets_torque_off_within_a_cycle_of_its_boot_heartbeat() {
+    let _one_at_a_time = one_at_a_time();
+    let vcan = Vcan::new("ffreboot");
+    let (report, log) = walk_with_fault(vcan.name(), PATIENT, |node, n| {
+        if n == 0 {
+            node.reboot_drive(Joint::KneeR).expect("boot heartbeat");
+        }
+    });
+    assert_eq!(
+        report.trials[0].outcome,
+        TrialOutcome::Fault(6),
+        "{:?}",
+        report.trials
+    );
+    assert_eq!(report.fault, Some(6), "RobotError");
+    assert!(report.halted);
+    assert_eq!(report.bus.node_restarts, 1);
+    let booted = log
+        .iter()
+        .position(|f| {
+            matches!(
+                Message::parse(f),
+                Ok(Message::Heartbeat {
+                    heartbeat: HeartbeatRepr {
+                        state: NodeState::Boot,
+                        ..
+                    },
+                    ..
+                })
+            )
+        })
+        .expect("the boot heartbeat on the wire");
+    let after: Vec<_> = log[booted..].iter().filter_map(command_of).collect();
+    // As for the e-stop: one COMMAND written before the heartbeat reached the runner may be
+    // logged after it (vcan's per-CPU backlogs), and in lockstep the runner may tick once on
+    // the answers that came before the heartbeat. No more.
+    let with_torque = after.iter().take_while(|c| !c.is_torque_off()).count();
+    assert!(
+        with_torque <= 2,
+        "{with_torque} torque COMMANDs after the restart"
+    );
+    assert!(after.len() > with_torque, "no torque-off after the restart");
+    assert!(after[with_torque..].iter().all(|c| c.is_torque_off()));
+    println!(
+        "restarted drive on vcan: {with_torque} torque COMMAND(s) after its boot heartbeat, then torque-off"
     );
 }
 

@@ -16,7 +16,8 @@ use std::time::Duration;
 use footfall_controller::runner::{Limits, Runner, StopReason, TrialOutcome};
 use footfall_hal::embedded_can::nb::Can;
 use footfall_hal::protocol::segmented::{BlobKind, Sender, TransferStatus};
-use footfall_hal::protocol::{Message, RawFrame};
+use footfall_hal::protocol::{HeartbeatRepr, Message, NodeState, RawFrame};
+use footfall_hal::types::Joint;
 use footfall_sim::can_node::MemoryBus;
 
 use runner_rig::*;
@@ -273,4 +274,67 @@ fn the_policy_learn_wrote_walks_50_steps_over_the_bus_with_the_default_profile()
     );
     assert_eq!((trial.outcome, trial.steps), (TrialOutcome::Success, 50));
     assert!(walked_m > WALKED_50_STEPS_M, "50 steps cover {walked_m} m");
+}
+
+/// A drive that restarts mid-walk (its boot heartbeat: state Boot, sequence 0) is a drive the
+/// controller knows nothing of any more: the bus client refuses its joint, the controller latches
+/// RobotError, and torque goes off at once; the trials halt until the runner is restarted.
+#[test]
+fn a_drive_that_restarts_mid_walk_gets_torque_off_at_its_boot_heartbeat_and_halts_the_trials() {
+    const WALK_CYCLES: u64 = 500;
+    let bus = MemoryBus::new();
+    let mut walked = 0u64;
+    let node = NodeThread::spawn(node(bus.port()), move |node| {
+        if !node.is_holding() {
+            walked += 1;
+            if walked == WALK_CYCLES {
+                node.reboot_drive(Joint::KneeR).expect("boot heartbeat");
+            }
+        }
+    });
+    let config = runner_config(Limits::trials(1), TIMEOUT);
+    let report = run(bus.port(), config, placement(&config, THETA_A_RAD));
+    node.finish();
+    assert_eq!(
+        report.trials[0].outcome,
+        TrialOutcome::Fault(6),
+        "RobotError"
+    );
+    assert_eq!(report.fault, Some(6));
+    assert!(report.halted);
+    assert_eq!(report.bus.node_restarts, 1);
+    let log: Vec<RawFrame> = bus
+        .take_log()
+        .iter()
+        .map(|f| RawFrame::from_can(f).unwrap())
+        .collect();
+    let booted = log
+        .iter()
+        .position(|f| {
+            matches!(
+                Message::parse(f),
+                Ok(Message::Heartbeat {
+                    heartbeat: HeartbeatRepr {
+                        state: NodeState::Boot,
+                        ..
+                    },
+                    ..
+                })
+            )
+        })
+        .expect("the boot heartbeat on the wire");
+    let before = log[..booted].iter().rev().find_map(command_of).unwrap();
+    assert!(!before.is_torque_off(), "the robot was walking");
+    let after: Vec<_> = log[booted..].iter().filter_map(command_of).collect();
+    // In lockstep the runner may have its cycle's answers, and tick with torque, before the
+    // boot heartbeat (sent after them) is in: one COMMAND at most, then torque-off only.
+    let with_torque = after.iter().take_while(|c| !c.is_torque_off()).count();
+    assert!(
+        with_torque <= 1,
+        "{with_torque} torque COMMANDs after the restart"
+    );
+    assert!(after[with_torque..].iter().all(|c| c.is_torque_off()));
+    println!(
+        "restarted drive: {with_torque} torque COMMAND(s) after its boot heartbeat, then torque-off"
+    );
 }

@@ -421,6 +421,9 @@ pub struct BusReport {
     pub receive_errors: u32,
     /// Frames the driver could not send.
     pub transmit_dropped: u32,
+    /// Times a node restarted (its heartbeat said Boot or its sequence went back); a drive
+    /// that did is refused, a fault (RobotError) that halts the trials.
+    pub node_restarts: u32,
 }
 
 impl From<&BusStats> for BusReport {
@@ -431,6 +434,7 @@ impl From<&BusStats> for BusReport {
             malformed: s.malformed,
             receive_errors: s.receive_errors,
             transmit_dropped: s.transmit_dropped,
+            node_restarts: s.node_restarts,
         }
     }
 }
