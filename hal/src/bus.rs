@@ -92,6 +92,13 @@ pub trait StampedReceive: Can {
         &mut self,
         now: Instant,
     ) -> nb::Result<(Self::Frame, Option<Instant>), Self::Error>;
+
+    /// Frames the driver knows it lost on receive since it started (a FIFO overrun, a full
+    /// queue or socket): the client reports them in its heartbeat ([`BusStats::receive_lost`]).
+    /// 0 for a driver that cannot tell.
+    fn frames_lost(&self) -> u32 {
+        0
+    }
 }
 
 /// A CAN driver that cannot tell when frames arrived (a peripheral polled in the tick, an
@@ -138,6 +145,9 @@ pub struct BusStats {
     pub transmit_dropped: u32,
     /// Times a node restarted: its heartbeat said `Boot`, or its sequence went back.
     pub node_restarts: u32,
+    /// Frames the driver lost on receive ([`StampedReceive::frames_lost`]), as of the last
+    /// poll; the client's heartbeat carries it (saturated at 255).
+    pub receive_lost: u32,
 }
 
 /// An error of the bus client.
@@ -306,6 +316,7 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
                 }
             }
         }
+        self.stats.receive_lost = self.can.frames_lost();
         if let Err(e) = self.send_due(now) {
             first_error.get_or_insert(e);
         }
@@ -454,6 +465,7 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
             state,
             code,
             sequence: self.heartbeat_sequence,
+            rx_lost: u8::try_from(self.stats.receive_lost).unwrap_or(u8::MAX),
         }
     }
 
@@ -793,6 +805,7 @@ mod tests {
         mailboxes: Vec<MemoryFrame>,
         capacity: usize,
         sent: Vec<MemoryFrame>,
+        lost: u32,
     }
 
     impl Loopback {
@@ -861,6 +874,10 @@ mod tests {
                 Some(Err(e)) => Err(nb::Error::Other(e)),
                 None => Err(nb::Error::WouldBlock),
             }
+        }
+
+        fn frames_lost(&self) -> u32 {
+            self.lost
         }
     }
 
@@ -1064,7 +1081,7 @@ mod tests {
             MemoryFrame::new_remote(StandardId::new(0x020).unwrap(), 4).unwrap(),
             None,
         )));
-        bus.push(RawFrame::from_parts(0x702, &[9, 0, 0]).unwrap());
+        bus.push(RawFrame::from_parts(0x702, &[9, 0, 0, 0]).unwrap());
         robot.poll(at_ms(1)).unwrap();
         let stats = *robot.stats();
         assert_eq!(stats.malformed, 6);
@@ -1342,6 +1359,7 @@ mod tests {
             state: NodeState::Fault,
             code: ErrorCode::OverTemperature,
             sequence: 12,
+            rx_lost: 3,
         };
         robot.can_mut().push(
             Message::Heartbeat {
@@ -1361,6 +1379,30 @@ mod tests {
     }
 
     #[test]
+    fn the_client_s_heartbeat_reports_the_frames_its_driver_lost() {
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
+        let own = |robot: &mut BusRobot<Loopback>| {
+            robot.can_mut().wire().into_iter().find_map(|m| match m {
+                Message::Heartbeat {
+                    node: Node::Controller,
+                    heartbeat,
+                } => Some(heartbeat),
+                _ => None,
+            })
+        };
+        robot.poll(at_ms(0)).unwrap();
+        assert_eq!(own(&mut robot).unwrap().rx_lost, 0);
+        robot.can_mut().lost = 7;
+        robot.poll(at_ms(100)).unwrap();
+        assert_eq!(robot.stats().receive_lost, 7);
+        assert_eq!(own(&mut robot).unwrap().rx_lost, 7);
+        // Saturated, not wrapped.
+        robot.can_mut().lost = 300;
+        robot.poll(at_ms(200)).unwrap();
+        assert_eq!(own(&mut robot).unwrap().rx_lost, 255);
+    }
+
+    #[test]
     fn a_drive_whose_heartbeat_sequence_starts_again_is_refused_as_restarted() {
         // Sequences 254, 255, 0 (the counter wraps), 3 (two heartbeats lost): one drive's life.
         // Then 0 again: it rebooted. A drive that says Boot after being heard: the same.
@@ -1371,6 +1413,7 @@ mod tests {
                     state,
                     code: ErrorCode::None,
                     sequence,
+                    rx_lost: 0,
                 },
             }
             .emit()

@@ -243,6 +243,11 @@ impl StampedReceive for SocketBus {
         });
         Ok((frame, stamp))
     }
+
+    /// [`SocketBus::kernel_drops`].
+    fn frames_lost(&self) -> u32 {
+        self.kernel_drops
+    }
 }
 
 /// The time `age` before `now` on the caller's clock (its start if `age` is longer).

@@ -57,16 +57,17 @@ fn message() -> impl Strategy<Value = Message> {
             z: HipZ::from_raw(z).unwrap(),
         })
     });
-    let heartbeat = (node(), 0u8..=4, code(), any::<u8>()).prop_map(|(node, s, code, sequence)| {
-        Message::Heartbeat {
+    let heartbeat = (node(), 0u8..=4, code(), any::<u8>(), any::<u8>()).prop_map(
+        |(node, s, code, sequence, rx_lost)| Message::Heartbeat {
             node,
             heartbeat: HeartbeatRepr {
                 state: NodeState::from_code(s).unwrap(),
                 code,
                 sequence,
+                rx_lost,
             },
-        }
-    });
+        },
+    );
     let stop = (
         node(),
         code().prop_filter("an e-stop has a reason", |c| *c != ErrorCode::None),

@@ -415,16 +415,17 @@ proptest! {
     #[test]
     fn heartbeats_and_emergency_stops_agree(
         node in node(), state in state(), code in error_code(), sequence in any::<u8>(),
-        source in node(), reason in error_code()
+        rx_lost in any::<u8>(), source in node(), reason in error_code()
     ) {
         let dbc = dbc();
         let id = MessageId::Heartbeat(node);
-        let heartbeat = HeartbeatRepr { state, code, sequence };
+        let heartbeat = HeartbeatRepr { state, code, sequence, rx_lost };
         let frame = Message::Heartbeat { node, heartbeat }.emit();
         let s = |n| signal(dbc, id, n);
         prop_assert_eq!(raw_value(s("State"), frame.data()), i128::from(state.code()));
         prop_assert_eq!(raw_value(s("ErrorCode"), frame.data()), i128::from(code.code()));
         prop_assert_eq!(raw_value(s("Sequence"), frame.data()), i128::from(sequence));
+        prop_assert_eq!(raw_value(s("RxLost"), frame.data()), i128::from(rx_lost));
 
         prop_assume!(reason != ErrorCode::None);
         let mut built = [0u8; 2];

@@ -363,10 +363,13 @@ impl<C: Can> CanNode<C> {
             (None, false) if self.torque_on => (NodeState::Operational, ErrorCode::None),
             (None, false) => (NodeState::Ready, ErrorCode::None),
         };
+        // The simulated nodes cannot tell frames they lost on receive (their driver is any
+        // embedded-can one): they report none.
         let heartbeat = HeartbeatRepr {
             state,
             code,
             sequence: self.heartbeat_sequence,
+            rx_lost: 0,
         };
         self.heartbeat_sequence = self.heartbeat_sequence.wrapping_add(1);
         for &joint in self.topology.joints() {
@@ -455,6 +458,7 @@ impl<C: Can> CanNode<C> {
             state: NodeState::Boot,
             code: ErrorCode::None,
             sequence: 0,
+            rx_lost: 0,
         };
         self.send(Message::Heartbeat {
             node: Node::Drive(joint),
@@ -899,6 +903,7 @@ mod tests {
                     state,
                     code: ErrorCode::None,
                     sequence: 0,
+                    rx_lost: 0,
                 },
             });
         }

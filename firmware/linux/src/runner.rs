@@ -424,6 +424,9 @@ pub struct BusReport {
     /// Times a node restarted (its heartbeat said Boot or its sequence went back); a drive
     /// that did is refused, a fault (RobotError) that halts the trials.
     pub node_restarts: u32,
+    /// Frames the driver lost on receive (SocketCAN: the kernel's drops of a full socket);
+    /// the controller's heartbeat carries it too.
+    pub receive_lost: u32,
 }
 
 impl From<&BusStats> for BusReport {
@@ -435,6 +438,7 @@ impl From<&BusStats> for BusReport {
             receive_errors: s.receive_errors,
             transmit_dropped: s.transmit_dropped,
             node_restarts: s.node_restarts,
+            receive_lost: s.receive_lost,
         }
     }
 }

@@ -180,7 +180,7 @@ impl MessageId {
             MessageId::Command => (8, 8),
             MessageId::DriveFeedback(_) => (4, 4),
             MessageId::BoomFeedback => (6, 6),
-            MessageId::Heartbeat(_) => (3, 3),
+            MessageId::Heartbeat(_) => (4, 4),
             // START 8, DATA 2 ..= 8, ABORT 1.
             MessageId::BlobSegment => (1, 8),
             MessageId::BlobStatus => (5, 5),

@@ -13,7 +13,8 @@
 //!                             [2..4] bits 0–13 velocity i14, 0.01 rad/s; bit 14 foot switch
 //!                             closed; bit 15 drive fault
 //! BOOM_FEEDBACK   0x028  6 B  [0..4] hip x i32, 10 µm  [4..6] hip z i16, 0.1 mm
-//! HEARTBEAT       0x70n  3 B  [0] NodeState  [1] ErrorCode  [2] sequence (wraps; 0 after boot)
+//! HEARTBEAT       0x70n  4 B  [0] NodeState  [1] ErrorCode  [2] sequence (wraps; 0 after boot)
+//!                             [3] frames lost on receive since boot (saturates at 255)
 //! ```
 //!
 //! # Foot switches on the drives
@@ -807,7 +808,7 @@ pub struct HeartbeatPacket<T: AsRef<[u8]>> {
 
 impl<T: AsRef<[u8]>> HeartbeatPacket<T> {
     /// The data length, bytes.
-    pub const LEN: usize = 3;
+    pub const LEN: usize = 4;
 
     /// A view without a length check; accessors may panic on a short buffer.
     pub const fn new_unchecked(buffer: T) -> Self {
@@ -823,7 +824,7 @@ impl<T: AsRef<[u8]>> HeartbeatPacket<T> {
 
     /// Checks the length.
     pub fn check_len(&self) -> Result<(), Error> {
-        check_len("Heartbeat", self.buffer.as_ref().len(), 3, 3)
+        check_len("Heartbeat", self.buffer.as_ref().len(), 4, 4)
     }
 
     /// The buffer.
@@ -845,6 +846,11 @@ impl<T: AsRef<[u8]>> HeartbeatPacket<T> {
     pub fn sequence(&self) -> u8 {
         self.buffer.as_ref()[2]
     }
+
+    /// Frames the node lost on receive since boot, saturated at 255.
+    pub fn rx_lost(&self) -> u8 {
+        self.buffer.as_ref()[3]
+    }
 }
 
 impl<T: AsRef<[u8]> + AsMut<[u8]>> HeartbeatPacket<T> {
@@ -862,10 +868,17 @@ impl<T: AsRef<[u8]> + AsMut<[u8]>> HeartbeatPacket<T> {
     pub fn set_sequence(&mut self, v: u8) {
         self.buffer.as_mut()[2] = v;
     }
+
+    /// Sets the count of frames lost on receive.
+    pub fn set_rx_lost(&mut self, v: u8) {
+        self.buffer.as_mut()[3] = v;
+    }
 }
 
-/// A node's heartbeat, every 100 ms: its state and error code, and a counter that wraps, so a
-/// reboot (the counter back at 0 with state `Boot`) and lost heartbeats can be told apart.
+/// A node's heartbeat, every 100 ms: its state and error code, a counter that wraps, so a
+/// reboot (the counter back at 0 with state `Boot`) and lost heartbeats can be told apart, and
+/// the frames it lost on receive (a full FIFO or queue, a full socket), so that no loss is
+/// silent.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct HeartbeatRepr {
     /// The node's state.
@@ -874,6 +887,8 @@ pub struct HeartbeatRepr {
     pub code: ErrorCode,
     /// Heartbeats sent since boot, modulo 256.
     pub sequence: u8,
+    /// Frames the node lost on receive since boot, saturated at 255 (0: none lost).
+    pub rx_lost: u8,
 }
 
 impl HeartbeatRepr {
@@ -889,12 +904,13 @@ impl HeartbeatRepr {
                 raw: packet.code() as i64,
             })?,
             sequence: packet.sequence(),
+            rx_lost: packet.rx_lost(),
         })
     }
 
     /// The data length, bytes.
     pub const fn buffer_len(&self) -> usize {
-        3
+        4
     }
 
     /// Encodes into `packet`.
@@ -902,6 +918,7 @@ impl HeartbeatRepr {
         packet.set_state(self.state.code());
         packet.set_code(self.code.code());
         packet.set_sequence(self.sequence);
+        packet.set_rx_lost(self.rx_lost);
     }
 }
 
@@ -1027,14 +1044,15 @@ mod tests {
 
     #[test]
     fn heartbeat_fixture() {
-        // Boom board (0x706): Fault, SensorFault (19), sequence 200.
-        let bytes = [3, 19, 200];
+        // Boom board (0x706): Fault, SensorFault (19), sequence 200, 7 frames lost on receive.
+        let bytes = [3, 19, 200, 7];
         let msg = Message::Heartbeat {
             node: Node::Boom,
             heartbeat: HeartbeatRepr {
                 state: NodeState::Fault,
                 code: ErrorCode::SensorFault,
                 sequence: 200,
+                rx_lost: 7,
             },
         };
         assert_eq!(Message::parse(&frame(0x706, &bytes)), Ok(msg));
@@ -1044,23 +1062,28 @@ mod tests {
     #[test]
     fn heartbeat_with_unknown_state_or_code_is_rejected() {
         assert_eq!(
-            Message::parse(&frame(0x701, &[5, 0, 0])),
+            Message::parse(&frame(0x701, &[5, 0, 0, 0])),
             Err(Error::OutOfRange {
                 signal: "State",
                 raw: 5
             })
         );
         assert_eq!(
-            Message::parse(&frame(0x701, &[1, 8, 0])),
+            Message::parse(&frame(0x701, &[1, 8, 0, 0])),
             Err(Error::OutOfRange {
                 signal: "ErrorCode",
                 raw: 8
             })
         );
         assert_eq!(
-            Message::parse(&frame(0x708, &[1, 0, 0])),
+            Message::parse(&frame(0x708, &[1, 0, 0, 0])),
             Err(Error::UnknownId(0x708))
         );
+        // The old 3-byte heartbeat, without the count of frames lost: refused, named.
+        assert!(matches!(
+            Message::parse(&frame(0x701, &[1, 0, 0])),
+            Err(Error::Length { .. })
+        ));
     }
 
     #[test]

@@ -21,7 +21,7 @@
 //!             boom board ── BOOM_FEEDBACK 0x028 (hip x, z), on every second COMMAND ──► controller
 //!  t = 1 ms   the controller's next tick reads the newest of each and sends the next COMMAND
 //!
-//!  every 100 ms, each node: HEARTBEAT 0x700+node (state, error code, sequence)
+//!  every 100 ms, each node: HEARTBEAT 0x700+node (state, error code, sequence, frames lost)
 //!  any time, any node:      EMERGENCY_STOP 0x000 (source, reason), repeated every 100 ms while active
 //!  on demand, tool:         BLOB_SEGMENT 0x780 (≤ 1 per 10 ms) ◄─► BLOB_STATUS 0x781 controller
 //! ```
@@ -42,7 +42,7 @@
 //! - [`segmented`]: blobs (a learned policy, parameters) in 7-byte segments with a CRC-32C, the
 //!   sender and a fixed-capacity reassembler.
 //! - [`schedule`]: the worst-case bit-stuffed frame length, the bus schedule of one robot, and
-//!   its bus load (57.9 % of 1 Mbit/s for the 5-link robot, 59.4 % with a blob transfer running).
+//!   its bus load (58.0 % of 1 Mbit/s for the 5-link robot, 59.4 % with a blob transfer running).
 //!
 //! [`Message::parse`] turns any [`RawFrame`] into one of the messages or a clear [`Error`]; it
 //! never panics, whatever the bytes (`hal/fuzz`). [`Message::emit`] is its inverse. The file

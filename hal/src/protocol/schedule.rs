@@ -28,15 +28,15 @@
 //! COMMAND              8 B  135 bit  1 kHz          135 000 bit/s
 //! DRIVE_FEEDBACK ×4    4 B   95 bit  1 kHz          380 000
 //! BOOM_FEEDBACK        6 B  115 bit  500 Hz          57 500
-//! HEARTBEAT ×7         3 B   85 bit  10 Hz            5 950
+//! HEARTBEAT ×7         4 B   95 bit  10 Hz            6 650
 //! EMERGENCY_STOP       2 B   75 bit  ≤ 10 Hz            750
-//!                                              ───────────  57.9 % without a transfer
+//!                                              ───────────  58.0 % without a transfer
 //! BLOB_SEGMENT         8 B  135 bit  ≤ 100 Hz        13 500
 //! BLOB_STATUS          5 B  105 bit  ≤ 10 Hz          1 050
 //!                                              ───────────  59.4 % ≤ 60 %
 //! ```
 //!
-//! The 3-link robot needs 38.8 % (40.2 % with a transfer). [`cycle_response_bits`] checks the
+//! The 3-link robot needs 38.8 % (40.3 % with a transfer). [`cycle_response_bits`] checks the
 //! other half of the schedule: every feedback frame of a cycle is on the wire within 0.84 ms of
 //! the COMMAND being queued, even behind a segment already in transmission and an e-stop, so
 //! the controller's next tick has all of them.
@@ -405,7 +405,7 @@ mod tests {
         let hyperperiod_bits = 100 * worst_case_frame_bits(8)   // COMMAND at 1 kHz
             + 4 * 100 * worst_case_frame_bits(4)                 // four drives at 1 kHz
             + 50 * worst_case_frame_bits(6)                      // boom at 500 Hz
-            + 7 * worst_case_frame_bits(3)                       // seven heartbeats at 10 Hz
+            + 7 * worst_case_frame_bits(4)                       // seven heartbeats at 10 Hz
             + worst_case_frame_bits(2)                           // one e-stop repeat
             + 10 * worst_case_frame_bits(8)                      // segments at 100 Hz
             + worst_case_frame_bits(5); // one status
@@ -425,7 +425,7 @@ mod tests {
         let three = LoadReport::of(Topology::HipsOnly);
         // Two drives fewer: two feedback frames per cycle and two heartbeats.
         let saved = 2.0 * worst_case_frame_bits(4) as f32 / 1_000.0
-            + 2.0 * worst_case_frame_bits(3) as f32 / 100_000.0;
+            + 2.0 * worst_case_frame_bits(4) as f32 / 100_000.0;
         assert!((five - three.total() - saved).abs() < 1e-5);
         assert_eq!(schedule(Topology::HipsOnly).count(), 16 - 4);
     }

@@ -170,6 +170,11 @@ impl StampedReceive for BoardCan {
         );
         Ok((frame, Some(Instant::from_ticks(us))))
     }
+
+    /// FIFO overruns and full queues: the board's heartbeat carries them.
+    fn frames_lost(&self) -> u32 {
+        self.rx.losses().lost()
+    }
 }
 
 type CanBus = BoardCan;
