@@ -104,8 +104,21 @@ pub fn node_for<C: footfall_hal::embedded_can::nb::Can>(
 
 /// Runs the node on `args.iface` until `stop` is set or `--duration-s` has passed.
 pub fn run(args: &CanNodeArgs, stop: &AtomicBool) -> Result<super::ServeReport> {
+    prepare(args)?.serve(stop)
+}
+
+/// A node with its socket open: every frame sent on the bus from now on reaches it, before
+/// [`Prepared::serve`] starts answering (a test starts the controller only then).
+pub struct Prepared {
+    node: CanNode<SocketBus>,
+    max_periods: Option<u64>,
+    iface: String,
+}
+
+/// Opens the socket and builds the node of `args`, without serving yet.
+pub fn prepare(args: &CanNodeArgs) -> Result<Prepared> {
     let can = open(&args.iface)?;
-    let mut node = node_for(args, can)?;
+    let node = node_for(args, can)?;
     let max_periods = match args.duration_s {
         Some(s) if s.is_finite() && s > 0.0 => {
             Some((s * 1.0e6 / node.control_period_us() as f64).round() as u64)
@@ -113,9 +126,25 @@ pub fn run(args: &CanNodeArgs, stop: &AtomicBool) -> Result<super::ServeReport> 
         Some(s) => bail!("--duration-s {s}: must be > 0"),
         None => None,
     };
-    serve(&mut node, stop, max_periods, Duration::from_micros(20))
+    Ok(Prepared {
+        node,
+        max_periods,
+        iface: args.iface.clone(),
+    })
+}
+
+impl Prepared {
+    /// Serves until `stop` is set or the periods asked for have passed.
+    pub fn serve(mut self, stop: &AtomicBool) -> Result<super::ServeReport> {
+        serve(
+            &mut self.node,
+            stop,
+            self.max_periods,
+            Duration::from_micros(20),
+        )
         .map_err(|e| anyhow::anyhow!("{e}"))
-        .with_context(|| format!("serving on {}", args.iface))
+        .with_context(|| format!("serving on {}", self.iface))
+    }
 }
 
 /// The stop flag, set by SIGINT and SIGTERM.

@@ -348,7 +348,7 @@ pub struct NodeCli {
 }
 
 impl NodeCli {
-    /// Starts the node.
+    /// Starts the node, its socket open on return.
     pub fn spawn(iface: &str, lockstep: bool) -> NodeCli {
         let args = footfall_sim::can_node::cli::CanNodeArgs {
             iface: iface.to_string(),
@@ -362,9 +362,10 @@ impl NodeCli {
         };
         let stop = Arc::new(AtomicBool::new(false));
         let flag = Arc::clone(&stop);
-        let handle = std::thread::spawn(move || {
-            footfall_sim::can_node::cli::run(&args, &flag).expect("can-node")
-        });
+        // The socket is open before this returns: a controller started next cannot send a
+        // COMMAND the node never receives (which a count of its COMMANDs would see).
+        let node = footfall_sim::can_node::cli::prepare(&args).expect("can-node");
+        let handle = std::thread::spawn(move || node.serve(&flag).expect("can-node"));
         NodeCli { stop, handle }
     }
 
