@@ -7,9 +7,13 @@
 //! no learning); learning stays on the Linux runner and in the simulator.
 //!
 //! ```text
+//! CAN1_RX1, CAN1_RX0 (above TIM2) ─► each frame out of its FIFO, stamped with the cycle counter,
+//!                                    into the urgent / feedback queue (hal::rx); losses counted
 //! TIM2 update, 1 kHz ─► tick():
 //!   now      DWT cycle counter, extended to 64 bits, in µs
-//!   bus      BusRobot::poll(now): drain CAN1's FIFO, heartbeat, blob status
+//!   bus      BusRobot::poll(now): drain the queues (urgent first), each reading stamped with its
+//!            arrival; heartbeat (with the frames lost), blob status
+//!   losses   a frame lost on receive since the first tick → fault (BusError), torque off
 //!   blob     a complete policy blob received over the bus → checked, then loaded (torque off)
 //!   control  read_sensors → Controller::tick (safety, oscillator, policy, trajectory, servo)
 //!   command  apply: one COMMAND frame (packed torques, or torque-off)
