@@ -26,8 +26,7 @@ use footfall_hal::protocol::ids::Node;
 use footfall_hal::protocol::schedule::{LOAD_BUDGET, LoadMeter};
 use footfall_hal::protocol::segmented::{BlobKind, Sender, TransferStatus};
 use footfall_hal::protocol::{
-    EmergencyStopRepr, ErrorCode, FaultCode, HeartbeatRepr, JointCommand, Message, NodeState,
-    RawFrame,
+    EmergencyStopRepr, ErrorCode, FaultCode, JointCommand, Message, RawFrame,
 };
 use footfall_hal::socketcan::SocketBus;
 use footfall_hal::types::Joint;
@@ -553,21 +552,7 @@ fn a_drive_that_restarts_mid_walk_gets_torque_off_within_a_cycle_of_its_boot_hea
     assert_eq!(report.fault, Some(6), "RobotError");
     assert!(report.halted);
     assert_eq!(report.bus.node_restarts, 1);
-    let booted = log
-        .iter()
-        .position(|f| {
-            matches!(
-                Message::parse(f),
-                Ok(Message::Heartbeat {
-                    heartbeat: HeartbeatRepr {
-                        state: NodeState::Boot,
-                        ..
-                    },
-                    ..
-                })
-            )
-        })
-        .expect("the boot heartbeat on the wire");
+    let booted = first_boot_heartbeat(&log).expect("the boot heartbeat on the wire");
     let after: Vec<_> = log[booted..].iter().filter_map(command_of).collect();
     // As for the e-stop: one COMMAND written before the heartbeat reached the runner may be
     // logged after it (vcan's per-CPU backlogs), and in lockstep the runner may tick once on

@@ -16,7 +16,7 @@ use std::time::Duration;
 use footfall_controller::runner::{Limits, Runner, StopReason, TrialOutcome};
 use footfall_hal::embedded_can::nb::Can;
 use footfall_hal::protocol::segmented::{BlobKind, Sender, TransferStatus};
-use footfall_hal::protocol::{HeartbeatRepr, Message, NodeState, RawFrame};
+use footfall_hal::protocol::{Message, RawFrame};
 use footfall_hal::types::Joint;
 use footfall_sim::can_node::MemoryBus;
 
@@ -308,21 +308,7 @@ fn a_drive_that_restarts_mid_walk_gets_torque_off_at_its_boot_heartbeat_and_halt
         .iter()
         .map(|f| RawFrame::from_can(f).unwrap())
         .collect();
-    let booted = log
-        .iter()
-        .position(|f| {
-            matches!(
-                Message::parse(f),
-                Ok(Message::Heartbeat {
-                    heartbeat: HeartbeatRepr {
-                        state: NodeState::Boot,
-                        ..
-                    },
-                    ..
-                })
-            )
-        })
-        .expect("the boot heartbeat on the wire");
+    let booted = first_boot_heartbeat(&log).expect("the boot heartbeat on the wire");
     let before = log[..booted].iter().rev().find_map(command_of).unwrap();
     assert!(!before.is_torque_off(), "the robot was walking");
     let after: Vec<_> = log[booted..].iter().filter_map(command_of).collect();

@@ -26,7 +26,7 @@ use footfall_firmware::controller::{ControllerConfig, FixedPlacement, Outcome};
 use footfall_firmware::profile::Profile;
 use footfall_hal::bus::StampedReceive;
 use footfall_hal::embedded_can::nb::Can;
-use footfall_hal::protocol::{CommandRepr, Message, RawFrame};
+use footfall_hal::protocol::{CommandRepr, HeartbeatRepr, Message, NodeState, RawFrame};
 use footfall_sim::can_node::{CanNode, NodeConfig, NodeError, TrialReset};
 use footfall_sim::experiments::walk::{InitialStep, drive_sim, walk_once};
 use footfall_sim::model::RobotModel;
@@ -200,6 +200,22 @@ pub fn command_of(frame: &RawFrame) -> Option<CommandRepr> {
         Ok(Message::Command(c)) => Some(c),
         _ => None,
     }
+}
+
+/// Where in `log` the first heartbeat saying Boot is (a node restarted).
+pub fn first_boot_heartbeat(log: &[RawFrame]) -> Option<usize> {
+    log.iter().position(|f| {
+        matches!(
+            Message::parse(f),
+            Ok(Message::Heartbeat {
+                heartbeat: HeartbeatRepr {
+                    state: NodeState::Boot,
+                    ..
+                },
+                ..
+            })
+        )
+    })
 }
 
 /// Asserts that every section of `report` chose `theta_act_rad` in the trials `trials`.
