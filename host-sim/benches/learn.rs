@@ -1,5 +1,5 @@
-//! The speed target for the main job: the default `learn` (5 seeds × 150 trials, seeds
-//! in parallel on the available cores) in at most 30 s of wall time.
+//! The speed target for the main job: the default `learn` (5 seeds × 150 trials, each
+//! seed on its own thread, as `learn` runs them by default) in at most 30 s of wall time.
 //!
 //! `cargo bench -p footfall-sim --bench learn` runs it three times and prints each wall time and
 //! the CPU time of the process; no figures are written. A run takes seconds, so this is a plain
@@ -22,25 +22,19 @@ fn main() {
         return;
     }
     let config = LearnConfig::section_iv_a();
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = SEEDS;
     let mut walls = Vec::new();
     for run in 1..=3 {
         let cpu0 = process_cpu_time_s();
         let started = Instant::now();
-        let next = std::sync::atomic::AtomicU64::new(1);
         let acquired = std::sync::atomic::AtomicU32::new(0);
         std::thread::scope(|scope| {
-            for _ in 0..threads {
-                scope.spawn(|| {
-                    loop {
-                        let seed = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                        if seed > SEEDS {
-                            break;
-                        }
-                        let result = learn_seed(&config, seed, TRIALS, |_| {}).expect("trials run");
-                        if result.acquisition.is_some() {
-                            acquired.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                        }
+            for seed in 1..=SEEDS {
+                let (config, acquired) = (&config, &acquired);
+                scope.spawn(move || {
+                    let result = learn_seed(config, seed, TRIALS, |_| {}).expect("trials run");
+                    if result.acquisition.is_some() {
+                        acquired.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                     }
                 });
             }

@@ -1553,7 +1553,10 @@ pub struct LearnArgs {
     /// The first seed.
     #[arg(long, default_value_t = 1)]
     pub seed_base: u64,
-    /// Seeds run at once [default: the available cores].
+    /// Seeds run at once [default: every seed, each on its own thread, up to 64]. Seeds differ in length
+    /// (a policy that walks makes long trials), so a queue of seeds on as many threads as cores
+    /// leaves the last seed alone on one core; a thread per seed lets the OS share the cores to
+    /// the end (5 seeds here: 26.5 s wall against 34.0 s with 2 threads).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
     pub threads: Option<u32>,
     /// Write summary.json and the policies but no figures.
@@ -1657,6 +1660,10 @@ impl LearnArgs {
     }
 }
 
+/// The most seeds `learn` runs at once without `--threads` (each thread holds its seed's models
+/// and robot, a few MB).
+const DEFAULT_MAX_THREADS: usize = 64;
+
 /// Runs `footfall-sim learn`.
 pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
     let started = Instant::now();
@@ -1669,8 +1676,7 @@ pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let threads = args
         .threads
-        .map(|t| t as usize)
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .map_or(DEFAULT_MAX_THREADS, |t| t as usize)
         .min(seeds.len());
 
     let progress = MultiProgress::new();
