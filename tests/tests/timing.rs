@@ -6,7 +6,7 @@ use std::f64::consts::PI;
 use footfall_firmware::learner::Policy;
 use footfall_sim::experiments::learn::{LearnConfig, load_policy};
 use footfall_sim::experiments::timing::{
-    MIN_ADVANCE_PER_STEP_M, TimingResult, walk_learned, walk_three_link,
+    MIN_ADVANCE_PER_STEP_M, TimingResult, TimingRun, walk_learned, walk_three_link,
 };
 
 #[test]
@@ -22,7 +22,7 @@ fn the_three_link_robot_with_timing_adaptation_walks_50_steps_on_4_degrees() {
         r.fell_at_s
     );
     assert!(r.distance_m > 0.0, "walks downhill: {} m", r.distance_m);
-    assert_frequency_settled(r);
+    assert_frequency_settled(&run);
 }
 
 #[test]
@@ -33,7 +33,7 @@ fn the_learned_five_link_robot_with_timing_adaptation_walks_on_1_degree() {
     let (learn, policy) = board_policy();
     let run = walk_learned(&learn, &policy, 1f64.to_radians(), true, 60.0).unwrap();
     assert_walks(&run.result);
-    assert_frequency_settled(&run.result);
+    assert_frequency_settled(&run);
 }
 
 #[test]
@@ -47,7 +47,7 @@ fn on_4_degrees_the_learned_robot_falls_at_a_fixed_frequency_and_walks_with_the_
     assert!(r.fell_at_s.is_some(), "{} steps, {}", r.steps, r.outcome);
     let adapted = walk_learned(&learn, &policy, 4f64.to_radians(), true, 60.0).unwrap();
     assert_walks(&adapted.result);
-    assert_frequency_settled(&adapted.result);
+    assert_frequency_settled(&adapted);
 }
 
 // The board's default policy (policy-1.fflp of the default `learn` run) and its configuration.
@@ -75,13 +75,17 @@ fn assert_walks(r: &TimingResult) {
     );
 }
 
-// Eqs. (1)-(2) settle at ω̂ = π/T for the step (half) period T the robot walks with.
-fn assert_frequency_settled(r: &TimingResult) {
-    let period_s = r.mean_step_period_s.unwrap();
+// Eqs. (1)-(2) settle at ω̂ = π/T for the step (half) period T the robot walks with: T over the
+// last ten steps (a gait may quicken over the walk, so the whole walk's mean is not the reference).
+fn assert_frequency_settled(run: &TimingRun) {
+    let touchdowns = &run.touchdowns;
+    assert!(touchdowns.len() > 10, "{} touchdowns", touchdowns.len());
+    let last = &touchdowns[touchdowns.len() - 11..];
+    let period_s = (last[10].time_s - last[0].time_s) / 10.0;
     let settled = PI / period_s;
     assert!(
-        (f64::from(r.final_omega_rad_s) - settled).abs() < 0.05 * settled,
-        "ω̂ {} rad/s against π/T = {settled} rad/s",
-        r.final_omega_rad_s
+        (f64::from(run.result.final_omega_rad_s) - settled).abs() < 0.05 * settled,
+        "ω̂ {} rad/s against π/T = {settled} rad/s (T = {period_s} s over the last 10 steps)",
+        run.result.final_omega_rad_s
     );
 }

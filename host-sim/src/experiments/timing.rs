@@ -552,19 +552,20 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
     }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
-    // Ideal sensing, as the walks below read the simulator: the policy learned when none is
-    // given is then the board's default (`learn`, seed 1). A policy learned through the bus may
-    // behave otherwise on 4° (docs/choices.md, "Sensing").
+    // The policy learned when none is given is `learn`'s seed 1 with its defaults (through the
+    // bus's sensing): the board's default policy. The walks below read the simulator's state
+    // (ideal sensing), as Section II-B's and IV-B's comparisons of timing need.
+    let learned = LearnConfig::section_iv_a();
     let learn = LearnConfig {
         sensing: Sensing::Ideal,
-        ..LearnConfig::section_iv_a()
+        ..learned.clone()
     };
     let policy_path = match &args.policy {
         Some(path) => path.clone(),
         None => {
             let path = args.out.join(format!("policy-{DEFAULT_SEED}.bin"));
             if !path.exists() {
-                learn_default_policy(&path, &learn)?;
+                learn_default_policy(&path, &learned)?;
             }
             path
         }
