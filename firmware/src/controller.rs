@@ -222,6 +222,16 @@ pub struct TickOutput {
     pub events: Vec<Event, 4>,
 }
 
+/// Torque-off, nothing happened: a tick's output before it is filled.
+impl Default for TickOutput {
+    fn default() -> Self {
+        TickOutput {
+            command: Command::TorqueOff,
+            events: Vec::new(),
+        }
+    }
+}
+
 /// The controller's mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Mode {
@@ -358,9 +368,10 @@ impl<P: FootPlacement> Controller<P> {
     /// The joints predicted to `now` from readings measured earlier (over a bus, one period
     /// old at the next tick: the stamp's age, plus [`ControllerConfig::reading_delay_s`]). A
     /// reading measured `age` ago is carried forward with its velocity, and the velocity with
-    /// the acceleration of the last two readings; a reading of now is used as it is.
-    fn predicted(&mut self, now: Instant, sensors: &Sensors) -> Sensors {
-        let mut out = *sensors;
+    /// the acceleration of the last two readings; a reading of now is used as it is. Only the
+    /// joints, in [`Joint::ALL`] order: the contacts and the hip are used as they arrived.
+    fn predicted(&mut self, now: Instant, sensors: &Sensors) -> [JointState; 4] {
+        let mut out = sensors.joints.map(|s| s.value);
         let max_age_us = u64::from(self.config.safety.stale_timeout_us);
         let delay_us = (self.config.reading_delay_s * 1.0e6) as u64;
         for &joint in self.config.topology.joints() {
@@ -370,7 +381,7 @@ impl<P: FootPlacement> Controller<P> {
                 && let Some(dt) = reading.stamp.checked_duration_since(prev.stamp)
                 && dt.as_ticks() > 0
             {
-                let dt_s = dt.as_ticks() as f32 * 1.0e-6;
+                let dt_s = seconds_f32(dt.as_ticks());
                 self.acceleration_rad_s2[i] =
                     (reading.value.velocity_rad_s - prev.value.velocity_rad_s) / dt_s;
                 self.last_reading[i] = Some(reading);
@@ -385,10 +396,10 @@ impl<P: FootPlacement> Controller<P> {
             if age_us == 0 {
                 continue;
             }
-            let age_s = age_us as f32 * 1.0e-6;
+            let age_s = seconds_f32(age_us);
             let v = reading.value.velocity_rad_s;
             let a = self.acceleration_rad_s2[i];
-            out.joints[i].value = JointState {
+            out[i] = JointState {
                 angle_rad: reading.value.angle_rad + age_s * v + 0.5 * age_s * age_s * a,
                 velocity_rad_s: v + age_s * a,
             };
@@ -548,35 +559,44 @@ impl<P: FootPlacement> Controller<P> {
 
     /// One control tick at time `now`.
     pub fn tick(&mut self, now: Instant, sensors: &Sensors) -> TickOutput {
-        let mut events = Vec::new();
+        let mut out = TickOutput::default();
+        self.tick_into(now, sensors, &mut out);
+        out
+    }
+
+    /// [`Controller::tick`] into the caller's `out` (its events cleared first), for a loop
+    /// that keeps one: the output is not moved on return. On a Cortex-M4F that saves copying
+    /// it (~170 instructions a tick; `firmware/qemu/count.sh`), as the board does.
+    pub fn tick_into(&mut self, now: Instant, sensors: &Sensors, out: &mut TickOutput) {
+        out.command = Command::TorqueOff;
+        out.events.clear();
+        let events = &mut out.events;
 
         // 1. Safety gate.
         if self.gate.fault().is_some() {
-            return self.torque_off(events);
+            return self.torque_off();
         }
         if let Some((code, source)) = self.gate.problem(now, sensors) {
-            self.latch(code, source, now, &mut events);
-            return self.torque_off(events);
+            self.latch(code, source, now, events);
+            return self.torque_off();
         }
         if self.mode != Mode::Walking {
-            return self.torque_off(events);
+            return self.torque_off();
         }
         // Readings older than now (over the bus: one period, at the next tick) are predicted
         // to now; readings of now (the simulator read directly) are used as they are.
-        let predicted;
-        let sensors = if self.config.reading_delay_s > 0.0
+        let joints: [JointState; 4] = if self.config.reading_delay_s > 0.0
             || sensors.joints.iter().any(|joint| joint.stamp < now)
         {
-            predicted = self.predicted(now, sensors);
-            &predicted
+            self.predicted(now, sensors)
         } else {
-            sensors
+            sensors.joints.map(|s| s.value)
         };
 
         let dt_s = match self.last_tick {
             Some(prev) => now
                 .checked_duration_since(prev)
-                .map_or(0.0, |d| d.as_ticks() as f32 * 1.0e-6)
+                .map_or(0.0, |d| seconds_f32(d.as_ticks()))
                 .min(self.config.gait.max_tick_interval_s),
             None => self.config.control_period_s,
         };
@@ -600,7 +620,7 @@ impl<P: FootPlacement> Controller<P> {
             // comes down again has not stepped.
             let air_s = lifted_at.and_then(|t| {
                 now.checked_duration_since(t)
-                    .map(|d| d.as_ticks() as f32 * 1.0e-6)
+                    .map(|d| seconds_f32(d.as_ticks()))
             });
             if air_s.is_none_or(|air| air < self.config.gait.min_air_time_s) {
                 continue;
@@ -613,7 +633,7 @@ impl<P: FootPlacement> Controller<P> {
             self.last_touchdown_leg = Some(leg);
             let half_period_s = self.last_touchdown.and_then(|t| {
                 now.checked_duration_since(t)
-                    .map(|d| d.as_ticks() as f32 * 1.0e-6)
+                    .map(|d| seconds_f32(d.as_ticks()))
             });
             self.last_touchdown = Some(now);
             self.steps += 1;
@@ -633,8 +653,8 @@ impl<P: FootPlacement> Controller<P> {
         if sensors.hip.value.z_m < self.config.gait.min_hip_height_m {
             let reward = self.config.gait.fall_reward;
             self.total_reward += reward;
-            self.end_trial(Outcome::Fell, TrialEnd::Fell { reward }, &mut events);
-            return self.torque_off(events);
+            self.end_trial(Outcome::Fell, TrialEnd::Fell { reward }, events);
+            return self.torque_off();
         }
         if self
             .config
@@ -642,13 +662,13 @@ impl<P: FootPlacement> Controller<P> {
             .steps_per_trial
             .is_some_and(|limit| self.steps >= limit)
         {
-            self.end_trial(Outcome::Success, TrialEnd::Stopped, &mut events);
-            return self.torque_off(events);
+            self.end_trial(Outcome::Success, TrialEnd::Stopped, events);
+            return self.torque_off();
         }
 
         // 5. Poincaré section: choose θ_act for the swing leg, queue the transition to learn.
         if let Some(section) = section {
-            let x = self.mid_step_state(sensors, section.stance_leg());
+            let x = self.mid_step_state_of(&joints, section.stance_leg());
             let decision = match self.config.pattern {
                 Pattern::FiveLink(_) => {
                     let reward = if self.sections_in_trial == 0 {
@@ -664,9 +684,9 @@ impl<P: FootPlacement> Controller<P> {
                             FaultCode::NonFinite,
                             Source::Stage(Stage::Placement),
                             now,
-                            &mut events,
+                            events,
                         );
-                        return self.torque_off(events);
+                        return self.torque_off();
                     }
                     self.theta_act_rad[section.swing_leg().index()] = d.theta_act_rad;
                     d
@@ -701,52 +721,53 @@ impl<P: FootPlacement> Controller<P> {
                 FaultCode::NonFinite,
                 Source::Stage(Stage::Trajectory),
                 now,
-                &mut events,
+                events,
             );
-            return self.torque_off(events);
+            return self.torque_off();
         }
 
         // 7. Servo.
-        let joints: [JointState; 4] = sensors.joints.map(|s| s.value);
         let stance = FiveLinkPattern::stance_leg(phase_rad);
-        let out = self
+        let servo = self
             .config
             .servo
             .torques(desired_rad, &joints, stance, topology);
-        if out.any_non_finite()
+        if servo.any_non_finite()
             || topology
                 .joints()
                 .iter()
-                .any(|j| !out.torques.get(*j).is_finite())
+                .any(|j| !servo.torques.get(*j).is_finite())
         {
             self.latch(
                 FaultCode::NonFinite,
                 Source::Stage(Stage::Servo),
                 now,
-                &mut events,
+                events,
             );
-            return self.torque_off(events);
+            return self.torque_off();
         }
         self.telemetry = Telemetry {
             phase_rad,
             omega_hat_rad_s: self.oscillator.omega_hat_rad_s(),
             desired_rad,
-            torques: out.torques,
-            saturated: out.saturated,
+            torques: servo.torques,
+            saturated: servo.saturated,
             theta_act_rad: self.theta_act_rad,
         };
-        TickOutput {
-            command: Command::Torques(out.torques),
-            events,
-        }
+        out.command = Command::Torques(servo.torques);
     }
 
     /// x = (d, ḋ) from the stance leg's joints (module doc).
     pub fn mid_step_state(&self, sensors: &Sensors, stance: Leg) -> State {
+        self.mid_step_state_of(&sensors.joints.map(|s| s.value), stance)
+    }
+
+    // x = (d, ḋ) from `joints` in [`Joint::ALL`] order.
+    fn mid_step_state_of(&self, joints: &[JointState; 4], stance: Leg) -> State {
         let g = self.config.geometry;
-        let hip = sensors.joint(Joint::hip(stance));
+        let hip = joints[Joint::hip(stance).index()];
         let knee = if self.config.topology.has(Joint::knee(stance)) {
-            sensors.joint(Joint::knee(stance))
+            joints[Joint::knee(stance).index()]
         } else {
             JointState::default()
         };
@@ -768,13 +789,32 @@ impl<P: FootPlacement> Controller<P> {
         });
     }
 
-    fn torque_off(&mut self, events: Vec<Event, 4>) -> TickOutput {
+    // The tick ends torque-off (its output's command is torque-off until the servo's torques
+    // are all good).
+    fn torque_off(&mut self) {
         self.telemetry.torques = JointTorques::ZERO;
-        TickOutput {
-            command: Command::TorqueOff,
-            events,
-        }
     }
+}
+
+/// `us` microseconds in seconds, as `us as f32 * 1e-6`. Below 2³² µs (71 minutes) the
+/// conversion goes through `u32`, one instruction on a Cortex-M4F, where a `u64` takes a
+/// soft-float call (~33 instructions); the value is the same, both conversions rounding the
+/// same integer to the nearest f32.
+#[inline]
+fn seconds_f32(us: u64) -> f32 {
+    let value = match u32::try_from(us) {
+        Ok(small) => small as f32,
+        Err(_) => u64_to_f32(us),
+    };
+    value * 1.0e-6
+}
+
+// Out of line, so that the compiler does not compute the soft-float conversion on every call
+// and pick its result only when needed (it did: a `select` of both).
+#[cold]
+#[inline(never)]
+fn u64_to_f32(value: u64) -> f32 {
+    value as f32
 }
 
 /// Foot placement by a constant knee target: no learning. For the 3-link robot (which has no
@@ -858,6 +898,33 @@ mod tests {
     }
 
     #[test]
+    fn microseconds_convert_to_seconds_as_the_u64_conversion_does() {
+        let edges = [
+            0u64,
+            1,
+            999,
+            1_000,
+            (1 << 24) - 1,
+            1 << 24,
+            (1 << 24) + 1,
+            (1 << 25) + 3,
+            u64::from(u32::MAX) - 1,
+            u64::from(u32::MAX),
+            u64::from(u32::MAX) + 1,
+            1 << 40,
+            u64::MAX,
+        ];
+        let sweep = (0..100_000u64).map(|i| i.wrapping_mul(0x9E37_79B9) % (1 << 33));
+        for us in edges.into_iter().chain(sweep) {
+            assert_eq!(
+                seconds_f32(us).to_bits(),
+                (us as f32 * 1.0e-6).to_bits(),
+                "{us} µs"
+            );
+        }
+    }
+
+    #[test]
     fn readings_one_period_old_are_predicted_to_now_exactly_under_constant_acceleration() {
         // θ(t) = θ₀ + ω₀t + ½αt², read over the bus: the reading used at tick k is the state
         // of tick k − 1, stamped when it arrived, then. The predictor carries it forward by its
@@ -895,12 +962,9 @@ mod tests {
             for joint in &mut stamped_late.joints {
                 joint.stamp = now;
             }
-            assert_eq!(
-                late.predicted(now, &stamped_late).joints[0].value,
-                predicted.joints[0].value
-            );
+            assert_eq!(late.predicted(now, &stamped_late)[0], predicted[0]);
             let exact = state(k as f32 * 1e-3);
-            let p = predicted.joints[0].value;
+            let p = predicted[0];
             if k == 1 {
                 // No acceleration known yet: carried forward with the velocity only.
                 let by_velocity = state(0.0).angle_rad + 1e-3 * omega0;
@@ -920,7 +984,10 @@ mod tests {
         robot.set_time(now);
         robot.set_joint(Joint::HipL, state(0.3));
         let sensors = read_sensors(&mut robot).unwrap();
-        assert_eq!(direct.predicted(now, &sensors).joints, sensors.joints);
+        assert_eq!(
+            direct.predicted(now, &sensors),
+            sensors.joints.map(|s| s.value)
+        );
     }
 
     fn start() -> TrialStart {

@@ -729,14 +729,12 @@ pub struct MemoryFrame {
 
 impl Frame for MemoryFrame {
     fn new(id: impl Into<Id>, data: &[u8]) -> Option<Self> {
-        let mut frame = MemoryFrame {
+        Some(MemoryFrame {
             id: id.into(),
-            len: u8::try_from(data.len()).ok().filter(|&n| n <= 8)?,
-            data: [0; 8],
+            len: data.len() as u8,
+            data: protocol::padded(data)?,
             remote: false,
-        };
-        frame.data[..data.len()].copy_from_slice(data);
-        Some(frame)
+        })
     }
 
     fn new_remote(id: impl Into<Id>, dlc: usize) -> Option<Self> {

@@ -156,23 +156,37 @@ impl<T: Robot + ?Sized> Robot for &mut T {
 
 /// Reads one [`Sensors`] snapshot: every joint present, both foot switches, the boom.
 pub fn read_sensors<R: Robot + ?Sized>(robot: &mut R) -> Result<Sensors, R::Error> {
+    let mut sensors = Sensors {
+        now: Instant::from_ticks(0),
+        topology: robot.topology(),
+        joints: [Sample::default(); 4],
+        contacts: [Sample::default(); 2],
+        hip: Sample::default(),
+    };
+    read_sensors_into(robot, &mut sensors)?;
+    Ok(sensors)
+}
+
+/// [`read_sensors`] into the caller's snapshot, for a loop that keeps one: the snapshot is
+/// not moved on return (on a Cortex-M4F copying it twice was ~650 instructions a tick,
+/// `firmware/qemu/count.sh`). On an error, `sensors` holds what was read before it.
+pub fn read_sensors_into<R: Robot + ?Sized>(
+    robot: &mut R,
+    sensors: &mut Sensors,
+) -> Result<(), R::Error> {
     let topology = robot.topology();
-    let mut joints = [Sample::<JointState>::default(); 4];
+    sensors.topology = topology;
+    sensors.joints = [Sample::default(); 4];
     for &joint in topology.joints() {
-        joints[joint.index()] = robot.read_joint(joint)?;
+        sensors.joints[joint.index()] = robot.read_joint(joint)?;
     }
-    let contacts = [
+    sensors.contacts = [
         robot.read_contact(Leg::Left)?,
         robot.read_contact(Leg::Right)?,
     ];
-    let hip = robot.read_hip()?;
-    Ok(Sensors {
-        now: robot.now(),
-        topology,
-        joints,
-        contacts,
-        hip,
-    })
+    sensors.hip = robot.read_hip()?;
+    sensors.now = robot.now();
+    Ok(())
 }
 
 /// Sends `command` to the motors.

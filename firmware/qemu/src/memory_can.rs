@@ -19,15 +19,10 @@ impl embedded_can::Frame for Frame {
         let Id::Standard(id) = id.into() else {
             return None;
         };
-        if data.len() > 8 {
-            return None;
-        }
-        let mut buf = [0u8; 8];
-        buf[..data.len()].copy_from_slice(data);
         Some(Frame {
             id,
             len: data.len() as u8,
-            data: buf,
+            data: footfall_hal::protocol::padded(data)?,
         })
     }
 

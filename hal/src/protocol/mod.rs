@@ -145,6 +145,28 @@ impl fmt::Display for Error {
 
 impl core::error::Error for Error {}
 
+/// `data` (at most 8 bytes) zero-padded to 8, or `None` if it is longer: a frame's payload
+/// copied in place. Each length is a copy of known size, so it compiles to a few loads and
+/// stores where `buf[..len].copy_from_slice(data)` calls a byte-by-byte `memcpy` (~60
+/// instructions for 8 bytes on a Cortex-M4F, twice per frame: `firmware/qemu/count.sh`).
+#[inline]
+pub fn padded(data: &[u8]) -> Option<[u8; 8]> {
+    let mut out = [0u8; 8];
+    match *data {
+        [] => {}
+        [a] => out[0] = a,
+        [a, b] => out[..2].copy_from_slice(&[a, b]),
+        [a, b, c] => out[..3].copy_from_slice(&[a, b, c]),
+        [a, b, c, d] => out[..4].copy_from_slice(&[a, b, c, d]),
+        [a, b, c, d, e] => out[..5].copy_from_slice(&[a, b, c, d, e]),
+        [a, b, c, d, e, f] => out[..6].copy_from_slice(&[a, b, c, d, e, f]),
+        [a, b, c, d, e, f, g] => out[..7].copy_from_slice(&[a, b, c, d, e, f, g]),
+        [a, b, c, d, e, f, g, h] => out = [a, b, c, d, e, f, g, h],
+        _ => return None,
+    }
+    Some(out)
+}
+
 /// A classic CAN data frame with an 11-bit identifier: what the codec reads and writes.
 ///
 /// Independent of any driver's frame type; [`RawFrame::from_can`] and [`RawFrame::to_can`]
@@ -162,12 +184,11 @@ impl RawFrame {
 
     /// A frame with `data` (at most 8 bytes), or `None` if it is longer.
     pub fn new(id: StandardId, data: &[u8]) -> Option<RawFrame> {
-        if data.len() > Self::MAX_LEN {
-            return None;
-        }
-        let mut frame = RawFrame::zeroed(id, data.len());
-        frame.data_mut().copy_from_slice(data);
-        Some(frame)
+        Some(RawFrame {
+            id,
+            len: data.len() as u8,
+            data: padded(data)?,
+        })
     }
 
     /// A frame from a raw identifier (at most 0x7FF) and data (at most 8 bytes).
@@ -396,6 +417,25 @@ pub(crate) const fn check_len(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_payload_is_padded_as_a_slice_copy_pads_it() {
+        let bytes: [u8; 10] = [0xA5, 0x01, 0xFF, 0x80, 0x7F, 0x00, 0x3C, 0xC3, 0x11, 0x22];
+        for len in 0..=10 {
+            let data = &bytes[..len];
+            let expected = (len <= 8).then(|| {
+                let mut out = [0u8; 8];
+                out[..len].copy_from_slice(data);
+                out
+            });
+            assert_eq!(padded(data), expected, "{len} bytes");
+            let frame = RawFrame::from_parts(0x020, data);
+            assert_eq!(
+                frame.map(|f| f.data().to_vec()),
+                expected.map(|_| data.to_vec())
+            );
+        }
+    }
 
     #[test]
     fn an_unknown_identifier_is_rejected_by_number() {

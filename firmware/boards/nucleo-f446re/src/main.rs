@@ -42,7 +42,7 @@ use critical_section::Mutex;
 use defmt_rtt as _;
 use panic_probe as _;
 
-use footfall_firmware::controller::{Controller, Event, Mode, TrialStart};
+use footfall_firmware::controller::{Controller, Event, Mode, TickOutput, TrialStart};
 use footfall_firmware::learner::{Decision, FootPlacement, Policy, PolicyOnly, State, TrialEnd};
 use footfall_firmware::params::{self, Contents, Target};
 use footfall_firmware::profile::Profile;
@@ -50,9 +50,9 @@ use footfall_hal::bus::{BusConfig, BusRobot, StampedReceive};
 use footfall_hal::protocol::ErrorCode;
 use footfall_hal::protocol::ids;
 use footfall_hal::protocol::segmented::BlobKind;
-use footfall_hal::robot::{apply, read_sensors};
+use footfall_hal::robot::{apply, read_sensors_into};
 use footfall_hal::rx::{self, RxCounts, RxDrain, RxLosses, RxProducer};
-use footfall_hal::types::{Command, Duration, Instant};
+use footfall_hal::types::{Command, Duration, Instant, Sample, Sensors};
 use heapless::spsc::Queue;
 
 use stm32f4xx_hal::can::Can;
@@ -241,6 +241,10 @@ struct App {
     // The receive path's losses at the first tick (what was lost while the board started,
     // before its interrupts ran, does not count) and the count last reported.
     rx_losses: Option<(RxLosses, u32)>,
+    // The tick's snapshot and output, kept and filled in place: moving them on each return
+    // cost ~800 instructions a tick (firmware/qemu/count.sh).
+    sensors: Sensors,
+    out: TickOutput,
 }
 
 impl App {
@@ -274,13 +278,14 @@ impl App {
             }
         }
 
-        let command = match read_sensors(&mut self.bus) {
-            Ok(sensors) => {
-                let out = self.controller.tick(now, &sensors);
-                for event in &out.events {
+        let command = match read_sensors_into(&mut self.bus, &mut self.sensors) {
+            Ok(()) => {
+                self.controller
+                    .tick_into(now, &self.sensors, &mut self.out);
+                for event in &self.out.events {
                     log_event(event);
                 }
-                out.command
+                self.out.command
             }
             Err(_) => {
                 // An emergency stop or a drive's fault: latched by the controller, which ends
@@ -506,6 +511,14 @@ fn main() -> ! {
         off_since: None,
         bus_errors: 0,
         rx_losses: None,
+        sensors: Sensors {
+            now: Instant::from_ticks(0),
+            topology: controller_config.topology,
+            joints: [Sample::default(); 4],
+            contacts: [Sample::default(); 2],
+            hip: Sample::default(),
+        },
+        out: TickOutput::default(),
     };
     critical_section::with(|cs| APP.borrow(cs).replace(Some(app)));
     defmt::info!("footfall: policy only, 1 kHz tick on TIM2");

@@ -15,13 +15,13 @@ use core::fmt::Write;
 
 use cortex_m_rt::entry;
 use cortex_m_semihosting::hio;
-use footfall_firmware::controller::Controller;
+use footfall_firmware::controller::{Controller, TickOutput};
 use footfall_firmware::learner::{FootPlacement, Models};
 use footfall_hal::bus::{BusConfig, BusRobot, switch_drive};
 use footfall_hal::protocol::{BoomFeedbackRepr, DriveFeedbackRepr, Message};
-use footfall_hal::robot::{apply, read_sensors};
+use footfall_hal::robot::{apply, read_sensors_into};
 use footfall_hal::rx::{self, RxCounts, RxDrain, RxProducer};
-use footfall_hal::types::{Instant, Joint, JointState, Sensors};
+use footfall_hal::types::{Instant, Joint, JointState, Sample, Sensors};
 use heapless::spsc::Queue;
 use footfall_qemu::memory_can::{Frame, MemoryCan};
 use footfall_qemu::replay::{self, Log};
@@ -109,13 +109,22 @@ fn run_board<P: FootPlacement>(
     controller: &mut Controller<P>,
     kinds: &mut [u8],
 ) -> usize {
+    // As the board keeps them: one snapshot and one output, filled in place each tick.
+    let mut read = Sensors {
+        now: Instant::from_ticks(0),
+        topology: log.topology,
+        joints: [Sample::default(); 4],
+        contacts: [Sample::default(); 2],
+        hip: Sample::default(),
+    };
+    let mut out = TickOutput::default();
     replay_log(log, controller, kinds, |controller, sensors| {
         feed(bus.can_mut(), sensors);
         footfall_marker(1);
         let _ = bus.poll(sensors.now);
-        let kind = match read_sensors(bus) {
-            Ok(read) => {
-                let out = controller.tick(sensors.now, &read);
+        let kind = match read_sensors_into(bus, &mut read) {
+            Ok(()) => {
+                controller.tick_into(sensors.now, &read, &mut out);
                 let _ = apply(bus, &out.command);
                 replay::tick_kind(&out)
             }
