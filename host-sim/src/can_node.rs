@@ -42,7 +42,9 @@ use footfall_hal::bus::{BusConfig, BusRobot, StampedReceive, switch_drive};
 use footfall_hal::embedded_can;
 use footfall_hal::embedded_can::nb::Can;
 use footfall_hal::protocol::ids::Node;
-use footfall_hal::protocol::schedule::{CYCLE_PERIOD_US, HEARTBEAT_PERIOD_US};
+use footfall_hal::protocol::schedule::{
+    CYCLE_PERIOD_US, HEARTBEAT_PERIOD_US, frame_bits, worst_case_frame_bits,
+};
 use footfall_hal::protocol::{
     BoomFeedbackRepr, CommandRepr, DriveFeedbackRepr, EmergencyStopRepr, ErrorCode, HeartbeatRepr,
     JointCommand, Message, NodeState, RawFrame, emergency_stop_of,
@@ -306,8 +308,13 @@ impl<C: Can> CanNode<C> {
         let cycle = self.stats.commands;
         self.stats.commands += 1;
         self.periods_since_command = 0;
-        self.timed_out = false;
-        let limp = self.emergency_stop.is_some();
+        // After its watchdog removed torque a drive applies torque again only once a COMMAND
+        // has said torque-off: the torques a controller queued before a jammed bus cleared
+        // are old, and must not reach the joints (docs/protocol.md, "Drive watchdog").
+        if command.is_torque_off() {
+            self.timed_out = false;
+        }
+        let limp = self.emergency_stop.is_some() || self.timed_out;
         for &joint in self.topology.joints() {
             if self.silent_drives[joint.index()] {
                 continue;
@@ -578,42 +585,217 @@ pub fn serve<C: Can>(
     Ok(report)
 }
 
-/// An error of the [`MemoryBus`]: a thread holding it panicked.
+/// An error of the [`MemoryBus`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct MemoryBusPoisoned;
+pub enum MemoryBusError {
+    /// A thread holding the bus panicked.
+    Poisoned,
+    /// The port is bus-off ([`MemoryBus::set_bus_off`]): it neither sends nor receives until
+    /// it recovers.
+    BusOff,
+    /// No mailbox came free for a frame in 1 ms of a timed bus's time: the wire is jammed.
+    Jammed,
+}
 
-impl embedded_can::Error for MemoryBusPoisoned {
+impl embedded_can::Error for MemoryBusError {
     fn kind(&self) -> embedded_can::ErrorKind {
         embedded_can::ErrorKind::Other
     }
 }
 
+/// A port's transmit mailboxes on a timed bus: bxCAN's 3 (the board's controller).
+pub const TX_MAILBOXES: usize = 3;
+
+/// Frames a port's receive queue holds on a timed bus before it drops (and counts) the next:
+/// a socket's receive buffer, or the board's queues.
+pub const RX_QUEUE_FRAMES: usize = 256;
+
 #[derive(Debug, Default)]
 struct Wire {
-    inboxes: Vec<VecDeque<MemoryFrame>>,
+    // Per port: each frame with its arrival (only on a timed bus).
+    inboxes: Vec<VecDeque<(MemoryFrame, Option<Instant>)>>,
     log: Vec<MemoryFrame>,
+    timing: Option<Timing>,
+}
+
+// The timed bus: arbitration by identifier, frames taking their bit time, bounded queues.
+#[derive(Debug)]
+struct Timing {
+    bit_ns: u64,
+    clock_ns: u64,
+    // Per port (indexed as the inboxes): the frames waiting, and how many mailboxes it has.
+    outboxes: Vec<Vec<MemoryFrame>>,
+    mailboxes: Vec<usize>,
+    lost: Vec<u32>,
+    bus_off_until_ns: Vec<u64>,
+    // A node that always has this frame pending (a fault test).
+    babbler: Option<MemoryFrame>,
+    babbled: u64,
+    // The frame on the wire past the end of the last run: it arrives at its end.
+    in_flight: Option<(MemoryFrame, Option<usize>, u64)>,
+}
+
+impl Timing {
+    fn is_bus_off(&self, port: usize) -> bool {
+        self.bus_off_until_ns
+            .get(port)
+            .is_some_and(|&until| self.clock_ns < until)
+    }
+}
+
+impl Wire {
+    fn add_port(&mut self, mailboxes: usize) -> usize {
+        self.inboxes.push(VecDeque::new());
+        if let Some(t) = &mut self.timing {
+            t.outboxes.push(Vec::new());
+            t.mailboxes.push(mailboxes);
+            t.lost.push(0);
+            t.bus_off_until_ns.push(0);
+        }
+        self.inboxes.len() - 1
+    }
+
+    // Puts `frame` in every inbox but `from`'s (and the log), stamped `at`.
+    fn deliver(&mut self, from: Option<usize>, frame: MemoryFrame, at: Option<Instant>) {
+        self.log.push(frame);
+        for (i, inbox) in self.inboxes.iter_mut().enumerate() {
+            if Some(i) == from {
+                continue;
+            }
+            match &mut self.timing {
+                None => inbox.push_back((frame, at)),
+                Some(t) if t.is_bus_off(i) => {}
+                Some(t) if inbox.len() >= RX_QUEUE_FRAMES => {
+                    t.lost[i] = t.lost[i].saturating_add(1)
+                }
+                Some(_) => inbox.push_back((frame, at)),
+            }
+        }
+    }
+
+    // The timed bus for `duration_ns`: while a frame is pending, the lowest identifier of all
+    // the ports' mailboxes (and the babbler's) wins the arbitration and takes the wire for its
+    // bits (stuffing included) and the 3-bit interframe space; a frame started runs to its end.
+    fn run_for(&mut self, duration_ns: u64) {
+        let Some(t) = &mut self.timing else {
+            return;
+        };
+        let end_ns = t.clock_ns + duration_ns;
+        loop {
+            let Some(t) = &mut self.timing else {
+                return;
+            };
+            if let Some((frame, source, done_ns)) = t.in_flight {
+                if done_ns > end_ns {
+                    t.clock_ns = end_ns;
+                    break;
+                }
+                t.in_flight = None;
+                t.clock_ns = done_ns;
+                self.deliver(source, frame, Some(Instant::from_ticks(done_ns / 1_000)));
+                continue;
+            }
+            if t.clock_ns >= end_ns {
+                break;
+            }
+            let mut winner: Option<(u32, Option<(usize, usize)>)> =
+                t.babbler.map(|frame| (raw_id_of(&frame), None));
+            for (port, outbox) in t.outboxes.iter().enumerate() {
+                if t.is_bus_off(port) {
+                    continue;
+                }
+                for (slot, frame) in outbox.iter().enumerate() {
+                    let id = raw_id_of(frame);
+                    if winner.is_none_or(|(best, _)| id < best) {
+                        winner = Some((id, Some((port, slot))));
+                    }
+                }
+            }
+            let Some((_, source)) = winner else {
+                t.clock_ns = end_ns;
+                break;
+            };
+            let frame = match source {
+                Some((port, slot)) => t.outboxes[port].remove(slot),
+                None => {
+                    t.babbled += 1;
+                    t.babbler.expect("the babbler won")
+                }
+            };
+            let bits = RawFrame::from_can(&frame)
+                .map(|raw| frame_bits(&raw))
+                .unwrap_or_else(|_| worst_case_frame_bits(embedded_can::Frame::dlc(&frame)));
+            let done_ns = t.clock_ns + u64::from(bits + INTERFRAME_BITS) * t.bit_ns;
+            t.in_flight = Some((frame, source.map(|(port, _)| port), done_ns));
+        }
+    }
+}
+
+// The 3 recessive bits between frames (ISO 11898-1 intermission).
+const INTERFRAME_BITS: u32 = 3;
+
+fn raw_id_of(frame: &MemoryFrame) -> u32 {
+    match embedded_can::Frame::id(frame) {
+        embedded_can::Id::Standard(id) => u32::from(id.as_raw()),
+        // An extended identifier's base identifier arbitrates first; then the IDE bit loses.
+        embedded_can::Id::Extended(id) => (id.as_raw() >> 18) << 1 | 1,
+    }
 }
 
 /// A CAN bus in memory: every frame a port transmits reaches every other port, in order, and
-/// the wire's log. No arbitration and no loss: it checks the protocol's logic, not timing.
+/// the wire's log. Two kinds:
+/// - [`MemoryBus::new`]: no time, no arbitration and no loss; a frame arrives as it is sent.
+///   It checks the protocol's logic, not timing.
+/// - [`MemoryBus::timed`]: a wire at a bit rate that time moves ([`MemoryBus::run_for`]): each
+///   port has [`TX_MAILBOXES`] mailboxes (a full set refuses with `WouldBlock`), frames go out
+///   by arbitration (lowest identifier first) taking their bit time, arrive stamped with the
+///   wire's time, and a receive queue beyond [`RX_QUEUE_FRAMES`] drops and counts
+///   ([`StampedReceive::frames_lost`]). Fault tests add a babbling node
+///   ([`MemoryBus::set_babbler`]) and take a port bus-off ([`MemoryBus::set_bus_off`]). Not
+///   modelled: error frames and their retransmissions, bit errors, acknowledgement.
 #[derive(Debug, Clone, Default)]
 pub struct MemoryBus {
     wire: Arc<Mutex<Wire>>,
 }
 
 impl MemoryBus {
-    /// A bus with no ports.
+    /// A bus with no ports and no time.
     pub fn new() -> Self {
         MemoryBus::default()
     }
 
-    /// A new node's port on the bus.
+    /// A timed bus at `bits_per_s` (the protocol's 1 Mbit/s: 1,000,000) whose clock starts at
+    /// `start_us`, µs (the controller's clock).
+    pub fn timed(bits_per_s: u32, start_us: u64) -> Self {
+        let wire = Wire {
+            timing: Some(Timing {
+                bit_ns: 1_000_000_000 / u64::from(bits_per_s.max(1)),
+                clock_ns: start_us * 1_000,
+                outboxes: Vec::new(),
+                mailboxes: Vec::new(),
+                lost: Vec::new(),
+                bus_off_until_ns: Vec::new(),
+                babbler: None,
+                babbled: 0,
+                in_flight: None,
+            }),
+            ..Wire::default()
+        };
+        MemoryBus {
+            wire: Arc::new(Mutex::new(wire)),
+        }
+    }
+
+    /// A new node's port on the bus ([`TX_MAILBOXES`] on a timed bus).
     pub fn port(&self) -> MemoryPort {
+        self.port_with_mailboxes(TX_MAILBOXES)
+    }
+
+    /// A port with `mailboxes` transmit mailboxes on a timed bus: one port that plays several
+    /// nodes (the simulator's drives and boom board) has each node's.
+    pub fn port_with_mailboxes(&self, mailboxes: usize) -> MemoryPort {
         let index = match self.wire.lock() {
-            Ok(mut wire) => {
-                wire.inboxes.push(VecDeque::new());
-                wire.inboxes.len() - 1
-            }
+            Ok(mut wire) => wire.add_port(mailboxes),
             // A poisoned bus: the port never receives.
             Err(_) => usize::MAX,
         };
@@ -623,13 +805,89 @@ impl MemoryBus {
         }
     }
 
-    /// Puts a frame on the bus from outside every port (an injector): all ports receive it.
+    /// Puts a frame on the bus from outside every port (an injector): all ports receive it
+    /// (on a timed bus, at the wire's time and without taking it).
     pub fn inject(&self, frame: MemoryFrame) {
         if let Ok(mut wire) = self.wire.lock() {
-            wire.log.push(frame);
-            for inbox in &mut wire.inboxes {
-                inbox.push_back(frame);
+            let at = wire
+                .timing
+                .as_ref()
+                .map(|t| Instant::from_ticks(t.clock_ns / 1_000));
+            wire.deliver(None, frame, at);
+        }
+    }
+
+    /// Moves a timed bus's clock on by `us` µs, sending what the arbitration lets through (a
+    /// bus without time: nothing to do).
+    pub fn run_for(&self, us: u64) {
+        if let Ok(mut wire) = self.wire.lock() {
+            wire.run_for(us * 1_000);
+        }
+    }
+
+    /// A babbling node on a timed bus: from now on it always has `frame` pending (`None`
+    /// silences it). With an identifier below every other it wins every arbitration.
+    pub fn set_babbler(&self, frame: Option<MemoryFrame>) {
+        if let Ok(mut wire) = self.wire.lock()
+            && let Some(t) = &mut wire.timing
+        {
+            t.babbler = frame;
+        }
+    }
+
+    /// Frames the babbler has put on the wire.
+    pub fn babbled(&self) -> u64 {
+        self.wire
+            .lock()
+            .ok()
+            .and_then(|wire| wire.timing.as_ref().map(|t| t.babbled))
+            .unwrap_or(0)
+    }
+
+    /// Takes `port` bus-off on a timed bus for `us` µs from the wire's now (its error counter
+    /// past 255; the recovery of 128 × 11 recessive bits is part of `us`): its mailboxes are
+    /// aborted, it sends and receives nothing, and its transmits fail with
+    /// [`MemoryBusError::BusOff`] until then.
+    pub fn set_bus_off(&self, port: &MemoryPort, us: u64) {
+        if let Ok(mut wire) = self.wire.lock() {
+            let Wire {
+                inboxes, timing, ..
+            } = &mut *wire;
+            if let Some(t) = timing
+                && port.index < t.outboxes.len()
+            {
+                t.bus_off_until_ns[port.index] = t.clock_ns + us * 1_000;
+                t.outboxes[port.index].clear();
+                inboxes[port.index].clear();
             }
+        }
+    }
+
+    /// Frames of `port` not yet arrived: in its mailboxes or on the wire (a bus without time:
+    /// none).
+    pub fn pending(&self, port: &MemoryPort) -> usize {
+        self.wire
+            .lock()
+            .ok()
+            .and_then(|wire| {
+                wire.timing.as_ref().and_then(|t| {
+                    let on_wire = t
+                        .in_flight
+                        .is_some_and(|(_, from, _)| from == Some(port.index));
+                    t.outboxes
+                        .get(port.index)
+                        .map(|outbox| outbox.len() + usize::from(on_wire))
+                })
+            })
+            .unwrap_or(0)
+    }
+
+    /// Sets a timed bus's clock, µs.
+    fn set_clock_us(&self, us: u64) {
+        if let Ok(mut wire) = self.wire.lock()
+            && let Some(t) = &mut wire.timing
+        {
+            t.clock_ns = us * 1_000;
         }
     }
 
@@ -658,42 +916,66 @@ pub struct MemoryPort {
 
 impl Can for MemoryPort {
     type Frame = MemoryFrame;
-    type Error = MemoryBusPoisoned;
+    type Error = MemoryBusError;
 
     fn transmit(&mut self, frame: &MemoryFrame) -> nb::Result<Option<MemoryFrame>, Self::Error> {
         let mut wire = self
             .wire
             .lock()
-            .map_err(|_| nb::Error::Other(MemoryBusPoisoned))?;
-        wire.log.push(*frame);
-        for (i, inbox) in wire.inboxes.iter_mut().enumerate() {
-            if i != self.index {
-                inbox.push_back(*frame);
+            .map_err(|_| nb::Error::Other(MemoryBusError::Poisoned))?;
+        match &mut wire.timing {
+            None => wire.deliver(Some(self.index), *frame, None),
+            Some(t) if t.is_bus_off(self.index) => {
+                return Err(nb::Error::Other(MemoryBusError::BusOff));
+            }
+            Some(t) => {
+                let outbox = t
+                    .outboxes
+                    .get_mut(self.index)
+                    .ok_or(nb::Error::Other(MemoryBusError::Poisoned))?;
+                if outbox.len() >= t.mailboxes[self.index] {
+                    return Err(nb::Error::WouldBlock);
+                }
+                outbox.push(*frame);
             }
         }
         Ok(None)
     }
 
     fn receive(&mut self) -> nb::Result<MemoryFrame, Self::Error> {
-        let mut wire = self
-            .wire
-            .lock()
-            .map_err(|_| nb::Error::Other(MemoryBusPoisoned))?;
-        wire.inboxes
-            .get_mut(self.index)
-            .and_then(VecDeque::pop_front)
-            .ok_or(nb::Error::WouldBlock)
+        self.receive_stamped(Instant::from_ticks(0))
+            .map(|(frame, _)| frame)
     }
 }
 
-/// The bus has no clock: a frame's arrival is the poll's time, or the one the caller gives
-/// ([`BusRobot::poll_arrived`], as [`BusPlant`] does).
+/// A bus without time cannot tell when a frame arrived: its stamp is the poll's time, or the
+/// one the caller gives ([`BusRobot::poll_arrived`], as [`BusPlant`] does). A timed bus stamps
+/// each frame with the wire's time at its end.
 impl StampedReceive for MemoryPort {
     fn receive_stamped(
         &mut self,
         _now: Instant,
     ) -> nb::Result<(MemoryFrame, Option<Instant>), Self::Error> {
-        self.receive().map(|frame| (frame, None))
+        let mut wire = self
+            .wire
+            .lock()
+            .map_err(|_| nb::Error::Other(MemoryBusError::Poisoned))?;
+        wire.inboxes
+            .get_mut(self.index)
+            .and_then(VecDeque::pop_front)
+            .ok_or(nb::Error::WouldBlock)
+    }
+
+    fn frames_lost(&self) -> u32 {
+        self.wire
+            .lock()
+            .ok()
+            .and_then(|wire| {
+                wire.timing
+                    .as_ref()
+                    .and_then(|t| t.lost.get(self.index).copied())
+            })
+            .unwrap_or(0)
     }
 }
 
@@ -709,14 +991,37 @@ pub struct BusPlant {
     robot: BusRobot<MemoryPort>,
     period_us: u64,
     now_us: u64,
+    // A timed bus at this bit rate ([`BusPlant::timed`]), or none.
+    bits_per_s: Option<u32>,
 }
 
 impl BusPlant {
     /// `sim` behind the bus, with the protocol's node and client settings.
     pub fn new(sim: SimRobot) -> BusPlant {
-        let bus = MemoryBus::new();
+        BusPlant::build(sim, None)
+    }
+
+    /// `sim` behind a timed bus at `bits_per_s` ([`MemoryBus::timed`]; the protocol's
+    /// 1,000,000): frames take their bit time and go out by arbitration, and arrive stamped
+    /// with the wire's time. For fault tests ([`BusPlant::bus`]: a babbler, a bus-off); the
+    /// readings are those of [`BusPlant::new`] while the bus keeps up.
+    pub fn timed(sim: SimRobot, bits_per_s: u32) -> BusPlant {
+        BusPlant::build(sim, Some(bits_per_s))
+    }
+
+    fn build(sim: SimRobot, bits_per_s: Option<u32>) -> BusPlant {
+        let bus = match bits_per_s {
+            None => MemoryBus::new(),
+            Some(rate) => MemoryBus::timed(rate, 0),
+        };
         let topology = sim.topology();
-        let node = CanNode::new(bus.port(), sim, NodeConfig::default());
+        // The drives and the boom board, each a node with its own mailboxes.
+        let nodes = topology.joints().len() + 1;
+        let node = CanNode::new(
+            bus.port_with_mailboxes(TX_MAILBOXES * nodes),
+            sim,
+            NodeConfig::default(),
+        );
         let period_us = node.control_period_us().max(1);
         let robot = BusRobot::new(
             bus.port(),
@@ -733,19 +1038,38 @@ impl BusPlant {
             // The controller's clock starts at one period, as the runner's: a stamp of 0 is
             // "never received", and the first answers arrived a period before the first tick.
             now_us: period_us,
+            bits_per_s,
         }
+    }
+
+    /// The bus (a timed one's babbler and bus-off, the wire's log).
+    pub fn bus(&self) -> &MemoryBus {
+        &self.bus
+    }
+
+    /// The simulator's nodes.
+    pub fn node(&self) -> &CanNode<MemoryPort> {
+        &self.node
+    }
+
+    /// Takes the controller's port bus-off for `us` µs ([`MemoryBus::set_bus_off`]).
+    pub fn controller_bus_off(&self, us: u64) {
+        self.bus.set_bus_off(self.robot.can(), us);
     }
 
     /// Puts the robot in `state` behind a fresh bus, nodes and client (as a robot powered up
     /// for the trial: no frame, heartbeat phase or boom phase of the last trial carries over,
     /// so a trial is the same whatever ran before it), and gives the controller its readings of
     /// it as the drives' and the boom's first answers, arrived a period ago.
-    pub fn reset(&mut self, state: State) -> Result<(), NodeError<MemoryBusPoisoned>> {
+    pub fn reset(&mut self, state: State) -> Result<(), NodeError<MemoryBusError>> {
         let mut sim = self.node.sim().clone();
         sim.set_state(state).map_err(NodeError::Sim)?;
         let now_us = self.now_us;
-        *self = BusPlant::new(sim);
+        *self = BusPlant::build(sim, self.bits_per_s);
         self.now_us = now_us;
+        // A timed bus: the first answers go out over the period before the trial.
+        self.bus
+            .set_clock_us(self.now_us.saturating_sub(self.period_us));
         let Some((drives, boom)) = quantised_readings(self.node.sim_mut()) else {
             return Err(NodeError::Unencodable);
         };
@@ -757,22 +1081,42 @@ impl BusPlant {
         // The answers to the last COMMAND of the rest before the trial, as the runner reads
         // them: arrived a period before the trial's first tick.
         let now = self.now();
-        let sent = Instant::from_ticks(self.now_us.saturating_sub(self.period_us));
-        let _ = self.robot.poll_arrived(now, sent);
+        if self.bits_per_s.is_some() {
+            let sent_us = self.now_us.saturating_sub(self.period_us);
+            let elapsed_us = self.bus_clock_us().saturating_sub(sent_us);
+            self.bus.run_for(self.period_us.saturating_sub(elapsed_us));
+            let _ = self.robot.poll(now);
+        } else {
+            let sent = Instant::from_ticks(self.now_us.saturating_sub(self.period_us));
+            let _ = self.robot.poll_arrived(now, sent);
+        }
         self.bus.clear_log();
         Ok(())
     }
 
-    fn send_as_node(&mut self, message: Message) -> Result<(), NodeError<MemoryBusPoisoned>> {
+    fn bus_clock_us(&self) -> u64 {
+        self.bus
+            .wire
+            .lock()
+            .ok()
+            .and_then(|wire| wire.timing.as_ref().map(|t| t.clock_ns / 1_000))
+            .unwrap_or(self.now_us)
+    }
+
+    fn send_as_node(&mut self, message: Message) -> Result<(), NodeError<MemoryBusError>> {
         let frame = message
             .emit()
             .to_can::<MemoryFrame>()
             .ok_or(NodeError::Unencodable)?;
-        self.node.can_mut().transmit(&frame).map_err(|e| match e {
-            nb::Error::Other(e) => NodeError::Can(e),
-            nb::Error::WouldBlock => NodeError::Can(MemoryBusPoisoned),
-        })?;
-        Ok(())
+        // On a timed bus the mailboxes may be full: the wire runs until one is free.
+        for _ in 0..100 {
+            match self.node.can_mut().transmit(&frame) {
+                Ok(_) => return Ok(()),
+                Err(nb::Error::Other(e)) => return Err(NodeError::Can(e)),
+                Err(nb::Error::WouldBlock) => self.bus.run_for(10),
+            }
+        }
+        Err(NodeError::Can(MemoryBusError::Jammed))
     }
 
     fn now(&self) -> Instant {
@@ -793,7 +1137,10 @@ impl BusPlant {
     /// the simulation advances, and the client receives the answers at the new time, stamped
     /// with their arrival: when they were sent, at the COMMAND (one period old, as on the
     /// real bus, where the drives answer within a frame time of the COMMAND).
-    pub fn step(&mut self) -> Result<(), NodeError<MemoryBusPoisoned>> {
+    pub fn step(&mut self) -> Result<(), NodeError<MemoryBusError>> {
+        if self.bits_per_s.is_some() {
+            return self.step_timed();
+        }
         let sent = self.now();
         let commands = self.node.poll()?;
         if commands == 0 {
@@ -803,6 +1150,31 @@ impl BusPlant {
         self.now_us += self.period_us;
         let now = self.now();
         let _ = self.robot.poll_arrived(now, sent);
+        self.bus.clear_log();
+        Ok(())
+    }
+}
+
+impl BusPlant {
+    // One period on a timed bus: the wire runs until the controller's mailboxes are empty (its
+    // COMMAND is out: 10 µs steps) or the period is over, the nodes answer what reached them,
+    // and the wire runs the rest of the period; the client then reads what arrived, stamped by
+    // the wire. A COMMAND that did not get through is a period without one for the drives.
+    fn step_timed(&mut self) -> Result<(), NodeError<MemoryBusError>> {
+        let start_us = self.now_us;
+        let end_us = start_us + self.period_us;
+        while self.bus.pending(self.robot.can()) > 0 && self.bus_clock_us() < end_us {
+            self.bus.run_for(10);
+        }
+        let commands = self.node.poll()?;
+        if commands == 0 {
+            self.node.advance()?;
+        }
+        let left_us = end_us.saturating_sub(self.bus_clock_us());
+        self.bus.run_for(left_us);
+        self.now_us = end_us;
+        let now = self.now();
+        let _ = self.robot.poll(now);
         self.bus.clear_log();
         Ok(())
     }

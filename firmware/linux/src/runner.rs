@@ -752,7 +752,8 @@ impl<C: StampedReceive> Runner<C> {
                 };
             } else {
                 self.report.startup_cycles += 1;
-                self.send(&Command::TorqueOff);
+                // Nodes may not be there yet: a refused torque-off is counted, not a fault.
+                let _ = self.send(&Command::TorqueOff);
                 return;
             }
         }
@@ -788,7 +789,26 @@ impl<C: StampedReceive> Runner<C> {
                 (Command::TorqueOff, events)
             }
         };
-        for event in &events {
+        self.on_events(&events, on_trial_end);
+        let code = self
+            .controller
+            .fault()
+            .map_or(ErrorCode::None, |f| ErrorCode::from(f.code));
+        self.robot.set_fault(code);
+        if !self.send(&command) {
+            // A COMMAND that cannot be sent (a jammed or bus-off interface, a full queue) is a
+            // bus error: latched, as the board latches it (docs/choices.md, "Bus faults").
+            let events = self.controller.robot_error(now);
+            self.on_events(&events, on_trial_end);
+        }
+    }
+
+    fn on_events(
+        &mut self,
+        events: &[Event],
+        on_trial_end: &mut impl FnMut(&TrialRecord, &Controller<Placement>),
+    ) {
+        for event in events {
             match *event {
                 Event::Section { x, decision, .. } => self.on_section(x, decision),
                 Event::TrialEnded { outcome, .. } => {
@@ -797,20 +817,19 @@ impl<C: StampedReceive> Runner<C> {
                 Event::Touchdown { .. } | Event::Fault(_) => {}
             }
         }
-        let code = self
-            .controller
-            .fault()
-            .map_or(ErrorCode::None, |f| ErrorCode::from(f.code));
-        self.robot.set_fault(code);
-        self.send(&command);
     }
 
-    fn send(&mut self, command: &Command) {
+    // Sends `command`, counting it; false if the driver refused it.
+    fn send(&mut self, command: &Command) -> bool {
         match (apply(&mut self.robot, command), command) {
             (Ok(()), Command::Torques(_)) => self.report.torque_commands += 1,
             (Ok(()), Command::TorqueOff) => self.report.torque_off_commands += 1,
-            (Err(_), _) => self.report.command_errors += 1,
+            (Err(_), _) => {
+                self.report.command_errors += 1;
+                return false;
+            }
         }
+        true
     }
 
     fn on_section(&mut self, x: [f32; 2], decision: Decision) {
