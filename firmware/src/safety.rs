@@ -210,6 +210,50 @@ impl SafetyGate {
     /// What is wrong with a snapshot, by the checks of the module doc (the first that fails),
     /// without latching it.
     pub fn problem(&self, now: Instant, s: &Sensors) -> Option<(FaultCode, Source)> {
+        if self.all_good(now, s) {
+            return None;
+        }
+        self.first_problem(now, s)
+    }
+
+    // Every check of `first_problem` at once, in one pass and without its order: true when
+    // none fails, the case of nearly every tick. On a Cortex-M4F it is about half the ordered
+    // checks' instructions (firmware/qemu/count.sh); a failing snapshot is then named by them.
+    fn all_good(&self, now: Instant, s: &Sensors) -> bool {
+        let c = &self.config;
+        let fresh = |stamp: Instant| {
+            now.checked_duration_since(stamp)
+                .is_none_or(|age| age.as_ticks() <= u64::from(c.stale_timeout_us))
+        };
+        let mut good = true;
+        for &j in s.topology.joints() {
+            let sample = s.joints[j.index()];
+            let v = sample.value;
+            let limit = if j.is_knee() {
+                c.knee_limit_rad
+            } else {
+                c.hip_limit_rad
+            };
+            good &= v.angle_rad.is_finite()
+                & v.velocity_rad_s.is_finite()
+                & c.angle_sensor_range_rad.contains(v.angle_rad)
+                & c.velocity_sensor_range_rad_s.contains(v.velocity_rad_s)
+                & limit.contains(v.angle_rad)
+                & fresh(sample.stamp);
+        }
+        let hip = s.hip.value;
+        good & hip.x_m.is_finite()
+            & hip.z_m.is_finite()
+            & c.hip_x_sensor_range_m.contains(hip.x_m)
+            & c.hip_z_sensor_range_m.contains(hip.z_m)
+            & fresh(s.hip.stamp)
+            & fresh(s.contacts[0].stamp)
+            & fresh(s.contacts[1].stamp)
+            & (hip.z_m >= c.fall_height_m)
+    }
+
+    // The checks in the module doc's order: the first that fails.
+    fn first_problem(&self, now: Instant, s: &Sensors) -> Option<(FaultCode, Source)> {
         let c = &self.config;
         let joints = s.topology.joints();
         let hip = s.hip.value;
@@ -306,6 +350,54 @@ mod tests {
                 },
                 stamp,
             },
+        }
+    }
+
+    // A value a check may take either way: the edges of the default limits, non-finite, or
+    // anything in between.
+    // Mostly `usual` (a healthy value), so that whole snapshots pass as often as they fail.
+    fn edgy(usual: f32, edges: &'static [f32]) -> impl proptest::strategy::Strategy<Value = f32> {
+        use proptest::prelude::*;
+        prop_oneof![
+            24 => Just(usual),
+            1 => proptest::sample::select(edges),
+            1 => Just(f32::NAN),
+            1 => Just(f32::INFINITY),
+            1 => Just(f32::NEG_INFINITY),
+            1 => -4.0f32..4.0,
+        ]
+    }
+
+    proptest::proptest! {
+        // About one snapshot in ten passes every check.
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(2_000))]
+        #[test]
+        fn the_one_pass_check_passes_exactly_what_the_ordered_checks_pass(
+            angles in proptest::collection::vec(edgy(0.1, &[-1.5, 1.5, -0.2, 2.5, -3.2, 3.2]), 4),
+            velocities in proptest::collection::vec(edgy(0.5, &[-50.0, 50.0, 0.0]), 4),
+            hip in proptest::collection::vec(edgy(0.39, &[0.0, 0.1, 0.15, 0.39, -5.0, 5.0, 2.0]), 2),
+            ages in proptest::collection::vec(proptest::prop_oneof![8 => proptest::strategy::Just(1_000u64), 1 => 4_990u64..5_010], 7),
+            knees in proptest::bool::ANY,
+        ) {
+            let gate = SafetyGate::new(SafetyConfig::default());
+            let now = at(1_000_000);
+            let topology = if knees { Topology::HipsAndKnees } else { Topology::HipsOnly };
+            let mut s = healthy(now, topology);
+            for i in 0..4 {
+                s.joints[i].value = JointState {
+                    angle_rad: angles[i],
+                    velocity_rad_s: velocities[i],
+                };
+                s.joints[i].stamp = at(1_000_000 - ages[i]);
+            }
+            s.contacts[0].stamp = at(1_000_000 - ages[4]);
+            s.contacts[1].stamp = at(1_000_000 - ages[5]);
+            s.hip = Sample {
+                value: HipPosition { x_m: hip[0], z_m: hip[1] },
+                stamp: at(1_000_000 - ages[6]),
+            };
+            let passes = gate.first_problem(now, &s).is_none();
+            proptest::prop_assert_eq!(gate.all_good(now, &s), passes);
         }
     }
 
