@@ -656,3 +656,43 @@ fn malformed_frames_on_the_bus_are_counted_and_ignored_while_the_robot_walks_on(
     let junk_seen = log.iter().filter(|f| Message::parse(f).is_err()).count();
     assert_eq!(junk_seen as u32, injected);
 }
+
+#[test]
+// A node babbling on 0x001, below COMMAND. On a real bus it wins every arbitration and jams
+// the bus (tests/tests/bus_faults.rs, on the timed in-memory bus). vcan has no arbitration: the
+// frames only reach the sockets, and the controller's and the drives' kernel filters drop them
+// before any queue, so the walk is the clean one. The babbler here sends at the rate one could
+// at 1 Mbit/s (8 frames of 8 bytes a millisecond).
+fn a_babbler_below_command_on_vcan_is_filtered_in_the_kernel_and_the_walk_is_unchanged() {
+    let _one_at_a_time = one_at_a_time();
+    let vcan = Vcan::new("ffbabble");
+    let clean = {
+        let bus = MemoryBus::new();
+        let node = NodeThread::spawn(node(bus.port()), |_| {});
+        let config = runner_config(Limits::trials(1), PATIENT);
+        let report = run(bus.port(), config, placement(&config, THETA_A_RAD));
+        node.finish();
+        report
+    };
+    let babble = RawFrame::from_parts(0x001, &[0xFF; 8]).unwrap();
+    let sent = Arc::new(Mutex::new(0u32));
+    let count = Arc::clone(&sent);
+    let tool = CanSocket::open(vcan.name()).unwrap();
+    let (report, log) = walk_with_fault(vcan.name(), PATIENT, move |_, n| {
+        if n < 2_000 {
+            for _ in 0..8 {
+                tool.write_frame(&frame(babble)).unwrap();
+                *count.lock().unwrap() += 1;
+            }
+        }
+    });
+    let sent = *sent.lock().unwrap();
+    assert_eq!(sent, 16_000, "the babbler ran 2 s");
+    assert_eq!(log.iter().filter(|f| **f == babble).count() as u32, sent);
+    // Filtered, not received: nothing malformed, nothing lost, the walk section for section.
+    assert_eq!(report.bus.malformed, 0);
+    assert_eq!(report.bus.receive_lost, 0);
+    let trial = report.trials[0];
+    assert_eq!((trial.outcome, trial.steps), (TrialOutcome::Success, 50));
+    assert_eq!(trials_and_sections(&report), trials_and_sections(&clean));
+}
