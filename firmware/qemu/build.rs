@@ -7,5 +7,5 @@ fn main() {
     println!("cargo:rustc-link-search={}", out.display());
     println!("cargo:rerun-if-changed=memory.x");
     println!("cargo:rerun-if-changed=fixtures/sensor_log.ffsl");
-    println!("cargo:rerun-if-changed=fixtures/policy.fflp");
+    println!("cargo:rerun-if-changed=../boards/nucleo-f446re/policy/default.fflp");
 }

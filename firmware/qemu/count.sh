@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Instructions and modelled cycles per controller tick on a Cortex-M4F.
 #
-# QEMU mps2-an386 runs footfall-qemu-count (loading the fixture policy, then the fixture replayed
+# QEMU mps2-an386 runs footfall-qemu-count (loading the board's default policy, then the fixture log replayed
 # three times: the policy-only controller, the learning controller, and the policy-only
 # controller behind the bus client as the board runs it) with -singlestep -d exec,nochain, so that its execution log has one line per
 # instruction; the instructions between the calls of footfall_marker around each tick are that

@@ -6,7 +6,8 @@
 //!
 //! 1. Learns `TRIALS` trials (default 30) from fresh models with seed `SEED` (default 5), as
 //!    `learn` does (Section IV-A: flat ground, the `learning` profile's controller and learner).
-//! 2. Writes the policy as an FFLP blob (policy only): `firmware/qemu/fixtures/policy.fflp`.
+//! 2. (The replay runs the board's default policy, `learn`'s `policy-1.fflp`, not this one:
+//!    the log is replayed open loop, so any policy of the profile replays it.)
 //! 3. Walks one more learning trial from the initial step and writes what the sensors read at
 //!    each of its first `TICKS` ticks (default 3000): `firmware/qemu/fixtures/sensor_log.ffsl`
 //!    (format in `firmware/qemu/src/replay.rs`).
@@ -17,7 +18,6 @@ use std::path::Path;
 
 use footfall_firmware::controller::{Controller, Event, Mode};
 use footfall_firmware::learner::{Learner, LearnerConfig, Models};
-use footfall_firmware::params::{self, Contents, Snapshot};
 use footfall_hal::robot::{apply, read_sensors};
 use footfall_sim::experiments::walk::{InitialStep, ground_sim, run_trial};
 use footfall_sim::model::RobotModel;
@@ -69,22 +69,6 @@ fn main() -> anyhow::Result<()> {
         );
     }
 
-    // 2. The policy.
-    let contents = Contents::POLICY;
-    let mut blob = vec![0u8; params::max_encoded_len(contents)];
-    let len = params::encode(
-        &Snapshot {
-            models: controller.placement().models(),
-            contents,
-            oscillator: controller.oscillator().state(),
-            trials,
-            fingerprint: params::fingerprint(&config, &learner_config),
-        },
-        &mut blob,
-    )?;
-    blob.truncate(len);
-    std::fs::write(out_dir.join("policy.fflp"), &blob)?;
-
     // 3. One more trial, its sensors recorded tick by tick (the loop of walk::run_trial).
     let mut robot = fresh()?;
     let start = step.trial_start();
@@ -118,9 +102,8 @@ fn main() -> anyhow::Result<()> {
     replay::write_header(&mut log, model.topology(), &start, n as u32);
     std::fs::write(out_dir.join("sensor_log.ffsl"), &log)?;
     eprintln!(
-        "recorded {n} ticks ({} bytes): {touchdowns} touchdowns, {sections} sections; policy {} bytes",
-        log.len(),
-        blob.len()
+        "recorded {n} ticks ({} bytes): {touchdowns} touchdowns, {sections} sections",
+        log.len()
     );
     Ok(())
 }

@@ -21,7 +21,7 @@ use footfall_hal::types::Command as MotorCommand;
 mod replay;
 
 static SENSOR_LOG: &[u8] = include_bytes!("../../firmware/qemu/fixtures/sensor_log.ffsl");
-static POLICY: &[u8] = include_bytes!("../../firmware/qemu/fixtures/policy.fflp");
+static POLICY: &[u8] = include_bytes!("../../firmware/boards/nucleo-f446re/policy/default.fflp");
 
 fn push_line(text: &mut String, i: usize, out: &TickOutput) {
     let mut line = [0u8; replay::LINE_MAX];
@@ -35,7 +35,7 @@ fn host_output(perturb: bool) -> String {
     let log = replay::Log::parse(SENSOR_LOG).expect("the fixture log parses");
     let mut models = Models::new_boxed(&replay::learner_config()).unwrap();
     let mut text = String::from("case policy\n");
-    replay::load_policy(POLICY, &mut models.policy).expect("the fixture policy loads");
+    replay::load_policy(POLICY, &mut models.policy).expect("the board's default policy loads");
     replay::replay(
         &log,
         &mut replay::policy_controller(&models.policy),

@@ -16,7 +16,7 @@
 //!
 //! ```text
 //! fixtures/sensor_log.ffsl ─► replay::Log ─► Controller::tick (policy only | learner) ─► torques
-//! fixtures/policy.fflp     ─► params::decode ─┘                                          │
+//! ../boards/…/default.fflp ─► params::decode ─┘                                          │
 //!                                                  semihosting stdout ◄─ format_line ◄───┘
 //! ```
 #![no_std]
@@ -29,8 +29,9 @@ pub mod replay;
 
 /// The sensor log (format in [`replay`]).
 pub static SENSOR_LOG: &[u8] = include_bytes!("../fixtures/sensor_log.ffsl");
-/// The policy the policy-only case runs (an FFLP blob, policy only).
-pub static POLICY: &[u8] = include_bytes!("../fixtures/policy.fflp");
+/// The policy the policy-only case runs: the board's default, the policy `footfall-sim learn`
+/// wrote (an FFLP blob, policy only; `firmware/boards/nucleo-f446re/README.md`).
+pub static POLICY: &[u8] = include_bytes!("../../boards/nucleo-f446re/policy/default.fflp");
 
 /// Marks a point in the execution log: `count.sh` finds this function's address and counts
 /// the instructions between its calls. Not inlined, and with an instruction the optimiser must
