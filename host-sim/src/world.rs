@@ -56,6 +56,10 @@ pub enum Mode {
     },
 }
 
+/// Feet closer than this along the slope, m, are side by side for [`FootClearance::CompassGait`]:
+/// neither is behind the other.
+const COINCIDENT_M: f64 = 1.0e-3;
+
 /// Swing-foot clearance, for a robot whose straight swing leg would scuff the ground.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -63,11 +67,13 @@ pub enum FootClearance {
     /// Feet touch the ground whenever they reach it.
     #[default]
     Off,
-    /// The compass-gait convention for straight legs: a foot that is off the ground behind the
-    /// other, supporting foot passes through the ground until it is ahead of the other foot
-    /// (along the slope) and clear of the surface; from then on it lands normally. A robot with
-    /// both feet in the air (dropped, or in flight) keeps both feet able to land. Knees and hip
-    /// always touch. For the 3-link robot (issue 4), whose straight swing leg would scuff at
+    /// The compass-gait convention for straight legs: a foot behind the other, supporting foot
+    /// (along the slope, by more than 1 mm) is the swing foot, whether it has lifted clear or
+    /// is still on the ground, and passes through the ground until it is ahead of the other foot
+    /// and clear of the surface; from then on it lands normally. So at a touchdown the trailing
+    /// foot swings at once, and a start with both feet down swings the one behind (feet side by
+    /// side both stay down until one is behind). A robot with both feet in the air (dropped, or
+    /// in flight) keeps both feet able to land. Knees and hip always touch. For the 3-link robot (issue 4), whose straight swing leg would scuff at
     /// mid-swing; a robot with knees lifts its swing foot and needs none.
     CompassGait,
 }
@@ -632,7 +638,10 @@ impl Plant {
         for leg in Leg::BOTH {
             let (i, o) = (leg.index(), leg.other().index());
             let other_supports = book.armed[o] && !clear[o];
-            if book.armed[i] && clear[i] && other_supports && along[i] < along[o] {
+            // Behind a supporting foot, a foot swings, whatever its height: lifted clear, or
+            // still on the ground (dragged after the other's touchdown, or both feet down at the
+            // start). Feet within COINCIDENT_M of each other stay as they are.
+            if book.armed[i] && other_supports && along[i] < along[o] - COINCIDENT_M {
                 book.armed[i] = false;
             }
             if !book.armed[i] && clear[i] && along[i] > along[o] {

@@ -245,6 +245,55 @@ fn a_straight_swing_leg_passes_through_the_ground_with_compass_gait_clearance() 
 }
 
 #[test]
+fn with_compass_gait_clearance_a_trailing_foot_still_on_the_ground_swings() {
+    // Both feet down, 0.3 rad apart (issue #16: a dragged trailing foot). The foot behind is the
+    // swing foot from the first step, though it never lifted clear; the foot ahead supports.
+    let model = RobotModel::three_link();
+    let config = WorldConfig {
+        foot_clearance: FootClearance::CompassGait,
+        ..WorldConfig::default()
+    };
+    let s = State::double_support(&model, 0.0, 0.3, 0.0);
+    let mut world = World::new(model.clone(), config, s).unwrap();
+    world.step_tick(&[0.0; 4]).unwrap();
+    let feet = world.skeleton().feet;
+    let (behind, ahead) = if feet[0].x_m < feet[1].x_m {
+        (Leg::Left, Leg::Right)
+    } else {
+        (Leg::Right, Leg::Left)
+    };
+    assert!(
+        world.contact_forces()[behind.index()].penetration_m > 0.0,
+        "still on the ground"
+    );
+    assert!(!world.foot_can_touch(behind), "the trailing foot swings");
+    assert!(world.foot_can_touch(ahead) && world.foot_in_contact(ahead));
+    // Without the rule both feet stand.
+    let mut off = World::new(model, WorldConfig::default(), s).unwrap();
+    off.step_tick(&[0.0; 4]).unwrap();
+    assert!(off.foot_in_contact(Leg::Left) && off.foot_in_contact(Leg::Right));
+}
+
+#[test]
+fn with_compass_gait_clearance_feet_side_by_side_both_stand() {
+    // Legs vertical, both feet touching at t = 0: neither is behind, so neither swings.
+    let model = RobotModel::three_link();
+    let config = WorldConfig {
+        foot_clearance: FootClearance::CompassGait,
+        ..WorldConfig::default()
+    };
+    let s = State::double_support(&model, 0.0, 0.0, 0.0);
+    let mut world = World::new(model, config, s).unwrap();
+    world.step_tick(&[0.0; 4]).unwrap();
+    for leg in Leg::BOTH {
+        assert!(
+            world.foot_can_touch(leg) && world.foot_in_contact(leg),
+            "{leg:?}"
+        );
+    }
+}
+
+#[test]
 fn the_contact_spring_is_inside_the_explicit_stability_limit_at_the_default_step() {
     // The spring force is explicit: stable while h √(k / m_eff) < 2, with m_eff the effective
     // mass of the robot along the ground normal at the contact point. Scan configurations of

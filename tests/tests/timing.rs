@@ -10,7 +10,8 @@ use footfall_sim::experiments::timing::{
 };
 
 #[test]
-// With the servo gains × 5.25 (docs/choices.md); at the paper's k = 5 the robot falls in 5 s.
+// With the servo gains × 5.25 (docs/choices.md); at the paper's k = 5, from this start, it falls
+// on 1° (issue #16).
 fn the_three_link_robot_with_timing_adaptation_walks_50_steps_on_4_degrees() {
     let run = walk_three_link(4f64.to_radians(), true, 60.0).unwrap();
     let r = &run.result;
