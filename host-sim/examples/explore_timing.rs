@@ -1,5 +1,6 @@
 //! Probe: the 3-link robot of Section II-B under the sinusoid (eqs. 5–6) on 1° and 4° downhill,
-//! with and without the timing adaptation, for servo gain scales and start speeds.
+//! with and without the timing adaptation, for servo gain scales (× the paper's k = 5, b = 0.1)
+//! and start speeds.
 //!
 //! `cargo run --release -p footfall-sim --example explore_timing -- [SCALE…]`
 //!
@@ -25,8 +26,7 @@ fn main() {
         let mut line = format!("×{scale:<5}");
         for adaptive in [false, true] {
             for slope_deg in [1.0f64, 4.0] {
-                let mut config = three_link_controller(adaptive);
-                config.servo = config.servo.with_gains_scaled(scale);
+                let mut config = three_link_controller(adaptive, scale);
                 if adaptive {
                     config.oscillator.k_phi =
                         env("KPHI", f64::from(config.oscillator.k_phi)) as f32;

@@ -10,10 +10,10 @@ use footfall_sim::experiments::timing::{
 };
 
 #[test]
-// With the servo gains × 5.25 (docs/choices.md); at the paper's k = 5, from this start, it falls
-// on 1° (issue #16).
+// At the paper's gains, k = 5, b = 0.1, from `timing`'s start (docs/choices.md, "The 3-link
+// start").
 fn the_three_link_robot_with_timing_adaptation_walks_50_steps_on_4_degrees() {
-    let run = walk_three_link(4f64.to_radians(), true, 60.0).unwrap();
+    let run = walk_three_link(4f64.to_radians(), true, 1.0, 60.0).unwrap();
     let r = &run.result;
     assert!(
         r.steps >= 50,

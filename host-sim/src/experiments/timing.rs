@@ -20,27 +20,24 @@
 //! The last two are not in the paper: this project's learned controller walks on 1° at a fixed
 //! ω̂ too, and they show where Section IV-B's finding appears on this plant (docs/choices.md).
 //!
-//! The 3-link robot starts just after the right foot's touchdown at φ = φ̄_right = 1.0, legs at
-//! the pattern's angles there (2a·sin 1.0 apart), rolling at 0.2 m/s; its straight swing leg
-//! clears the ground by the simulator's compass-gait rule (`ground_sim` sets it). The 5-link robot
+//! The 3-link robot runs the paper's servo (k = 5, b = 0.1; `--servo-gain-scale` for others)
+//! and starts at φ = φ̄_right = 1.0 with both feet down 0.125 rad apart, rolling at the paper's
+//! 0.2 m/s (the start sweep: docs/choices.md, "The 3-link start"); its straight swing leg clears
+//! the ground by the simulator's compass-gait rule (`ground_sim` sets it). The 5-link robot
 //! starts from the learning runs' initial step.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context as _;
-use footfall_firmware::controller::{
-    Controller, ControllerConfig, FixedPlacement, Outcome, Pattern,
-};
+use footfall_firmware::controller::{Controller, ControllerConfig, FixedPlacement, Outcome};
 use footfall_firmware::learner::{FootPlacement, Policy, PolicyOnly};
 use footfall_firmware::oscillator::OscillatorConfig;
 use footfall_firmware::params::Target;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
-use super::learn::{
-    FRAME_INTERVAL_TICKS, FrameSample, LearnConfig, SERVO_GAIN_SCALE, SeedRun, write_atomic,
-};
+use super::learn::{FRAME_INTERVAL_TICKS, FrameSample, LearnConfig, SeedRun, write_atomic};
 use super::plots::{self, TimePlot};
 use super::walk::{InitialStep, Sensing, Touchdown, TrialError, ground_sim, run_trial};
 use crate::contact::ContactParams;
@@ -205,12 +202,12 @@ pub struct TimingRun {
 }
 
 /// The 3-link controller of Section II-B: the sinusoid, fixed ω̂ = 10 rad/s or the adaptation,
-/// no step limit, with the servo gains × [`SERVO_GAIN_SCALE`] like the 5-link robot's.
-pub fn three_link_controller(adaptive: bool) -> ControllerConfig {
+/// no step limit, the paper's servo k = 5, b = 0.1 with both × `gain_scale` (damping by its
+/// square root; 1: the paper's), saturating at the 3-link robot's motors.
+pub fn three_link_controller(adaptive: bool, gain_scale: f32) -> ControllerConfig {
     let mut config = ControllerConfig::three_link();
-    // As for learning: the paper's k = 5 cannot carry this model over its stance foot.
-    config.servo = config.servo.with_gains_scaled(SERVO_GAIN_SCALE);
-    // The servo saturates where the 3-link robot's motors do.
+    // × 1 leaves every gain as it is.
+    config.servo = config.servo.with_gains_scaled(gain_scale);
     config.servo.torque_limit_nm = RobotModel::three_link().torque_limits_nm();
     if adaptive {
         config.oscillator = OscillatorConfig::three_link_adaptive();
@@ -219,29 +216,31 @@ pub fn three_link_controller(adaptive: bool) -> ControllerConfig {
     config
 }
 
-/// The 3-link start: just after the right touchdown at φ = φ̄_right, the legs at the pattern's
-/// angles ±a·sin φ̄_right, rolling forward at 0.2 m/s.
+/// The legs' angle apart at the 3-link start, rad: the middle of the starts from which all four
+/// of II-B's walks go at the paper's gains (0.05–0.175 rad at φ₀ = 1.0; docs/choices.md,
+/// "The 3-link start").
+pub const THREE_LINK_START_INTER_LEG_RAD: f64 = 0.125;
+
+/// The 3-link start: both feet down [`THREE_LINK_START_INTER_LEG_RAD`] apart, rolling forward at
+/// the paper's 0.2 m/s, the oscillator at φ = φ̄_right (just after the right touchdown).
 pub fn three_link_start(config: &ControllerConfig) -> InitialStep {
-    let phase_rad = config.oscillator.phi_bar_init_rad[1];
-    let amplitude_rad = match config.pattern {
-        Pattern::ThreeLink(p) => p.amplitude_rad,
-        Pattern::FiveLink(_) => 0.0,
-    };
     InitialStep {
-        inter_leg_angle_rad: 2.0 * f64::from(amplitude_rad) * f64::from(phase_rad).sin(),
+        inter_leg_angle_rad: THREE_LINK_START_INTER_LEG_RAD,
         forward_velocity_m_s: THREE_LINK_START_VELOCITY_M_S,
-        phase_rad,
+        phase_rad: config.oscillator.phi_bar_init_rad[1],
         theta_act_rad: [0.0, 0.0],
     }
 }
 
-/// The 3-link robot of Table I walking the sinusoid on `slope_rad` for up to `max_duration_s`.
+/// The 3-link robot of Table I walking the sinusoid on `slope_rad` for up to `max_duration_s`, its
+/// servo gains × `gain_scale` ([`three_link_controller`]).
 pub fn walk_three_link(
     slope_rad: f64,
     adaptive: bool,
+    gain_scale: f32,
     max_duration_s: f64,
 ) -> Result<TimingRun, TrialError> {
-    let config = three_link_controller(adaptive);
+    let config = three_link_controller(adaptive, gain_scale);
     let start = three_link_start(&config);
     walk_three_link_with(config, &start, slope_rad, max_duration_s)
 }
@@ -397,11 +396,17 @@ pub fn run_case(
     case: &TimingCase,
     learn: &LearnConfig,
     policy: &Policy,
+    three_link_gain_scale: f32,
     max_duration_s: f64,
 ) -> Result<TimingRun, TrialError> {
     let slope_rad = case.slope_deg.to_radians();
     let mut run = match case.walker {
-        Walker::ThreeLink => walk_three_link(slope_rad, case.adaptive, max_duration_s)?,
+        Walker::ThreeLink => walk_three_link(
+            slope_rad,
+            case.adaptive,
+            three_link_gain_scale,
+            max_duration_s,
+        )?,
         Walker::LearnedFiveLink => {
             walk_learned(learn, policy, slope_rad, case.adaptive, max_duration_s)?
         }
@@ -488,6 +493,10 @@ pub struct TimingArgs {
     /// Write timing.json but no figures.
     #[arg(long)]
     pub no_plots: bool,
+    /// The 3-link robot's servo gains × this (damping by its square root) [default: 1, the
+    /// paper's k = 5, b = 0.1]. The learned 5-link walks keep their profile's gains.
+    #[arg(long, default_value_t = 1.0)]
+    pub servo_gain_scale: f32,
 }
 
 fn steps(n: u32) -> String {
@@ -550,6 +559,12 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
             args.duration
         );
     }
+    if !(args.servo_gain_scale.is_finite() && (0.01..=100.0).contains(&args.servo_gain_scale)) {
+        anyhow::bail!(
+            "--servo-gain-scale {}: must be a number in [0.01, 100] (1: the paper's k = 5, b = 0.1)",
+            args.servo_gain_scale
+        );
+    }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     // The policy learned when none is given is `learn`'s seed 1 with its defaults (through the
@@ -574,7 +589,7 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
 
     let mut runs = Vec::new();
     for case in &CASES {
-        let run = run_case(case, &learn, &policy, args.duration)
+        let run = run_case(case, &learn, &policy, args.servo_gain_scale, args.duration)
             .with_context(|| format!("walk `{}`", case.name()))?;
         runs.push((case, run));
     }
@@ -638,6 +653,27 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
         .len();
     }
     print!("{}", table(&results));
+    let servo = three_link_controller(false, args.servo_gain_scale)
+        .servo
+        .hip;
+    let agree = |walker: Walker| {
+        let of = results
+            .iter()
+            .zip(&CASES)
+            .filter(|(r, c)| c.walker == walker && r.agrees_with_paper.is_some());
+        let n = of.clone().count();
+        (
+            of.filter(|(r, _)| r.agrees_with_paper == Some(true))
+                .count(),
+            n,
+        )
+    };
+    let (three, three_of) = agree(Walker::ThreeLink);
+    let (five, five_of) = agree(Walker::LearnedFiveLink);
+    println!(
+        "as the paper: {three} of II-B's {three_of} (3-link, k = {:.2}, b = {:.3}, the default ground), {five} of IV-B's {five_of} (5-link, the policy's profile)",
+        servo.k_nm_per_rad, servo.b_nm_s_per_rad
+    );
     eprintln!(
         "footfall-sim: {} walks of up to {:.0} s in {:.1} s; wrote timing.json and {} figure files to {}",
         CASES.len(),
@@ -654,16 +690,20 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_three_link_start_puts_the_legs_at_the_patterns_angles() {
-        let config = three_link_controller(true);
+    fn the_three_link_walks_run_at_the_papers_gains_from_the_papers_speed() {
+        let config = three_link_controller(true, 1.0);
+        let paper = ControllerConfig::three_link().servo;
+        assert_eq!(config.servo.hip, paper.hip);
+        assert_eq!(
+            (paper.hip.k_nm_per_rad, paper.hip.b_nm_s_per_rad),
+            (5.0, 0.1)
+        );
         let start = three_link_start(&config);
-        // φ̄_right = 1.0 and a = 10°: hips at ∓10°·sin(1.0), 2a·sin(1.0) = 0.2937 rad apart.
+        // At φ̄_right = 1.0, rolling at 0.2 m/s.
         assert!((f64::from(start.phase_rad) - 1.0).abs() < 1e-6);
-        let want = 2.0 * 10f64.to_radians() * 1f64.sin();
-        assert!((start.inter_leg_angle_rad - want).abs() < 1e-6);
-        assert!((want - 0.2937).abs() < 1e-4);
+        assert!((start.forward_velocity_m_s - 0.2).abs() < 1e-12);
         assert!(config.oscillator.adapt_frequency && config.oscillator.reset_phase);
-        assert!(!three_link_controller(false).oscillator.adapt_frequency);
+        assert!(!three_link_controller(false, 1.0).oscillator.adapt_frequency);
         assert_eq!(config.gait.steps_per_trial, None);
     }
 
