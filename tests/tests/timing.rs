@@ -27,6 +27,22 @@ fn the_three_link_robot_with_timing_adaptation_walks_50_steps_on_4_degrees() {
 }
 
 #[test]
+// Fig. 3 top and Fig. 4 (1°): at the paper's gains the 3-link robot walks on 1° downhill with a
+// fixed ω̂ = 10 rad/s and with the adaptation, which settles ω̂ to the steps it takes. (Fig. 3
+// bottom, the fixed robot falling on 4°, does not reproduce: docs/choices.md.)
+fn the_three_link_robot_walks_on_1_degree_with_a_fixed_and_an_adapted_frequency() {
+    let fixed = walk_three_link(1f64.to_radians(), false, 1.0, 60.0).unwrap();
+    assert_walks(&fixed.result);
+    assert!(
+        (fixed.result.final_omega_rad_s - 10.0).abs() < 1e-6,
+        "fixed stays fixed"
+    );
+    let adapted = walk_three_link(1f64.to_radians(), true, 1.0, 60.0).unwrap();
+    assert_walks(&adapted.result);
+    assert_frequency_settled(&adapted);
+}
+
+#[test]
 // Section IV-B: a learned 5-link policy (the board's default, policy-1.fflp of the default
 // `learn` run) under the adaptation on 1° downhill. It walks, rather than marching on the spot,
 // only with φ̄ started later than the nominal touchdown (FIVE_LINK_PHI_BAR_OFFSET_RAD).

@@ -252,10 +252,21 @@ pub fn walk_three_link_with(
     slope_rad: f64,
     max_duration_s: f64,
 ) -> Result<TimingRun, TrialError> {
+    walk_three_link_on(config, start, slope_rad, None, max_duration_s)
+}
+
+/// [`walk_three_link_with`] on the default ground or one of `contact` (for probing grounds).
+pub fn walk_three_link_on(
+    config: ControllerConfig,
+    start: &InitialStep,
+    slope_rad: f64,
+    contact: Option<ContactParams>,
+    max_duration_s: f64,
+) -> Result<TimingRun, TrialError> {
     walk_on(
         RobotModel::three_link(),
         slope_rad,
-        None,
+        contact,
         config,
         FixedPlacement { theta_act_rad: 0.0 },
         start,
