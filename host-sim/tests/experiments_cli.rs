@@ -6,7 +6,7 @@ use std::path::Path;
 use assert_cmd::Command;
 use footfall_firmware::params::{self, Contents, Target};
 use footfall_sim::experiments::learn::{LearnConfig, Summary};
-use footfall_sim::experiments::timing::TimingSummary;
+use footfall_sim::experiments::timing::{TimingSummary, Walker};
 
 fn sim() -> Command {
     Command::cargo_bin("footfall-sim").unwrap()
@@ -266,8 +266,31 @@ fn timing_runs_the_six_walks_of_figs_3_4_and_12_and_two_more() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert_eq!(
         stdout.lines().count(),
-        9,
-        "a header and eight rows: {stdout}"
+        10,
+        "a header, eight rows and the agreement: {stdout}"
+    );
+    // The agreement line counts what timing.json says of each case.
+    let agree = |walker: Walker| {
+        let of: Vec<_> = summary
+            .cases
+            .iter()
+            .filter(|c| c.walker == walker && c.agrees_with_paper.is_some())
+            .collect();
+        let yes = of
+            .iter()
+            .filter(|c| c.agrees_with_paper == Some(true))
+            .count();
+        (yes, of.len())
+    };
+    let ((three, three_of), (five, five_of)) =
+        (agree(Walker::ThreeLink), agree(Walker::LearnedFiveLink));
+    assert_eq!((three_of, five_of), (4, 2));
+    let last = stdout.lines().last().unwrap();
+    assert!(
+        last.starts_with(&format!(
+            "as the paper: {three} of II-B's {three_of} (3-link, k = 5.00, b = 0.100, the default ground), {five} of IV-B's {five_of}"
+        )),
+        "{last}"
     );
 
     // A missing or corrupt policy: one line, naming it.
