@@ -10,13 +10,11 @@
 //! `angle phase | fixed 1° | fixed 4° | adapted 1° | adapted 4° | paper's pattern?`, then the
 //! starts that give the paper's four outcomes (fixed walks on 1° and falls on 4°, the adaptation
 //! walks on both) and those where all four walk.
-use footfall_firmware::controller::ControllerConfig;
-use footfall_firmware::oscillator::OscillatorConfig;
 use footfall_sim::experiments::timing::{
-    MIN_ADVANCE_PER_STEP_M, THREE_LINK_START_VELOCITY_M_S, walk_three_link_with,
+    MIN_ADVANCE_PER_STEP_M, THREE_LINK_START_VELOCITY_M_S, three_link_controller,
+    walk_three_link_with,
 };
 use footfall_sim::experiments::walk::InitialStep;
-use footfall_sim::model::RobotModel;
 
 fn main() {
     let scale: f32 = std::env::args()
@@ -37,13 +35,7 @@ fn main() {
                     .into_iter()
                     .enumerate()
             {
-                let mut config = ControllerConfig::three_link();
-                config.servo = config.servo.with_gains_scaled(scale);
-                config.servo.torque_limit_nm = RobotModel::three_link().torque_limits_nm();
-                if adaptive {
-                    config.oscillator = OscillatorConfig::three_link_adaptive();
-                }
-                config.gait.steps_per_trial = None;
+                let config = three_link_controller(adaptive, scale);
                 let start = InitialStep {
                     inter_leg_angle_rad: angle_rad,
                     forward_velocity_m_s: THREE_LINK_START_VELOCITY_M_S,

@@ -616,19 +616,23 @@ fn an_emergency_stop_frame_stops_torque_within_one_cycle() {
     );
 }
 
+// One trial of the walk the fault tests run, on the in-memory bus with nothing wrong: what the
+// walk under a fault that must change nothing is held to.
+fn clean_walk() -> RunReport {
+    let bus = MemoryBus::new();
+    let node = NodeThread::spawn(node(bus.port()), |_| {});
+    let config = runner_config(Limits::trials(1), PATIENT);
+    let report = run(bus.port(), config, placement(&config, THETA_A_RAD));
+    node.finish();
+    report
+}
+
 #[test]
 fn malformed_frames_on_the_bus_are_counted_and_ignored_while_the_robot_walks_on() {
     let _one_at_a_time = one_at_a_time();
     let vcan = Vcan::new("ffjunk");
     // The clean run on the in-memory bus: what the walk must still be.
-    let clean = {
-        let bus = MemoryBus::new();
-        let node = NodeThread::spawn(node(bus.port()), |_| {});
-        let config = runner_config(Limits::trials(1), PATIENT);
-        let report = run(bus.port(), config, placement(&config, THETA_A_RAD));
-        node.finish();
-        report
-    };
+    let clean = clean_walk();
     // Frames in the controller's filters that do not decode: a short drive frame, a short boom
     // frame, a heartbeat with an unknown state.
     let junk = [
@@ -666,14 +670,7 @@ fn malformed_frames_on_the_bus_are_counted_and_ignored_while_the_robot_walks_on(
 fn a_babbler_below_command_on_vcan_is_filtered_in_the_kernel_and_the_walk_is_unchanged() {
     let _one_at_a_time = one_at_a_time();
     let vcan = Vcan::new("ffbabble");
-    let clean = {
-        let bus = MemoryBus::new();
-        let node = NodeThread::spawn(node(bus.port()), |_| {});
-        let config = runner_config(Limits::trials(1), PATIENT);
-        let report = run(bus.port(), config, placement(&config, THETA_A_RAD));
-        node.finish();
-        report
-    };
+    let clean = clean_walk();
     let babble = RawFrame::from_parts(0x001, &[0xFF; 8]).unwrap();
     let sent = Arc::new(Mutex::new(0u32));
     let count = Arc::clone(&sent);
