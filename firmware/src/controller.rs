@@ -339,6 +339,9 @@ pub struct Controller<P> {
     // from the last two: the predictor's memory.
     last_reading: [Option<Sample<JointState>>; 4],
     acceleration_rad_s2: [f32; 4],
+    // `config.reading_delay_s` in whole µs (truncated), worked out once: the conversion is a
+    // soft-float call on a Cortex-M4F.
+    reading_delay_us: u64,
 }
 
 impl<P: FootPlacement> Controller<P> {
@@ -362,6 +365,7 @@ impl<P: FootPlacement> Controller<P> {
             telemetry: Telemetry::default(),
             last_reading: [None; 4],
             acceleration_rad_s2: [0.0; 4],
+            reading_delay_us: (config.reading_delay_s * 1.0e6) as u64,
         }
     }
 
@@ -373,26 +377,30 @@ impl<P: FootPlacement> Controller<P> {
     fn predicted(&mut self, now: Instant, sensors: &Sensors) -> [JointState; 4] {
         let mut out = sensors.joints.map(|s| s.value);
         let max_age_us = u64::from(self.config.safety.stale_timeout_us);
-        let delay_us = (self.config.reading_delay_s * 1.0e6) as u64;
-        for &joint in self.config.topology.joints() {
+        let topology = self.config.topology;
+        // Over all four joints, skipping the absent ones: a fixed count the compiler unrolls.
+        for joint in Joint::ALL {
+            if !topology.has(joint) {
+                continue;
+            }
             let i = joint.index();
             let reading = sensors.joints[i];
-            if let Some(prev) = self.last_reading[i]
-                && let Some(dt) = reading.stamp.checked_duration_since(prev.stamp)
-                && dt.as_ticks() > 0
-            {
-                let dt_s = seconds_f32(dt.as_ticks());
-                self.acceleration_rad_s2[i] =
-                    (reading.value.velocity_rad_s - prev.value.velocity_rad_s) / dt_s;
-                self.last_reading[i] = Some(reading);
-            } else if self.last_reading[i].is_none() {
-                self.last_reading[i] = Some(reading);
+            let stamp_us = reading.stamp.as_ticks();
+            match self.last_reading[i] {
+                Some(prev) => {
+                    let prev_us = prev.stamp.as_ticks();
+                    if stamp_us > prev_us {
+                        let dt_s = seconds_f32(stamp_us - prev_us);
+                        self.acceleration_rad_s2[i] =
+                            (reading.value.velocity_rad_s - prev.value.velocity_rad_s) / dt_s;
+                        self.last_reading[i] = Some(reading);
+                    }
+                }
+                None => self.last_reading[i] = Some(reading),
             }
-            let age_us = (delay_us
-                + now
-                    .checked_duration_since(reading.stamp)
-                    .map_or(0, |d| d.as_ticks()))
-            .min(max_age_us);
+            // A stamp from the future counts as of now.
+            let age_us = (self.reading_delay_us + now.as_ticks().saturating_sub(stamp_us))
+                .min(max_age_us);
             if age_us == 0 {
                 continue;
             }
@@ -712,11 +720,7 @@ impl<P: FootPlacement> Controller<P> {
         };
 
         let topology = self.config.topology;
-        if topology
-            .joints()
-            .iter()
-            .any(|j| !desired_rad[j.index()].is_finite())
-        {
+        if any_present_non_finite(&desired_rad, topology) {
             self.latch(
                 FaultCode::NonFinite,
                 Source::Stage(Stage::Trajectory),
@@ -733,10 +737,7 @@ impl<P: FootPlacement> Controller<P> {
             .servo
             .torques(desired_rad, &joints, stance, topology);
         if servo.any_non_finite()
-            || topology
-                .joints()
-                .iter()
-                .any(|j| !servo.torques.get(*j).is_finite())
+            || any_present_non_finite(&Joint::ALL.map(|j| servo.torques.get(j)), topology)
         {
             self.latch(
                 FaultCode::NonFinite,
@@ -794,6 +795,14 @@ impl<P: FootPlacement> Controller<P> {
     fn torque_off(&mut self) {
         self.telemetry.torques = JointTorques::ZERO;
     }
+}
+
+/// Whether a value of a joint `topology` has, in [`Joint::ALL`] order, is NaN or infinite.
+/// Over all four without stopping early: a fixed count, no branch per joint.
+fn any_present_non_finite(values: &[f32; 4], topology: Topology) -> bool {
+    Joint::ALL
+        .iter()
+        .fold(false, |bad, &j| bad | (topology.has(j) & !values[j.index()].is_finite()))
 }
 
 /// `us` microseconds in seconds, as `us as f32 * 1e-6`. Below 2³² µs (71 minutes) the

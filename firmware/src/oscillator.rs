@@ -62,6 +62,12 @@ const HALF_PERIOD_WINDOW: f32 = 2.5;
 
 /// Wraps an angle into [0, 2π). Non-finite input stays non-finite.
 pub fn wrap_two_pi(angle_rad: f32) -> f32 {
+    // Already inside, as the phase is on nearly every tick: the formula below gives the angle
+    // itself there (angle/2π rounds below 1, so the floor is 0), without `floorf`, which is
+    // software on a Cortex-M4F.
+    if (0.0..TAU).contains(&angle_rad) {
+        return angle_rad;
+    }
     let r = angle_rad - TAU * libm::floorf(angle_rad / TAU);
     // Rounding can land exactly on 2π (e.g. for a tiny negative input) or a hair below 0.
     if r >= TAU {
@@ -676,6 +682,40 @@ mod tests {
             Leg::Right
         } else {
             Leg::Left
+        }
+    }
+
+    #[test]
+    fn an_angle_already_inside_is_returned_as_the_floor_formula_returns_it() {
+        // The formula without the shortcut for [0, 2π).
+        let by_floor = |a: f32| {
+            let r = a - TAU * libm::floorf(a / TAU);
+            if r >= TAU {
+                r - TAU
+            } else if r < 0.0 {
+                0.0
+            } else {
+                r
+            }
+        };
+        let tau_bits = TAU.to_bits();
+        // Every f32 in [0, 2π) by bit pattern (they are ordered so): all of the last 2^20
+        // below 2π, where a/2π is nearest 1, all of the first 2^20 (zero and the subnormals),
+        // and every 997th of the rest.
+        let near_tau = tau_bits - (1 << 20)..tau_bits;
+        let near_zero = 0..1u32 << 20;
+        let between = (1u32 << 20..tau_bits - (1 << 20)).step_by(997);
+        let mut checked = 0u32;
+        for bits in near_tau.chain(near_zero).chain(between) {
+            let a = f32::from_bits(bits);
+            assert!((0.0..TAU).contains(&a));
+            assert_eq!(wrap_two_pi(a).to_bits(), by_floor(a).to_bits(), "{a:e}");
+            checked += 1;
+        }
+        assert!(checked > 3_000_000);
+        // And outside, where the formula runs.
+        for a in [-1e-30, -0.5, TAU, 7.0, -7.0, 1e6, -1e6] {
+            assert_eq!(wrap_two_pi(a).to_bits(), by_floor(a).to_bits(), "{a:e}");
         }
     }
 

@@ -104,6 +104,63 @@ impl Range {
     pub fn contains(&self, v: f32) -> bool {
         v >= self.min && v <= self.max
     }
+
+    /// The finite values inside both `self` and `other`: `meet(a, b).contains(v)` exactly when
+    /// `a.contains(v) && b.contains(v) && v.is_finite()`. A NaN bound contains nothing, as in
+    /// [`Range::contains`].
+    fn meet(self, other: Range) -> Range {
+        const NOTHING: Range = Range::new(f32::INFINITY, f32::NEG_INFINITY);
+        if [self.min, self.max, other.min, other.max]
+            .iter()
+            .any(|b| b.is_nan())
+        {
+            return NOTHING;
+        }
+        Range::new(
+            self.min.max(other.min).max(-f32::MAX),
+            self.max.min(other.max).min(f32::MAX),
+        )
+    }
+}
+
+/// Every check of the gate on one value folded into one interval per reading, worked out once
+/// from the limits: a snapshot passes when each reading is inside its interval and fresh.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Accepted {
+    /// Per joint, in [`Joint::ALL`] order: finite, in the sensor's range and in its limits.
+    angle_rad: [Range; 4],
+    /// Finite and in the sensor's range.
+    velocity_rad_s: Range,
+    /// Finite and in the sensor's range.
+    hip_x_m: Range,
+    /// Finite, in the sensor's range and not fallen.
+    hip_z_m: Range,
+}
+
+impl Accepted {
+    fn of(c: &SafetyConfig) -> Accepted {
+        let finite = Range::new(f32::NEG_INFINITY, f32::INFINITY);
+        let angle = |j: Joint| {
+            let limit = if j.is_knee() {
+                c.knee_limit_rad
+            } else {
+                c.hip_limit_rad
+            };
+            c.angle_sensor_range_rad.meet(limit)
+        };
+        // `z < fall_height_m` is a fall: a NaN height makes nothing one.
+        let standing = if c.fall_height_m.is_nan() {
+            finite
+        } else {
+            Range::new(c.fall_height_m, f32::INFINITY)
+        };
+        Accepted {
+            angle_rad: Joint::ALL.map(angle),
+            velocity_rad_s: c.velocity_sensor_range_rad_s.meet(finite),
+            hip_x_m: c.hip_x_sensor_range_m.meet(finite),
+            hip_z_m: c.hip_z_sensor_range_m.meet(standing),
+        }
+    }
 }
 
 /// Limits of the safety gate. The defaults fit both of the paper's robots.
@@ -150,6 +207,7 @@ impl Default for SafetyConfig {
 #[derive(Debug, Clone)]
 pub struct SafetyGate {
     config: SafetyConfig,
+    accepted: Accepted,
     latched: Option<Fault>,
 }
 
@@ -158,6 +216,7 @@ impl SafetyGate {
     pub fn new(config: SafetyConfig) -> Self {
         SafetyGate {
             config,
+            accepted: Accepted::of(&config),
             latched: None,
         }
     }
@@ -217,39 +276,34 @@ impl SafetyGate {
     }
 
     // Every check of `first_problem` at once, in one pass and without its order: true when
-    // none fails, the case of nearly every tick. On a Cortex-M4F it is about half the ordered
-    // checks' instructions (firmware/qemu/count.sh); a failing snapshot is then named by them.
+    // none fails, the case of nearly every tick. Each reading is compared with one interval
+    // (`Accepted`) and each stamp with the oldest still fresh; on a Cortex-M4F that is about a
+    // third of the ordered checks' instructions (firmware/qemu/count.sh). A failing snapshot
+    // is then named by them.
     fn all_good(&self, now: Instant, s: &Sensors) -> bool {
-        let c = &self.config;
-        let fresh = |stamp: Instant| {
-            now.checked_duration_since(stamp)
-                .is_none_or(|age| age.as_ticks() <= u64::from(c.stale_timeout_us))
-        };
+        let a = &self.accepted;
+        // Fresh: measured at most the timeout before `now`, or later (a stamp from the future
+        // counts as fresh, as in `first_problem`).
+        let oldest_us = now
+            .as_ticks()
+            .saturating_sub(u64::from(self.config.stale_timeout_us));
+        let fresh = |stamp: Instant| stamp.as_ticks() >= oldest_us;
         let mut good = true;
-        for &j in s.topology.joints() {
-            let sample = s.joints[j.index()];
-            let v = sample.value;
-            let limit = if j.is_knee() {
-                c.knee_limit_rad
-            } else {
-                c.hip_limit_rad
-            };
-            good &= v.angle_rad.is_finite()
-                & v.velocity_rad_s.is_finite()
-                & c.angle_sensor_range_rad.contains(v.angle_rad)
-                & c.velocity_sensor_range_rad_s.contains(v.velocity_rad_s)
-                & limit.contains(v.angle_rad)
-                & fresh(sample.stamp);
+        // All four joints, an absent one passing: a fixed count the compiler unrolls.
+        for j in Joint::ALL {
+            let i = j.index();
+            let sample = s.joints[i];
+            good &= !s.topology.has(j)
+                | (a.angle_rad[i].contains(sample.value.angle_rad)
+                    & a.velocity_rad_s.contains(sample.value.velocity_rad_s)
+                    & fresh(sample.stamp));
         }
         let hip = s.hip.value;
-        good & hip.x_m.is_finite()
-            & hip.z_m.is_finite()
-            & c.hip_x_sensor_range_m.contains(hip.x_m)
-            & c.hip_z_sensor_range_m.contains(hip.z_m)
+        good & a.hip_x_m.contains(hip.x_m)
+            & a.hip_z_m.contains(hip.z_m)
             & fresh(s.hip.stamp)
             & fresh(s.contacts[0].stamp)
             & fresh(s.contacts[1].stamp)
-            & (hip.z_m >= c.fall_height_m)
     }
 
     // The checks in the module doc's order: the first that fails.
@@ -368,19 +422,70 @@ mod tests {
         ]
     }
 
+    // A limit: mostly the default, sometimes an edge (unbounded, NaN, one that meets another).
+    fn limit(usual: f32) -> impl proptest::strategy::Strategy<Value = f32> {
+        use proptest::prelude::*;
+        prop_oneof![
+            12 => Just(usual),
+            1 => Just(f32::NAN),
+            1 => Just(f32::INFINITY),
+            1 => Just(f32::NEG_INFINITY),
+            1 => Just(0.1),
+            1 => -4.0f32..4.0,
+        ]
+    }
+
+    fn config() -> impl proptest::strategy::Strategy<Value = SafetyConfig> {
+        use proptest::prelude::*;
+        let d = SafetyConfig::default();
+        let range =
+            move |r: Range| (limit(r.min), limit(r.max)).prop_map(|(a, b)| Range::new(a, b));
+        (
+            prop_oneof![8 => Just(d.stale_timeout_us), 1 => 0u32..2_000_000],
+            (
+                range(d.angle_sensor_range_rad),
+                range(d.velocity_sensor_range_rad_s),
+            ),
+            (range(d.hip_x_sensor_range_m), range(d.hip_z_sensor_range_m)),
+            (range(d.hip_limit_rad), range(d.knee_limit_rad)),
+            limit(d.fall_height_m),
+        )
+            .prop_map(
+                |(stale_timeout_us, (angle, velocity), (x, z), (hip, knee), fall)| SafetyConfig {
+                    stale_timeout_us,
+                    angle_sensor_range_rad: angle,
+                    velocity_sensor_range_rad_s: velocity,
+                    hip_x_sensor_range_m: x,
+                    hip_z_sensor_range_m: z,
+                    hip_limit_rad: hip,
+                    knee_limit_rad: knee,
+                    fall_height_m: fall,
+                },
+            )
+    }
+
     proptest::proptest! {
         // About one snapshot in ten passes every check.
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(2_000))]
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(4_000))]
         #[test]
         fn the_one_pass_check_passes_exactly_what_the_ordered_checks_pass(
             angles in proptest::collection::vec(edgy(0.1, &[-1.5, 1.5, -0.2, 2.5, -3.2, 3.2]), 4),
             velocities in proptest::collection::vec(edgy(0.5, &[-50.0, 50.0, 0.0]), 4),
             hip in proptest::collection::vec(edgy(0.39, &[0.0, 0.1, 0.15, 0.39, -5.0, 5.0, 2.0]), 2),
-            ages in proptest::collection::vec(proptest::prop_oneof![8 => proptest::strategy::Just(1_000u64), 1 => 4_990u64..5_010], 7),
+            // Age µs: a period, near the timeout, or from the future (negative).
+            ages in proptest::collection::vec(proptest::prop_oneof![
+                8 => proptest::strategy::Just(1_000i64),
+                1 => 4_990i64..5_010,
+                1 => -5_000i64..0,
+            ], 7),
             knees in proptest::bool::ANY,
+            config in config(),
+            // Early (before a whole timeout has passed) or late.
+            now_us in proptest::prop_oneof![3 => proptest::strategy::Just(1_000_000u64), 1 => 0u64..10_000],
         ) {
-            let gate = SafetyGate::new(SafetyConfig::default());
-            let now = at(1_000_000);
+            let gate = SafetyGate::new(config);
+            let now = at(now_us);
+            let stamp = |age: i64| at(now_us.saturating_add_signed(-age));
             let topology = if knees { Topology::HipsAndKnees } else { Topology::HipsOnly };
             let mut s = healthy(now, topology);
             for i in 0..4 {
@@ -388,13 +493,13 @@ mod tests {
                     angle_rad: angles[i],
                     velocity_rad_s: velocities[i],
                 };
-                s.joints[i].stamp = at(1_000_000 - ages[i]);
+                s.joints[i].stamp = stamp(ages[i]);
             }
-            s.contacts[0].stamp = at(1_000_000 - ages[4]);
-            s.contacts[1].stamp = at(1_000_000 - ages[5]);
+            s.contacts[0].stamp = stamp(ages[4]);
+            s.contacts[1].stamp = stamp(ages[5]);
             s.hip = Sample {
                 value: HipPosition { x_m: hip[0], z_m: hip[1] },
-                stamp: at(1_000_000 - ages[6]),
+                stamp: stamp(ages[6]),
             };
             let passes = gate.first_problem(now, &s).is_none();
             proptest::prop_assert_eq!(gate.all_good(now, &s), passes);

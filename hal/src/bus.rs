@@ -328,18 +328,16 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
 
     fn handle(&mut self, frame: &C::Frame, stamp: Instant) {
         self.stats.frames_received = self.stats.frames_received.saturating_add(1);
-        let message = RawFrame::from_can(frame).and_then(|raw| Message::parse(&raw));
-        let message = match (message, protocol::emergency_stop_of(frame)) {
-            (Ok(m), _) => m,
-            // Any frame on the e-stop's identifier is a stop: a malformed one is obeyed (with
-            // the reason "unknown") and counted as malformed as well.
-            (Err(e), Some(stop)) => {
+        let message = match Message::from_can(frame) {
+            Ok(m) => m,
+            Err(e) => {
                 self.count_malformed(e);
-                Message::EmergencyStop(stop)
-            }
-            (Err(e), None) => {
-                self.count_malformed(e);
-                return;
+                // Any frame on the e-stop's identifier is a stop: a malformed one is obeyed
+                // (with the reason "unknown") and counted as malformed as well.
+                match protocol::emergency_stop_of(frame) {
+                    Some(stop) => Message::EmergencyStop(stop),
+                    None => return,
+                }
             }
         };
         let topology = self.config.topology;

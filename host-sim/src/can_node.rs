@@ -239,7 +239,7 @@ impl<C: Can> CanNode<C> {
                     return Err(NodeError::Can(e));
                 }
             };
-            let message = RawFrame::from_can(&frame).and_then(|raw| Message::parse(&raw));
+            let message = Message::from_can(&frame);
             match message {
                 Ok(Message::Command(command)) => {
                     self.on_command(&command)?;

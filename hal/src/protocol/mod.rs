@@ -208,14 +208,7 @@ impl RawFrame {
     /// Converts a driver's frame, refusing what the protocol never sends: extended
     /// identifiers, remote frames, more than 8 bytes.
     pub fn from_can<F: embedded_can::Frame>(frame: &F) -> Result<RawFrame, Error> {
-        let id = match frame.id() {
-            Id::Standard(id) => id,
-            Id::Extended(_) => return Err(Error::ExtendedId),
-        };
-        if frame.is_remote_frame() {
-            return Err(Error::RemoteFrame);
-        }
-        let data = frame.data();
+        let (id, data) = classic_data(frame)?;
         RawFrame::new(id, data).ok_or(Error::TooLong { len: data.len() })
     }
 
@@ -294,6 +287,23 @@ pub enum Message {
     BlobStatus(TransferStatusRepr),
 }
 
+/// A driver's frame as the codec reads it: its standard identifier and its data, if it is a
+/// classic data frame (not extended, not remote, at most 8 bytes).
+fn classic_data<F: embedded_can::Frame>(frame: &F) -> Result<(StandardId, &[u8]), Error> {
+    let id = match frame.id() {
+        Id::Standard(id) => id,
+        Id::Extended(_) => return Err(Error::ExtendedId),
+    };
+    if frame.is_remote_frame() {
+        return Err(Error::RemoteFrame);
+    }
+    let data = frame.data();
+    if data.len() > RawFrame::MAX_LEN {
+        return Err(Error::TooLong { len: data.len() });
+    }
+    Ok((id, data))
+}
+
 /// The e-stop that a received frame is, if it is on the e-stop identifier (standard 0x000):
 /// any frame there stops the robot, whatever its length or payload, data or remote
 /// ([`EmergencyStopRepr::of_any`]). Every receiver that obeys e-stops (the bus client, a drive)
@@ -316,9 +326,19 @@ impl Message {
     /// Decodes a frame. Never panics: unknown identifiers, wrong lengths and out-of-range
     /// values are errors.
     pub fn parse(frame: &RawFrame) -> Result<Message, Error> {
-        let raw_id = frame.raw_id();
+        Message::decode(frame.raw_id(), frame.data())
+    }
+
+    /// Decodes a driver's frame as it is, without copying it into a [`RawFrame`] first (the
+    /// receive path of the bus client and the drives): extended, remote and over-long frames
+    /// are errors, as in [`RawFrame::from_can`], and the rest as in [`Message::parse`].
+    pub fn from_can<F: embedded_can::Frame>(frame: &F) -> Result<Message, Error> {
+        let (id, data) = classic_data(frame)?;
+        Message::decode(id.as_raw(), data)
+    }
+
+    fn decode(raw_id: u16, data: &[u8]) -> Result<Message, Error> {
         let id = MessageId::from_raw(raw_id).ok_or(Error::UnknownId(raw_id))?;
-        let data = frame.data();
         Ok(match id {
             MessageId::EmergencyStop => Message::EmergencyStop(EmergencyStopRepr::parse(
                 &EmergencyStopPacket::new_checked(data)?,
