@@ -714,7 +714,7 @@ mod tests {
         }
         assert!(checked > 3_000_000);
         // And outside, where the formula runs.
-        for a in [-1e-30, -0.5, TAU, 7.0, -7.0, 1e6, -1e6] {
+        for a in [-1e-30, -0.5, TAU, 7.0, -7.0, 2.0 * TAU, 13.0, 1e6, -1e6] {
             assert_eq!(wrap_two_pi(a).to_bits(), by_floor(a).to_bits(), "{a:e}");
         }
     }

@@ -165,11 +165,17 @@ impl ServoConfig {
         topology: Topology,
     ) -> ServoOutput {
         let mut out = ServoOutput::default();
-        for &joint in topology.joints() {
+        // Over a fixed four, skipping the absent joints: a loop the compiler unrolls.
+        for joint in Joint::ALL {
+            if !topology.has(joint) {
+                continue;
+            }
             let i = joint.index();
             let state = joints[i];
-            let inputs = [targets_rad[i], state.angle_rad, state.velocity_rad_s];
-            if !inputs.iter().all(|x| x.is_finite()) {
+            if !(targets_rad[i].is_finite()
+                & state.angle_rad.is_finite()
+                & state.velocity_rad_s.is_finite())
+            {
                 out.non_finite[i] = true;
                 continue;
             }

@@ -298,14 +298,18 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
         arrival: Option<Instant>,
     ) -> Result<usize, BusError<C::Error>> {
         self.now = now;
+        // A stamp from the future is a clock bug of the driver: it counts as now.
+        let arrival = arrival.map(|at| at.min(now));
         let mut first_error = None;
         let mut drained = 0;
         while drained < self.config.max_frames_per_poll {
             match self.can.receive_stamped(now) {
                 Ok((frame, stamp)) => {
                     drained += 1;
-                    // A stamp from the future is a clock bug of the driver: it counts as now.
-                    let at = arrival.or(stamp).map_or(now, |at| at.min(now));
+                    let at = match arrival {
+                        Some(at) => at,
+                        None => stamp.map_or(now, |at| at.min(now)),
+                    };
                     self.handle(&frame, at);
                 }
                 Err(nb::Error::WouldBlock) => break,
@@ -348,9 +352,8 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
                     stamp,
                 };
                 self.drive_fault[joint.index()] = feedback.fault;
-                let leg = joint.leg();
-                if joint == switch_drive(topology, leg) {
-                    self.contacts[leg.index()] = Sample {
+                if carries_switch(topology, joint) {
+                    self.contacts[joint.leg().index()] = Sample {
                         value: feedback.foot_switch,
                         stamp,
                     };
@@ -611,6 +614,15 @@ pub const fn switch_drive(topology: Topology, leg: Leg) -> Joint {
     }
 }
 
+/// Whether `joint`'s drive is the one its leg's foot switch is wired to ([`switch_drive`]),
+/// without building the joint to compare: the test of every drive frame received.
+const fn carries_switch(topology: Topology, joint: Joint) -> bool {
+    match topology {
+        Topology::HipsAndKnees => joint.is_knee(),
+        Topology::HipsOnly => !joint.is_knee(),
+    }
+}
+
 const fn node_slot(node: Node) -> usize {
     node.id() as usize - 1
 }
@@ -782,6 +794,19 @@ mod tests {
     use crate::protocol::segmented::{SEGMENT_PERIOD_US, Sender, TransferStatus};
     use crate::protocol::{BoomFeedbackRepr, DriveFeedbackRepr, JointCommand};
     use crate::robot::read_sensors;
+
+    #[test]
+    fn the_switch_test_of_a_drive_frame_names_the_switch_drive() {
+        for topology in [Topology::HipsOnly, Topology::HipsAndKnees] {
+            for joint in Joint::ALL {
+                assert_eq!(
+                    carries_switch(topology, joint),
+                    switch_drive(topology, joint.leg()) == joint,
+                    "{topology:?} {joint:?}"
+                );
+            }
+        }
+    }
 
     #[derive(Debug, Clone, Copy, PartialEq)]
     struct TestError;

@@ -177,8 +177,10 @@ pub fn read_sensors_into<R: Robot + ?Sized>(
     let topology = robot.topology();
     sensors.topology = topology;
     sensors.joints = [Sample::default(); 4];
-    for &joint in topology.joints() {
-        sensors.joints[joint.index()] = robot.read_joint(joint)?;
+    for joint in Joint::ALL {
+        if topology.has(joint) {
+            sensors.joints[joint.index()] = robot.read_joint(joint)?;
+        }
     }
     sensors.contacts = [
         robot.read_contact(Leg::Left)?,

@@ -513,8 +513,10 @@ impl CommandRepr {
     /// infinite or beyond ±32.767 N·m is an error.
     pub fn from_torques(torques: &JointTorques, topology: Topology) -> Result<Self, Error> {
         let mut joints = [JointCommand::Off; 4];
-        for &joint in topology.joints() {
-            joints[joint.index()] = JointCommand::Torque(Torque::from_nm(torques.get(joint))?);
+        for joint in Joint::ALL {
+            if topology.has(joint) {
+                joints[joint.index()] = JointCommand::Torque(Torque::from_nm(torques.get(joint))?);
+            }
         }
         Ok(CommandRepr { joints })
     }

@@ -111,22 +111,24 @@ fn round_counts(value: f32, per_unit: u32, signal: &'static str) -> Result<i64, 
         (fraction | 0x80_0000, biased - 150)
     };
     let product = u64::from(m) * u64::from(per_unit);
-    let magnitude = if e >= 0 {
-        // Saturate where the shift would overflow the u64.
-        let e = e.unsigned_abs();
-        if e < product.leading_zeros() {
-            product << e
-        } else {
-            u64::MAX
-        }
-    } else {
+    if e < 0 {
+        // |value| < 2^23, every value a signal can hold: the product shifted right, rounded
+        // half away from zero on the magnitude. (P + 2^(s−1)) >> s is ((P >> (s−1)) + 1) >> 1,
+        // which needs no 64-bit addition; P < 2^56, so a shift of 57 or more leaves 0.
         let shift = e.unsigned_abs();
-        if shift >= 64 {
+        let magnitude = if shift > 57 {
             0
         } else {
-            // Half away from zero on the magnitude: add half the dropped unit, then drop it.
-            (product + (1u64 << (shift - 1))) >> shift
-        }
+            (((product >> (shift - 1)) + 1) >> 1) as i64
+        };
+        return Ok(if negative { -magnitude } else { magnitude });
+    }
+    // Saturate where the shift would overflow the u64.
+    let e = e.unsigned_abs();
+    let magnitude = if e < product.leading_zeros() {
+        product << e
+    } else {
+        u64::MAX
     };
     // `as` in the f64 formula saturates at i64::MIN and i64::MAX.
     Ok(if negative {
