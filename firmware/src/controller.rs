@@ -399,8 +399,8 @@ impl<P: FootPlacement> Controller<P> {
                 None => self.last_reading[i] = Some(reading),
             }
             // A stamp from the future counts as of now.
-            let age_us = (self.reading_delay_us + now.as_ticks().saturating_sub(stamp_us))
-                .min(max_age_us);
+            let age_us =
+                (self.reading_delay_us + now.as_ticks().saturating_sub(stamp_us)).min(max_age_us);
             if age_us == 0 {
                 continue;
             }
@@ -800,9 +800,9 @@ impl<P: FootPlacement> Controller<P> {
 /// Whether a value of a joint `topology` has, in [`Joint::ALL`] order, is NaN or infinite.
 /// Over all four without stopping early: a fixed count, no branch per joint.
 fn any_present_non_finite(values: &[f32; 4], topology: Topology) -> bool {
-    Joint::ALL
-        .iter()
-        .fold(false, |bad, &j| bad | (topology.has(j) & !values[j.index()].is_finite()))
+    Joint::ALL.iter().fold(false, |bad, &j| {
+        bad | (topology.has(j) & !values[j.index()].is_finite())
+    })
 }
 
 /// `us` microseconds in seconds, as `us as f32 * 1e-6`. Below 2³² µs (71 minutes) the

@@ -40,7 +40,7 @@ use crate::protocol::schedule::{EMERGENCY_STOP_REPEAT_US, HEARTBEAT_PERIOD_US};
 use crate::protocol::segmented::{BlobKind, Reassembler, STATUS_MIN_INTERVAL_US};
 use crate::protocol::{
     self, CommandRepr, EmergencyStopRepr, ErrorCode, FaultCode, HeartbeatRepr, Message, NodeState,
-    RawFrame, TransferStatusRepr,
+    RawFrame, SegmentRepr, TransferStatusRepr,
 };
 use crate::robot::{
     Boom, Error, ErrorKind, ErrorType, FootContacts, JointEncoders, JointMotors, Robot,
@@ -330,6 +330,11 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
         }
     }
 
+    // Out of line, and so are the arms of the frames that come a few times a second: the poll
+    // loop keeps its registers, and a feedback frame, four or five of every cycle, is decoded
+    // and stored without spilling them (on a Cortex-M4F ~70 instructions a tick fewer,
+    // firmware/qemu/count.sh).
+    #[inline(never)]
     fn handle(&mut self, frame: &C::Frame, stamp: Instant) {
         self.stats.frames_received = self.stats.frames_received.saturating_add(1);
         let message = match Message::from_can(frame) {
@@ -365,36 +370,46 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
                     stamp,
                 };
             }
-            Message::Heartbeat { node, heartbeat } => {
-                let slot = &mut self.heartbeats[node_slot(node)];
-                if restarted(slot.map(|last| last.value), heartbeat) {
-                    self.stats.node_restarts = self.stats.node_restarts.saturating_add(1);
-                    if let Node::Drive(joint) = node
-                        && topology.has(joint)
-                    {
-                        self.drive_restarted[joint.index()] = true;
-                    }
-                }
-                *slot = Some(Sample {
-                    value: heartbeat,
-                    stamp,
-                });
-            }
-            Message::EmergencyStop(stop) => {
-                self.emergency_stop.get_or_insert(stop);
-                // The drives stop on the e-stop frame themselves; this makes sure that the
-                // next COMMAND they see says the same. A failure shows at the next command.
-                let _ = self.send_torque_off();
-            }
-            Message::BlobSegment(segment) => {
-                let outcome = self.reassembler.receive(&segment);
-                if let Some(status) = self.reassembler.status_for(&outcome) {
-                    self.pending_status = Some(status);
-                }
-            }
+            Message::Heartbeat { node, heartbeat } => self.on_heartbeat(node, heartbeat, stamp),
+            Message::EmergencyStop(stop) => self.on_emergency_stop(stop),
+            Message::BlobSegment(segment) => self.on_segment(&segment),
             // Feedback of a joint this robot lacks, another node's COMMAND (a second
             // controller?) or a status meant for the tool: valid, not ours.
             Message::DriveFeedback { .. } | Message::Command(_) | Message::BlobStatus(_) => {}
+        }
+    }
+
+    #[inline(never)]
+    fn on_heartbeat(&mut self, node: Node, heartbeat: HeartbeatRepr, stamp: Instant) {
+        let slot = &mut self.heartbeats[node_slot(node)];
+        if restarted(slot.map(|last| last.value), heartbeat) {
+            self.stats.node_restarts = self.stats.node_restarts.saturating_add(1);
+            if let Node::Drive(joint) = node
+                && self.config.topology.has(joint)
+            {
+                self.drive_restarted[joint.index()] = true;
+            }
+        }
+        *slot = Some(Sample {
+            value: heartbeat,
+            stamp,
+        });
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn on_emergency_stop(&mut self, stop: EmergencyStopRepr) {
+        self.emergency_stop.get_or_insert(stop);
+        // The drives stop on the e-stop frame themselves; this makes sure that the next
+        // COMMAND they see says the same. A failure shows at the next command.
+        let _ = self.send_torque_off();
+    }
+
+    #[inline(never)]
+    fn on_segment(&mut self, segment: &SegmentRepr) {
+        let outcome = self.reassembler.receive(segment);
+        if let Some(status) = self.reassembler.status_for(&outcome) {
+            self.pending_status = Some(status);
         }
     }
 
