@@ -21,6 +21,8 @@
 //!   `Packet`/`Repr` codec for every frame, segmented blob transfer with CRC, the bus schedule
 //!   and its worst-case load. `footfall.dbc` describes the same frames for standard tools.
 //! - [`bus`]: [`bus::BusRobot`], the robot traits over any [`embedded_can::nb::Can`].
+//! - [`drives`]: the wire formats of drives people buy, for a robot whose joints do not speak
+//!   Footfall's protocol: [`drives::mit`] (the MIT mini-cheetah protocol) so far.
 //! - `socketcan` (feature `socketcan`, Linux): [`bus::BusRobot`]'s driver for a SocketCAN
 //!   interface, with the protocol's filters and error frames as errors.
 //!
@@ -49,6 +51,7 @@
 extern crate std;
 
 pub mod bus;
+pub mod drives;
 pub mod protocol;
 pub mod robot;
 pub mod rx;

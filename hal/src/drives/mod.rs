@@ -1,0 +1,8 @@
+//! The CAN protocols of drives people buy, for joints that do not speak Footfall's own
+//! ([`crate::protocol`]): each a codec of its frames, no_std, independent of any driver's frame
+//! type. Issue #15 puts them behind the robot traits; today they are the codecs alone.
+//!
+//! - [`mit`]: the MIT mini-cheetah protocol (CubeMars AK series and others in "MIT mode"): the
+//!   drive runs the PD law; the controller sends its terms.
+
+pub mod mit;
