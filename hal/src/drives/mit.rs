@@ -462,14 +462,15 @@ mod tests {
         ) {
             let sent = MitCommand { position_rad: p, velocity_rad_s: v, kp_nm_per_rad: kp, kd_nm_s_per_rad: kd, torque_nm: t };
             let got = MitCommand::parse(&sent.emit(&R).unwrap(), &R);
-            // Truncation: the value read is at most one step below (and rounding a hair above).
+            // Truncation: the value read is at most one step below; f32 rounding on both ways
+            // can put it a few ulps above.
             for (x, y, f) in [
                 (p, got.position_rad, fields(&R)[0]), (v, got.velocity_rad_s, fields(&R)[1]),
                 (kp, got.kp_nm_per_rad, fields(&R)[2]), (kd, got.kd_nm_s_per_rad, fields(&R)[3]),
                 (t, got.torque_nm, fields(&R)[4]),
             ] {
                 let step = (f.max - f.min) / f.max_int() as f32;
-                prop_assert!(y <= x + 1e-3 * step && x - y <= 1.001 * step, "{} {} → {}", f.name, x, y);
+                prop_assert!(y - x <= 0.01 * step && x - y <= 1.01 * step, "{} {} → {}", f.name, x, y);
             }
         }
 

@@ -4,5 +4,7 @@
 //!
 //! - [`mit`]: the MIT mini-cheetah protocol (CubeMars AK series and others in "MIT mode"): the
 //!   drive runs the PD law; the controller sends its terms.
+//! - [`load`]: the bus load of each kind's 1 kHz cycle, on one bus or one per leg.
 
+pub mod load;
 pub mod mit;

@@ -75,6 +75,13 @@ pub const fn worst_case_frame_bits(data_len: usize) -> u32 {
     stuffed + UNSTUFFED_TAIL_BITS + (stuffed - 1) / 4
 }
 
+/// The shortest a classic data frame with an 11-bit identifier and `data_len` bytes (clamped to
+/// 8) can be on the wire, intermission included: no stuff bit at all, bits.
+pub const fn nominal_frame_bits(data_len: usize) -> u32 {
+    let n = if data_len > 8 { 8 } else { data_len as u32 };
+    STUFFED_OVERHEAD_BITS + 8 * n + UNSTUFFED_TAIL_BITS
+}
+
 /// The CAN CRC-15 (polynomial 0x4599) of a bit sequence.
 fn crc15(bits: &[bool]) -> u16 {
     let mut crc: u16 = 0;
@@ -382,6 +389,7 @@ mod tests {
             let frame = RawFrame::from_parts(id, &data).unwrap();
             let bits = frame_bits(&frame);
             prop_assert!(bits >= 47 + 8 * data.len() as u32);
+            prop_assert_eq!(nominal_frame_bits(data.len()), 47 + 8 * data.len() as u32);
             prop_assert!(bits <= worst_case_frame_bits(data.len()));
         }
 
