@@ -22,7 +22,8 @@
 //!   and its worst-case load. `footfall.dbc` describes the same frames for standard tools.
 //! - [`bus`]: [`bus::BusRobot`], the robot traits over any [`embedded_can::nb::Can`].
 //! - [`drives`]: the wire formats of drives people buy, for a robot whose joints do not speak
-//!   Footfall's protocol: [`drives::mit`] (the MIT mini-cheetah protocol) so far.
+//!   Footfall's protocol: [`drives::mit`] (the MIT mini-cheetah protocol) and [`drives::odrive`]
+//!   (ODrive's CANSimple), codecs so far.
 //! - `socketcan` (feature `socketcan`, Linux): [`bus::BusRobot`]'s driver for a SocketCAN
 //!   interface, with the protocol's filters and error frames as errors.
 //!

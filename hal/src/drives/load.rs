@@ -13,6 +13,8 @@
 //! its `BOOM_FEEDBACK` (6 B, 500 Hz) and heartbeat; the bus with the tool, the tool's heartbeat.
 //! A stop is sent while it is latched, at most every 100 ms, whatever the kind.
 
+use super::mit::{COMMAND_LEN, REPLY_LEN};
+use super::odrive::Cmd;
 use crate::protocol::schedule::{
     BIT_RATE_BPS, BOOM_PERIOD_US, CYCLE_PERIOD_US, EMERGENCY_STOP_REPEAT_US, HEARTBEAT_PERIOD_US,
     nominal_frame_bits, worst_case_frame_bits,
@@ -64,16 +66,17 @@ impl DriveKind {
                 stop(2, any),
             ],
             DriveKind::ODrive => [
-                cycle(4, drives),
-                cycle(8, drives),
-                heartbeat(8, drives),
-                stop(0, drives),
+                cycle(Cmd::SetInputTorque.data_len(), drives),
+                cycle(Cmd::GetEncoderEstimates.data_len(), drives),
+                heartbeat(Cmd::Heartbeat.data_len(), drives),
+                stop(Cmd::Estop.data_len(), drives),
             ],
             DriveKind::Mit => [
-                cycle(8, drives),
-                cycle(6, drives),
+                cycle(COMMAND_LEN, drives),
+                cycle(REPLY_LEN, drives),
                 heartbeat(0, 0),
-                stop(8, drives),
+                // Exit motor mode.
+                stop(COMMAND_LEN, drives),
             ],
         }
     }

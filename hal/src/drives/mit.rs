@@ -222,6 +222,11 @@ impl fmt::Display for MitError {
 
 impl core::error::Error for MitError {}
 
+/// A command's data length, bytes.
+pub const COMMAND_LEN: usize = 8;
+/// A reply's data length, bytes.
+pub const REPLY_LEN: usize = 6;
+
 /// The data of a command that enters motor mode (the drive starts servoing).
 pub const ENTER_MOTOR_MODE: [u8; 8] = special(0xFC);
 /// The data of a command that exits motor mode (the drive's torque goes off).
