@@ -35,6 +35,8 @@ use core::fmt;
 use embedded_can::nb::Can;
 use embedded_can::{Frame, Id};
 
+use crate::drives::client::{DriveError, Drives, Frames, Received};
+use crate::drives::description::{FootSwitches, RobotBus};
 use crate::protocol::ids::Node;
 use crate::protocol::schedule::{EMERGENCY_STOP_REPEAT_US, HEARTBEAT_PERIOD_US};
 use crate::protocol::segmented::{BlobKind, Reassembler, STATUS_MIN_INTERVAL_US};
@@ -50,10 +52,10 @@ use crate::types::{
 };
 
 /// How the client runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BusConfig {
-    /// Which robot is on the bus: the drives it expects and where the foot switches are.
-    pub topology: Topology,
+    /// Which robot is on the bus: its joints' drives, where the foot switches are.
+    pub robot: RobotBus,
     /// The controller's heartbeat period, µs (the protocol's 100 ms).
     pub heartbeat_period_us: u32,
     /// Most frames one [`BusRobot::poll`] drains, so that a flood cannot stall the control
@@ -62,13 +64,25 @@ pub struct BusConfig {
 }
 
 impl BusConfig {
-    /// The defaults for a robot with `topology`.
+    /// The defaults for Footfall's own robot with `topology` ([`RobotBus::builtin`]).
     pub const fn new(topology: Topology) -> Self {
+        BusConfig::with_robot(RobotBus::builtin(topology))
+    }
+
+    /// The defaults for `robot` (a description [`RobotBus::validate`] accepted).
+    pub const fn with_robot(robot: RobotBus) -> Self {
         BusConfig {
-            topology,
+            robot,
             heartbeat_period_us: HEARTBEAT_PERIOD_US,
             max_frames_per_poll: 64,
         }
+    }
+}
+
+impl BusConfig {
+    /// The robot's joints.
+    pub const fn topology(&self) -> Topology {
+        self.robot.topology
     }
 }
 
@@ -169,6 +183,9 @@ pub enum BusError<E> {
     DriveRestarted(Joint),
     /// An emergency stop is latched.
     EmergencyStop(EmergencyStopRepr),
+    /// An ODrive or MIT drive cannot take the command (a torque beyond its encoding range);
+    /// torque-off was sent instead.
+    DriveEncode(DriveError),
     /// The driver's frame type refused a classic CAN frame.
     FrameType,
 }
@@ -178,7 +195,7 @@ impl<E: embedded_can::Error> Error for BusError<E> {
         match self {
             BusError::Can(_) | BusError::TransmitBusy => ErrorKind::Bus,
             BusError::Unsupported(_) => ErrorKind::Unsupported,
-            BusError::Encode(_) => ErrorKind::OutOfRange,
+            BusError::Encode(_) | BusError::DriveEncode(_) => ErrorKind::OutOfRange,
             BusError::DriveFault(_) | BusError::DriveRestarted(_) | BusError::EmergencyStop(_) => {
                 ErrorKind::DeviceFault
             }
@@ -204,6 +221,7 @@ impl<E: fmt::Debug> fmt::Display for BusError<E> {
                 write!(f, "emergency stop from {} ({})", e.source_name(), e.reason)
             }
             BusError::FrameType => f.write_str("the driver's frame type refused a CAN frame"),
+            BusError::DriveEncode(e) => write!(f, "cannot send the command ({e}); torque-off sent"),
         }
     }
 }
@@ -235,6 +253,10 @@ pub struct BusRobot<C: StampedReceive, B = [u8; 0]> {
     pending_status: Option<TransferStatusRepr>,
     last_status: Option<Instant>,
     stats: BusStats,
+    // The ODrive and MIT drives, if any (`foreign`).
+    drives: Drives,
+    foreign: bool,
+    last_drive_stop: Option<Instant>,
 }
 
 impl<C: StampedReceive> BusRobot<C> {
@@ -268,6 +290,9 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
             pending_status: None,
             last_status: None,
             stats: BusStats::default(),
+            drives: Drives::new(config.robot),
+            foreign: !config.robot.all_footfall(),
+            last_drive_stop: None,
         }
     }
 
@@ -340,16 +365,23 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
         let message = match Message::from_can(frame) {
             Ok(m) => m,
             Err(e) => {
-                self.count_malformed(e);
                 // Any frame on the e-stop's identifier is a stop: a malformed one is obeyed
                 // (with the reason "unknown") and counted as malformed as well.
                 match protocol::emergency_stop_of(frame) {
-                    Some(stop) => Message::EmergencyStop(stop),
-                    None => return,
+                    Some(stop) => {
+                        self.count_malformed(e);
+                        Message::EmergencyStop(stop)
+                    }
+                    None => {
+                        if !(self.foreign && self.on_drive_frame(frame, stamp)) {
+                            self.count_malformed(e);
+                        }
+                        return;
+                    }
                 }
             }
         };
-        let topology = self.config.topology;
+        let topology = self.config.topology();
         match message {
             Message::DriveFeedback { joint, feedback } if topology.has(joint) => {
                 self.joints[joint.index()] = Sample {
@@ -357,7 +389,9 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
                     stamp,
                 };
                 self.drive_fault[joint.index()] = feedback.fault;
-                if carries_switch(topology, joint) {
+                if carries_switch(topology, joint)
+                    && self.config.robot.foot_switches == FootSwitches::Drives
+                {
                     self.contacts[joint.leg().index()] = Sample {
                         value: feedback.foot_switch,
                         stamp,
@@ -369,6 +403,11 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
                     value: boom.hip(),
                     stamp,
                 };
+                if let Some(switches) = boom.foot_switches
+                    && self.config.robot.foot_switches == FootSwitches::Boom
+                {
+                    self.contacts = switches.map(|value| Sample { value, stamp });
+                }
             }
             Message::Heartbeat { node, heartbeat } => self.on_heartbeat(node, heartbeat, stamp),
             Message::EmergencyStop(stop) => self.on_emergency_stop(stop),
@@ -379,13 +418,47 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
         }
     }
 
+    // A frame of an ODrive or MIT drive: true if it was one of theirs (read, or counted
+    // malformed here).
+    #[inline(never)]
+    fn on_drive_frame(&mut self, frame: &C::Frame, stamp: Instant) -> bool {
+        let Ok((id, data)) = protocol::classic_data(frame) else {
+            return false;
+        };
+        match self.drives.receive(id.as_raw(), data, stamp) {
+            Received::NotOurs => return false,
+            Received::State(joint, state) => {
+                self.joints[joint.index()] = Sample {
+                    value: state,
+                    stamp,
+                };
+            }
+            Received::Heartbeat {
+                joint,
+                fault,
+                dropped_out,
+            } => {
+                self.drive_fault[joint.index()] = fault;
+                if dropped_out && self.torque_on && !self.drive_restarted[joint.index()] {
+                    self.stats.node_restarts = self.stats.node_restarts.saturating_add(1);
+                    self.drive_restarted[joint.index()] = true;
+                }
+            }
+            Received::Ignored => {}
+            Received::Malformed(_) => {
+                self.stats.malformed = self.stats.malformed.saturating_add(1);
+            }
+        }
+        true
+    }
+
     #[inline(never)]
     fn on_heartbeat(&mut self, node: Node, heartbeat: HeartbeatRepr, stamp: Instant) {
         let slot = &mut self.heartbeats[node_slot(node)];
         if restarted(slot.map(|last| last.value), heartbeat) {
             self.stats.node_restarts = self.stats.node_restarts.saturating_add(1);
             if let Node::Drive(joint) = node
-                && self.config.topology.has(joint)
+                && self.config.topology().has(joint)
             {
                 self.drive_restarted[joint.index()] = true;
             }
@@ -400,6 +473,11 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
     #[inline(never)]
     fn on_emergency_stop(&mut self, stop: EmergencyStopRepr) {
         self.emergency_stop.get_or_insert(stop);
+        if self.foreign && self.last_drive_stop.is_none() {
+            let frames = self.drives.stop_frames();
+            let _ = self.transmit_all(&frames);
+            self.last_drive_stop = Some(self.now);
+        }
         // The drives stop on the e-stop frame themselves; this makes sure that the next
         // COMMAND they see says the same. A failure shows at the next command.
         let _ = self.send_torque_off();
@@ -439,6 +517,16 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
                 Err(BusError::TransmitBusy) => {}
                 Err(e) => return Err(e),
             }
+        }
+        // Foreign drives do not hear Footfall's e-stop: while any stop is latched, theirs is
+        // sent for them at the same rate.
+        if self.foreign
+            && self.emergency_stop.is_some()
+            && due(self.last_drive_stop, now, EMERGENCY_STOP_REPEAT_US)
+        {
+            let frames = self.drives.stop_frames();
+            self.transmit_all(&frames)?;
+            self.last_drive_stop = Some(now);
         }
         if due(self.last_heartbeat, now, self.config.heartbeat_period_us) {
             let heartbeat = Message::Heartbeat {
@@ -522,7 +610,27 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
 
     fn send_torque_off(&mut self) -> Result<(), BusError<C::Error>> {
         self.torque_on = false;
+        if self.foreign {
+            let frames = self.drives.off_frames();
+            let sent = self.transmit_all(&frames);
+            // The COMMAND goes even if a drive's frame did not.
+            if self.config.robot.any_footfall() {
+                self.transmit(Message::Command(CommandRepr::TORQUE_OFF).emit())?;
+            }
+            return sent;
+        }
         self.transmit(Message::Command(CommandRepr::TORQUE_OFF).emit())
+    }
+
+    // Sends `frames` in order; the first error, after trying them all.
+    fn transmit_all(&mut self, frames: &Frames) -> Result<(), BusError<C::Error>> {
+        let mut first = Ok(());
+        for frame in frames {
+            if let Err(e) = self.transmit(*frame) {
+                first = first.and(Err(e));
+            }
+        }
+        first
     }
 
     /// Sends an `EMERGENCY_STOP` from the controller and torque-off, and latches the stop here
@@ -540,6 +648,11 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
         let stop = *self.emergency_stop.get_or_insert(stop);
         self.transmit(Message::EmergencyStop(stop).emit())?;
         self.last_emergency_stop = Some(self.now);
+        if self.foreign {
+            let frames = self.drives.stop_frames();
+            self.transmit_all(&frames)?;
+            self.last_drive_stop = Some(self.now);
+        }
         self.send_torque_off()
     }
 
@@ -553,6 +666,13 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
     pub fn clear_emergency_stop(&mut self) {
         self.emergency_stop = None;
         self.last_emergency_stop = None;
+        self.last_drive_stop = None;
+    }
+
+    /// The ODrive and MIT drives' state as the client knows it (their heartbeats, for a
+    /// bring-up tool).
+    pub fn drives(&self) -> &Drives {
+        &self.drives
     }
 
     /// Sets the fault the controller's heartbeat reports ([`ErrorCode::None`] clears it).
@@ -598,6 +718,37 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
     /// Gives the driver back.
     pub fn into_inner(self) -> C {
         self.can
+    }
+
+    // A robot with ODrive or MIT drives: their frames, then, if some joints have Footfall
+    // drives, the COMMAND with their torques (the others' slots off).
+    #[inline(never)]
+    fn set_foreign_torques(&mut self, torques: &JointTorques) -> Result<(), BusError<C::Error>> {
+        let mut command = match CommandRepr::from_torques(torques, self.config.topology()) {
+            Ok(command) => command,
+            Err(e) => {
+                self.send_torque_off()?;
+                return Err(BusError::Encode(e));
+            }
+        };
+        for (joint, d) in self.config.robot.present() {
+            if d.drive != crate::drives::description::Drive::Footfall {
+                command.joints[joint.index()] = protocol::JointCommand::Off;
+            }
+        }
+        let frames = match self.drives.torque_frames(torques, self.now) {
+            Ok(frames) => frames,
+            Err(e) => {
+                self.send_torque_off()?;
+                return Err(BusError::DriveEncode(e));
+            }
+        };
+        self.torque_on = true;
+        let sent = self.transmit_all(&frames);
+        if self.config.robot.any_footfall() {
+            self.transmit(Message::Command(command).emit())?;
+        }
+        sent
     }
 
     fn check_stop(&self) -> Result<(), BusError<C::Error>> {
@@ -676,11 +827,11 @@ impl<C: StampedReceive, B> ErrorType for BusRobot<C, B> {
 
 impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> JointEncoders for BusRobot<C, B> {
     fn topology(&self) -> Topology {
-        self.config.topology
+        self.config.topology()
     }
 
     fn read_joint(&mut self, joint: Joint) -> Result<Sample<JointState>, Self::Error> {
-        if !self.config.topology.has(joint) {
+        if !self.config.topology().has(joint) {
             return Err(BusError::Unsupported(joint));
         }
         self.check_stop()?;
@@ -716,7 +867,10 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> JointMotors for BusRobot<C
             self.send_torque_off()?;
             return Err(BusError::EmergencyStop(stop));
         }
-        match CommandRepr::from_torques(torques, self.config.topology) {
+        if self.foreign {
+            return self.set_foreign_torques(torques);
+        }
+        match CommandRepr::from_torques(torques, self.config.topology()) {
             Ok(command) => {
                 self.transmit(Message::Command(command).emit())?;
                 self.torque_on = true;

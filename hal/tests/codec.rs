@@ -51,10 +51,12 @@ fn message() -> impl Strategy<Value = Message> {
                 fault,
             },
         });
-    let boom = (any::<i32>(), any::<i16>()).prop_map(|(x, z)| {
+    let switches = prop_oneof![Just(None), any::<[bool; 2]>().prop_map(Some)];
+    let boom = (any::<i32>(), any::<i16>(), switches).prop_map(|(x, z, foot_switches)| {
         Message::BoomFeedback(BoomFeedbackRepr {
             x: HipX::from_raw(x).unwrap(),
             z: HipZ::from_raw(z).unwrap(),
+            foot_switches,
         })
     });
     let heartbeat = (node(), 0u8..=4, code(), any::<u8>(), any::<u8>()).prop_map(

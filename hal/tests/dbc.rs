@@ -400,7 +400,7 @@ proptest! {
     #[test]
     fn boom_feedback_agrees(x in any::<i32>(), z in any::<i16>()) {
         let dbc = dbc();
-        let repr = BoomFeedbackRepr { x: HipX::from_raw(x).unwrap(), z: HipZ::from_raw(z).unwrap() };
+        let repr = BoomFeedbackRepr { x: HipX::from_raw(x).unwrap(), z: HipZ::from_raw(z).unwrap(), foot_switches: None };
         let frame = Message::BoomFeedback(repr).emit();
         let s = |n| signal(dbc, MessageId::BoomFeedback, n);
         prop_assert_eq!(raw_value(s("HipX"), frame.data()), i128::from(x));

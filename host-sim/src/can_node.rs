@@ -1023,13 +1023,7 @@ impl BusPlant {
             NodeConfig::default(),
         );
         let period_us = node.control_period_us().max(1);
-        let robot = BusRobot::new(
-            bus.port(),
-            BusConfig {
-                topology,
-                ..BusConfig::default()
-            },
-        );
+        let robot = BusRobot::new(bus.port(), BusConfig::new(topology));
         BusPlant {
             bus,
             node,

@@ -11,6 +11,8 @@
 //!
 //! Every bus also carries the controller's heartbeat (4 B, 10 Hz); the bus with the boom board,
 //! its `BOOM_FEEDBACK` (6 B, 500 Hz) and heartbeat; the bus with the tool, the tool's heartbeat.
+//! With ODrive or MIT drives the boom board also reads the foot switches (7 B, still 500 Hz, on
+//! its own clock: a robot with no Footfall drive has no `COMMAND`).
 //! A stop is sent while it is latched, at most every 100 ms, whatever the kind.
 
 use super::mit::{COMMAND_LEN, REPLY_LEN};
@@ -122,12 +124,18 @@ impl BusPlan {
             period_us: HEARTBEAT_PERIOD_US,
         };
         let boom = u32::from(self.boom);
+        // With ODrive or MIT drives the boom board reads the foot switches too (7 B), on its
+        // own 2 ms clock: no COMMAND is sent when no joint is a Footfall drive.
+        let boom_len = match self.kind {
+            DriveKind::Footfall => 6,
+            DriveKind::ODrive | DriveKind::Mit => 7,
+        };
         let others = [
             // The controller's heartbeat, on every bus.
             heartbeat(1),
             heartbeat(boom + u32::from(self.tool)),
             Periodic {
-                data_len: 6,
+                data_len: boom_len,
                 count: boom,
                 period_us: BOOM_PERIOD_US,
             },

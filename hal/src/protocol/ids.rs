@@ -179,7 +179,8 @@ impl MessageId {
             MessageId::EmergencyStop => (2, 2),
             MessageId::Command => (8, 8),
             MessageId::DriveFeedback(_) => (4, 4),
-            MessageId::BoomFeedback => (6, 6),
+            // 7 with the foot switches.
+            MessageId::BoomFeedback => (6, 7),
             MessageId::Heartbeat(_) => (4, 4),
             // START 8, DATA 2 ..= 8, ABORT 1.
             MessageId::BlobSegment => (1, 8),

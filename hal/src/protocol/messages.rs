@@ -707,6 +707,8 @@ pub struct BoomFeedbackPacket<T: AsRef<[u8]>> {
 impl<T: AsRef<[u8]>> BoomFeedbackPacket<T> {
     /// The data length, bytes.
     pub const LEN: usize = 6;
+    /// The data length of a boom board that reports the foot switches, bytes.
+    pub const LEN_WITH_SWITCHES: usize = 7;
 
     /// A view without a length check; accessors may panic on a short buffer.
     pub const fn new_unchecked(buffer: T) -> Self {
@@ -722,7 +724,7 @@ impl<T: AsRef<[u8]>> BoomFeedbackPacket<T> {
 
     /// Checks the length.
     pub fn check_len(&self) -> Result<(), Error> {
-        check_len("BoomFeedback", self.buffer.as_ref().len(), 6, 6)
+        check_len("BoomFeedback", self.buffer.as_ref().len(), 6, 7)
     }
 
     /// The buffer.
@@ -739,6 +741,12 @@ impl<T: AsRef<[u8]>> BoomFeedbackPacket<T> {
     pub fn z_raw(&self) -> i16 {
         read_u16(self.buffer.as_ref(), 4) as i16
     }
+
+    /// The raw foot-switch byte of a 7-byte frame (bit 0 left, bit 1 right); `None` in a
+    /// 6-byte one.
+    pub fn switches_raw(&self) -> Option<u8> {
+        self.buffer.as_ref().get(6).copied()
+    }
 }
 
 impl<T: AsRef<[u8]> + AsMut<[u8]>> BoomFeedbackPacket<T> {
@@ -751,15 +759,24 @@ impl<T: AsRef<[u8]> + AsMut<[u8]>> BoomFeedbackPacket<T> {
     pub fn set_z_raw(&mut self, raw: i16) {
         write_u16(self.buffer.as_mut(), 4, raw as u16);
     }
+
+    /// Sets the raw foot-switch byte (a 7-byte buffer).
+    pub fn set_switches_raw(&mut self, raw: u8) {
+        self.buffer.as_mut()[6] = raw;
+    }
 }
 
-/// The hip position measured by the boom board, sent on every second `COMMAND` (500 Hz).
+/// The hip position measured by the boom board, sent on every second `COMMAND` (500 Hz); on
+/// a robot whose drives cannot carry the foot switches (ODrive, MIT), the boom board reads
+/// them too, sends them in a 7th byte and answers every `COMMAND` (1 kHz).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct BoomFeedbackRepr {
     /// Horizontal position, along the walking direction.
     pub x: HipX,
     /// Height above the ground below the hip.
     pub z: HipZ,
+    /// The foot switches `[left, right]`, closed = `true`, from a boom board that reads them.
+    pub foot_switches: Option<[bool; 2]>,
 }
 
 impl BoomFeedbackRepr {
@@ -768,6 +785,7 @@ impl BoomFeedbackRepr {
         Ok(BoomFeedbackRepr {
             x: HipX::from_m(hip.x_m)?,
             z: HipZ::from_m(hip.z_m)?,
+            foot_switches: None,
         })
     }
 
@@ -779,23 +797,41 @@ impl BoomFeedbackRepr {
         }
     }
 
-    /// Decodes. Every raw value is a valid position.
+    /// Decodes. Every raw value is a valid position; a switch byte with a bit above bit 1
+    /// set is out of range.
     pub fn parse<T: AsRef<[u8]>>(packet: &BoomFeedbackPacket<T>) -> Result<Self, Error> {
+        let foot_switches = match packet.switches_raw() {
+            None => None,
+            Some(raw @ 0..=3) => Some([raw & 1 != 0, raw & 2 != 0]),
+            Some(raw) => {
+                return Err(Error::OutOfRange {
+                    signal: "FootSwitches",
+                    raw: i64::from(raw),
+                });
+            }
+        };
         Ok(BoomFeedbackRepr {
             x: HipX::from_raw(packet.x_raw())?,
             z: HipZ::from_raw(packet.z_raw())?,
+            foot_switches,
         })
     }
 
     /// The data length, bytes.
     pub const fn buffer_len(&self) -> usize {
-        6
+        match self.foot_switches {
+            None => 6,
+            Some(_) => 7,
+        }
     }
 
     /// Encodes into `packet`.
     pub fn emit<T: AsRef<[u8]> + AsMut<[u8]>>(&self, packet: &mut BoomFeedbackPacket<T>) {
         packet.set_x_raw(self.x.raw());
         packet.set_z_raw(self.z.raw());
+        if let Some([left, right]) = self.foot_switches {
+            packet.set_switches_raw(u8::from(left) | u8::from(right) << 1);
+        }
     }
 }
 
@@ -1034,6 +1070,7 @@ mod tests {
         let repr = BoomFeedbackRepr {
             x: HipX::from_raw(250_000).unwrap(),
             z: HipZ::from_raw(4_000).unwrap(),
+            foot_switches: None,
         };
         assert_eq!(
             Message::parse(&frame(0x028, &bytes)),

@@ -289,7 +289,9 @@ pub enum Message {
 
 /// A driver's frame as the codec reads it: its standard identifier and its data, if it is a
 /// classic data frame (not extended, not remote, at most 8 bytes).
-fn classic_data<F: embedded_can::Frame>(frame: &F) -> Result<(StandardId, &[u8]), Error> {
+pub(crate) fn classic_data<F: embedded_can::Frame>(
+    frame: &F,
+) -> Result<(StandardId, &[u8]), Error> {
     let id = match frame.id() {
         Id::Standard(id) => id,
         Id::Extended(_) => return Err(Error::ExtendedId),

@@ -201,7 +201,12 @@ const ALL_MESSAGES: [ScheduledMessage; 16] = {
         entry(DriveFeedback(Joint::KneeL), CYCLE_PERIOD_US, Control),
         entry(DriveFeedback(Joint::HipR), CYCLE_PERIOD_US, Control),
         entry(DriveFeedback(Joint::KneeR), CYCLE_PERIOD_US, Control),
-        entry(BoomFeedback, BOOM_PERIOD_US, Control),
+        // Footfall's own robot: the foot switches are in the drives' feedback, and the boom's
+        // frame has 6 bytes (7 with the switches: `drives::load`).
+        ScheduledMessage {
+            data_len: 6,
+            ..entry(BoomFeedback, BOOM_PERIOD_US, Control)
+        },
         entry(Heartbeat(Node::Controller), hb, Service),
         entry(Heartbeat(Node::Drive(Joint::HipL)), hb, Service),
         entry(Heartbeat(Node::Drive(Joint::KneeL)), hb, Service),

@@ -1,0 +1,778 @@
+//! A robot's bus description: which drive sits on each joint, on which bus, and how its units
+//! map to the joint's.
+//!
+//! [`RobotBus`] is the no_std form the bus client runs with; `robot-bus.toml` (feature `toml`,
+//! [`super::file`]) is how a user writes it. [`RobotBus::builtin`] is Footfall's own robot: every
+//! joint a Footfall drive, one bus, the foot switches in the drives' feedback. It is what runs
+//! when no file is given.
+//!
+//! A joint's angle and torque against its drive's (motor side, SI units):
+//!
+//! ```text
+//!   θ_joint = sign · θ_motor / gear + zero_offset        θ̇_joint = sign · θ̇_motor / gear
+//!   τ_motor = sign · τ_joint / gear                      (÷ torque constant if the drive takes A)
+//! ```
+//!
+//! [`RobotBus::validate`] refuses what cannot work, each with the fix named: identifiers that
+//! collide with each other or with Footfall's own on the same bus, a MIT drive that answers on
+//! the e-stop's identifier 0x000, encoding ranges that cannot carry the joint's limits, a
+//! gear, sign or limit that is not a number.
+
+use core::fmt;
+
+use super::load::DriveKind;
+use super::mit::MitRanges;
+use super::odrive::MAX_NODE_ID;
+use crate::protocol::ids::MessageId;
+use crate::types::{Joint, JointState, Leg, Topology};
+
+/// How many CAN interfaces a robot may use (one per leg; the NUCLEO-F446RE has CAN1 and CAN2).
+pub const MAX_BUSES: usize = 2;
+
+/// The drive on a joint, and its address.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Drive {
+    /// A drive speaking Footfall's protocol ([`crate::protocol`]): its identifiers follow from
+    /// the joint.
+    Footfall,
+    /// An ODrive axis (CANSimple 0.6) with this node id (`axis.config.can.node_id`).
+    ODrive {
+        /// 0..=63.
+        node_id: u8,
+    },
+    /// A MIT-protocol actuator: commands on `drive_id`, replies on `reply_id` (its "CAN master
+    /// id"), with the model's encoding ranges.
+    Mit {
+        /// The actuator's CAN id, 1..=0x7FF.
+        drive_id: u16,
+        /// The identifier its replies come on.
+        reply_id: u16,
+        /// The model's P_MAX, V_MAX, T_MAX, KP and KD ranges.
+        ranges: MitRanges,
+    },
+}
+
+impl Drive {
+    /// The kind.
+    pub const fn kind(&self) -> DriveKind {
+        match self {
+            Drive::Footfall => DriveKind::Footfall,
+            Drive::ODrive { .. } => DriveKind::ODrive,
+            Drive::Mit { .. } => DriveKind::Mit,
+        }
+    }
+}
+
+/// One joint's drive and the map between its units and the joint's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointDrive {
+    /// The drive and its address.
+    pub drive: Drive,
+    /// Which bus (0 or 1) it is on.
+    pub bus: u8,
+    /// +1, or −1 where the motor turns the other way from the joint's positive direction.
+    pub sign: f32,
+    /// The joint's angle when the motor reads zero, rad.
+    pub zero_offset_rad: f32,
+    /// Motor turns per joint turn (1 for direct drive).
+    pub gear_ratio: f32,
+    /// For a drive that takes current instead of torque, its torque constant, N·m/A (at the
+    /// motor); `None` when the drive takes N·m (ODrive 0.6, MIT).
+    pub torque_constant_nm_per_a: Option<f32>,
+    /// The most torque the drive is set up to give, at the joint, N·m.
+    pub torque_limit_nm: f32,
+    /// The fastest the drive is set up to turn, at the joint, rad/s.
+    pub velocity_limit_rad_s: f32,
+}
+
+impl JointDrive {
+    /// A Footfall drive on bus 0, units as the joint's, with the drive's 5 N·m.
+    pub const FOOTFALL: JointDrive = JointDrive {
+        drive: Drive::Footfall,
+        bus: 0,
+        sign: 1.0,
+        zero_offset_rad: 0.0,
+        gear_ratio: 1.0,
+        torque_constant_nm_per_a: None,
+        torque_limit_nm: 5.0,
+        velocity_limit_rad_s: 40.0,
+    };
+
+    /// The joint's state from the motor's angle (rad) and velocity (rad/s).
+    pub fn joint_state(&self, motor_rad: f32, motor_rad_s: f32) -> JointState {
+        JointState {
+            angle_rad: self.sign * motor_rad / self.gear_ratio + self.zero_offset_rad,
+            velocity_rad_s: self.sign * motor_rad_s / self.gear_ratio,
+        }
+    }
+
+    /// The motor's angle (rad) and velocity (rad/s) of a joint state: the inverse of
+    /// [`JointDrive::joint_state`] (the simulator's drives).
+    pub fn motor_state(&self, joint: JointState) -> (f32, f32) {
+        (
+            self.sign * (joint.angle_rad - self.zero_offset_rad) * self.gear_ratio,
+            self.sign * joint.velocity_rad_s * self.gear_ratio,
+        )
+    }
+
+    /// What to send the drive for `joint_nm` at the joint: N·m at the motor, or A.
+    pub fn drive_torque(&self, joint_nm: f32) -> f32 {
+        let motor_nm = self.sign * joint_nm / self.gear_ratio;
+        match self.torque_constant_nm_per_a {
+            Some(kt) => motor_nm / kt,
+            None => motor_nm,
+        }
+    }
+
+    /// The joint torque of what a drive was sent: the inverse of [`JointDrive::drive_torque`].
+    pub fn joint_torque(&self, drive_units: f32) -> f32 {
+        let motor_nm = match self.torque_constant_nm_per_a {
+            Some(kt) => drive_units * kt,
+            None => drive_units,
+        };
+        self.sign * motor_nm * self.gear_ratio
+    }
+}
+
+/// Which node reports the foot switches.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FootSwitches {
+    /// A Footfall drive of each leg, in its feedback (the knee's, the hip's on the 3-link
+    /// robot): Footfall's own robot.
+    Drives,
+    /// The boom board, in a 7th byte of its feedback (500 Hz; on its own 2 ms clock when no
+    /// joint is a Footfall drive, as there is no `COMMAND` to answer).
+    Boom,
+}
+
+/// A robot's bus: its joints' drives, the boom board's bus, where the foot switches come from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotBus {
+    /// The robot.
+    pub topology: Topology,
+    /// How many buses (1 or 2).
+    pub buses: u8,
+    /// Per joint ([`Joint::index`]); a joint the topology lacks is ignored.
+    pub joints: [JointDrive; 4],
+    /// The bus of the boom board (and the tool).
+    pub boom_bus: u8,
+    /// Where the foot switches come from.
+    pub foot_switches: FootSwitches,
+}
+
+impl RobotBus {
+    /// Footfall's own robot: Footfall drives, one bus, the switches in the drives' feedback.
+    pub const fn builtin(topology: Topology) -> RobotBus {
+        RobotBus {
+            topology,
+            buses: 1,
+            joints: [JointDrive::FOOTFALL; 4],
+            boom_bus: 0,
+            foot_switches: FootSwitches::Drives,
+        }
+    }
+
+    /// The drive of `joint`.
+    pub fn joint(&self, joint: Joint) -> &JointDrive {
+        &self.joints[joint.index()]
+    }
+
+    /// Whether any joint present has a Footfall drive: then the controller sends `COMMAND`.
+    pub fn any_footfall(&self) -> bool {
+        self.present().any(|(_, d)| d.drive == Drive::Footfall)
+    }
+
+    /// Whether every joint present is a Footfall drive on bus 0 (the client's fast path).
+    pub fn all_footfall(&self) -> bool {
+        self.present()
+            .all(|(_, d)| d.drive == Drive::Footfall && d.bus == 0)
+    }
+
+    /// The joints present and their drives.
+    pub fn present(&self) -> impl Iterator<Item = (Joint, &JointDrive)> {
+        self.topology
+            .joints()
+            .iter()
+            .map(|&j| (j, &self.joints[j.index()]))
+    }
+
+    /// Whether a Footfall drive, or the boom, is on `bus`: then Footfall's identifiers are in
+    /// use there.
+    fn footfall_on(&self, bus: u8) -> bool {
+        self.boom_bus == bus
+            || self
+                .present()
+                .any(|(_, d)| d.bus == bus && d.drive == Drive::Footfall)
+    }
+
+    /// Checks the description; the first problem found, with its fix.
+    pub fn validate(&self) -> Result<(), DescriptionError> {
+        if !(1..=MAX_BUSES as u8).contains(&self.buses) {
+            return Err(DescriptionError::Buses { count: self.buses });
+        }
+        if self.boom_bus >= self.buses {
+            return Err(DescriptionError::NoSuchBus {
+                what: Owner::Boom,
+                bus: self.boom_bus,
+                buses: self.buses,
+            });
+        }
+        for (joint, d) in self.present() {
+            self.validate_joint(joint, d)?;
+        }
+        if self.foot_switches == FootSwitches::Drives {
+            for leg in [Leg::Left, Leg::Right] {
+                let joint = crate::bus::switch_drive(self.topology, leg);
+                if self.joint(joint).drive != Drive::Footfall {
+                    return Err(DescriptionError::SwitchesOnForeignDrive { joint });
+                }
+            }
+        }
+        // Every identifier each joint's drive uses, against every other's on the same bus.
+        let present: heapless::Vec<(Joint, JointDrive), 4> =
+            self.present().map(|(j, d)| (j, *d)).collect();
+        for (i, &(a, da)) in present.iter().enumerate() {
+            for &(b, db) in &present[i + 1..] {
+                if da.bus != db.bus {
+                    continue;
+                }
+                for (lo, hi, reply) in id_ranges(&da.drive) {
+                    for (lo2, hi2, reply2) in id_ranges(&db.drive) {
+                        // MIT drives may share a reply id (CubeMars' master id): the first
+                        // byte of a reply names the drive.
+                        let shared_reply =
+                            reply && reply2 && mit_low_byte(&da.drive) != mit_low_byte(&db.drive);
+                        if lo <= hi2 && lo2 <= hi && !shared_reply {
+                            return Err(DescriptionError::Collision {
+                                first: a,
+                                second: b,
+                                id: lo.max(lo2),
+                            });
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_joint(&self, joint: Joint, d: &JointDrive) -> Result<(), DescriptionError> {
+        let bad = |field: &'static str, value: f32, expected: &'static str| {
+            Err(DescriptionError::Field {
+                joint,
+                field,
+                value,
+                expected,
+            })
+        };
+        if d.bus >= self.buses {
+            return Err(DescriptionError::NoSuchBus {
+                what: Owner::Joint(joint),
+                bus: d.bus,
+                buses: self.buses,
+            });
+        }
+        if d.sign != 1.0 && d.sign != -1.0 {
+            return bad("sign", d.sign, "1 or -1");
+        }
+        if !d.zero_offset_rad.is_finite() {
+            return bad("zero_offset_rad", d.zero_offset_rad, "a finite angle");
+        }
+        if !(d.gear_ratio.is_finite() && d.gear_ratio > 0.0) {
+            return bad(
+                "gear_ratio",
+                d.gear_ratio,
+                "motor turns per joint turn, > 0",
+            );
+        }
+        if let Some(kt) = d.torque_constant_nm_per_a
+            && !(kt.is_finite() && kt > 0.0)
+        {
+            return bad("torque_constant_nm_per_a", kt, "N·m/A, > 0");
+        }
+        if !(d.torque_limit_nm.is_finite() && d.torque_limit_nm > 0.0) {
+            return bad(
+                "torque_limit_nm",
+                d.torque_limit_nm,
+                "N·m at the joint, > 0",
+            );
+        }
+        if !(d.velocity_limit_rad_s.is_finite() && d.velocity_limit_rad_s > 0.0) {
+            return bad(
+                "velocity_limit_rad_s",
+                d.velocity_limit_rad_s,
+                "rad/s at the joint, > 0",
+            );
+        }
+        match d.drive {
+            Drive::Footfall => {
+                if d.bus != self.boom_bus {
+                    return Err(DescriptionError::FootfallOffBoomBus { joint });
+                }
+                if (d.sign, d.zero_offset_rad, d.gear_ratio) != (1.0, 0.0, 1.0)
+                    || d.torque_constant_nm_per_a.is_some()
+                {
+                    return Err(DescriptionError::FootfallUnits { joint });
+                }
+            }
+            Drive::ODrive { node_id } => {
+                if node_id > MAX_NODE_ID {
+                    return Err(DescriptionError::OdriveNodeId { joint, node_id });
+                }
+            }
+            Drive::Mit {
+                drive_id,
+                reply_id,
+                ranges,
+            } => {
+                if ranges.validate().is_err() {
+                    let (field, value) = [
+                        ("p_max_rad", ranges.position_rad),
+                        ("v_max_rad_s", ranges.velocity_rad_s),
+                        ("t_max_nm", ranges.torque_nm),
+                        ("kp_max", ranges.kp_max_nm_per_rad),
+                        ("kd_max", ranges.kd_max_nm_s_per_rad),
+                    ]
+                    .into_iter()
+                    .find(|(_, v)| !(v.is_finite() && *v > 0.0))
+                    .unwrap_or(("t_max_nm", ranges.torque_nm));
+                    return bad(field, value, "the model's range, > 0");
+                }
+                for (field, id) in [("drive_id", drive_id), ("reply_id", reply_id)] {
+                    if id == 0 || id > 0x7FF {
+                        return Err(DescriptionError::MitId { joint, field, id });
+                    }
+                }
+                if drive_id == reply_id {
+                    return Err(DescriptionError::MitId {
+                        joint,
+                        field: "reply_id",
+                        id: reply_id,
+                    });
+                }
+                // The torque the joint may need, at the motor, within T_MAX.
+                let motor_nm = d.torque_limit_nm / d.gear_ratio;
+                let motor_units = match d.torque_constant_nm_per_a {
+                    Some(kt) => motor_nm / kt,
+                    None => motor_nm,
+                };
+                if motor_units > ranges.torque_nm {
+                    return Err(DescriptionError::MitRange {
+                        joint,
+                        field: "t_max_nm",
+                        needed: motor_units,
+                        range: ranges.torque_nm,
+                    });
+                }
+                let motor_rad_s = d.velocity_limit_rad_s * d.gear_ratio;
+                if motor_rad_s > ranges.velocity_rad_s {
+                    return Err(DescriptionError::MitRange {
+                        joint,
+                        field: "v_max_rad_s",
+                        needed: motor_rad_s,
+                        range: ranges.velocity_rad_s,
+                    });
+                }
+            }
+        }
+        if self.footfall_on(d.bus) {
+            for (lo, hi, _) in id_ranges(&d.drive) {
+                if let Some(id) = MessageId::ALL
+                    .iter()
+                    .map(|m| m.raw())
+                    .find(|&id| (lo..=hi).contains(&id))
+                {
+                    return Err(DescriptionError::FootfallCollision { joint, id });
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+// The low byte of a MIT drive's id: the first byte of its replies.
+fn mit_low_byte(drive: &Drive) -> Option<u8> {
+    match *drive {
+        Drive::Mit { drive_id, .. } => Some(drive_id as u8),
+        Drive::Footfall | Drive::ODrive { .. } => None,
+    }
+}
+
+// The identifiers a drive uses: (first, last, whether it is a MIT reply id) ranges.
+fn id_ranges(drive: &Drive) -> heapless::Vec<(u16, u16, bool), 2> {
+    let mut v = heapless::Vec::new();
+    match *drive {
+        // A Footfall drive's identifiers are Footfall's own, checked once for the bus.
+        Drive::Footfall => {}
+        Drive::ODrive { node_id } => {
+            let base = u16::from(node_id) << 5;
+            // An axis owns its 32 identifiers (CANSimple: node_id << 5 | cmd).
+            let _ = v.push((base, base | 0x1F, false));
+        }
+        Drive::Mit {
+            drive_id, reply_id, ..
+        } => {
+            let _ = v.push((drive_id, drive_id, false));
+            let _ = v.push((reply_id, reply_id, true));
+        }
+    }
+    v
+}
+
+/// What a bus number was given for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Owner {
+    /// A joint's drive.
+    Joint(Joint),
+    /// The boom board.
+    Boom,
+}
+
+/// What is wrong with a [`RobotBus`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum DescriptionError {
+    /// Not 1 or 2 buses.
+    Buses {
+        /// The count given.
+        count: u8,
+    },
+    /// A bus number beyond the buses described.
+    NoSuchBus {
+        /// Whose.
+        what: Owner,
+        /// The bus given.
+        bus: u8,
+        /// The buses there are.
+        buses: u8,
+    },
+    /// A number that cannot be right.
+    Field {
+        /// The joint.
+        joint: Joint,
+        /// The field's name in the file.
+        field: &'static str,
+        /// Its value.
+        value: f32,
+        /// What it must be.
+        expected: &'static str,
+    },
+    /// An ODrive node id beyond 6 bits.
+    OdriveNodeId {
+        /// The joint.
+        joint: Joint,
+        /// The id.
+        node_id: u8,
+    },
+    /// A MIT identifier that cannot be used.
+    MitId {
+        /// The joint.
+        joint: Joint,
+        /// `drive_id` or `reply_id`.
+        field: &'static str,
+        /// The identifier.
+        id: u16,
+    },
+    /// A MIT encoding range too small for the joint's limit.
+    MitRange {
+        /// The joint.
+        joint: Joint,
+        /// The range's field.
+        field: &'static str,
+        /// What the joint's limit needs at the motor.
+        needed: f32,
+        /// The range given.
+        range: f32,
+    },
+    /// Two drives on one bus share an identifier.
+    Collision {
+        /// One joint.
+        first: Joint,
+        /// The other.
+        second: Joint,
+        /// The first shared identifier.
+        id: u16,
+    },
+    /// A drive uses one of Footfall's identifiers on a bus where Footfall nodes are.
+    FootfallCollision {
+        /// The joint.
+        joint: Joint,
+        /// The identifier.
+        id: u16,
+    },
+    /// A Footfall drive off the boom's bus (the COMMAND frame is sent there).
+    FootfallOffBoomBus {
+        /// The joint.
+        joint: Joint,
+    },
+    /// A Footfall drive reports in joint units: it takes no sign, offset, gear or constant.
+    FootfallUnits {
+        /// The joint.
+        joint: Joint,
+    },
+    /// The foot switches are said to be in the drives' feedback, but this switch drive is not
+    /// a Footfall drive.
+    SwitchesOnForeignDrive {
+        /// The drive that would carry the switch.
+        joint: Joint,
+    },
+}
+
+/// The name of a joint in a description file.
+pub const fn joint_key(joint: Joint) -> &'static str {
+    match joint {
+        Joint::HipL => "hip_l",
+        Joint::KneeL => "knee_l",
+        Joint::HipR => "hip_r",
+        Joint::KneeR => "knee_r",
+    }
+}
+
+impl fmt::Display for DescriptionError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            DescriptionError::Buses { count } => write!(
+                f,
+                "{count} buses described: give one [[bus]] table, or two (one per leg)"
+            ),
+            DescriptionError::NoSuchBus { what, bus, buses } => {
+                match what {
+                    Owner::Joint(j) => write!(f, "joints.{}", joint_key(j))?,
+                    Owner::Boom => f.write_str("boom")?,
+                }
+                write!(
+                    f,
+                    ": bus = {bus}, but {buses} bus(es) are described (numbered from 0): add a \
+                     [[bus]] table or use bus = 0"
+                )
+            }
+            DescriptionError::Field {
+                joint,
+                field,
+                value,
+                expected,
+            } => write!(
+                f,
+                "joints.{}.{field} = {value}: expected {expected}",
+                joint_key(joint)
+            ),
+            DescriptionError::OdriveNodeId { joint, node_id } => write!(
+                f,
+                "joints.{}.node_id = {node_id}: a CANSimple node id has 6 bits (0..=63); set \
+                 the axis's axis.config.can.node_id and give the same here",
+                joint_key(joint)
+            ),
+            DescriptionError::MitId { joint, field, id } => write!(
+                f,
+                "joints.{}.{field} = {id:#05x}: a MIT drive needs a command id and a different \
+                 reply id (its CAN master id), both in 0x001..=0x7FF; 0x000 is Footfall's \
+                 e-stop, which every node obeys: set the drive's master id to another value \
+                 (e.g. 0x0F0 + its id) with the vendor's tool",
+                joint_key(joint)
+            ),
+            DescriptionError::MitRange {
+                joint,
+                field,
+                needed,
+                range,
+            } => write!(
+                f,
+                "joints.{}.mit_ranges.{field} = {range}: the joint's limit needs {needed} at the \
+                 motor; give the model's real range, or lower the joint's limit",
+                joint_key(joint)
+            ),
+            DescriptionError::Collision { first, second, id } => write!(
+                f,
+                "joints.{} and joints.{} both use identifier {id:#05x} on one bus: give them \
+                 other ids (an ODrive axis uses node_id·32 .. node_id·32+31)",
+                joint_key(first),
+                joint_key(second)
+            ),
+            DescriptionError::FootfallCollision { joint, id } => write!(
+                f,
+                "joints.{}: its drive uses identifier {id:#05x}, which is Footfall's {} on that \
+                 bus: choose another id (ODrive node ids 2..=55, except 0x3C; MIT ids away \
+                 from 0x000, 0x010, 0x020..0x028, 0x700..0x707, 0x780, 0x781)",
+                joint_key(joint),
+                MessageId::from_raw(id).map_or("identifier", message_name)
+            ),
+            DescriptionError::FootfallOffBoomBus { joint } => write!(
+                f,
+                "joints.{}: a Footfall drive takes its torque from the COMMAND frame, sent on \
+                 the boom's bus: put it on boom.bus",
+                joint_key(joint)
+            ),
+            DescriptionError::FootfallUnits { joint } => write!(
+                f,
+                "joints.{}: a Footfall drive reports and takes joint units: remove its sign, \
+                 zero_offset_rad, gear_ratio and torque_constant_nm_per_a",
+                joint_key(joint)
+            ),
+            DescriptionError::SwitchesOnForeignDrive { joint } => write!(
+                f,
+                "foot_switches = \"drives\", but joints.{} (the drive that would carry its \
+                 leg's switch) is not a Footfall drive: wire the switches to the boom board \
+                 and set foot_switches = \"boom\"",
+                joint_key(joint)
+            ),
+        }
+    }
+}
+
+fn message_name(id: MessageId) -> &'static str {
+    match id {
+        MessageId::EmergencyStop => "EMERGENCY_STOP",
+        MessageId::Command => "COMMAND",
+        MessageId::DriveFeedback(_) => "DRIVE_FEEDBACK",
+        MessageId::BoomFeedback => "BOOM_FEEDBACK",
+        MessageId::Heartbeat(_) => "HEARTBEAT",
+        MessageId::BlobSegment => "BLOB_SEGMENT",
+        MessageId::BlobStatus => "BLOB_STATUS",
+    }
+}
+
+impl core::error::Error for DescriptionError {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn odrive(node_id: u8, bus: u8) -> JointDrive {
+        JointDrive {
+            drive: Drive::ODrive { node_id },
+            bus,
+            ..JointDrive::FOOTFALL
+        }
+    }
+
+    fn all_odrive() -> RobotBus {
+        RobotBus {
+            joints: [odrive(2, 0), odrive(3, 0), odrive(4, 0), odrive(5, 0)],
+            foot_switches: FootSwitches::Boom,
+            ..RobotBus::builtin(Topology::HipsAndKnees)
+        }
+    }
+
+    #[test]
+    fn the_builtin_robot_is_valid_and_all_footfall() {
+        for t in [Topology::HipsOnly, Topology::HipsAndKnees] {
+            let b = RobotBus::builtin(t);
+            assert_eq!(b.validate(), Ok(()));
+            assert!(b.all_footfall());
+        }
+        assert_eq!(all_odrive().validate(), Ok(()));
+        assert!(!all_odrive().all_footfall());
+    }
+
+    #[test]
+    fn odrive_ids_that_hold_footfall_identifiers_are_refused() {
+        // Node 1 owns 0x020..=0x03F: the drive feedback and the boom's.
+        for (node, id) in [(0, 0x000), (1, 0x020), (0x38, 0x701), (0x3C, 0x780)] {
+            let mut b = all_odrive();
+            b.joints[0] = odrive(node, 0);
+            assert_eq!(
+                b.validate(),
+                Err(DescriptionError::FootfallCollision {
+                    joint: Joint::HipL,
+                    id
+                }),
+                "node {node}"
+            );
+        }
+        // On a bus with no Footfall node, node 1 is fine.
+        let mut b = all_odrive();
+        b.buses = 2;
+        b.joints[2] = odrive(1, 1);
+        assert_eq!(b.validate(), Ok(()));
+        // Two axes with one id on one bus collide; on two buses they do not.
+        let mut b = all_odrive();
+        b.joints[1] = odrive(2, 0);
+        assert!(matches!(
+            b.validate(),
+            Err(DescriptionError::Collision { id: 0x040, .. })
+        ));
+        b.buses = 2;
+        b.joints[1].bus = 1;
+        assert_eq!(b.validate(), Ok(()));
+    }
+
+    #[test]
+    fn a_mit_drive_answering_on_the_e_stop_identifier_is_refused_with_the_fix() {
+        let mut b = all_odrive();
+        b.joints[0].drive = Drive::Mit {
+            drive_id: 0x102,
+            reply_id: 0,
+            ranges: MitRanges::MINI_CHEETAH,
+        };
+        let e = b.validate().unwrap_err();
+        assert!(matches!(e, DescriptionError::MitId { id: 0, .. }));
+        let mut text = heapless::String::<512>::new();
+        core::fmt::Write::write_fmt(&mut text, format_args!("{e}")).unwrap();
+        assert!(text.contains("master id"), "{text}");
+    }
+
+    #[test]
+    fn mit_ranges_must_carry_the_joint_limits_through_the_gear() {
+        let mut b = all_odrive();
+        b.joints[0] = JointDrive {
+            drive: Drive::Mit {
+                drive_id: 0x102,
+                reply_id: 0x1F2,
+                ranges: MitRanges {
+                    torque_nm: 4.0,
+                    ..MitRanges::MINI_CHEETAH
+                },
+            },
+            ..JointDrive::FOOTFALL
+        };
+        // 5 N·m at the joint, direct: over 4 N·m.
+        assert!(matches!(
+            b.validate(),
+            Err(DescriptionError::MitRange {
+                field: "t_max_nm",
+                ..
+            })
+        ));
+        // Through a 6:1 gear, 0.83 N·m at the motor; the velocity 240 rad/s is then too fast.
+        b.joints[0].gear_ratio = 6.0;
+        assert!(matches!(
+            b.validate(),
+            Err(DescriptionError::MitRange {
+                field: "v_max_rad_s",
+                ..
+            })
+        ));
+        b.joints[0].velocity_limit_rad_s = 10.0;
+        assert_eq!(b.validate(), Ok(()));
+    }
+
+    #[test]
+    fn the_unit_maps_invert_each_other_and_follow_sign_and_gear() {
+        let d = JointDrive {
+            drive: Drive::ODrive { node_id: 2 },
+            sign: -1.0,
+            zero_offset_rad: 0.3,
+            gear_ratio: 9.0,
+            torque_constant_nm_per_a: Some(0.05),
+            ..JointDrive::FOOTFALL
+        };
+        let s = d.joint_state(9.0, 18.0);
+        assert!((s.angle_rad - (-1.0 + 0.3)).abs() < 1e-6);
+        assert!((s.velocity_rad_s + 2.0).abs() < 1e-6);
+        let (p, v) = d.motor_state(s);
+        assert!((p - 9.0).abs() < 1e-5 && (v - 18.0).abs() < 1e-5);
+        // 4.5 N·m at the joint is 0.5 N·m at the motor, the other way: −10 A.
+        assert!((d.drive_torque(4.5) + 10.0).abs() < 1e-5);
+        assert!((d.joint_torque(-10.0) - 4.5).abs() < 1e-5);
+    }
+
+    #[test]
+    fn switches_in_the_drives_need_footfall_switch_drives() {
+        let mut b = all_odrive();
+        b.foot_switches = FootSwitches::Drives;
+        assert!(matches!(
+            b.validate(),
+            Err(DescriptionError::SwitchesOnForeignDrive { .. })
+        ));
+    }
+}
