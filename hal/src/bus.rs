@@ -383,7 +383,12 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
         };
         let topology = self.config.topology();
         match message {
-            Message::DriveFeedback { joint, feedback } if topology.has(joint) => {
+            Message::DriveFeedback { joint, feedback }
+                if topology.has(joint)
+                    && (!self.foreign
+                        || self.config.robot.joint(joint).drive
+                            == crate::drives::description::Drive::Footfall) =>
+            {
                 self.joints[joint.index()] = Sample {
                     value: feedback.state(),
                     stamp,

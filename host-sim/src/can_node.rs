@@ -57,6 +57,11 @@ use crate::world::{State, WorldError};
 
 #[cfg(all(feature = "socketcan", target_os = "linux"))]
 pub mod cli;
+pub mod drives;
+
+use drives::{Heard, SimDrives};
+use footfall_hal::drives::description::{DescriptionError, Drive, FootSwitches, RobotBus};
+use footfall_hal::types::JointState;
 
 /// When the simulation advances.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -177,6 +182,13 @@ pub struct CanNode<C: Can> {
     holding: bool,
     torque_off_periods: u32,
     stats: NodeStats,
+    // The robot's drives; `drives` is Some when some joint is not a Footfall drive.
+    robot: RobotBus,
+    drives: Option<SimDrives>,
+    // With `drives`: the Footfall drives' torques of the last COMMAND (None: off), and which
+    // joints have had their frame of this cycle.
+    footfall_torques: [Option<f32>; 4],
+    cycle_marks: [bool; 4],
 }
 
 impl<C: Can> CanNode<C> {
@@ -208,7 +220,141 @@ impl<C: Can> CanNode<C> {
             holding: false,
             torque_off_periods: 0,
             stats: NodeStats::default(),
+            robot: RobotBus::builtin(topology),
+            drives: None,
+            footfall_torques: [None; 4],
+            cycle_marks: [false; 4],
         }
+    }
+
+    /// Plays the drives of `robot` (a bus description) instead of Footfall's own: ODrive axes
+    /// and MIT actuators where it says so ([`drives`]), the boom board with the foot switches
+    /// if it reads them. The description must be of this robot's joints.
+    pub fn with_robot_bus(mut self, robot: RobotBus) -> Result<Self, DescriptionError> {
+        robot.validate()?;
+        if robot.topology != self.topology {
+            return Err(DescriptionError::Buses { count: 0 });
+        }
+        self.robot = robot;
+        self.drives = (!robot.all_footfall()).then(|| SimDrives::new(robot));
+        Ok(self)
+    }
+
+    /// Sends what every drive and the boom board last said, for states now, each in its own
+    /// protocol: a robot put in a new state between trials, read as it stands (the answers of
+    /// the rest's last cycle).
+    pub fn announce(&mut self) -> Result<(), NodeError<C::Error>> {
+        let states = self.joint_states();
+        let mut frames = Vec::new();
+        if let Some(drives) = &self.drives {
+            drives.estimates(|j| states[j.index()], &self.silent_drives, &mut frames);
+            drives.replies(|j| states[j.index()], &mut frames);
+        }
+        for frame in frames {
+            self.send_raw(frame)?;
+        }
+        for &joint in self.topology.joints() {
+            let Some(state) = states[joint.index()] else {
+                continue;
+            };
+            if self.robot.joint(joint).drive != Drive::Footfall {
+                continue;
+            }
+            let leg = joint.leg();
+            let foot_switch = switch_drive(self.topology, leg) == joint
+                && self.sim.read_contact(leg).is_ok_and(|s| s.value);
+            match DriveFeedbackRepr::from_state(state, foot_switch, false) {
+                Ok(feedback) => self.send(Message::DriveFeedback { joint, feedback })?,
+                Err(_) => self.stats.unencodable += 1,
+            }
+        }
+        self.send_boom()
+    }
+
+    /// The simulated ODrive and MIT drives, if the robot has any.
+    pub fn drives(&self) -> Option<&SimDrives> {
+        self.drives.as_ref()
+    }
+
+    // The state of each joint now, `None` for a joint absent or silent.
+    fn joint_states(&mut self) -> [Option<JointState>; 4] {
+        let mut states = [None; 4];
+        for &joint in self.topology.joints() {
+            if !self.silent_drives[joint.index()] {
+                states[joint.index()] = self.sim.read_joint(joint).ok().map(|s| s.value);
+            }
+        }
+        states
+    }
+
+    // A frame for the ODrive or MIT drives: handled, its replies sent; true if it was theirs.
+    fn on_drive_frame(&mut self, frame: &C::Frame) -> Result<bool, NodeError<C::Error>> {
+        let Ok(raw) = RawFrame::from_can(frame) else {
+            return Ok(false);
+        };
+        let states = self.joint_states();
+        let mut replies = Vec::new();
+        let Some(drives) = self.drives.as_mut() else {
+            return Ok(false);
+        };
+        let heard = drives.hear(
+            raw.raw_id(),
+            raw.data(),
+            |j| states[j.index()],
+            &mut replies,
+        );
+        for reply in replies {
+            self.send_raw(reply)?;
+        }
+        match heard {
+            Heard::NotOurs => return Ok(false),
+            Heard::Malformed => self.stats.malformed += 1,
+            Heard::Drive { joint, cycle } => {
+                self.cycle_marks[joint.index()] |= cycle;
+                // A torque taken on arrival, as a drive does.
+                self.apply_torques();
+            }
+        }
+        Ok(true)
+    }
+
+    // With drives of other kinds: the cycle is complete when every joint has had its frame
+    // (lockstep advances then).
+    fn cycle_complete(&self) -> bool {
+        self.topology
+            .joints()
+            .iter()
+            .all(|j| self.cycle_marks[j.index()])
+    }
+
+    // With drives of other kinds: every joint's torque now, from the Footfall drives' last
+    // COMMAND and the other drives' state.
+    fn apply_torques(&mut self) {
+        let Some(drives) = &self.drives else {
+            return;
+        };
+        let mut torques = JointTorques::default();
+        let mut on = false;
+        for &joint in self.topology.joints() {
+            let t = match self.robot.joint(joint).drive {
+                Drive::Footfall => self.footfall_torques[joint.index()],
+                Drive::ODrive { .. } | Drive::Mit { .. } => self
+                    .sim
+                    .read_joint(joint)
+                    .ok()
+                    .and_then(|s| drives.joint_torque(joint, s.value)),
+            };
+            if let Some(t) = t {
+                on = true;
+                torques.set(joint, t);
+            }
+        }
+        self.torque_on = on && self.sim.set_torques(&torques).is_ok();
+        if !self.torque_on {
+            let _ = self.sim.torque_off();
+        }
+        // A torque starts the trial: the robot is let go.
+        self.holding &= !self.torque_on;
     }
 
     /// Restarts trials as `reset` says; the robot starts on its initial step, held until the
@@ -241,6 +387,10 @@ impl<C: Can> CanNode<C> {
             };
             let message = Message::from_can(&frame);
             match message {
+                Ok(Message::Command(command)) if self.drives.is_some() => {
+                    self.on_command(&command)?;
+                    commands += self.end_of_frame()?;
+                }
                 Ok(Message::Command(command)) => {
                     self.on_command(&command)?;
                     commands += 1;
@@ -255,11 +405,15 @@ impl<C: Can> CanNode<C> {
                 // Feedback and heartbeats of other nodes, blob traffic: not for the drives.
                 Ok(_) => {}
                 Err(_) => {
-                    self.stats.malformed += 1;
                     // Any frame on the e-stop's identifier stops the drives, malformed or not.
                     if let Some(stop) = emergency_stop_of(&frame) {
+                        self.stats.malformed += 1;
                         self.emergency_stop.get_or_insert(stop);
                         self.remove_torque();
+                    } else if self.on_drive_frame(&frame)? {
+                        commands += self.end_of_frame()?;
+                    } else {
+                        self.stats.malformed += 1;
                     }
                 }
             }
@@ -267,13 +421,34 @@ impl<C: Can> CanNode<C> {
         Ok(commands)
     }
 
+    // With drives of other kinds, after a frame: 1 if it completed the cycle (lockstep advances
+    // then), else 0.
+    fn end_of_frame(&mut self) -> Result<u32, NodeError<C::Error>> {
+        if !self.cycle_complete() {
+            return Ok(0);
+        }
+        self.cycle_marks = [false; 4];
+        if self.config.pacing == Pacing::Lockstep {
+            self.advance()?;
+        }
+        Ok(1)
+    }
+
     /// Advances the simulation one control period with the torques held, runs the drive
     /// watchdog and sends the heartbeats that are due (in simulated time).
     pub fn advance(&mut self) -> Result<(), NodeError<C::Error>> {
+        if self.drives.is_some() {
+            self.start_period()?;
+        }
         self.periods_since_command = self.periods_since_command.saturating_add(1);
         if self.periods_since_command >= self.config.watchdog_periods && !self.timed_out {
             self.timed_out = true;
             self.remove_torque();
+        }
+        if let Some(drives) = self.drives.as_mut() {
+            drives.advance(self.config.watchdog_periods);
+            // The drives' torques for this period (a MIT drive's PD on the state now).
+            self.apply_torques();
         }
         if !self.holding {
             self.sim.step().map_err(NodeError::Sim)?;
@@ -303,6 +478,51 @@ impl<C: Can> CanNode<C> {
         Ok(())
     }
 
+    // With drives of other kinds, at the start of a period: the ODrive axes' estimates (cyclic,
+    // one a period), and with no Footfall drive (no COMMAND to answer) the boom board's
+    // feedback on its own clock.
+    fn start_period(&mut self) -> Result<(), NodeError<C::Error>> {
+        let states = self.joint_states();
+        let mut frames = Vec::new();
+        if let Some(drives) = &self.drives {
+            drives.estimates(|j| states[j.index()], &self.silent_drives, &mut frames);
+        }
+        for frame in frames {
+            self.send_raw(frame)?;
+        }
+        let divider = u64::from(self.config.boom_divider.max(1));
+        if !self.robot.any_footfall() && self.stats.periods.is_multiple_of(divider) {
+            self.send_boom()?;
+        }
+        Ok(())
+    }
+
+    fn send_boom(&mut self) -> Result<(), NodeError<C::Error>> {
+        if self.silent_boom {
+            return Ok(());
+        }
+        let Ok(hip) = self.sim.read_hip() else {
+            return Ok(());
+        };
+        let switches = match self.robot.foot_switches {
+            FootSwitches::Drives => None,
+            FootSwitches::Boom => Some(
+                [Leg::Left, Leg::Right]
+                    .map(|leg| self.sim.read_contact(leg).is_ok_and(|s| s.value)),
+            ),
+        };
+        match BoomFeedbackRepr::from_hip(hip.value) {
+            Ok(boom) => self.send(Message::BoomFeedback(BoomFeedbackRepr {
+                foot_switches: switches,
+                ..boom
+            })),
+            Err(_) => {
+                self.stats.unencodable += 1;
+                Ok(())
+            }
+        }
+    }
+
     /// Sample, then apply (`docs/protocol.md`): the feedback of the state now, then the torques.
     fn on_command(&mut self, command: &CommandRepr) -> Result<(), NodeError<C::Error>> {
         let cycle = self.stats.commands;
@@ -316,7 +536,8 @@ impl<C: Can> CanNode<C> {
         }
         let limp = self.emergency_stop.is_some() || self.timed_out;
         for &joint in self.topology.joints() {
-            if self.silent_drives[joint.index()] {
+            if self.silent_drives[joint.index()] || self.robot.joint(joint).drive != Drive::Footfall
+            {
                 continue;
             }
             let Ok(state) = self.sim.read_joint(joint) else {
@@ -331,14 +552,21 @@ impl<C: Can> CanNode<C> {
             }
         }
         let divider = u64::from(self.config.boom_divider.max(1));
-        if !self.silent_boom
-            && cycle.is_multiple_of(divider)
-            && let Ok(hip) = self.sim.read_hip()
-        {
-            match BoomFeedbackRepr::from_hip(hip.value) {
-                Ok(boom) => self.send(Message::BoomFeedback(boom))?,
-                Err(_) => self.stats.unencodable += 1,
+        if cycle.is_multiple_of(divider) {
+            self.send_boom()?;
+        }
+        if self.drives.is_some() {
+            for &joint in self.topology.joints() {
+                if self.robot.joint(joint).drive == Drive::Footfall {
+                    self.cycle_marks[joint.index()] = true;
+                    self.footfall_torques[joint.index()] = match command.joint(joint) {
+                        JointCommand::Torque(t) if !limp => Some(t.nm()),
+                        _ => None,
+                    };
+                }
             }
+            self.apply_torques();
+            return Ok(());
         }
         if limp || command.is_torque_off() {
             self.remove_torque();
@@ -357,7 +585,14 @@ impl<C: Can> CanNode<C> {
         Ok(())
     }
 
+    // The Footfall drives' torque off (an e-stop, their watchdog); the other drives do not
+    // hear these.
     fn remove_torque(&mut self) {
+        if self.drives.is_some() {
+            self.footfall_torques = [None; 4];
+            self.apply_torques();
+            return;
+        }
         self.torque_on = false;
         // The simulated robot's torque-off cannot fail.
         let _ = self.sim.torque_off();
@@ -379,8 +614,17 @@ impl<C: Can> CanNode<C> {
             rx_lost: 0,
         };
         self.heartbeat_sequence = self.heartbeat_sequence.wrapping_add(1);
+        let mut frames = Vec::new();
+        if let Some(drives) = &self.drives {
+            drives.heartbeats(&self.silent_drives, &mut frames);
+        }
+        for frame in frames {
+            self.send_raw(frame)?;
+        }
         for &joint in self.topology.joints() {
-            if !self.silent_drives[joint.index()] {
+            if !self.silent_drives[joint.index()]
+                && self.robot.joint(joint).drive == Drive::Footfall
+            {
                 let node = Node::Drive(joint);
                 let heartbeat = HeartbeatRepr {
                     sequence: heartbeat
@@ -413,7 +657,11 @@ impl<C: Can> CanNode<C> {
     }
 
     fn send(&mut self, message: Message) -> Result<(), NodeError<C::Error>> {
-        let Some(frame) = message.emit().to_can::<C::Frame>() else {
+        self.send_raw(message.emit())
+    }
+
+    fn send_raw(&mut self, raw: RawFrame) -> Result<(), NodeError<C::Error>> {
+        let Some(frame) = raw.to_can::<C::Frame>() else {
             return Ok(());
         };
         match self.can.transmit(&frame) {
@@ -459,6 +707,14 @@ impl<C: Can> CanNode<C> {
     /// it sends its boot heartbeat at once (state `Boot`, sequence 0) and counts its heartbeats
     /// from there; its feedback goes on. The controller must not take it for the drive it was.
     pub fn reboot_drive(&mut self, joint: Joint) -> Result<(), NodeError<C::Error>> {
+        // An ODrive axis or MIT actuator comes back in its power-up state (idle, rest mode).
+        if self.robot.joint(joint).drive != Drive::Footfall
+            && let Some(drives) = self.drives.as_mut()
+        {
+            drives.reboot(joint);
+            self.apply_torques();
+            return Ok(());
+        }
         // The next periodic heartbeat is its second since boot: sequence 1.
         self.heartbeat_base[joint.index()] = self.heartbeat_sequence.wrapping_sub(1);
         let heartbeat = HeartbeatRepr {
@@ -986,6 +1242,7 @@ impl StampedReceive for MemoryPort {
 /// rad/s), and the hip (10 µm, 0.1 mm) from the boom board every second period (500 Hz): the
 /// sensing `footfall-controller` gets from `can-node`, without threads or sockets.
 pub struct BusPlant {
+    robot_bus: RobotBus,
     bus: MemoryBus,
     node: CanNode<MemoryPort>,
     robot: BusRobot<MemoryPort>,
@@ -998,7 +1255,18 @@ pub struct BusPlant {
 impl BusPlant {
     /// `sim` behind the bus, with the protocol's node and client settings.
     pub fn new(sim: SimRobot) -> BusPlant {
-        BusPlant::build(sim, None)
+        let robot = RobotBus::builtin(sim.topology());
+        BusPlant::build(sim, None, robot)
+    }
+
+    /// `sim` behind the drives of `robot` (a bus description: ODrive axes, MIT actuators,
+    /// Footfall drives), the nodes and the client both set up from it.
+    pub fn with_robot_bus(sim: SimRobot, robot: RobotBus) -> Result<BusPlant, DescriptionError> {
+        robot.validate()?;
+        if robot.topology != sim.topology() {
+            return Err(DescriptionError::Buses { count: 0 });
+        }
+        Ok(BusPlant::build(sim, None, robot))
     }
 
     /// `sim` behind a timed bus at `bits_per_s` ([`MemoryBus::timed`]; the protocol's
@@ -1006,10 +1274,11 @@ impl BusPlant {
     /// with the wire's time. For fault tests ([`BusPlant::bus`]: a babbler, a bus-off); the
     /// readings are those of [`BusPlant::new`] while the bus keeps up.
     pub fn timed(sim: SimRobot, bits_per_s: u32) -> BusPlant {
-        BusPlant::build(sim, Some(bits_per_s))
+        let robot = RobotBus::builtin(sim.topology());
+        BusPlant::build(sim, Some(bits_per_s), robot)
     }
 
-    fn build(sim: SimRobot, bits_per_s: Option<u32>) -> BusPlant {
+    fn build(sim: SimRobot, bits_per_s: Option<u32>, robot_bus: RobotBus) -> BusPlant {
         let bus = match bits_per_s {
             None => MemoryBus::new(),
             Some(rate) => MemoryBus::timed(rate, 0),
@@ -1022,9 +1291,16 @@ impl BusPlant {
             sim,
             NodeConfig::default(),
         );
+        // A description `with_robot_bus` checked against this robot.
+        let node = match node.with_robot_bus(robot_bus) {
+            Ok(node) => node,
+            Err(_) => unreachable!("the description was validated for this robot"),
+        };
         let period_us = node.control_period_us().max(1);
-        let robot = BusRobot::new(bus.port(), BusConfig::new(topology));
+        let robot = BusRobot::new(bus.port(), BusConfig::with_robot(robot_bus));
+        debug_assert_eq!(robot.config().topology(), topology);
         BusPlant {
+            robot_bus,
             bus,
             node,
             robot,
@@ -1059,19 +1335,23 @@ impl BusPlant {
         let mut sim = self.node.sim().clone();
         sim.set_state(state).map_err(NodeError::Sim)?;
         let now_us = self.now_us;
-        *self = BusPlant::build(sim, self.bits_per_s);
+        *self = BusPlant::build(sim, self.bits_per_s, self.robot_bus);
         self.now_us = now_us;
         // A timed bus: the first answers go out over the period before the trial.
         self.bus
             .set_clock_us(self.now_us.saturating_sub(self.period_us));
-        let Some((drives, boom)) = quantised_readings(self.node.sim_mut()) else {
-            return Err(NodeError::Unencodable);
-        };
-        for &joint in self.node.sim().topology().joints() {
-            let feedback = drives[joint.index()];
-            self.send_as_node(Message::DriveFeedback { joint, feedback })?;
+        if self.node.drives().is_some() {
+            self.node.announce()?;
+        } else {
+            let Some((drives, boom)) = quantised_readings(self.node.sim_mut()) else {
+                return Err(NodeError::Unencodable);
+            };
+            for &joint in self.node.sim().topology().joints() {
+                let feedback = drives[joint.index()];
+                self.send_as_node(Message::DriveFeedback { joint, feedback })?;
+            }
+            self.send_as_node(Message::BoomFeedback(boom))?;
         }
-        self.send_as_node(Message::BoomFeedback(boom))?;
         // The answers to the last COMMAND of the rest before the trial, as the runner reads
         // them: arrived a period before the trial's first tick.
         let now = self.now();

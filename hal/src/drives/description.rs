@@ -23,7 +23,7 @@ use core::fmt;
 use super::load::DriveKind;
 use super::mit::MitRanges;
 use super::odrive::MAX_NODE_ID;
-use crate::protocol::ids::MessageId;
+use crate::protocol::ids::{Filter, MessageId, Role};
 use crate::types::{Joint, JointState, Leg, Topology};
 
 /// How many CAN interfaces a robot may use (one per leg; the NUCLEO-F446RE has CAN1 and CAN2).
@@ -196,6 +196,30 @@ impl RobotBus {
             .map(|&j| (j, &self.joints[j.index()]))
     }
 
+    /// The receive filters of `role` on `bus`: the protocol's ([`Role::filters`]) and what
+    /// the ODrive and MIT drives there send (the controller) or are sent (the simulator's
+    /// drives, [`Role::Node`]).
+    pub fn filters(&self, role: Role, bus: u8) -> heapless::Vec<Filter, 16> {
+        let mut v: heapless::Vec<Filter, 16> = role.filters().iter().copied().collect();
+        for (_, d) in self.present().filter(|(_, d)| d.bus == bus) {
+            let f = match (d.drive, role) {
+                (Drive::Footfall, _) | (_, Role::Monitor) => continue,
+                // An axis's 32 identifiers: its heartbeat and estimates, or its commands.
+                (Drive::ODrive { node_id }, _) => Filter {
+                    id: u16::from(node_id) << 5,
+                    mask: 0x7E0,
+                },
+                (Drive::Mit { reply_id, .. }, Role::Controller) => Filter::exact(reply_id),
+                (Drive::Mit { drive_id, .. }, Role::Node) => Filter::exact(drive_id),
+            };
+            if !v.contains(&f) {
+                // 4 joints: the vector cannot fill.
+                let _ = v.push(f);
+            }
+        }
+        v
+    }
+
     /// Whether a Footfall drive, or the boom, is on `bus`: then Footfall's identifiers are in
     /// use there.
     fn footfall_on(&self, bus: u8) -> bool {
@@ -272,7 +296,9 @@ impl RobotBus {
                 buses: self.buses,
             });
         }
-        if d.sign != 1.0 && d.sign != -1.0 {
+        #[expect(clippy::float_cmp, reason = "a sign is exactly 1 or -1")]
+        let signed = d.sign == 1.0 || d.sign == -1.0;
+        if !signed {
             return bad("sign", d.sign, "1 or -1");
         }
         if !d.zero_offset_rad.is_finite() {
@@ -309,9 +335,8 @@ impl RobotBus {
                 if d.bus != self.boom_bus {
                     return Err(DescriptionError::FootfallOffBoomBus { joint });
                 }
-                if (d.sign, d.zero_offset_rad, d.gear_ratio) != (1.0, 0.0, 1.0)
-                    || d.torque_constant_nm_per_a.is_some()
-                {
+                let identity = (d.sign, d.zero_offset_rad, d.gear_ratio) == (1.0, 0.0, 1.0);
+                if !identity || d.torque_constant_nm_per_a.is_some() {
                     return Err(DescriptionError::FootfallUnits { joint });
                 }
             }

@@ -376,8 +376,10 @@ reply_id = 0x0F0
         assert_eq!(d.robot.foot_switches, FootSwitches::Boom);
         let knee = d.robot.joint(Joint::KneeL);
         assert_eq!(knee.drive, Drive::ODrive { node_id: 3 });
-        assert_eq!((knee.sign, knee.gear_ratio), (-1.0, 6.0));
-        assert_eq!(knee.torque_limit_nm, 5.0);
+        assert_eq!(
+            (knee.sign, knee.gear_ratio, knee.torque_limit_nm),
+            (-1.0, 6.0, 5.0)
+        );
         assert!(matches!(
             d.robot.joint(Joint::KneeR).drive,
             Drive::Mit { drive_id: 5, reply_id: 0x0F0, ranges } if ranges == MitRanges::MINI_CHEETAH

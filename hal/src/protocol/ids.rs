@@ -234,7 +234,8 @@ pub struct Filter {
 }
 
 impl Filter {
-    const fn exact(id: u16) -> Filter {
+    /// Matches `id` only.
+    pub const fn exact(id: u16) -> Filter {
         Filter { id, mask: 0x7FF }
     }
 

@@ -1,0 +1,367 @@
+//! The simulator as ODrive axes and MIT actuators: each protocol's behaviour that matters to
+//! the controller.
+//!
+//! ```text
+//!  ODrive axis (CANSimple 0.6)
+//!    Set_Axis_State 8   → closed loop, if it has no error; 1 → idle
+//!    Set_Controller_Mode → torque control (Set_Input_Torque acts only in torque control)
+//!    Set_Input_Torque   → the motor torque held, in closed loop; feeds the watchdog
+//!    Estop              → idle, with ESTOP_REQUESTED until Clear_Errors
+//!    watchdog           → in closed loop, N periods without Set_Input_Torque: idle, WATCHDOG_TIMER_EXPIRED
+//!    sends              Get_Encoder_Estimates each period (turns), Heartbeat every 100 ms
+//!  MIT actuator
+//!    every frame        → a reply first: its id, the state before the frame acts (rad)
+//!    enter / exit motor mode, set zero (in rest mode), or a command (kept; acts in motor mode)
+//!    torque             τ = kp (p − θ) + kd (v − θ̇) + τ_ff at the motor, at the period's start
+//!    timeout            → in motor mode, N periods without a command: zero torque
+//! ```
+//!
+//! Neither hears Footfall's e-stop frame (real ones do not): the controller relays the stop to
+//! them in their own protocol ([`footfall_hal::drives::client`]).
+
+use footfall_hal::drives::description::{Drive, RobotBus};
+use footfall_hal::drives::mit::{self, MitCommand, MitReply};
+use footfall_hal::drives::odrive::{self, AxisState, Cmd, EncoderEstimates, Heartbeat};
+use footfall_hal::protocol::RawFrame;
+use footfall_hal::types::{Joint, JointState};
+
+/// ODrive's `ESTOP_REQUESTED` axis error bit (firmware 0.6, `ODriveError`).
+pub const ESTOP_REQUESTED: u32 = 0x0200_0000;
+/// ODrive's `WATCHDOG_TIMER_EXPIRED` axis error bit (firmware 0.6, `ODriveError`).
+pub const WATCHDOG_TIMER_EXPIRED: u32 = 0x0100_0000;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Axis {
+    state: AxisState,
+    error: u32,
+    torque_mode: bool,
+    torque_motor_nm: f32,
+    periods_since_input: u32,
+}
+
+impl Axis {
+    const BOOT: Axis = Axis {
+        state: AxisState::Idle,
+        error: 0,
+        torque_mode: false,
+        torque_motor_nm: 0.0,
+        periods_since_input: 0,
+    };
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Actuator {
+    motor_mode: bool,
+    command: MitCommand,
+    // The motor angle that reads as zero (SET_ZERO), rad.
+    zero_rad: f32,
+    periods_since_command: u32,
+}
+
+impl Actuator {
+    const BOOT: Actuator = Actuator {
+        motor_mode: false,
+        command: MitCommand {
+            position_rad: 0.0,
+            velocity_rad_s: 0.0,
+            kp_nm_per_rad: 0.0,
+            kd_nm_s_per_rad: 0.0,
+            torque_nm: 0.0,
+        },
+        zero_rad: 0.0,
+        periods_since_command: 0,
+    };
+}
+
+/// What a received frame did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Heard {
+    /// Not a frame of these drives.
+    NotOurs,
+    /// A frame of `joint`'s drive; `cycle` if it is that joint's frame of the cycle (a torque,
+    /// or a torque-off: what the controller sends each cycle).
+    Drive {
+        /// The joint.
+        joint: Joint,
+        /// Whether it completes the joint's part of the cycle.
+        cycle: bool,
+    },
+    /// A frame of a drive's that did not decode.
+    Malformed,
+}
+
+/// The ODrive and MIT drives of a robot, simulated.
+#[derive(Debug, Clone)]
+pub struct SimDrives {
+    robot: RobotBus,
+    axes: [Axis; 4],
+    actuators: [Actuator; 4],
+}
+
+impl SimDrives {
+    /// The drives of `robot`, as after power-up: axes idle, actuators in rest mode.
+    pub fn new(robot: RobotBus) -> Self {
+        SimDrives {
+            robot,
+            axes: [Axis::BOOT; 4],
+            actuators: [Actuator::BOOT; 4],
+        }
+    }
+
+    /// The description.
+    pub fn robot(&self) -> &RobotBus {
+        &self.robot
+    }
+
+    /// Handles a frame; replies (a MIT drive's) go to `out`. `state` reads a joint's state now.
+    pub fn hear(
+        &mut self,
+        id: u16,
+        data: &[u8],
+        state: impl Fn(Joint) -> Option<JointState>,
+        out: &mut Vec<RawFrame>,
+    ) -> Heard {
+        for (joint, d) in self.robot.present() {
+            let i = joint.index();
+            match d.drive {
+                Drive::Footfall => {}
+                Drive::ODrive { node_id } => {
+                    if id >> 5 != u16::from(node_id) {
+                        continue;
+                    }
+                    let axis = &mut self.axes[i];
+                    let cycle = match odrive::split_id(id).map(|(_, cmd)| cmd) {
+                        Some(Cmd::SetAxisState) => match odrive::parse_axis_state_request(data) {
+                            Ok(AxisState::ClosedLoopControl) => {
+                                if axis.error == 0 {
+                                    axis.state = AxisState::ClosedLoopControl;
+                                    axis.periods_since_input = 0;
+                                }
+                                false
+                            }
+                            Ok(AxisState::Idle) => {
+                                axis.state = AxisState::Idle;
+                                true
+                            }
+                            Ok(AxisState::Other(_)) => false,
+                            Err(_) => return Heard::Malformed,
+                        },
+                        Some(Cmd::SetControllerMode) => {
+                            axis.torque_mode = data == odrive::torque_control_mode();
+                            false
+                        }
+                        Some(Cmd::SetInputTorque) => match odrive::parse_input_torque(data) {
+                            Ok(t) if t.is_finite() => {
+                                axis.torque_motor_nm = t;
+                                axis.periods_since_input = 0;
+                                true
+                            }
+                            _ => return Heard::Malformed,
+                        },
+                        Some(Cmd::Estop) => {
+                            axis.state = AxisState::Idle;
+                            axis.error |= ESTOP_REQUESTED;
+                            false
+                        }
+                        Some(Cmd::ClearErrors) => {
+                            axis.error = 0;
+                            false
+                        }
+                        // Its own heartbeat and estimates (another node's echo), or a command
+                        // outside the subset: ignored, as an axis ignores what it does not know.
+                        _ => false,
+                    };
+                    return Heard::Drive { joint, cycle };
+                }
+                Drive::Mit {
+                    drive_id, ranges, ..
+                } => {
+                    if id != drive_id {
+                        continue;
+                    }
+                    let Ok(bytes) = <[u8; 8]>::try_from(data) else {
+                        return Heard::Malformed;
+                    };
+                    // The reply first: the state before this frame acts.
+                    self.reply_of(joint, state(joint), out);
+                    let actuator = &mut self.actuators[i];
+                    let cycle = match bytes {
+                        mit::ENTER_MOTOR_MODE => {
+                            actuator.motor_mode = true;
+                            actuator.periods_since_command = 0;
+                            false
+                        }
+                        mit::EXIT_MOTOR_MODE => {
+                            actuator.motor_mode = false;
+                            true
+                        }
+                        mit::SET_ZERO => {
+                            if !actuator.motor_mode
+                                && let Some(s) = state(joint)
+                            {
+                                actuator.zero_rad = d.motor_state(s).0;
+                            }
+                            false
+                        }
+                        command => {
+                            actuator.command = MitCommand::parse(&command, &ranges);
+                            actuator.periods_since_command = 0;
+                            true
+                        }
+                    };
+                    return Heard::Drive { joint, cycle };
+                }
+            }
+        }
+        Heard::NotOurs
+    }
+
+    /// The torque at `joint` (N·m) its drive applies in state `s`; `None` when it applies none
+    /// (idle, rest mode, not a drive of these).
+    pub fn joint_torque(&self, joint: Joint, s: JointState) -> Option<f32> {
+        let d = self.robot.joint(joint);
+        let i = joint.index();
+        match d.drive {
+            Drive::Footfall => None,
+            Drive::ODrive { .. } => {
+                let axis = &self.axes[i];
+                (axis.state == AxisState::ClosedLoopControl && axis.torque_mode)
+                    .then(|| d.joint_torque(axis.torque_motor_nm))
+            }
+            Drive::Mit { ranges, .. } => {
+                let a = &self.actuators[i];
+                if !a.motor_mode {
+                    return None;
+                }
+                let (p, v) = d.motor_state(s);
+                let c = a.command;
+                let motor_nm = c.kp_nm_per_rad * (c.position_rad - (p - a.zero_rad))
+                    + c.kd_nm_s_per_rad * (c.velocity_rad_s - v)
+                    + c.torque_nm;
+                Some(d.joint_torque(motor_nm.clamp(-ranges.torque_nm, ranges.torque_nm)))
+            }
+        }
+    }
+
+    /// The ODrive axes' `Get_Encoder_Estimates` of states now (every period, as configured
+    /// cyclic), to `out`; `silent` joints send nothing.
+    pub fn estimates(
+        &self,
+        state: impl Fn(Joint) -> Option<JointState>,
+        silent: &[bool; 4],
+        out: &mut Vec<RawFrame>,
+    ) {
+        for (joint, d) in self.robot.present() {
+            let Drive::ODrive { node_id } = d.drive else {
+                continue;
+            };
+            if silent[joint.index()] {
+                continue;
+            }
+            if let (Some(s), Some(id)) = (
+                state(joint),
+                odrive::frame_id(node_id, Cmd::GetEncoderEstimates),
+            ) {
+                let (p, v) = d.motor_state(s);
+                let e = EncoderEstimates {
+                    position_turns: p / core::f32::consts::TAU,
+                    velocity_turns_s: v / core::f32::consts::TAU,
+                };
+                if let Some(frame) = RawFrame::from_parts(id, &e.emit()) {
+                    out.push(frame);
+                }
+            }
+        }
+    }
+
+    /// Every MIT actuator's reply for states now (what each last sent, for a robot put in a
+    /// new state between trials), to `out`.
+    pub fn replies(&self, state: impl Fn(Joint) -> Option<JointState>, out: &mut Vec<RawFrame>) {
+        for (joint, _) in self.robot.present() {
+            self.reply_of(joint, state(joint), out);
+        }
+    }
+
+    // `joint`'s MIT reply for state `s`, if it is a MIT actuator.
+    fn reply_of(&self, joint: Joint, s: Option<JointState>, out: &mut Vec<RawFrame>) {
+        let d = self.robot.joint(joint);
+        let (
+            Drive::Mit {
+                drive_id,
+                reply_id,
+                ranges,
+            },
+            Some(s),
+        ) = (d.drive, s)
+        else {
+            return;
+        };
+        let (p, v) = d.motor_state(s);
+        let reply = MitReply {
+            drive_id: drive_id as u8,
+            position_rad: (p - self.actuators[joint.index()].zero_rad)
+                .clamp(-ranges.position_rad, ranges.position_rad),
+            velocity_rad_s: v.clamp(-ranges.velocity_rad_s, ranges.velocity_rad_s),
+            torque_nm: 0.0,
+        };
+        if let Some(frame) = RawFrame::from_parts(reply_id, &reply.emit(&ranges)) {
+            out.push(frame);
+        }
+    }
+
+    /// The ODrive axes' heartbeats, to `out`.
+    pub fn heartbeats(&self, silent: &[bool; 4], out: &mut Vec<RawFrame>) {
+        for (joint, d) in self.robot.present() {
+            let Drive::ODrive { node_id } = d.drive else {
+                continue;
+            };
+            let axis = &self.axes[joint.index()];
+            if silent[joint.index()] {
+                continue;
+            }
+            let h = Heartbeat {
+                axis_error: axis.error,
+                axis_state: axis.state,
+                procedure_result: 0,
+                trajectory_done: false,
+            };
+            if let Some(frame) = odrive::frame_id(node_id, Cmd::Heartbeat)
+                .and_then(|id| RawFrame::from_parts(id, &h.emit()))
+            {
+                out.push(frame);
+            }
+        }
+    }
+
+    /// One period passes: the watchdogs count (`watchdog_periods` without a torque command).
+    pub fn advance(&mut self, watchdog_periods: u32) {
+        for axis in &mut self.axes {
+            axis.periods_since_input = axis.periods_since_input.saturating_add(1);
+            if axis.state == AxisState::ClosedLoopControl
+                && axis.periods_since_input >= watchdog_periods
+            {
+                axis.state = AxisState::Idle;
+                axis.error |= WATCHDOG_TIMER_EXPIRED;
+            }
+        }
+        for a in &mut self.actuators {
+            a.periods_since_command = a.periods_since_command.saturating_add(1);
+            if a.motor_mode && a.periods_since_command >= watchdog_periods {
+                a.command = MitCommand::default();
+            }
+        }
+    }
+
+    /// Power-cycles `joint`'s drive: an axis comes back idle with no error, an actuator in
+    /// rest mode with its zero lost.
+    pub fn reboot(&mut self, joint: Joint) {
+        self.axes[joint.index()] = Axis::BOOT;
+        self.actuators[joint.index()] = Actuator::BOOT;
+    }
+
+    /// The ODrive axis state of `joint` (tests).
+    pub fn axis_state(&self, joint: Joint) -> (AxisState, u32) {
+        let a = &self.axes[joint.index()];
+        (a.state, a.error)
+    }
+}
