@@ -23,10 +23,17 @@ use std::sync::mpsc;
 use std::thread;
 use std::time::Duration;
 
-use clap::{Args, Parser};
-use footfall_hal::protocol::ids::Role;
+use clap::{Args, Parser, Subcommand};
+use footfall_hal::drives::description::{Drive, joint_key};
+use footfall_hal::drives::file::RobotBusDescription;
+use footfall_hal::drives::routed::Routed;
+use footfall_hal::protocol::ids::{Filter, Role};
 use footfall_hal::socketcan::{SocketBus, SocketError};
+use footfall_hal::types::{Instant, Joint, Topology};
 
+use super::check::{
+    Check, Direction, MISSING_AFTER_US, MOVED_RAD, Missing, direction, pose_words, zero_offset,
+};
 use super::realtime::{lock_memory, set_fifo_priority};
 use super::runner::{Limits, Pacing, Placement, RunReport, Runner, RunnerConfig, TrialRecord};
 use footfall_firmware::controller::{Controller, ControllerConfig};
@@ -39,10 +46,50 @@ pub type CliError = Box<dyn std::error::Error + Send + Sync>;
 /// The firmware controller on a CAN bus, at 1 kHz.
 #[derive(Debug, Clone, Parser)]
 #[command(name = "footfall-controller", version, about, long_about = None)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct Cli {
+    /// A bring-up tool instead of the controller.
+    #[command(subcommand)]
+    pub tool: Option<Tool>,
     /// What to run.
     #[command(flatten)]
     pub args: ControllerArgs,
+}
+
+/// The bring-up tools of a new robot (`check`, then `zero`, then the controller).
+#[derive(Debug, Clone, Subcommand)]
+pub enum Tool {
+    /// Finds every node, prints each joint's angle, the foot switches and the hip live, torque
+    /// off, and walks you through each joint's direction and zero.
+    Check(CheckArgs),
+    /// Sets a joint's zero where its drive can (MIT), or prints the zero_offset_rad to write.
+    Zero(ZeroArgs),
+}
+
+/// `footfall-controller check`'s arguments.
+#[derive(Debug, Clone, Args)]
+pub struct CheckArgs {
+    /// The robot's bus description [default: Footfall's robot on --iface].
+    #[arg(long, value_name = "FILE")]
+    pub bus: Option<PathBuf>,
+    /// The interface of Footfall's own robot, without --bus.
+    #[arg(long, default_value = "can0", conflicts_with = "bus")]
+    pub iface: String,
+    /// Only print the readings and the missing nodes for this long, s (no questions; for
+    /// scripts) [default: the guided check, on a terminal].
+    #[arg(long, value_name = "S")]
+    pub duration_s: Option<f64>,
+}
+
+/// `footfall-controller zero`'s arguments.
+#[derive(Debug, Clone, Args)]
+pub struct ZeroArgs {
+    /// The joint: hip_l, knee_l, hip_r or knee_r. Hold it at its zero (Table III: the thigh
+    /// straight down, the knee straight) while this runs.
+    pub joint: String,
+    /// The robot's bus description.
+    #[arg(long, value_name = "FILE")]
+    pub bus: PathBuf,
 }
 
 /// `footfall-controller`'s arguments.
@@ -50,8 +97,13 @@ pub struct Cli {
 pub struct ControllerArgs {
     /// The SocketCAN interface: can0 on the robot (`ip link set can0 type can bitrate 1000000 &&
     /// ip link set up can0`), vcan0 against `footfall-sim can-node`.
-    #[arg(long, default_value = "can0")]
+    #[arg(long, default_value = "can0", conflicts_with = "bus")]
     pub iface: String,
+    /// The robot's bus description (`robot-bus.toml`: its drives, ODrive, MIT or Footfall's,
+    /// and its interfaces, one or two; docs/robot-bus/): instead of --iface and --robot, for a
+    /// robot whose drives are not Footfall's own [default: Footfall's robot on --iface].
+    #[arg(long, value_name = "FILE")]
+    pub bus: Option<PathBuf>,
     /// A policy blob (`footfall-sim learn`'s policy-N.bin, or this runner's policy.bin) to walk
     /// with, or to go on learning from with --learn.
     #[arg(long)]
@@ -62,8 +114,8 @@ pub struct ControllerArgs {
     /// Where to write report.json (and, with --learn, policy.bin after every trial).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// The robot: five-link or three-link.
-    #[arg(long, default_value = "five-link")]
+    /// The robot: five-link or three-link (with --bus, the file says).
+    #[arg(long, default_value = "five-link", conflicts_with = "bus")]
     pub robot: String,
     /// Run the loop under SCHED_FIFO at this priority (1-99; needs root or CAP_SYS_NICE).
     #[arg(long)]
@@ -129,7 +181,14 @@ impl ControllerArgs {
         let name = ProfileName::parse(&self.profile)
             .ok_or_else(|| format!("--profile {}: {}", self.profile, UnknownProfile))?;
         let mut profile = Profile::named(name);
-        match self.robot.as_str() {
+        let robot = match &self.bus {
+            Some(_) => match self.robot_bus()?.robot.topology {
+                Topology::HipsAndKnees => "five-link",
+                Topology::HipsOnly => "three-link",
+            },
+            None => self.robot.as_str(),
+        };
+        match robot {
             "five-link" => {}
             "three-link" => {
                 let scale = profile.servo_gain_scale;
@@ -154,6 +213,21 @@ impl ControllerArgs {
             profile = profile.with_torque_limits([limit; 4]);
         }
         Ok(profile)
+    }
+
+    /// The robot's bus: `--bus`'s file, or Footfall's own robot on `--iface`.
+    pub fn robot_bus(&self) -> Result<RobotBusDescription, CliError> {
+        match &self.bus {
+            Some(path) => Ok(RobotBusDescription::read(path)
+                .map_err(|e| format!("--bus {}: {e}", path.display()))?),
+            None => {
+                let topology = match self.robot.as_str() {
+                    "three-link" => Topology::HipsOnly,
+                    _ => Topology::HipsAndKnees,
+                };
+                Ok(RobotBusDescription::builtin(topology, &self.iface))
+            }
+        }
     }
 
     /// The runner's configuration for these arguments.
@@ -226,7 +300,50 @@ impl ControllerArgs {
 
 /// Opens `iface` for the controller, saying what to do when that fails.
 pub fn open(iface: &str) -> Result<SocketBus, CliError> {
-    SocketBus::open(iface, Role::Controller).map_err(|e| -> CliError {
+    open_with_filters(iface, Role::Controller.filters())
+}
+
+/// Opens every interface of `bus` for the controller, with the filters of its drives, as one
+/// routed driver; and checks that the drives can give the torque the servo may ask
+/// (`torque_limit_nm`: the servo's saturation, per joint).
+pub fn open_bus(
+    bus: &RobotBusDescription,
+    torque_limit_nm: [f32; 4],
+) -> Result<Routed<SocketBus>, CliError> {
+    check_torque_limits(bus, torque_limit_nm)?;
+    let mut sockets = Vec::with_capacity(bus.buses.len());
+    for (i, b) in bus.buses.iter().enumerate() {
+        let filters = bus.robot.filters(Role::Controller, i as u8);
+        sockets.push(open_with_filters(&b.interface, &filters)?);
+    }
+    Routed::new(sockets, bus.robot, Role::Controller)
+        .ok_or_else(|| "the description's bus count and its [[bus]] tables differ".into())
+}
+
+/// Refuses a description whose drives deliver less than the servo may command: the drive would
+/// clip a torque the controller does not know about (DESIGN.md, "the robot's limits").
+pub fn check_torque_limits(
+    bus: &RobotBusDescription,
+    torque_limit_nm: [f32; 4],
+) -> Result<(), CliError> {
+    for (joint, d) in bus.robot.present() {
+        let servo = torque_limit_nm[joint.index()];
+        if d.torque_limit_nm < servo {
+            return Err(format!(
+                "joints.{}.torque_limit_nm = {} N·m, but the servo may ask {servo} N·m: give \
+                 --torque-limit-nm {} (and a policy learned with it), or a drive that gives {servo}",
+                joint_key(joint),
+                d.torque_limit_nm,
+                d.torque_limit_nm
+            )
+            .into());
+        }
+    }
+    Ok(())
+}
+
+fn open_with_filters(iface: &str, filters: &[Filter]) -> Result<SocketBus, CliError> {
+    SocketBus::open_with_filters(iface, filters).map_err(|e| -> CliError {
         match &e {
             SocketError::Io(io) if io.raw_os_error() == Some(libc::ENODEV) => format!(
                 "no CAN interface `{iface}` ({io}): on the robot `ip link set {iface} type can bitrate 1000000 && ip link set up {iface}`; for tests `ip link add dev {iface} type vcan && ip link set up {iface}`"
@@ -376,7 +493,8 @@ pub fn run(args: &ControllerArgs, stop: &AtomicBool) -> Result<RunReport, CliErr
     if let Some(dir) = &args.out {
         fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     }
-    let can = open(&args.iface)?;
+    let bus = args.robot_bus()?;
+    let can = open_bus(&bus, config.controller.servo.torque_limit_nm)?;
     if args.lock_memory {
         lock_memory().map_err(|e| format!("--lock-memory: mlockall failed: {e}"))?;
     }
@@ -388,7 +506,7 @@ pub fn run(args: &ControllerArgs, stop: &AtomicBool) -> Result<RunReport, CliErr
         (Some(dir), true) => Some(PolicySaver::new(dir, config.fingerprint())),
         _ => None,
     };
-    let mut runner = Runner::new(can, config, placement);
+    let mut runner = Runner::with_robot_bus(can, config, placement, bus.robot);
     let report = runner.run(stop, |_: &TrialRecord, controller| {
         if let Some(saver) = saver.as_mut() {
             saver.save(controller);
@@ -437,6 +555,236 @@ pub fn summary(report: &RunReport) -> String {
         s.push_str("\nemergency stop latched");
     }
     s
+}
+
+/// The description a bring-up tool runs on.
+fn tool_bus(bus: Option<&Path>, iface: &str) -> Result<RobotBusDescription, CliError> {
+    match bus {
+        Some(path) => Ok(RobotBusDescription::read(path)
+            .map_err(|e| format!("--bus {}: {e}", path.display()))?),
+        None => Ok(RobotBusDescription::builtin(Topology::HipsAndKnees, iface)),
+    }
+}
+
+fn joint_of(name: &str) -> Result<Joint, CliError> {
+    Joint::ALL
+        .into_iter()
+        .find(|&j| joint_key(j) == name)
+        .ok_or_else(|| format!("joint {name:?}: one of hip_l, knee_l, hip_r, knee_r").into())
+}
+
+// A 1 kHz loop on the wall clock for a bring-up tool: `each` runs every cycle with the time,
+// µs since the start, until it returns false or `stop` is set.
+fn cycle_loop(stop: &AtomicBool, mut each: impl FnMut(Instant) -> bool) {
+    use std::sync::atomic::Ordering;
+    let start = std::time::Instant::now();
+    let mut k: u64 = 1;
+    while !stop.load(Ordering::Relaxed) {
+        let deadline = start + Duration::from_micros(k * 1_000);
+        if let Some(wait) = deadline.checked_duration_since(std::time::Instant::now()) {
+            thread::sleep(wait);
+        }
+        let now = Instant::from_ticks(start.elapsed().as_micros() as u64 + 1_000);
+        if !each(now) {
+            break;
+        }
+        k += 1;
+    }
+}
+
+/// `footfall-controller check`: returns whether every node answered.
+pub fn run_check(args: &CheckArgs, stop: &AtomicBool) -> Result<bool, CliError> {
+    let bus = tool_bus(args.bus.as_deref(), &args.iface)?;
+    let can = open_bus(&bus, [0.0; 4])?;
+    let interfaces = bus.buses.iter().map(|b| b.interface.clone()).collect();
+    let mut check = Check::new(can, bus.robot, interfaces);
+    let guided = args.duration_s.is_none() && io::IsTerminal::is_terminal(&io::stdin());
+    let duration_us = match args.duration_s {
+        Some(s) if s.is_finite() && s > 0.0 => Some((s * 1e6) as u64),
+        Some(s) => return Err(format!("--duration-s {s}: must be > 0").into()),
+        None if guided => None,
+        None => Some(5_000_000),
+    };
+    eprintln!(
+        "footfall-controller check: {} joints on {} bus(es), torque off on every drive",
+        bus.robot.topology.joints().len(),
+        bus.robot.buses
+    );
+    // The operator's answers, from a thread (stdin blocks).
+    let (tx, rx) = mpsc::channel::<String>();
+    if guided {
+        thread::spawn(move || {
+            for line in io::stdin().lines() {
+                let Ok(line) = line else { break };
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+    }
+    let joints: Vec<Joint> = bus.robot.topology.joints().to_vec();
+    let mut stage = 0usize; // 2 per joint: move, then zero
+    let mut before = None;
+    let mut edits: Vec<String> = Vec::new();
+    let mut reported_missing = false;
+    let mut all_answered = false;
+    let mut last_print_us = 0u64;
+    cycle_loop(stop, |now| {
+        check.cycle(now);
+        let t_us = now.as_ticks();
+        if t_us >= MISSING_AFTER_US + 100_000 && !reported_missing {
+            reported_missing = true;
+            let missing = check.missing(now);
+            all_answered = missing.is_empty();
+            for m in &missing {
+                eprintln!("  NOT ANSWERING: {}", check.advice(*m));
+            }
+            if missing.is_empty() {
+                eprintln!("  every node answers");
+            }
+            if guided && let Some(&j) = joints.first() {
+                eprintln!("\n{}: {}, then press Enter", joint_key(j), pose_words(j).1);
+                before = check.angle_rad(j);
+            }
+        }
+        if t_us.saturating_sub(last_print_us) >= 100_000 {
+            last_print_us = t_us;
+            if !guided || !reported_missing {
+                eprintln!("{}", check.status_line());
+            }
+        }
+        if guided
+            && reported_missing
+            && let Ok(_line) = rx.try_recv()
+        {
+            let joint = joints[stage / 2];
+            let d = *bus.robot.joint(joint);
+            let now_rad = check.angle_rad(joint);
+            if stage.is_multiple_of(2) {
+                match (before, now_rad) {
+                    (Some(b), Some(a)) => match direction(b, a) {
+                        Direction::Right => {
+                            eprintln!("  {}: the angle grew: right", joint_key(joint))
+                        }
+                        Direction::Reversed => {
+                            eprintln!(
+                                "  {}: the angle fell: the sign is reversed",
+                                joint_key(joint)
+                            );
+                            edits.push(format!("joints.{}.sign = {}", joint_key(joint), -d.sign));
+                        }
+                        Direction::DidNotMove => eprintln!(
+                            "  {}: it moved {:.3} rad, less than {MOVED_RAD}: move it further next time",
+                            joint_key(joint),
+                            a - b
+                        ),
+                    },
+                    _ => eprintln!("  {}: no reading: see above", joint_key(joint)),
+                }
+                eprintln!(
+                    "{}: hold {}, then press Enter",
+                    joint_key(joint),
+                    pose_words(joint).0
+                );
+            } else {
+                if let Some(r) = now_rad {
+                    let offset = zero_offset(&d, r, 0.0);
+                    eprintln!("  {}: reads {r:+.4} rad at zero", joint_key(joint));
+                    if (offset - d.zero_offset_rad).abs() > 1e-3 {
+                        edits.push(format!(
+                            "joints.{}.zero_offset_rad = {offset:.4}",
+                            joint_key(joint)
+                        ));
+                    }
+                }
+                if let Some(&next) = joints.get(stage / 2 + 1) {
+                    eprintln!(
+                        "\n{}: {}, then press Enter",
+                        joint_key(next),
+                        pose_words(next).1
+                    );
+                    before = check.angle_rad(next);
+                }
+            }
+            stage += 1;
+            if stage == 2 * joints.len() {
+                return false;
+            }
+        }
+        match duration_us {
+            Some(d) if t_us >= d => {
+                all_answered = check.missing(now).is_empty();
+                false
+            }
+            _ => true,
+        }
+    });
+    if guided {
+        if edits.is_empty() {
+            eprintln!("\nthe description's signs and zeros are right");
+        } else {
+            eprintln!("\nwrite into the description:");
+            for e in &edits {
+                eprintln!("  {e}");
+            }
+        }
+    }
+    Ok(all_answered)
+}
+
+/// `footfall-controller zero JOINT`.
+pub fn run_zero(args: &ZeroArgs, stop: &AtomicBool) -> Result<(), CliError> {
+    let joint = joint_of(&args.joint)?;
+    let bus = tool_bus(Some(&args.bus), "")?;
+    if !bus.robot.topology.has(joint) {
+        return Err(format!("the robot of {} has no {}", args.bus.display(), args.joint).into());
+    }
+    let can = open_bus(&bus, [0.0; 4])?;
+    let interfaces = bus.buses.iter().map(|b| b.interface.clone()).collect();
+    let mut check = Check::new(can, bus.robot, interfaces);
+    let d = *bus.robot.joint(joint);
+    let zero_frame = check.robot().drives().zero_frame(joint);
+    let mut reading = None;
+    let mut sent_zero = false;
+    cycle_loop(stop, |now| {
+        check.cycle(now);
+        let t_us = now.as_ticks();
+        // 0.2 s of rest mode, then the drive's zero, then 0.3 s to read it back.
+        if t_us >= 200_000 && !sent_zero {
+            sent_zero = true;
+            if let Some(frame) = zero_frame.and_then(|f| f.to_can()) {
+                let _ =
+                    footfall_hal::embedded_can::nb::Can::transmit(check.robot().can_mut(), &frame);
+            }
+        }
+        if t_us >= 500_000 {
+            reading = check.angle_rad(joint);
+            return false;
+        }
+        true
+    });
+    let key = joint_key(joint);
+    let Some(r) = reading else {
+        let missing = Missing::Joint(joint);
+        return Err(format!("no reading: {}", check.advice(missing)).into());
+    };
+    match d.drive {
+        Drive::Mit { .. } => eprintln!(
+            "{key}: the drive set its zero here; the joint now reads {r:+.4} rad (its zero_offset_rad is {})",
+            d.zero_offset_rad
+        ),
+        Drive::ODrive { .. } | Drive::Footfall => eprintln!(
+            "{key}: a {} drive has no zero command over CAN; held at zero it reads {r:+.4} rad: \
+             write joints.{key}.zero_offset_rad = {:.4}",
+            if matches!(d.drive, Drive::Footfall) {
+                "Footfall"
+            } else {
+                "ODrive 0.6"
+            },
+            zero_offset(&d, r, 0.0)
+        ),
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -12,12 +12,14 @@
 //! - [`realtime`]: CLOCK_MONOTONIC, `clock_nanosleep` to an absolute deadline, SCHED_FIFO,
 //!   `mlockall`.
 //! - [`jitter`]: wake-up lateness in a fixed histogram: p50, p99, max, overruns.
+//! - [`check`]: bring-up of a new robot, `footfall-controller check` and `zero`.
 //! - [`cli`]: `footfall-controller`'s arguments, policy files, signals, `--out` (report.json,
 //!   policy.bin saved atomically as learning goes).
 //!
 //! A crate of its own (std), around the no_std `footfall-firmware`: the controller itself is the same
 //! code that runs on a board.
 
+pub mod check;
 pub mod cli;
 pub mod jitter;
 pub mod realtime;

@@ -6,7 +6,7 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use footfall_controller::cli::{self, Cli};
+use footfall_controller::cli::{self, Cli, Tool};
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -17,6 +17,28 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
+    match &cli.tool {
+        Some(Tool::Check(args)) => {
+            return match cli::run_check(args, &stop) {
+                Ok(true) => ExitCode::SUCCESS,
+                Ok(false) => ExitCode::FAILURE,
+                Err(e) => {
+                    eprintln!("footfall-controller check: error: {e}");
+                    ExitCode::FAILURE
+                }
+            };
+        }
+        Some(Tool::Zero(args)) => {
+            return match cli::run_zero(args, &stop) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("footfall-controller zero: error: {e}");
+                    ExitCode::FAILURE
+                }
+            };
+        }
+        None => {}
+    }
     match cli::run(&cli.args, &stop) {
         Ok(report) => {
             eprintln!("footfall-controller: {}", cli::summary(&report));

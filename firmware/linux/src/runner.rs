@@ -37,6 +37,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration as StdDuration;
 
 use footfall_hal::bus::{BusConfig, BusRobot, BusStats, StampedReceive};
+use footfall_hal::drives::description::RobotBus;
 use footfall_hal::protocol::ErrorCode;
 use footfall_hal::protocol::segmented::BlobKind;
 use footfall_hal::robot::{Boom, JointEncoders, JointMotors, apply, read_sensors};
@@ -516,11 +517,24 @@ pub struct Runner<C: StampedReceive> {
 }
 
 impl<C: StampedReceive> Runner<C> {
-    /// A runner on `can` with `placement`. Allocates everything the loop needs.
+    /// A runner on `can` with `placement`, for Footfall's own robot. Allocates everything the
+    /// loop needs.
     pub fn new(can: C, config: RunnerConfig, placement: Placement) -> Self {
+        let robot = RobotBus::builtin(config.controller.topology);
+        Self::with_robot_bus(can, config, placement, robot)
+    }
+
+    /// A runner on `can` for the robot `robot` describes (its drives: Footfall's, ODrive, MIT;
+    /// a description of the controller's joints, checked with [`RobotBus::validate`]).
+    pub fn with_robot_bus(
+        can: C,
+        config: RunnerConfig,
+        placement: Placement,
+        robot: RobotBus,
+    ) -> Self {
+        debug_assert_eq!(robot.topology, config.controller.topology);
         let storage = vec![0u8; params::max_encoded_len(Contents::ALL)];
-        let robot =
-            BusRobot::with_blob_storage(can, BusConfig::new(config.controller.topology), storage);
+        let robot = BusRobot::with_blob_storage(can, BusConfig::with_robot(robot), storage);
         let report = RunReport {
             pacing: match config.pacing {
                 Pacing::Deadlines => "deadlines",

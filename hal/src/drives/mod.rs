@@ -10,6 +10,7 @@
 //! - [`description`]: a robot's bus description (which drive on which joint and bus, its
 //!   units), and [`file`] (feature `toml`): the `robot-bus.toml` a user writes.
 //! - [`client`]: the controller's side of those drives, which [`crate::bus::BusRobot`] runs.
+//! - [`routed`]: one or two CAN interfaces as one driver, each frame on its receiver's bus.
 
 pub mod client;
 pub mod description;
@@ -18,3 +19,4 @@ pub mod file;
 pub mod load;
 pub mod mit;
 pub mod odrive;
+pub mod routed;

@@ -3,11 +3,14 @@
 //! ```text
 //! footfall-sim can-node --iface vcan0 --robot five-link [--lockstep | --realtime] [--slope DEG]
 //!                       [--reset-after-ms 100 | --no-reset] [--duration-s S]
+//! footfall-sim can-node --bus robot-bus.toml …
 //! ```
 //!
 //! Opens the interface with the nodes' filters (`Role::Node`: e-stops, COMMANDs, the
 //! controller's heartbeat), builds the robot on its initial step and [`serve`]s until SIGINT or
-//! SIGTERM (or `--duration-s` of node time), then prints what it did.
+//! SIGTERM (or `--duration-s` of node time), then prints what it did. With `--bus`, it plays
+//! every node of the file (ODrive axes, MIT actuators, Footfall drives, the boom board) on its
+//! interfaces, one or two (`super::drives`).
 
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -16,7 +19,9 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 
-use footfall_hal::protocol::ids::Role;
+use footfall_hal::drives::file::RobotBusDescription;
+use footfall_hal::drives::routed::Routed;
+use footfall_hal::protocol::ids::{Filter, Role};
 use footfall_hal::socketcan::{SocketBus, SocketError};
 
 use super::{CanNode, NodeConfig, Pacing, TrialReset, serve};
@@ -28,11 +33,16 @@ use crate::model::load_robot;
 pub struct CanNodeArgs {
     /// The SocketCAN interface (vcan0 for tests; `ip link add dev vcan0 type vcan && ip link set
     /// up vcan0` as root creates one).
-    #[arg(long, default_value = "vcan0")]
+    #[arg(long, default_value = "vcan0", conflicts_with = "bus")]
     pub iface: String,
-    /// The robot: "five-link", "three-link" or a robot file (TOML).
+    /// The robot: "five-link", "three-link" or a robot file (TOML); with --bus, of the file's
+    /// joints.
     #[arg(long, default_value = "five-link")]
     pub robot: String,
+    /// A robot's bus description (`robot-bus.toml`, docs/robot-bus/): play its drives, ODrive,
+    /// MIT or Footfall's, on its interfaces, instead of Footfall's drives on --iface.
+    #[arg(long, value_name = "FILE")]
+    pub bus: Option<std::path::PathBuf>,
     /// One control period per COMMAND received (deterministic, as fast as the controller): the
     /// default.
     #[arg(long, conflicts_with = "realtime")]
@@ -57,7 +67,11 @@ pub struct CanNodeArgs {
 
 /// Opens `iface` for the nodes, with an error that says what to do when it is missing.
 pub fn open(iface: &str) -> Result<SocketBus> {
-    SocketBus::open(iface, Role::Node).map_err(|e| match &e {
+    open_with_filters(iface, Role::Node.filters())
+}
+
+fn open_with_filters(iface: &str, filters: &[Filter]) -> Result<SocketBus> {
+    SocketBus::open_with_filters(iface, filters).map_err(|e| match &e {
         SocketError::Io(io) if io.kind() == std::io::ErrorKind::NotFound || io.raw_os_error() == Some(19) => {
             anyhow::anyhow!(
                 "no CAN interface `{iface}` ({io}): create it (as root: `ip link add dev {iface} type vcan && ip link set up {iface}`) or, for the real robot, bring up can0"
@@ -91,7 +105,21 @@ pub fn node_for<C: footfall_hal::embedded_can::nb::Can>(
         },
         ..NodeConfig::default()
     };
-    let node = CanNode::new(can, sim, config);
+    let mut node = CanNode::new(can, sim, config);
+    if let Some(path) = &args.bus {
+        let bus = RobotBusDescription::read(path)
+            .map_err(|e| anyhow::anyhow!("--bus {}: {e}", path.display()))?;
+        if bus.robot.topology != footfall_hal::robot::JointEncoders::topology(node.sim()) {
+            bail!(
+                "--bus {}: the file describes another robot than --robot {}",
+                path.display(),
+                args.robot
+            );
+        }
+        node = node
+            .with_robot_bus(bus.robot)
+            .map_err(|e| anyhow::anyhow!("--bus {}: {e}", path.display()))?;
+    }
     if args.no_reset {
         return Ok(node);
     }
@@ -110,14 +138,31 @@ pub fn run(args: &CanNodeArgs, stop: &AtomicBool) -> Result<super::ServeReport> 
 /// A node with its socket open: every frame sent on the bus from now on reaches it, before
 /// [`Prepared::serve`] starts answering (a test starts the controller only then).
 pub struct Prepared {
-    node: CanNode<SocketBus>,
+    node: CanNode<Routed<SocketBus>>,
     max_periods: Option<u64>,
     iface: String,
 }
 
 /// Opens the socket and builds the node of `args`, without serving yet.
 pub fn prepare(args: &CanNodeArgs) -> Result<Prepared> {
-    let can = open(&args.iface)?;
+    let bus = match &args.bus {
+        Some(path) => RobotBusDescription::read(path)
+            .map_err(|e| anyhow::anyhow!("--bus {}: {e}", path.display()))?,
+        None => {
+            let model = load_robot(&args.robot)?;
+            RobotBusDescription::builtin(model.topology(), &args.iface)
+        }
+    };
+    let mut sockets = Vec::with_capacity(bus.buses.len());
+    for (i, b) in bus.buses.iter().enumerate() {
+        sockets.push(open_with_filters(
+            &b.interface,
+            &bus.robot.filters(Role::Node, i as u8),
+        )?);
+    }
+    let can = Routed::new(sockets, bus.robot, Role::Node).ok_or_else(|| {
+        anyhow::anyhow!("the description's bus count and its [[bus]] tables differ")
+    })?;
     let node = node_for(args, can)?;
     let max_periods = match args.duration_s {
         Some(s) if s.is_finite() && s > 0.0 => {
@@ -129,7 +174,12 @@ pub fn prepare(args: &CanNodeArgs) -> Result<Prepared> {
     Ok(Prepared {
         node,
         max_periods,
-        iface: args.iface.clone(),
+        iface: bus
+            .buses
+            .iter()
+            .map(|b| b.interface.as_str())
+            .collect::<Vec<_>>()
+            .join(" and "),
     })
 }
 

@@ -359,6 +359,7 @@ impl NodeCli {
             reset_after_ms: super::RESET_AFTER_PERIODS,
             no_reset: false,
             duration_s: None,
+            bus: None,
         };
         let stop = Arc::new(AtomicBool::new(false));
         let flag = Arc::clone(&stop);

@@ -1,0 +1,223 @@
+//! One or two CAN interfaces as one driver: each frame sent on the bus its receiver is on, as a
+//! [`RobotBus`] says (one bus per leg keeps four ODrive or MIT drives under the 60 % budget,
+//! [`super::load`]).
+//!
+//! [`Routed`] implements embedded-can's `Can` (and [`StampedReceive`] over drivers that do), so
+//! [`crate::bus::BusRobot`] on the controller's side and the simulator's nodes on the other run
+//! on two buses unchanged. Where a frame goes:
+//!
+//! | frame | controller sends it on | a node sends it on |
+//! | --- | --- | --- |
+//! | an ODrive axis's (its 32 identifiers) | the axis's bus | the axis's bus |
+//! | a MIT drive's command / reply | the drive's bus | the drive's bus |
+//! | `EMERGENCY_STOP`, the controller's heartbeat | every bus | the boom's bus |
+//! | any other Footfall frame | the boom's bus | the boom's bus |
+//!
+//! Received frames are taken from the buses in turn, so a flood on one cannot starve the
+//! other.
+
+use embedded_can::nb::Can;
+use embedded_can::{Frame, Id};
+
+use super::description::{Drive, RobotBus};
+use crate::bus::StampedReceive;
+use crate::protocol::ids::{EMERGENCY_STOP, HEARTBEAT_BASE, Node, Role};
+use crate::types::Instant;
+
+/// One or two drivers, routed by a robot's bus description.
+#[derive(Debug)]
+pub struct Routed<C> {
+    buses: heapless::Vec<C, 2>,
+    robot: RobotBus,
+    role: Role,
+    next: usize,
+}
+
+impl<C: Can> Routed<C> {
+    /// The `i`-th of `buses` is bus `i` of `robot` (as many as it describes), for `role`
+    /// ([`Role::Controller`] or [`Role::Node`]). `None` if the count does not match.
+    pub fn new(buses: impl IntoIterator<Item = C>, robot: RobotBus, role: Role) -> Option<Self> {
+        let mut v = heapless::Vec::new();
+        for bus in buses {
+            v.push(bus).ok()?;
+        }
+        let buses = v;
+        (buses.len() == usize::from(robot.buses) && !buses.is_empty()).then_some(Routed {
+            buses,
+            robot,
+            role,
+            next: 0,
+        })
+    }
+
+    /// The drivers.
+    pub fn buses(&self) -> &[C] {
+        &self.buses
+    }
+
+    /// The drivers, mutably.
+    pub fn buses_mut(&mut self) -> &mut [C] {
+        &mut self.buses
+    }
+
+    /// The buses (a bit each) a frame with identifier `raw_id` goes on.
+    pub fn route(&self, raw_id: u16) -> u8 {
+        let all = (1u8 << self.buses.len()) - 1;
+        for (_, d) in self.robot.present() {
+            let mine = match d.drive {
+                Drive::Footfall => false,
+                Drive::ODrive { node_id } => raw_id >> 5 == u16::from(node_id),
+                Drive::Mit {
+                    drive_id, reply_id, ..
+                } => raw_id == drive_id || raw_id == reply_id,
+            };
+            if mine {
+                return 1 << d.bus;
+            }
+        }
+        let controller_heartbeat = HEARTBEAT_BASE + u16::from(Node::Controller.id());
+        if self.role == Role::Controller
+            && (raw_id == EMERGENCY_STOP || raw_id == controller_heartbeat)
+        {
+            return all;
+        }
+        1 << self.robot.boom_bus
+    }
+}
+
+fn raw_id_of<F: Frame>(frame: &F) -> u16 {
+    match frame.id() {
+        Id::Standard(id) => id.as_raw(),
+        // Not the protocol's; sent where the boom is.
+        Id::Extended(_) => 0x7FF,
+    }
+}
+
+impl<C: Can> Can for Routed<C> {
+    type Frame = C::Frame;
+    type Error = C::Error;
+
+    /// Sends on each bus the frame goes on; the first bus's answer (a displaced frame) is
+    /// returned, and the first error after trying them all.
+    fn transmit(&mut self, frame: &C::Frame) -> nb::Result<Option<C::Frame>, C::Error> {
+        let route = self.route(raw_id_of(frame));
+        let mut result = Ok(None);
+        for (i, bus) in self.buses.iter_mut().enumerate() {
+            if route & (1 << i) == 0 {
+                continue;
+            }
+            match bus.transmit(frame) {
+                Ok(displaced) => {
+                    if let Ok(None) = result {
+                        result = Ok(displaced);
+                    }
+                }
+                Err(e) => {
+                    if result.is_ok() {
+                        result = Err(e);
+                    }
+                }
+            }
+        }
+        result
+    }
+
+    fn receive(&mut self) -> nb::Result<C::Frame, C::Error> {
+        let n = self.buses.len();
+        for k in 0..n {
+            let i = (self.next + k) % n;
+            match self.buses[i].receive() {
+                Err(nb::Error::WouldBlock) => continue,
+                other => {
+                    self.next = (i + 1) % n;
+                    return other;
+                }
+            }
+        }
+        Err(nb::Error::WouldBlock)
+    }
+}
+
+impl<C: StampedReceive> StampedReceive for Routed<C> {
+    fn receive_stamped(
+        &mut self,
+        now: Instant,
+    ) -> nb::Result<(C::Frame, Option<Instant>), C::Error> {
+        let n = self.buses.len();
+        for k in 0..n {
+            let i = (self.next + k) % n;
+            match self.buses[i].receive_stamped(now) {
+                Err(nb::Error::WouldBlock) => continue,
+                other => {
+                    self.next = (i + 1) % n;
+                    return other;
+                }
+            }
+        }
+        Err(nb::Error::WouldBlock)
+    }
+
+    fn frames_lost(&self) -> u32 {
+        self.buses
+            .iter()
+            .map(StampedReceive::frames_lost)
+            .fold(0, u32::saturating_add)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::drives::description::{FootSwitches, JointDrive};
+    use crate::protocol::ids::{COMMAND, HEARTBEAT_BASE};
+    use crate::types::Topology;
+
+    fn per_leg() -> RobotBus {
+        let odrive = |node_id, bus| JointDrive {
+            drive: Drive::ODrive { node_id },
+            bus,
+            ..JointDrive::FOOTFALL
+        };
+        RobotBus {
+            topology: Topology::HipsAndKnees,
+            buses: 2,
+            joints: [odrive(2, 0), odrive(3, 0), odrive(4, 1), odrive(5, 1)],
+            boom_bus: 0,
+            foot_switches: FootSwitches::Boom,
+        }
+    }
+
+    #[derive(Debug, Default)]
+    struct Null;
+    impl Can for Null {
+        type Frame = crate::bus::MemoryFrame;
+        type Error = core::convert::Infallible;
+        fn transmit(&mut self, _: &Self::Frame) -> nb::Result<Option<Self::Frame>, Self::Error> {
+            Ok(None)
+        }
+        fn receive(&mut self) -> nb::Result<Self::Frame, Self::Error> {
+            Err(nb::Error::WouldBlock)
+        }
+    }
+
+    #[test]
+    fn frames_go_where_their_receiver_is() {
+        let robot = per_leg();
+        assert_eq!(robot.validate(), Ok(()));
+        let buses = [Null, Null];
+        let c = Routed::new(buses, robot, Role::Controller).unwrap();
+        // Axis 4 (hip_r, bus 1): all its identifiers.
+        for cmd in 0..32 {
+            assert_eq!(c.route(4 << 5 | cmd), 0b10);
+            assert_eq!(c.route(2 << 5 | cmd), 0b01);
+        }
+        assert_eq!(c.route(EMERGENCY_STOP), 0b11);
+        assert_eq!(c.route(HEARTBEAT_BASE + 1), 0b11);
+        assert_eq!(c.route(COMMAND), 0b01);
+        let n = Routed::new([Null, Null], robot, Role::Node).unwrap();
+        // A node's e-stop and the boom's heartbeat stay on the boom's bus.
+        assert_eq!(n.route(EMERGENCY_STOP), 0b01);
+        assert_eq!(n.route(HEARTBEAT_BASE + 6), 0b01);
+        assert!(Routed::new([Null], robot, Role::Node).is_none());
+    }
+}

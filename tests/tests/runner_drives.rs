@@ -1,0 +1,202 @@
+//! The Linux runner on ODrive axes and MIT actuators (issue #15), over the in-memory bus: the
+//! runner code of `footfall-controller --bus FILE` and the node code of `footfall-sim can-node
+//! --bus FILE`, on one `MemoryBus` per bus of the file, each side's buses joined by
+//! `footfall_hal::drives::routed::Routed` as the programs join their sockets
+//! (`hil_drives.rs` is the same over vcan).
+//!
+//! References: the same policy walks 50 steps on these drives in process (`drives_walk.rs`);
+//! the frames on each wire for where the routing put them; the ODrive and MIT state machines
+//! for what an e-stop does to drives that do not hear Footfall's e-stop frame.
+
+mod runner_rig;
+
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use footfall_controller::runner::{Limits, Placement, Runner, RunnerConfig, TrialOutcome};
+use footfall_firmware::profile::Profile;
+use footfall_hal::drives::description::{Drive, RobotBus};
+use footfall_hal::drives::file::RobotBusDescription;
+use footfall_hal::drives::odrive::{self, AxisState};
+use footfall_hal::drives::routed::Routed;
+use footfall_hal::protocol::RawFrame;
+use footfall_hal::protocol::ids::Role;
+use footfall_sim::can_node::drives::ESTOP_REQUESTED;
+use footfall_sim::can_node::{CanNode, MemoryBus, MemoryPort, NodeConfig, TrialReset};
+use footfall_sim::experiments::walk::{InitialStep, drive_sim};
+use footfall_sim::model::RobotModel;
+
+use runner_rig::*;
+
+fn description(file: &str) -> RobotBus {
+    let path = format!("{}/../docs/robot-bus/{file}", env!("CARGO_MANIFEST_DIR"));
+    RobotBusDescription::read(std::path::Path::new(&path))
+        .unwrap_or_else(|e| panic!("{file}: {e}"))
+        .robot
+}
+
+// The learning profile and the board's default policy, as `footfall-controller --bus FILE
+// --policy policy-1.fflp --lockstep` has them.
+fn config(limits: Limits) -> (RunnerConfig, Placement) {
+    let mut config = RunnerConfig::of_profile(Profile::learning());
+    config.pacing = footfall_controller::runner::Pacing::Lockstep {
+        feedback_timeout: Duration::from_secs(5),
+    };
+    config.limits = limits;
+    let mut placement = Placement::policy_only(&config.learner).unwrap();
+    placement
+        .load(
+            include_bytes!("../../firmware/boards/nucleo-f446re/policy/default.fflp"),
+            config.fingerprint(),
+        )
+        .unwrap();
+    (config, placement)
+}
+
+fn node_of(robot: RobotBus, ports: Vec<MemoryPort>) -> CanNode<Routed<MemoryPort>> {
+    let model = RobotModel::five_link();
+    let initial = InitialStep::default().state(&model, 0.0);
+    let sim = drive_sim(model, 0.0, initial).unwrap();
+    let can = Routed::new(ports, robot, Role::Node).unwrap();
+    CanNode::new(can, sim, NodeConfig::default())
+        .with_robot_bus(robot)
+        .unwrap()
+        .with_trial_reset(TrialReset {
+            initial,
+            after_torque_off_periods: RESET_AFTER_PERIODS,
+        })
+        .unwrap()
+}
+
+fn walk(file: &str) {
+    let robot = description(file);
+    let buses: Vec<MemoryBus> = (0..robot.buses).map(|_| MemoryBus::new()).collect();
+    let node = NodeThread::spawn(
+        node_of(robot, buses.iter().map(MemoryBus::port).collect()),
+        |_| {},
+    );
+    let can = Routed::new(buses.iter().map(MemoryBus::port), robot, Role::Controller).unwrap();
+    let (config, placement) = config(Limits::trials(1));
+    let mut runner = Runner::with_robot_bus(can, config, placement, robot);
+    let report = runner.run(&AtomicBool::new(false), |_, _| {}).unwrap();
+    let node = node.finish();
+    let trial = report.trials[0];
+    assert_eq!(
+        (trial.outcome, trial.steps),
+        (TrialOutcome::Success, 50),
+        "{file}"
+    );
+    assert_eq!(report.feedback_timeouts, 0, "{file}");
+    assert_eq!(report.bus.malformed, 0, "{file}");
+    assert_eq!(node.stats().malformed, 0, "{file}");
+    assert!(
+        node.sim().world().state().q[0] > WALKED_50_STEPS_M,
+        "{file}"
+    );
+    // Every frame of a drive on its own bus, and no COMMAND (no joint has a Footfall drive).
+    for (i, bus) in buses.iter().enumerate() {
+        let log: Vec<RawFrame> = bus
+            .take_log()
+            .iter()
+            .map(|f| RawFrame::from_can(f).unwrap())
+            .collect();
+        assert!(
+            log.iter().all(|f| command_of(f).is_none()),
+            "{file}: a COMMAND on bus {i}"
+        );
+        for (joint, d) in robot.present() {
+            let ids = |f: &RawFrame| match d.drive {
+                Drive::ODrive { node_id } => f.raw_id() >> 5 == u16::from(node_id),
+                Drive::Mit {
+                    drive_id, reply_id, ..
+                } => {
+                    f.raw_id() == drive_id
+                        || (f.raw_id() == reply_id && f.data()[0] == drive_id as u8)
+                }
+                Drive::Footfall => false,
+            };
+            let n = log.iter().filter(|f| ids(f)).count();
+            if usize::from(d.bus) == i {
+                assert!(
+                    n > 20_000,
+                    "{file}: {joint:?} has {n} frames on its bus {i}"
+                );
+            } else {
+                assert_eq!(n, 0, "{file}: {joint:?}'s frames on bus {i}, not its own");
+            }
+        }
+    }
+}
+
+#[test]
+fn the_runner_walks_the_learned_policy_50_steps_on_odrive_axes() {
+    walk("odrive.toml");
+}
+
+#[test]
+fn the_runner_walks_the_learned_policy_50_steps_on_mit_actuators() {
+    walk("mit.toml");
+}
+
+#[test]
+fn the_runner_walks_the_learned_policy_50_steps_on_two_buses() {
+    walk("odrive-two-buses.toml");
+}
+
+#[test]
+fn an_e_stop_from_the_boom_board_stops_odrive_axes_that_do_not_hear_it() {
+    let robot = description("odrive.toml");
+    let bus = MemoryBus::new();
+    let stop_at = 3_000;
+    let node = NodeThread::spawn(node_of(robot, vec![bus.port()]), move |node| {
+        if node.stats().periods == stop_at {
+            // The boom board's stop button: Footfall's e-stop frame, from the boom.
+            let frame = RawFrame::from_parts(0x000, &[6, 0x10]).unwrap();
+            let _ = footfall_hal::embedded_can::nb::Can::transmit(
+                node.can_mut(),
+                &frame.to_can().unwrap(),
+            );
+        }
+    });
+    let can = Routed::new([bus.port()], robot, Role::Controller).unwrap();
+    let (config, placement) = config(Limits {
+        cycles: Some(4_000),
+        ..Limits::trials(1)
+    });
+    let mut runner = Runner::with_robot_bus(can, config, placement, robot);
+    let report = runner.run(&AtomicBool::new(false), |_, _| {}).unwrap();
+    let mut node = node.finish();
+    // What was still on its way to the node when it stopped.
+    while node.poll().unwrap() > 0 {}
+    assert!(report.emergency_stop, "the runner latched the stop");
+    // Each axis was sent ODrive's Estop, and latched it as an ODrive does: idle, with
+    // ESTOP_REQUESTED, until Clear_Errors.
+    let drives = node.drives().unwrap();
+    for (joint, _) in robot.present() {
+        let (state, error) = drives.axis_state(joint);
+        assert_eq!(state, AxisState::Idle, "{joint:?}");
+        assert_ne!(error & ESTOP_REQUESTED, 0, "{joint:?}: {error:#x}");
+    }
+    assert!(node.sim().is_torque_off());
+    // Within a cycle of the frame: the Estops follow the stop on the wire with no torque
+    // command between.
+    let log: Vec<RawFrame> = bus
+        .take_log()
+        .iter()
+        .map(|f| RawFrame::from_can(f).unwrap())
+        .collect();
+    let stop = log.iter().position(|f| f.raw_id() == 0x000).unwrap();
+    let torque_id = odrive::frame_id(2, odrive::Cmd::SetInputTorque).unwrap();
+    let estop_id = odrive::frame_id(2, odrive::Cmd::Estop).unwrap();
+    let first_estop = stop
+        + log[stop..]
+            .iter()
+            .position(|f| f.raw_id() == estop_id)
+            .unwrap();
+    assert!(
+        log[stop..first_estop]
+            .iter()
+            .all(|f| f.raw_id() != torque_id),
+        "a torque command after the e-stop"
+    );
+}
