@@ -158,10 +158,13 @@ fn main() -> ExitCode {
 fn can_node(args: &footfall_sim::can_node::cli::CanNodeArgs) -> Result<()> {
     use footfall_sim::can_node::cli;
     let stop = cli::stop_on_signals()?;
+    let on = match &args.bus {
+        Some(path) => format!("the drives of {}", path.display()),
+        None => args.iface.clone(),
+    };
     eprintln!(
-        "footfall-sim: {} on {} ({}), Ctrl-C to stop",
+        "footfall-sim: {} on {on} ({}), Ctrl-C to stop",
         args.robot,
-        args.iface,
         if args.realtime {
             "real time"
         } else {

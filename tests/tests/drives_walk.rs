@@ -128,3 +128,34 @@ fn the_policy_walks_50_steps_on_four_odrive_axes() {
 fn the_policy_walks_50_steps_on_four_mit_actuators() {
     check("mit.toml");
 }
+
+#[test]
+fn the_example_descriptions_bus_loads_and_the_budget() {
+    use footfall_hal::drives::load::loads;
+    use footfall_hal::protocol::schedule::LOAD_BUDGET;
+    let mut over = Vec::new();
+    for file in [
+        "odrive.toml",
+        "mit.toml",
+        "odrive-two-buses.toml",
+        "mit-two-buses.toml",
+    ] {
+        for (i, l) in loads(&description(file)).iter().enumerate() {
+            println!(
+                "{file} bus {i}: {:.1} % nominal, {:.1} % worst case",
+                100.0 * l.nominal,
+                100.0 * l.worst_case
+            );
+            if l.worst_case > LOAD_BUDGET {
+                over.push((file, i));
+            }
+        }
+    }
+    // Four drives of either kind fill one bus; one bus per leg keeps each within the budget.
+    assert_eq!(over, vec![("odrive.toml", 0), ("mit.toml", 0)]);
+}
+
+#[test]
+fn the_policy_walks_50_steps_on_mit_actuators_on_two_buses() {
+    check("mit-two-buses.toml");
+}

@@ -26,8 +26,10 @@ use std::time::Duration;
 use clap::{Args, Parser, Subcommand};
 use footfall_hal::drives::description::{Drive, joint_key};
 use footfall_hal::drives::file::RobotBusDescription;
+use footfall_hal::drives::load::loads;
 use footfall_hal::drives::routed::Routed;
 use footfall_hal::protocol::ids::{Filter, Role};
+use footfall_hal::protocol::schedule::LOAD_BUDGET;
 use footfall_hal::socketcan::{SocketBus, SocketError};
 use footfall_hal::types::{Instant, Joint, Topology};
 
@@ -320,6 +322,25 @@ pub fn open_bus(
         .ok_or_else(|| "the description's bus count and its [[bus]] tables differ".into())
 }
 
+/// Says so when a bus of `bus` would carry more than the protocol's 60 % worst case at 1 kHz
+/// (`drives::load`): it may still run (the nominal load is lower), without the margin the budget
+/// keeps for retransmissions and a transfer.
+pub fn warn_bus_load(bus: &RobotBusDescription) {
+    for (i, l) in loads(&bus.robot).iter().enumerate() {
+        if l.worst_case > LOAD_BUDGET {
+            eprintln!(
+                "footfall-controller: warning: {} carries {:.1} % of its bit rate at worst \
+                 ({:.1} % nominal), over the {:.0} % budget: put each leg on a bus of its own \
+                 (docs/robot-bus/odrive-two-buses.toml)",
+                bus.buses.get(i).map_or("a bus", |b| b.interface.as_str()),
+                100.0 * l.worst_case,
+                100.0 * l.nominal,
+                100.0 * LOAD_BUDGET
+            );
+        }
+    }
+}
+
 /// Refuses a description whose drives deliver less than the servo may command: the drive would
 /// clip a torque the controller does not know about (DESIGN.md, "the robot's limits").
 pub fn check_torque_limits(
@@ -494,6 +515,7 @@ pub fn run(args: &ControllerArgs, stop: &AtomicBool) -> Result<RunReport, CliErr
         fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
     }
     let bus = args.robot_bus()?;
+    warn_bus_load(&bus);
     let can = open_bus(&bus, config.controller.servo.torque_limit_nm)?;
     if args.lock_memory {
         lock_memory().map_err(|e| format!("--lock-memory: mlockall failed: {e}"))?;
@@ -610,6 +632,15 @@ pub fn run_check(args: &CheckArgs, stop: &AtomicBool) -> Result<bool, CliError> 
         bus.robot.topology.joints().len(),
         bus.robot.buses
     );
+    for (b, l) in bus.buses.iter().zip(loads(&bus.robot)) {
+        eprintln!(
+            "  {}: walking at 1 kHz takes {:.1} % nominal, {:.1} % worst case (budget {:.0} %)",
+            b.interface,
+            100.0 * l.nominal,
+            100.0 * l.worst_case,
+            100.0 * LOAD_BUDGET
+        );
+    }
     // The operator's answers, from a thread (stdin blocks).
     let (tx, rx) = mpsc::channel::<String>();
     if guided {

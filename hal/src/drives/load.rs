@@ -15,6 +15,7 @@
 //! its own clock: a robot with no Footfall drive has no `COMMAND`).
 //! A stop is sent while it is latched, at most every 100 ms, whatever the kind.
 
+use super::description::{FootSwitches, MAX_BUSES, RobotBus};
 use super::mit::{COMMAND_LEN, REPLY_LEN};
 use super::odrive::Cmd;
 use crate::protocol::schedule::{
@@ -144,6 +145,47 @@ impl BusPlan {
     }
 }
 
+/// The load of each bus of a robot's description while walking, bus `i` at `[i]`: every drive
+/// kind's frames on it, the controller's heartbeat, and on the boom's bus the boom board (7 B
+/// with the foot switches) and the tool's heartbeat.
+pub fn loads(robot: &RobotBus) -> heapless::Vec<BusLoad, MAX_BUSES> {
+    let mut out = heapless::Vec::new();
+    for bus in 0..robot.buses {
+        let count = |kind: DriveKind| {
+            robot
+                .present()
+                .filter(|(_, d)| d.bus == bus && d.drive.kind() == kind)
+                .count() as u32
+        };
+        let on_boom_bus = u32::from(robot.boom_bus == bus);
+        let boom_len = match robot.foot_switches {
+            FootSwitches::Drives => 6,
+            FootSwitches::Boom => 7,
+        };
+        let heartbeat = |count| Periodic {
+            data_len: 4,
+            count,
+            period_us: HEARTBEAT_PERIOD_US,
+        };
+        let others = [
+            heartbeat(1),
+            heartbeat(2 * on_boom_bus),
+            Periodic {
+                data_len: boom_len,
+                count: on_boom_bus,
+                period_us: BOOM_PERIOD_US,
+            },
+        ];
+        let frames = [DriveKind::Footfall, DriveKind::ODrive, DriveKind::Mit]
+            .into_iter()
+            .flat_map(|kind| kind.frames(count(kind)))
+            .chain(others);
+        // At most two buses: the vector cannot fill.
+        let _ = out.push(load(frames));
+    }
+    out
+}
+
 fn load(frames: impl IntoIterator<Item = Periodic>) -> BusLoad {
     let (mut nominal, mut worst) = (0.0f64, 0.0f64);
     for f in frames {
@@ -193,6 +235,39 @@ mod tests {
         for kind in [DriveKind::ODrive, DriveKind::Mit] {
             assert!(one_bus(kind).load().worst_case > LOAD_BUDGET, "{kind:?}");
         }
+    }
+
+    #[test]
+    fn a_descriptions_loads_are_its_plans_loads() {
+        use crate::drives::description::{Drive, JointDrive};
+        // Footfall's own robot: the schedule's 58.0 %.
+        let builtin = loads(&RobotBus::builtin(Topology::HipsAndKnees));
+        assert_eq!(builtin.len(), 1);
+        assert!(
+            (builtin[0].worst_case - one_bus(DriveKind::Footfall).load().worst_case).abs() < 1e-6
+        );
+        // ODrive axes, one bus per leg, the boom on bus 0: bus 0 the plan with the boom and the
+        // tool, bus 1 the plan without.
+        let odrive = |node_id, bus| JointDrive {
+            drive: Drive::ODrive { node_id },
+            bus,
+            ..JointDrive::FOOTFALL
+        };
+        let robot = RobotBus {
+            buses: 2,
+            joints: [odrive(2, 0), odrive(3, 0), odrive(4, 1), odrive(5, 1)],
+            foot_switches: FootSwitches::Boom,
+            ..RobotBus::builtin(Topology::HipsAndKnees)
+        };
+        let l = loads(&robot);
+        let plan = |boom| BusPlan {
+            kind: DriveKind::ODrive,
+            drives: 2,
+            boom,
+            tool: boom,
+        };
+        assert!((l[0].worst_case - plan(true).load().worst_case).abs() < 1e-6);
+        assert!((l[1].worst_case - plan(false).load().worst_case).abs() < 1e-6);
     }
 
     #[test]
