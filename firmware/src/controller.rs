@@ -23,7 +23,7 @@
 //! the foot lies at x_hip − l₁ sin θ_h − l₂ sin(θ_h + θ_k).
 
 use footfall_hal::types::{
-    Command, Instant, Joint, JointState, JointTorques, Leg, Sample, Sensors, Topology,
+    Command, Instant, Joint, JointState, JointTorques, Leg, Sample, Sensors, ServoTerms, Topology,
 };
 use heapless::Vec;
 
@@ -463,6 +463,19 @@ impl<P: FootPlacement> Controller<P> {
     /// Intermediates of the last tick.
     pub fn telemetry(&self) -> &Telemetry {
         &self.telemetry
+    }
+
+    /// The terms of eq. (8) of the last tick that commanded torques: θ_d, and k and b for the
+    /// stance of its phase. For a drive that runs the servo itself (`hal::robot::apply_servo`):
+    /// the same law, the same gains in the same units, at the drive's rate.
+    pub fn servo_terms(&self) -> ServoTerms {
+        let stance = FiveLinkPattern::stance_leg(self.telemetry.phase_rad);
+        let gains = Joint::ALL.map(|j| self.config.servo.gains(j, stance));
+        ServoTerms {
+            target_rad: self.telemetry.desired_rad,
+            k_nm_per_rad: gains.map(|g| g.k_nm_per_rad),
+            b_nm_s_per_rad: gains.map(|g| g.b_nm_s_per_rad),
+        }
     }
 
     /// Starts a trial. Refused while a fault is latched.

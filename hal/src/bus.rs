@@ -48,7 +48,8 @@ use crate::robot::{
     Boom, Error, ErrorKind, ErrorType, FootContacts, JointEncoders, JointMotors, Robot,
 };
 use crate::types::{
-    Duration, HipPosition, Instant, Joint, JointState, JointTorques, Leg, Sample, Topology,
+    Duration, HipPosition, Instant, Joint, JointState, JointTorques, Leg, Sample, ServoTerms,
+    Topology,
 };
 
 /// How the client runs.
@@ -728,7 +729,11 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
     // A robot with ODrive or MIT drives: their frames, then, if some joints have Footfall
     // drives, the COMMAND with their torques (the others' slots off).
     #[inline(never)]
-    fn set_foreign_torques(&mut self, torques: &JointTorques) -> Result<(), BusError<C::Error>> {
+    fn set_foreign_torques(
+        &mut self,
+        torques: &JointTorques,
+        terms: Option<&ServoTerms>,
+    ) -> Result<(), BusError<C::Error>> {
         let mut command = match CommandRepr::from_torques(torques, self.config.topology()) {
             Ok(command) => command,
             Err(e) => {
@@ -741,7 +746,7 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
                 command.joints[joint.index()] = protocol::JointCommand::Off;
             }
         }
-        let frames = match self.drives.torque_frames(torques, self.now) {
+        let frames = match self.drives.servo_frames(torques, terms, self.now) {
             Ok(frames) => frames,
             Err(e) => {
                 self.send_torque_off()?;
@@ -873,7 +878,7 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> JointMotors for BusRobot<C
             return Err(BusError::EmergencyStop(stop));
         }
         if self.foreign {
-            return self.set_foreign_torques(torques);
+            return self.set_foreign_torques(torques, None);
         }
         match CommandRepr::from_torques(torques, self.config.topology()) {
             Ok(command) => {
@@ -891,6 +896,19 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> JointMotors for BusRobot<C
     /// Sends a `COMMAND` with every drive torque-off.
     fn torque_off(&mut self) -> Result<(), Self::Error> {
         self.send_torque_off()
+    }
+
+    /// [`JointMotors::set_torques`], but a MIT drive with `servo = "drive"` gets the servo's
+    /// terms.
+    fn set_servo(&mut self, torques: &JointTorques, terms: &ServoTerms) -> Result<(), Self::Error> {
+        if !self.foreign {
+            return self.set_torques(torques);
+        }
+        if let Some(stop) = self.emergency_stop {
+            self.send_torque_off()?;
+            return Err(BusError::EmergencyStop(stop));
+        }
+        self.set_foreign_torques(torques, Some(terms))
     }
 }
 

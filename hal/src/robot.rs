@@ -11,7 +11,8 @@
 //! an old stamp, which the controller's safety gate turns into torque-off.
 
 use crate::types::{
-    Command, HipPosition, Instant, Joint, JointState, JointTorques, Leg, Sample, Sensors, Topology,
+    Command, HipPosition, Instant, Joint, JointState, JointTorques, Leg, Sample, Sensors,
+    ServoTerms, Topology,
 };
 
 /// Error of a robot implementation.
@@ -110,6 +111,14 @@ pub trait JointMotors: ErrorType {
 
     /// Removes torque from every motor.
     fn torque_off(&mut self) -> Result<(), Self::Error>;
+
+    /// Applies `torques`, or, on a drive that runs the PD law itself, the `terms` they were
+    /// computed from (the same law, at the drive's rate). Drives that take torque only (the
+    /// default) apply `torques`.
+    fn set_servo(&mut self, torques: &JointTorques, terms: &ServoTerms) -> Result<(), Self::Error> {
+        let _ = terms;
+        self.set_torques(torques)
+    }
 }
 
 /// A complete robot: encoders, foot switches, boom and motors.
@@ -145,6 +154,9 @@ impl<T: JointMotors + ?Sized> JointMotors for &mut T {
     }
     fn torque_off(&mut self) -> Result<(), Self::Error> {
         T::torque_off(self)
+    }
+    fn set_servo(&mut self, torques: &JointTorques, terms: &ServoTerms) -> Result<(), Self::Error> {
+        T::set_servo(self, torques, terms)
     }
 }
 
@@ -189,6 +201,19 @@ pub fn read_sensors_into<R: Robot + ?Sized>(
     sensors.hip = robot.read_hip()?;
     sensors.now = robot.now();
     Ok(())
+}
+
+/// Sends `command` to the motors, with the servo's `terms` for drives that run the PD law
+/// themselves ([`JointMotors::set_servo`]).
+pub fn apply_servo<R: JointMotors + ?Sized>(
+    robot: &mut R,
+    command: &Command,
+    terms: &ServoTerms,
+) -> Result<(), R::Error> {
+    match command {
+        Command::Torques(torques) => robot.set_servo(torques, terms),
+        Command::TorqueOff => robot.torque_off(),
+    }
 }
 
 /// Sends `command` to the motors.

@@ -183,6 +183,19 @@ impl Sensors {
     }
 }
 
+/// The terms of eq. (8) the servo used this tick, per joint in [`Joint::ALL`] order: for a
+/// drive that runs the PD law itself (a MIT drive with `servo = "drive"`) instead of taking its
+/// torque.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ServoTerms {
+    /// θ_d, rad.
+    pub target_rad: [f32; 4],
+    /// k, N·m/rad.
+    pub k_nm_per_rad: [f32; 4],
+    /// b, N·m·s/rad.
+    pub b_nm_s_per_rad: [f32; 4],
+}
+
 /// Joint torques, N·m, in [`Joint::ALL`] order. Torques of absent joints are ignored.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct JointTorques(pub [f32; 4]);

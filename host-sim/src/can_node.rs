@@ -450,8 +450,20 @@ impl<C: Can> CanNode<C> {
             // The drives' torques for this period (a MIT drive's PD on the state now).
             self.apply_torques();
         }
-        if !self.holding {
-            self.sim.step().map_err(NodeError::Sim)?;
+        match &self.drives {
+            _ if self.holding => {}
+            // A MIT drive's PD law at its own rate: every substep, on the true state.
+            Some(drives) if self.torque_on && drives.any_motor_mode() => self
+                .sim
+                .step_with_servo(|joint, state| {
+                    drives
+                        .in_motor_mode(joint)
+                        .then(|| drives.joint_torque(joint, state))
+                        .flatten()
+                        .map(f64::from)
+                })
+                .map_err(NodeError::Sim)?,
+            _ => self.sim.step().map_err(NodeError::Sim)?,
         }
         self.stats.periods += 1;
         self.torque_off_periods = if self.torque_on {

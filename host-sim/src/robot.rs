@@ -370,6 +370,40 @@ impl SimRobot {
         Ok(())
     }
 
+    /// [`SimRobot::step`] with the joints of `servo` (`Some(torque)` of their true angle and
+    /// velocity, evaluated every substep: a drive's own servo at its rate) in place of the last
+    /// command; the others hold it. Each joint saturates at its limit as in `step`.
+    pub fn step_with_servo(
+        &mut self,
+        mut servo: impl FnMut(Joint, JointState) -> Option<f64>,
+    ) -> Result<(), WorldError> {
+        let limits = self.limits();
+        let commanded = self.commanded.unwrap_or([0.0; 4]);
+        let topology = self.world.model().topology();
+        let mut last = [0.0; 4];
+        let mut limited = [false; 4];
+        self.world.step_tick_with(|angles, rates| {
+            for j in Joint::ALL {
+                let i = j.index();
+                let state = JointState {
+                    angle_rad: angles[i] as f32,
+                    velocity_rad_s: rates[i] as f32,
+                };
+                let t = match topology.has(j).then(|| servo(j, state)).flatten() {
+                    Some(t) => t,
+                    None => commanded[i],
+                };
+                last[i] = t.clamp(-limits[i], limits[i]);
+                limited[i] |= t.abs() > limits[i];
+            }
+            last
+        })?;
+        self.applied = last;
+        self.limited = limited;
+        self.sample(true);
+        Ok(())
+    }
+
     /// Per joint, the largest torque the motor gives; zero for joints the robot lacks.
     fn limits(&self) -> [f64; 4] {
         let model = self.world.model();

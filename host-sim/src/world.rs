@@ -799,6 +799,31 @@ impl World {
     /// Advances one control period with `torques_nm` (hip_l, knee_l, hip_r, knee_r; knees are
     /// ignored without knees) held. On divergence the state stays at its last finite value.
     pub fn step_tick(&mut self, torques_nm: &[f64; 4]) -> Result<(), WorldError> {
+        let tau = self.tau_of(torques_nm)?;
+        self.step_tick_tau(|_, _, _| Ok(tau))
+    }
+
+    /// Advances one control period with the torques `torques_nm(joint_angles_rad,
+    /// joint_velocities_rad_s)` gives at the start of each substep (in [`Joint::ALL`] order;
+    /// absent joints' entries are zero): a drive that runs its own servo faster than the
+    /// control period (a MIT drive's PD at its rate, here the substep's).
+    pub fn step_tick_with(
+        &mut self,
+        mut torques_nm: impl FnMut(&[f64; 4], &[f64; 4]) -> [f64; 4],
+    ) -> Result<(), WorldError> {
+        self.step_tick_tau(|world, q, qd| {
+            let (mut angles, mut rates) = ([0.0; 4], [0.0; 4]);
+            for joint in Joint::ALL {
+                if let Some(i) = world.model.coordinate_index(joint) {
+                    angles[joint.index()] = q[i];
+                    rates[joint.index()] = qd[i];
+                }
+            }
+            world.tau_of(&torques_nm(&angles, &rates))
+        })
+    }
+
+    fn tau_of(&self, torques_nm: &[f64; 4]) -> Result<DofVector, WorldError> {
         let mut tau = DofVector::zeros();
         for joint in Joint::ALL {
             let t = torques_nm[joint.index()];
@@ -809,9 +834,26 @@ impl World {
                 tau[i] = t;
             }
         }
+        Ok(tau)
+    }
+
+    fn step_tick_tau(
+        &mut self,
+        mut tau_of: impl FnMut(&World, &DofVector, &DofVector) -> Result<DofVector, WorldError>,
+    ) -> Result<(), WorldError> {
         let (q0, qd0, book0) = (self.q, self.qd, self.book);
         let h = self.config.substep_s();
         for _ in 0..self.config.substeps {
+            let tau = match tau_of(self, &self.q, &self.qd) {
+                Ok(tau) => tau,
+                Err(e) => {
+                    self.q = q0;
+                    self.qd = qd0;
+                    self.book = book0;
+                    self.evaluated = false;
+                    return Err(e);
+                }
+            };
             let finite = self.substep(&tau, h)
                 && self.q.iter().all(|v| v.is_finite())
                 && self.qd.iter().all(|v| v.is_finite());

@@ -156,6 +156,39 @@ fn the_example_descriptions_bus_loads_and_the_budget() {
 }
 
 #[test]
+fn with_the_servo_in_the_mit_drives_the_policy_walks_as_with_it_in_the_controller() {
+    // The same actuators, eq. (8) in the drive (θ_d, k, b each tick, the PD at the drive's rate
+    // on its own encoder), against the servo in the controller (torque each tick, from the
+    // reading one period old, predicted to now).
+    let mut in_drive = description("mit.toml");
+    for j in &mut in_drive.joints {
+        j.servo_in_drive = true;
+    }
+    assert_eq!(in_drive.validate(), Ok(()));
+    let controller = walk(Some(description("mit.toml")));
+    let drive = walk(Some(in_drive));
+    assert_eq!(drive.outcome, Some(Outcome::Success), "{drive:?}");
+    let theta = |w: &Walk| -> Vec<f64> { w.theta_act_rad.iter().map(|&t| f64::from(t)).collect() };
+    let d_theta = mean_abs_diff(&theta(&drive), &theta(&controller), STEPS as usize);
+    let d_duration = (drive.duration_s - controller.duration_s).abs() / controller.duration_s;
+    let d_distance = (drive.distance_m - controller.distance_m).abs() / controller.distance_m;
+    eprintln!(
+        "servo in the MIT drives: 50 steps in {:.3} s over {:.3} m (in the controller: {:.3} s, \
+         {:.3} m); mean |Δθ_act| {:.2} mrad",
+        drive.duration_s,
+        drive.distance_m,
+        controller.duration_s,
+        controller.distance_m,
+        d_theta * 1e3
+    );
+    assert!(d_theta < 0.010, "mean |Δθ_act| {d_theta} rad");
+    assert!(
+        d_duration < 0.02 && d_distance < 0.02,
+        "{d_duration} {d_distance}"
+    );
+}
+
+#[test]
 fn the_policy_walks_50_steps_on_mit_actuators_on_two_buses() {
     check("mit-two-buses.toml");
 }

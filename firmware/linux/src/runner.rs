@@ -40,7 +40,7 @@ use footfall_hal::bus::{BusConfig, BusRobot, BusStats, StampedReceive};
 use footfall_hal::drives::description::RobotBus;
 use footfall_hal::protocol::ErrorCode;
 use footfall_hal::protocol::segmented::BlobKind;
-use footfall_hal::robot::{Boom, JointEncoders, JointMotors, apply, read_sensors};
+use footfall_hal::robot::{Boom, JointEncoders, JointMotors, apply_servo, read_sensors};
 use footfall_hal::types::{Command, Instant};
 use serde::Serialize;
 
@@ -835,7 +835,9 @@ impl<C: StampedReceive> Runner<C> {
 
     // Sends `command`, counting it; false if the driver refused it.
     fn send(&mut self, command: &Command) -> bool {
-        match (apply(&mut self.robot, command), command) {
+        // A drive that runs the servo itself (MIT, `servo = "drive"`) takes its terms.
+        let terms = self.controller.servo_terms();
+        match (apply_servo(&mut self.robot, command, &terms), command) {
             (Ok(()), Command::Torques(_)) => self.report.torque_commands += 1,
             (Ok(()), Command::TorqueOff) => self.report.torque_off_commands += 1,
             (Err(_), _) => {

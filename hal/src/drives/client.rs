@@ -23,7 +23,7 @@ use super::description::{Drive, JointDrive, RobotBus};
 use super::mit::{self, MitCommand, MitError, MitReply};
 use super::odrive::{self, AxisState, Cmd, EncoderEstimates, Heartbeat, OdriveError};
 use crate::protocol::RawFrame;
-use crate::types::{Duration, Instant, Joint, JointState, JointTorques, Sample};
+use crate::types::{Duration, Instant, Joint, JointState, JointTorques, Sample, ServoTerms};
 
 /// How long an ODrive axis may take to enter closed loop before a heartbeat that says
 /// otherwise counts, µs (ODrive enters it within a control period once calibrated).
@@ -129,6 +129,18 @@ impl Drives {
         torques: &JointTorques,
         now: Instant,
     ) -> Result<Frames, DriveError> {
+        self.servo_frames(torques, None, now)
+    }
+
+    /// [`Drives::torque_frames`], but a MIT drive with [`JointDrive::servo_in_drive`] gets the
+    /// servo's `terms` instead of its torque: p_des = θ_d, v_des = 0, kp = k, kd = b (at the
+    /// motor: the gains ÷ gear², the sign cancels), τ_ff = 0.
+    pub fn servo_frames(
+        &mut self,
+        torques: &JointTorques,
+        terms: Option<&ServoTerms>,
+        now: Instant,
+    ) -> Result<Frames, DriveError> {
         let mut out = Frames::new();
         // Encode every joint's before changing any state.
         let mut encoded = [[0u8; 8]; 4];
@@ -141,12 +153,32 @@ impl Drives {
                         odrive::input_torque(units).map_err(|e| DriveError::ODrive(joint, e))?;
                     [b[0], b[1], b[2], b[3], 0, 0, 0, 0]
                 }
-                Drive::Mit { ranges, .. } => MitCommand {
-                    torque_nm: units,
-                    ..MitCommand::default()
+                Drive::Mit { ranges, .. } => {
+                    let command = match terms {
+                        Some(t) if d.servo_in_drive => {
+                            let i = joint.index();
+                            let (p, _) = d.motor_state(JointState {
+                                angle_rad: t.target_rad[i],
+                                velocity_rad_s: 0.0,
+                            });
+                            let g2 = d.gear_ratio * d.gear_ratio;
+                            MitCommand {
+                                position_rad: p,
+                                velocity_rad_s: 0.0,
+                                kp_nm_per_rad: t.k_nm_per_rad[i] / g2,
+                                kd_nm_s_per_rad: t.b_nm_s_per_rad[i] / g2,
+                                torque_nm: 0.0,
+                            }
+                        }
+                        _ => MitCommand {
+                            torque_nm: units,
+                            ..MitCommand::default()
+                        },
+                    };
+                    command
+                        .emit(&ranges)
+                        .map_err(|e| DriveError::Mit(joint, e))?
                 }
-                .emit(&ranges)
-                .map_err(|e| DriveError::Mit(joint, e))?,
             };
         }
         for (joint, d) in self.foreign() {
@@ -322,5 +354,75 @@ fn push(out: &mut Frames, id: u16, data: &[u8]) {
     // description's identifiers are 11-bit.
     if let Some(frame) = RawFrame::from_parts(id, data) {
         let _ = out.push(frame);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::drives::description::{FootSwitches, MAX_BUSES};
+    use crate::drives::mit::MitRanges;
+    use crate::types::Topology;
+
+    fn mit_robot(servo_in_drive: bool) -> RobotBus {
+        let mit = |id: u16| JointDrive {
+            drive: Drive::Mit {
+                drive_id: id,
+                reply_id: 0x0F0 + id,
+                ranges: MitRanges::MINI_CHEETAH,
+            },
+            sign: -1.0,
+            gear_ratio: 2.0,
+            velocity_limit_rad_s: 20.0,
+            servo_in_drive,
+            ..JointDrive::FOOTFALL
+        };
+        let robot = RobotBus {
+            topology: Topology::HipsAndKnees,
+            buses: 1,
+            joints: [mit(2), mit(3), mit(4), mit(5)],
+            boom_bus: 0,
+            foot_switches: FootSwitches::Boom,
+        };
+        assert_eq!(robot.validate(), Ok(()));
+        assert!(usize::from(robot.buses) <= MAX_BUSES);
+        robot
+    }
+
+    // The command the last frame to `drive_id` carries.
+    fn command_to(frames: &Frames, drive_id: u16) -> MitCommand {
+        let f = frames
+            .iter()
+            .rev()
+            .find(|f| f.raw_id() == drive_id)
+            .unwrap();
+        MitCommand::parse(f.data().try_into().unwrap(), &MitRanges::MINI_CHEETAH)
+    }
+
+    #[test]
+    fn a_mit_drive_takes_the_servos_terms_at_the_motor_or_its_torque() {
+        let torques = JointTorques([1.0, -2.0, 0.5, 0.0]);
+        let terms = ServoTerms {
+            target_rad: [0.3, -0.2, 0.1, 0.0],
+            k_nm_per_rad: [40.0; 4],
+            b_nm_s_per_rad: [2.0; 4],
+        };
+        let now = Instant::from_ticks(1_000);
+        // In the drive: p_des = sign·gear·θ_d, kp = k/gear², kd = b/gear², no feed-forward.
+        let mut drives = Drives::new(mit_robot(true));
+        let frames = drives.servo_frames(&torques, Some(&terms), now).unwrap();
+        assert!(frames.iter().any(|f| f.data() == mit::ENTER_MOTOR_MODE));
+        let c = command_to(&frames, 2);
+        let step = |range: f32, bits: u32| 2.0 * range / ((1u32 << bits) - 1) as f32;
+        assert!((c.position_rad - (-0.6)).abs() <= step(12.5, 16), "{c:?}");
+        assert!((c.kp_nm_per_rad - 10.0).abs() <= step(250.0, 12), "{c:?}");
+        assert!((c.kd_nm_s_per_rad - 0.5).abs() <= step(2.5, 12), "{c:?}");
+        assert!(c.torque_nm.abs() <= step(18.0, 12), "{c:?}");
+        // In the controller: the torque at the motor, sign·τ/gear, no gains.
+        let mut drives = Drives::new(mit_robot(false));
+        let frames = drives.servo_frames(&torques, Some(&terms), now).unwrap();
+        let c = command_to(&frames, 3);
+        assert!((c.torque_nm - 1.0).abs() <= step(18.0, 12), "{c:?}");
+        assert!(c.kp_nm_per_rad.abs() <= step(250.0, 12) && c.kd_nm_s_per_rad.abs() < 0.01);
     }
 }

@@ -83,6 +83,9 @@ pub struct JointDrive {
     pub torque_limit_nm: f32,
     /// The fastest the drive is set up to turn, at the joint, rad/s.
     pub velocity_limit_rad_s: f32,
+    /// Eq. (8) runs in the drive (a MIT drive: the controller sends θ_d, k and b each tick),
+    /// not in the controller.
+    pub servo_in_drive: bool,
 }
 
 impl JointDrive {
@@ -96,6 +99,7 @@ impl JointDrive {
         torque_constant_nm_per_a: None,
         torque_limit_nm: 5.0,
         velocity_limit_rad_s: 40.0,
+        servo_in_drive: false,
     };
 
     /// The joint's state from the motor's angle (rad) and velocity (rad/s).
@@ -330,6 +334,9 @@ impl RobotBus {
                 "rad/s at the joint, > 0",
             );
         }
+        if d.servo_in_drive && d.drive.kind() != DriveKind::Mit {
+            return Err(DescriptionError::ServoInDrive { joint });
+        }
         match d.drive {
             Drive::Footfall => {
                 if d.bus != self.boom_bus {
@@ -535,6 +542,11 @@ pub enum DescriptionError {
         /// The joint.
         joint: Joint,
     },
+    /// `servo = "drive"` on a drive that cannot run eq. (8) itself.
+    ServoInDrive {
+        /// The joint.
+        joint: Joint,
+    },
     /// The foot switches are said to be in the drives' feedback, but this switch drive is not
     /// a Footfall drive.
     SwitchesOnForeignDrive {
@@ -631,6 +643,13 @@ impl fmt::Display for DescriptionError {
                 f,
                 "joints.{}: a Footfall drive reports and takes joint units: remove its sign, \
                  zero_offset_rad, gear_ratio and torque_constant_nm_per_a",
+                joint_key(joint)
+            ),
+            DescriptionError::ServoInDrive { joint } => write!(
+                f,
+                "joints.{}: servo = \"drive\" is for MIT drives, which run eq. (8) from the \
+                 terms the controller sends; a Footfall drive takes torque, and ODrive's \
+                 position mode is a P-PI cascade with other units: use servo = \"controller\"",
                 joint_key(joint)
             ),
             DescriptionError::SwitchesOnForeignDrive { joint } => write!(

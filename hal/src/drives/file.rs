@@ -21,6 +21,8 @@
 //! torque_limit_nm = 5.0        # at the joint
 //! velocity_limit_rad_s = 30.0  # at the joint
 //! # torque_constant_nm_per_a = 0.083   # only for a drive that takes current
+//! # servo = "controller"       # where eq. (8) runs: "controller" (torque over the bus), or
+//! #                            # "drive" (MIT only: θ_d, k, b over the bus)
 //!
 //! [joints.knee_l]
 //! kind = "mit"
@@ -103,6 +105,14 @@ struct JointFile {
     torque_constant_nm_per_a: Option<f32>,
     torque_limit_nm: Option<f32>,
     velocity_limit_rad_s: Option<f32>,
+    servo: Option<ServoFile>,
+}
+
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+enum ServoFile {
+    Controller,
+    Drive,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -313,6 +323,7 @@ fn joint_drive(joint: Joint, j: &JointFile) -> Result<JointDrive, FileError> {
         torque_constant_nm_per_a: j.torque_constant_nm_per_a,
         torque_limit_nm: j.torque_limit_nm.unwrap_or(d.torque_limit_nm),
         velocity_limit_rad_s: j.velocity_limit_rad_s.unwrap_or(d.velocity_limit_rad_s),
+        servo_in_drive: j.servo == Some(ServoFile::Drive),
     })
 }
 

@@ -238,9 +238,28 @@ impl SimDrives {
                 let motor_nm = c.kp_nm_per_rad * (c.position_rad - (p - a.zero_rad))
                     + c.kd_nm_s_per_rad * (c.velocity_rad_s - v)
                     + c.torque_nm;
-                Some(d.joint_torque(motor_nm.clamp(-ranges.torque_nm, ranges.torque_nm)))
+                // The drive's torque limit, set up as the description's.
+                let limit = d.torque_limit_nm;
+                Some(
+                    d.joint_torque(motor_nm.clamp(-ranges.torque_nm, ranges.torque_nm))
+                        .clamp(-limit, limit),
+                )
             }
         }
+    }
+
+    /// Whether a MIT actuator is in motor mode: its PD law then runs at its own rate (the
+    /// simulation's substep) on the true state.
+    pub fn any_motor_mode(&self) -> bool {
+        self.robot.present().any(|(j, d)| {
+            matches!(d.drive, Drive::Mit { .. }) && self.actuators[j.index()].motor_mode
+        })
+    }
+
+    /// Whether `joint` is a MIT actuator in motor mode.
+    pub fn in_motor_mode(&self, joint: Joint) -> bool {
+        matches!(self.robot.joint(joint).drive, Drive::Mit { .. })
+            && self.actuators[joint.index()].motor_mode
     }
 
     /// The ODrive axes' `Get_Encoder_Estimates` of states now (every period, as configured

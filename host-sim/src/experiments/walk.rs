@@ -8,7 +8,7 @@ use footfall_firmware::controller::{
 };
 use footfall_firmware::learner::FootPlacement;
 use footfall_hal::robot::{apply, read_sensors};
-use footfall_hal::types::{Command, Leg, Sensors};
+use footfall_hal::types::{Command, Leg, Sensors, ServoTerms};
 
 use serde::{Deserialize, Serialize};
 
@@ -164,6 +164,12 @@ pub trait Plant {
     fn sense(&mut self) -> Result<Sensors, TrialError>;
     /// Applies the controller's command.
     fn command(&mut self, command: &Command) -> Result<(), TrialError>;
+    /// Applies the controller's command, with the servo's terms for drives that run eq. (8)
+    /// themselves ([`footfall_hal::robot::apply_servo`]); torque-only plants apply `command`.
+    fn command_servo(&mut self, command: &Command, terms: &ServoTerms) -> Result<(), TrialError> {
+        let _ = terms;
+        self.command(command)
+    }
     /// One control period.
     fn step(&mut self) -> Result<(), TrialError>;
     /// The simulated robot (for records and figures).
@@ -191,6 +197,10 @@ impl Plant for BusPlant {
     }
     fn command(&mut self, command: &Command) -> Result<(), TrialError> {
         apply(self.robot(), command).map_err(|e| TrialError::Bus(format!("{e:?}")))
+    }
+    fn command_servo(&mut self, command: &Command, terms: &ServoTerms) -> Result<(), TrialError> {
+        footfall_hal::robot::apply_servo(self.robot(), command, terms)
+            .map_err(|e| TrialError::Bus(format!("{e:?}")))
     }
     fn step(&mut self) -> Result<(), TrialError> {
         BusPlant::step(self).map_err(|e| TrialError::Bus(e.to_string()))
@@ -363,7 +373,7 @@ pub fn run_trial<P: FootPlacement, R: Plant + ?Sized>(
                 Event::Fault(_) => {}
             }
         }
-        robot.command(&out.command)?;
+        robot.command_servo(&out.command, &controller.servo_terms())?;
         if record.outcome.is_some() {
             break;
         }
