@@ -37,11 +37,18 @@ fn description(file: &str) -> RobotBus {
 }
 
 fn walk(robot: Option<RobotBus>) -> Walk {
+    walk_at(robot, 1)
+}
+
+// `substeps` a tick: a drive's own servo runs at each (10: 10 kHz).
+fn walk_at(robot: Option<RobotBus>, substeps: u32) -> Walk {
     let learn = LearnConfig::section_iv_a();
     let blob = include_bytes!("../../firmware/boards/nucleo-f446re/policy/default.fflp");
     let policy = load_policy(&learn, blob).unwrap();
     let initial = learn.initial_step.state(&learn.model, learn.slope_rad);
-    let sim = SimRobot::new(ground_sim(learn.model.clone(), learn.slope_rad, initial))
+    let mut config = ground_sim(learn.model.clone(), learn.slope_rad, initial);
+    config.world.substeps = substeps;
+    let sim = SimRobot::new(config)
         .unwrap()
         .with_sensors(Sensing::Bus.sensors(1))
         .unwrap();
@@ -157,16 +164,18 @@ fn the_example_descriptions_bus_loads_and_the_budget() {
 
 #[test]
 fn with_the_servo_in_the_mit_drives_the_policy_walks_as_with_it_in_the_controller() {
-    // The same actuators, eq. (8) in the drive (θ_d, k, b each tick, the PD at the drive's rate
-    // on its own encoder), against the servo in the controller (torque each tick, from the
-    // reading one period old, predicted to now).
+    // The same actuators, eq. (8) in the drive (θ_d, k, b each tick, the PD at the drive's rate,
+    // 10 kHz here, on its own encoder), against the servo in the controller (torque each tick,
+    // from the reading one period old, predicted to now), both on the plant at 10 substeps a
+    // tick.
     let mut in_drive = description("mit.toml");
     for j in &mut in_drive.joints {
         j.servo_in_drive = true;
     }
     assert_eq!(in_drive.validate(), Ok(()));
-    let controller = walk(Some(description("mit.toml")));
-    let drive = walk(Some(in_drive));
+    let controller = walk_at(Some(description("mit.toml")), 10);
+    let drive = walk_at(Some(in_drive), 10);
+    assert_eq!(controller.outcome, Some(Outcome::Success), "{controller:?}");
     assert_eq!(drive.outcome, Some(Outcome::Success), "{drive:?}");
     let theta = |w: &Walk| -> Vec<f64> { w.theta_act_rad.iter().map(|&t| f64::from(t)).collect() };
     let d_theta = mean_abs_diff(&theta(&drive), &theta(&controller), STEPS as usize);
