@@ -35,7 +35,7 @@ use core::fmt;
 use embedded_can::nb::Can;
 use embedded_can::{Frame, Id};
 
-use crate::drives::client::{DriveError, Drives, Frames, Received};
+use crate::drives::client::{DriveError, DriveSet, Drives, FootfallOnly, Frames, Received};
 use crate::drives::description::{FootSwitches, RobotBus};
 use crate::protocol::ids::Node;
 use crate::protocol::schedule::{EMERGENCY_STOP_REPEAT_US, HEARTBEAT_PERIOD_US};
@@ -184,6 +184,9 @@ pub enum BusError<E> {
     DriveRestarted(Joint),
     /// An emergency stop is latched.
     EmergencyStop(EmergencyStopRepr),
+    /// The joint's drive is an ODrive or MIT drive, and this client is
+    /// [`FootfallOnly`]: build it with [`Drives`] ([`BusRobot::with_blob_storage`]).
+    DriveKindUnsupported(Joint),
     /// An ODrive or MIT drive cannot take the command (a torque beyond its encoding range);
     /// torque-off was sent instead.
     DriveEncode(DriveError),
@@ -195,7 +198,7 @@ impl<E: embedded_can::Error> Error for BusError<E> {
     fn kind(&self) -> ErrorKind {
         match self {
             BusError::Can(_) | BusError::TransmitBusy => ErrorKind::Bus,
-            BusError::Unsupported(_) => ErrorKind::Unsupported,
+            BusError::Unsupported(_) | BusError::DriveKindUnsupported(_) => ErrorKind::Unsupported,
             BusError::Encode(_) | BusError::DriveEncode(_) => ErrorKind::OutOfRange,
             BusError::DriveFault(_) | BusError::DriveRestarted(_) | BusError::EmergencyStop(_) => {
                 ErrorKind::DeviceFault
@@ -211,6 +214,11 @@ impl<E: fmt::Debug> fmt::Display for BusError<E> {
             BusError::Can(e) => write!(f, "CAN driver error: {e:?}"),
             BusError::TransmitBusy => f.write_str("CAN transmit queue full"),
             BusError::Unsupported(j) => write!(f, "the robot has no {j:?}"),
+            BusError::DriveKindUnsupported(j) => write!(
+                f,
+                "the {j:?} drive is an ODrive or MIT drive, which this build's bus client \
+                 (FootfallOnly) does not run: build it with footfall_hal::drives::client::Drives"
+            ),
             BusError::Encode(e) => write!(f, "cannot encode the command ({e}); torque-off sent"),
             BusError::DriveFault(j) => write!(f, "the {j:?} drive reports a fault"),
             BusError::DriveRestarted(j) => write!(
@@ -233,7 +241,7 @@ impl<E: fmt::Debug> core::error::Error for BusError<E> {}
 ///
 /// `B` is the storage of the segmented-transfer reassembler (no storage by default: every
 /// transfer is refused as too large).
-pub struct BusRobot<C: StampedReceive, B = [u8; 0]> {
+pub struct BusRobot<C: StampedReceive, B = [u8; 0], D: DriveSet = Drives> {
     can: C,
     config: BusConfig,
     now: Instant,
@@ -255,9 +263,17 @@ pub struct BusRobot<C: StampedReceive, B = [u8; 0]> {
     last_status: Option<Instant>,
     stats: BusStats,
     // The ODrive and MIT drives, if any (`foreign`).
-    drives: Drives,
+    drives: D,
     foreign: bool,
+    // Joints described with a drive `D` does not run (bit j).
+    unrun_bits: u8,
     last_drive_stop: Option<Instant>,
+    // Per joint, worked out once from the description (which the client never changes): whether
+    // its DRIVE_FEEDBACK is read (a Footfall drive the robot has), and whether that carries its
+    // leg's foot switch; and whether the boom's feedback does. The test of every frame received.
+    reads_feedback: [bool; 4],
+    switch_in_feedback: [bool; 4],
+    switches_from_boom: bool,
 }
 
 impl<C: StampedReceive> BusRobot<C> {
@@ -267,9 +283,25 @@ impl<C: StampedReceive> BusRobot<C> {
     }
 }
 
+impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B, FootfallOnly> {
+    /// A client for Footfall's own robot only: no state and no test in the tick for ODrive or
+    /// MIT drives (the board's). A joint `config` describes with one of those is never read,
+    /// and every poll says so.
+    pub fn footfall_only(can: C, config: BusConfig, storage: B) -> Self {
+        BusRobot::with_drive_set(can, config, storage)
+    }
+}
+
 impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
     /// A client on `can` that accepts blobs up to `storage.len()` bytes.
     pub fn with_blob_storage(can: C, config: BusConfig, storage: B) -> Self {
+        BusRobot::with_drive_set(can, config, storage)
+    }
+}
+
+impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B, D> {
+    /// A client on `can` with blob storage `storage` and the drive set `D`.
+    pub fn with_drive_set(can: C, config: BusConfig, storage: B) -> Self {
         BusRobot {
             can,
             config,
@@ -291,9 +323,24 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
             pending_status: None,
             last_status: None,
             stats: BusStats::default(),
-            drives: Drives::new(config.robot),
-            foreign: !config.robot.all_footfall(),
+            drives: D::for_robot(config.robot),
+            foreign: D::ENABLED && !config.robot.all_footfall(),
+            unrun_bits: if D::ENABLED {
+                0
+            } else {
+                Joint::ALL.iter().fold(0, |bits, &j| {
+                    let unrun = config.robot.topology.has(j) && !reads_feedback(&config.robot, j);
+                    bits | u8::from(unrun) << j.index()
+                })
+            },
             last_drive_stop: None,
+            reads_feedback: Joint::ALL.map(|j| reads_feedback(&config.robot, j)),
+            switch_in_feedback: Joint::ALL.map(|j| {
+                reads_feedback(&config.robot, j)
+                    && config.robot.foot_switches == FootSwitches::Drives
+                    && carries_switch(config.robot.topology, j)
+            }),
+            switches_from_boom: config.robot.foot_switches == FootSwitches::Boom,
         }
     }
 
@@ -347,6 +394,12 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
             }
         }
         self.stats.receive_lost = self.can.frames_lost();
+        // A joint described with a drive this client does not run never has a reading (the
+        // gate finds it stale): every poll says why.
+        if !D::ENABLED && self.unrun_bits != 0 {
+            let joint = Joint::ALL[self.unrun_bits.trailing_zeros() as usize & 3];
+            first_error.get_or_insert(BusError::DriveKindUnsupported(joint));
+        }
         if let Err(e) = self.send_due(now) {
             first_error.get_or_insert(e);
         }
@@ -374,7 +427,7 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
                         Message::EmergencyStop(stop)
                     }
                     None => {
-                        if !(self.foreign && self.on_drive_frame(frame, stamp)) {
+                        if !(D::ENABLED && self.foreign && self.on_drive_frame(frame, stamp)) {
                             self.count_malformed(e);
                         }
                         return;
@@ -382,22 +435,14 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
                 }
             }
         };
-        let topology = self.config.topology();
         match message {
-            Message::DriveFeedback { joint, feedback }
-                if topology.has(joint)
-                    && (!self.foreign
-                        || self.config.robot.joint(joint).drive
-                            == crate::drives::description::Drive::Footfall) =>
-            {
+            Message::DriveFeedback { joint, feedback } if self.reads_feedback[joint.index()] => {
                 self.joints[joint.index()] = Sample {
                     value: feedback.state(),
                     stamp,
                 };
                 self.drive_fault[joint.index()] = feedback.fault;
-                if carries_switch(topology, joint)
-                    && self.config.robot.foot_switches == FootSwitches::Drives
-                {
+                if self.switch_in_feedback[joint.index()] {
                     self.contacts[joint.leg().index()] = Sample {
                         value: feedback.foot_switch,
                         stamp,
@@ -409,8 +454,8 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
                     value: boom.hip(),
                     stamp,
                 };
-                if let Some(switches) = boom.foot_switches
-                    && self.config.robot.foot_switches == FootSwitches::Boom
+                if self.switches_from_boom
+                    && let Some(switches) = boom.foot_switches
                 {
                     self.contacts = switches.map(|value| Sample { value, stamp });
                 }
@@ -431,7 +476,10 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
         let Ok((id, data)) = protocol::classic_data(frame) else {
             return false;
         };
-        match self.drives.receive(id.as_raw(), data, stamp) {
+        let Some(drives) = self.drives.drives_mut() else {
+            return false;
+        };
+        match drives.receive(id.as_raw(), data, stamp) {
             Received::NotOurs => return false,
             Received::State(joint, state) => {
                 self.joints[joint.index()] = Sample {
@@ -479,10 +527,8 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
     #[inline(never)]
     fn on_emergency_stop(&mut self, stop: EmergencyStopRepr) {
         self.emergency_stop.get_or_insert(stop);
-        if self.foreign && self.last_drive_stop.is_none() {
-            let frames = self.drives.stop_frames();
-            let _ = self.transmit_all(&frames);
-            self.last_drive_stop = Some(self.now);
+        if D::ENABLED && self.foreign && self.last_drive_stop.is_none() {
+            let _ = self.send_drive_stops(self.now);
         }
         // The drives stop on the e-stop frame themselves; this makes sure that the next
         // COMMAND they see says the same. A failure shows at the next command.
@@ -526,13 +572,12 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
         }
         // Foreign drives do not hear Footfall's e-stop: while any stop is latched, theirs is
         // sent for them at the same rate.
-        if self.foreign
+        if D::ENABLED
+            && self.foreign
             && self.emergency_stop.is_some()
             && due(self.last_drive_stop, now, EMERGENCY_STOP_REPEAT_US)
         {
-            let frames = self.drives.stop_frames();
-            self.transmit_all(&frames)?;
-            self.last_drive_stop = Some(now);
+            self.send_drive_stops(now)?;
         }
         if due(self.last_heartbeat, now, self.config.heartbeat_period_us) {
             let heartbeat = Message::Heartbeat {
@@ -616,16 +661,38 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
 
     fn send_torque_off(&mut self) -> Result<(), BusError<C::Error>> {
         self.torque_on = false;
-        if self.foreign {
-            let frames = self.drives.off_frames();
-            let sent = self.transmit_all(&frames);
-            // The COMMAND goes even if a drive's frame did not.
-            if self.config.robot.any_footfall() {
-                self.transmit(Message::Command(CommandRepr::TORQUE_OFF).emit())?;
-            }
-            return sent;
+        if D::ENABLED && self.foreign {
+            return self.send_foreign_torque_off();
         }
         self.transmit(Message::Command(CommandRepr::TORQUE_OFF).emit())
+    }
+
+    // The ODrive and MIT drives' torque-off, then the COMMAND if some joints have Footfall
+    // drives. Out of line: the frames' buffer stays off the stack of Footfall's own robot.
+    #[inline(never)]
+    fn send_foreign_torque_off(&mut self) -> Result<(), BusError<C::Error>> {
+        let Some(drives) = self.drives.drives_mut() else {
+            return Ok(());
+        };
+        let frames = drives.off_frames();
+        let sent = self.transmit_all(&frames);
+        // The COMMAND goes even if a drive's frame did not.
+        if self.config.robot.any_footfall() {
+            self.transmit(Message::Command(CommandRepr::TORQUE_OFF).emit())?;
+        }
+        sent
+    }
+
+    // The ODrive and MIT drives' own stop, for a latched e-stop they do not hear.
+    #[cold]
+    #[inline(never)]
+    fn send_drive_stops(&mut self, now: Instant) -> Result<(), BusError<C::Error>> {
+        let Some(drives) = self.drives.drives_mut() else {
+            return Ok(());
+        };
+        let frames = drives.stop_frames();
+        self.last_drive_stop = Some(now);
+        self.transmit_all(&frames)
     }
 
     // Sends `frames` in order; the first error, after trying them all.
@@ -654,10 +721,8 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
         let stop = *self.emergency_stop.get_or_insert(stop);
         self.transmit(Message::EmergencyStop(stop).emit())?;
         self.last_emergency_stop = Some(self.now);
-        if self.foreign {
-            let frames = self.drives.stop_frames();
-            self.transmit_all(&frames)?;
-            self.last_drive_stop = Some(self.now);
+        if D::ENABLED && self.foreign {
+            self.send_drive_stops(self.now)?;
         }
         self.send_torque_off()
     }
@@ -677,8 +742,8 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
 
     /// The ODrive and MIT drives' state as the client knows it (their heartbeats, for a
     /// bring-up tool).
-    pub fn drives(&self) -> &Drives {
-        &self.drives
+    pub fn drives(&self) -> Option<&Drives> {
+        self.drives.drives()
     }
 
     /// Sets the fault the controller's heartbeat reports ([`ErrorCode::None`] clears it).
@@ -731,22 +796,20 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
     #[inline(never)]
     fn set_foreign_torques(
         &mut self,
+        mut command: CommandRepr,
         torques: &JointTorques,
         terms: Option<&ServoTerms>,
     ) -> Result<(), BusError<C::Error>> {
-        let mut command = match CommandRepr::from_torques(torques, self.config.topology()) {
-            Ok(command) => command,
-            Err(e) => {
-                self.send_torque_off()?;
-                return Err(BusError::Encode(e));
-            }
-        };
         for (joint, d) in self.config.robot.present() {
             if d.drive != crate::drives::description::Drive::Footfall {
                 command.joints[joint.index()] = protocol::JointCommand::Off;
             }
         }
-        let frames = match self.drives.servo_frames(torques, terms, self.now) {
+        let now = self.now;
+        let Some(drives) = self.drives.drives_mut() else {
+            return Ok(());
+        };
+        let frames = match drives.servo_frames(torques, terms, now) {
             Ok(frames) => frames,
             Err(e) => {
                 self.send_torque_off()?;
@@ -769,7 +832,7 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> BusRobot<C, B> {
     }
 }
 
-impl<C: StampedReceive, B> fmt::Debug for BusRobot<C, B> {
+impl<C: StampedReceive, B, D: DriveSet> fmt::Debug for BusRobot<C, B, D> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("BusRobot")
             .field("config", &self.config)
@@ -788,6 +851,13 @@ pub const fn switch_drive(topology: Topology, leg: Leg) -> Joint {
         Topology::HipsAndKnees => Joint::knee(leg),
         Topology::HipsOnly => Joint::hip(leg),
     }
+}
+
+// Whether the client reads `joint`'s DRIVE_FEEDBACK: the robot has the joint and a Footfall
+// drive on it.
+fn reads_feedback(robot: &RobotBus, joint: Joint) -> bool {
+    robot.topology.has(joint)
+        && robot.joint(joint).drive == crate::drives::description::Drive::Footfall
 }
 
 /// Whether `joint`'s drive is the one its leg's foot switch is wired to ([`switch_drive`]),
@@ -831,11 +901,13 @@ fn due(last: Option<Instant>, now: Instant, period_us: u32) -> bool {
     }
 }
 
-impl<C: StampedReceive, B> ErrorType for BusRobot<C, B> {
+impl<C: StampedReceive, B, D: DriveSet> ErrorType for BusRobot<C, B, D> {
     type Error = BusError<C::Error>;
 }
 
-impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> JointEncoders for BusRobot<C, B> {
+impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> JointEncoders
+    for BusRobot<C, B, D>
+{
     fn topology(&self) -> Topology {
         self.config.topology()
     }
@@ -855,21 +927,25 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> JointEncoders for BusRobot
     }
 }
 
-impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> FootContacts for BusRobot<C, B> {
+impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> FootContacts
+    for BusRobot<C, B, D>
+{
     fn read_contact(&mut self, leg: Leg) -> Result<Sample<bool>, Self::Error> {
         self.check_stop()?;
         Ok(self.contacts[leg.index()])
     }
 }
 
-impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> Boom for BusRobot<C, B> {
+impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> Boom for BusRobot<C, B, D> {
     fn read_hip(&mut self) -> Result<Sample<HipPosition>, Self::Error> {
         self.check_stop()?;
         Ok(self.hip)
     }
 }
 
-impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> JointMotors for BusRobot<C, B> {
+impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> JointMotors
+    for BusRobot<C, B, D>
+{
     /// Sends one `COMMAND` with every torque; joints the robot lacks get torque-off. A torque
     /// that cannot be encoded, or a latched e-stop, sends torque-off instead and fails.
     fn set_torques(&mut self, torques: &JointTorques) -> Result<(), Self::Error> {
@@ -877,10 +953,11 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> JointMotors for BusRobot<C
             self.send_torque_off()?;
             return Err(BusError::EmergencyStop(stop));
         }
-        if self.foreign {
-            return self.set_foreign_torques(torques, None);
-        }
+        // One call of the encoder, whatever the drives: inlined here, as the board's tick wants.
         match CommandRepr::from_torques(torques, self.config.topology()) {
+            Ok(command) if D::ENABLED && self.foreign => {
+                self.set_foreign_torques(command, torques, None)
+            }
             Ok(command) => {
                 self.transmit(Message::Command(command).emit())?;
                 self.torque_on = true;
@@ -901,18 +978,24 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> JointMotors for BusRobot<C
     /// [`JointMotors::set_torques`], but a MIT drive with `servo = "drive"` gets the servo's
     /// terms.
     fn set_servo(&mut self, torques: &JointTorques, terms: &ServoTerms) -> Result<(), Self::Error> {
-        if !self.foreign {
+        if !(D::ENABLED && self.foreign) {
             return self.set_torques(torques);
         }
         if let Some(stop) = self.emergency_stop {
             self.send_torque_off()?;
             return Err(BusError::EmergencyStop(stop));
         }
-        self.set_foreign_torques(torques, Some(terms))
+        match CommandRepr::from_torques(torques, self.config.topology()) {
+            Ok(command) => self.set_foreign_torques(command, torques, Some(terms)),
+            Err(e) => {
+                self.send_torque_off()?;
+                Err(BusError::Encode(e))
+            }
+        }
     }
 }
 
-impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>> Robot for BusRobot<C, B> {
+impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> Robot for BusRobot<C, B, D> {
     /// The `now` of the last [`BusRobot::poll`].
     fn now(&self) -> Instant {
         self.now
@@ -1310,6 +1393,29 @@ mod tests {
         let s = read_sensors(&mut robot).unwrap();
         assert!((s.joint(Joint::KneeL).angle_rad - angle_of(Joint::KneeL)).abs() < 1e-4);
         assert!(robot.heartbeat(Node::Drive(Joint::HipL)).is_none());
+    }
+
+    #[test]
+    fn a_footfall_only_client_says_which_joint_it_cannot_run() {
+        use crate::drives::description::{Drive, JointDrive, RobotBus};
+        let mut robot = RobotBus::builtin(Topology::HipsAndKnees);
+        robot.joints[Joint::HipR.index()] = JointDrive {
+            drive: Drive::ODrive { node_id: 4 },
+            ..JointDrive::FOOTFALL
+        };
+        assert_eq!(robot.validate(), Ok(()));
+        let now = Instant::from_ticks(1_000);
+        let mut c = BusRobot::footfall_only(Loopback::new(), BusConfig::with_robot(robot), []);
+        assert!(matches!(
+            c.poll(now),
+            Err(BusError::DriveKindUnsupported(Joint::HipR))
+        ));
+        // The same robot with the drives that run it, and Footfall's own robot with neither:
+        // no error.
+        let mut c = BusRobot::new(Loopback::new(), BusConfig::with_robot(robot));
+        assert!(c.poll(now).is_ok());
+        let mut c = BusRobot::footfall_only(Loopback::new(), BusConfig::default(), []);
+        assert!(c.poll(now).is_ok());
     }
 
     #[test]

@@ -774,7 +774,7 @@ pub fn run_zero(args: &ZeroArgs, stop: &AtomicBool) -> Result<(), CliError> {
     let interfaces = bus.buses.iter().map(|b| b.interface.clone()).collect();
     let mut check = Check::new(can, bus.robot, interfaces);
     let d = *bus.robot.joint(joint);
-    let zero_frame = check.robot().drives().zero_frame(joint);
+    let zero_frame = check.robot().drives().and_then(|d| d.zero_frame(joint));
     let mut reading = None;
     let mut sent_zero = false;
     cycle_loop(stop, |now| {

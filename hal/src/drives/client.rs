@@ -77,6 +77,51 @@ impl core::fmt::Display for DriveError {
     }
 }
 
+/// What a bus client keeps for the drives that are not Footfall's: [`Drives`] (any robot), or
+/// nothing ([`FootfallOnly`]: a client for Footfall's own robot, on which they then cost nothing,
+/// neither memory nor a test in the tick; the board's).
+pub trait DriveSet: core::fmt::Debug {
+    /// Whether this set runs ODrive and MIT drives.
+    const ENABLED: bool;
+    /// The set for `robot`.
+    fn for_robot(robot: RobotBus) -> Self;
+    /// The drives' state, if this set keeps one.
+    fn drives(&self) -> Option<&Drives>;
+    /// The drives' state, mutably.
+    fn drives_mut(&mut self) -> Option<&mut Drives>;
+}
+
+/// No ODrive or MIT drives: a joint described with one never has a reading, and every
+/// [`crate::bus::BusRobot::poll`] fails with [`crate::bus::BusError::DriveKindUnsupported`].
+#[derive(Debug, Clone, Copy, Default)]
+pub struct FootfallOnly;
+
+impl DriveSet for FootfallOnly {
+    const ENABLED: bool = false;
+    fn for_robot(_: RobotBus) -> Self {
+        FootfallOnly
+    }
+    fn drives(&self) -> Option<&Drives> {
+        None
+    }
+    fn drives_mut(&mut self) -> Option<&mut Drives> {
+        None
+    }
+}
+
+impl DriveSet for Drives {
+    const ENABLED: bool = true;
+    fn for_robot(robot: RobotBus) -> Self {
+        Drives::new(robot)
+    }
+    fn drives(&self) -> Option<&Drives> {
+        Some(self)
+    }
+    fn drives_mut(&mut self) -> Option<&mut Drives> {
+        Some(self)
+    }
+}
+
 /// The state of the foreign drives of a robot, as the controller knows it.
 #[derive(Debug, Clone)]
 pub struct Drives {

@@ -47,6 +47,7 @@ use footfall_firmware::learner::{Decision, FootPlacement, Policy, PolicyOnly, St
 use footfall_firmware::params::{self, Contents, Target};
 use footfall_firmware::profile::Profile;
 use footfall_hal::bus::{BusConfig, BusRobot, StampedReceive};
+use footfall_hal::drives::client::FootfallOnly;
 use footfall_hal::protocol::ErrorCode;
 use footfall_hal::protocol::ids;
 use footfall_hal::protocol::segmented::BlobKind;
@@ -229,7 +230,8 @@ impl Clock {
 }
 
 struct App {
-    bus: BusRobot<CanBus, &'static mut [u8; BLOB_CAPACITY]>,
+    // Footfall's own robot: no state or test in the tick for ODrive or MIT drives.
+    bus: BusRobot<CanBus, &'static mut [u8; BLOB_CAPACITY], FootfallOnly>,
     controller: Controller<ReplaceablePolicy>,
     fingerprint: u32,
     policy_ok: bool,
@@ -483,7 +485,7 @@ fn main() -> ! {
         tick_cycles: 0,
     };
     let bus =
-        BusRobot::with_blob_storage(board_can, BusConfig::new(controller_config.topology), blob);
+        BusRobot::footfall_only(board_can, BusConfig::new(controller_config.topology), blob);
 
     let mut timer = dp.TIM2.counter_hz(&mut rcc);
     if timer.start(1.kHz()).is_err() {

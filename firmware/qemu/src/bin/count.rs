@@ -18,6 +18,7 @@ use cortex_m_semihosting::hio;
 use footfall_firmware::controller::{Controller, TickOutput};
 use footfall_firmware::learner::{FootPlacement, Models};
 use footfall_hal::bus::{BusConfig, BusRobot, switch_drive};
+use footfall_hal::drives::client::FootfallOnly;
 use footfall_hal::protocol::{BoomFeedbackRepr, DriveFeedbackRepr, Message};
 use footfall_hal::robot::{apply, read_sensors_into};
 use footfall_hal::rx::{self, RxCounts, RxDrain, RxProducer};
@@ -105,7 +106,7 @@ fn feed(can: &mut MemoryCan, sensors: &Sensors) {
 #[inline(never)]
 fn run_board<P: FootPlacement>(
     log: &Log<'_>,
-    bus: &mut BusRobot<MemoryCan>,
+    bus: &mut BusRobot<MemoryCan, [u8; 0], FootfallOnly>,
     controller: &mut Controller<P>,
     kinds: &mut [u8],
 ) -> usize {
@@ -230,7 +231,8 @@ fn main() -> ! {
     if replay::load_policy(POLICY, &mut models.policy).is_err() {
         exit(false)
     }
-    let mut bus = BusRobot::new(MemoryCan::default(), BusConfig::new(log.topology));
+    // The board's client: Footfall's own robot, no ODrive or MIT drives.
+    let mut bus = BusRobot::footfall_only(MemoryCan::default(), BusConfig::new(log.topology), []);
     let sp = stack::paint();
     let n_board = run_board(
         &log,
