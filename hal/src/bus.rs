@@ -1395,6 +1395,145 @@ mod tests {
         assert!(robot.heartbeat(Node::Drive(Joint::HipL)).is_none());
     }
 
+    fn odrive_robot() -> crate::drives::description::RobotBus {
+        use crate::drives::description::{Drive, FootSwitches, JointDrive, RobotBus};
+        let odrive = |node_id| JointDrive {
+            drive: Drive::ODrive { node_id },
+            ..JointDrive::FOOTFALL
+        };
+        let robot = RobotBus {
+            joints: [odrive(2), odrive(3), odrive(4), odrive(5)],
+            foot_switches: FootSwitches::Boom,
+            ..RobotBus::builtin(Topology::HipsAndKnees)
+        };
+        assert_eq!(robot.validate(), Ok(()));
+        robot
+    }
+
+    fn odrive_frame(node: u8, cmd: crate::drives::odrive::Cmd, data: &[u8]) -> RawFrame {
+        RawFrame::from_parts(crate::drives::odrive::frame_id(node, cmd).unwrap(), data).unwrap()
+    }
+
+    #[test]
+    fn odrive_estimates_are_joint_readings_and_its_heartbeat_says_fault_and_drop_out() {
+        use crate::drives::odrive::{AxisState, Cmd, EncoderEstimates, Heartbeat};
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::with_robot(odrive_robot()));
+        let t = |ms: u64| Instant::from_ticks(ms * 1_000);
+        // Half a turn of the motor at 1 turn/s: π rad, 2π rad/s at the joint (gear 1).
+        let estimates = EncoderEstimates {
+            position_turns: 0.5,
+            velocity_turns_s: 1.0,
+        };
+        robot
+            .can_mut()
+            .push(odrive_frame(3, Cmd::GetEncoderEstimates, &estimates.emit()));
+        robot.poll(t(1)).unwrap();
+        let s = robot.read_joint(Joint::KneeL).unwrap();
+        assert!((s.value.angle_rad - core::f32::consts::PI).abs() < 1e-6);
+        assert!((s.value.velocity_rad_s - core::f32::consts::TAU).abs() < 1e-6);
+        assert_eq!(s.stamp, t(1));
+        // Torque on: each axis is asked for torque control and closed loop, then its torque.
+        robot.set_torques(&JointTorques([1.0; 4])).unwrap();
+        let sent: Vec<u16> = robot
+            .can_mut()
+            .mailboxes
+            .drain(..)
+            .map(|f| RawFrame::from_can(&f).unwrap().raw_id())
+            .filter(|id| id >> 5 == 3)
+            .collect();
+        let (mode, state, torque) = (
+            crate::drives::odrive::frame_id(3, Cmd::SetControllerMode).unwrap(),
+            crate::drives::odrive::frame_id(3, Cmd::SetAxisState).unwrap(),
+            crate::drives::odrive::frame_id(3, Cmd::SetInputTorque).unwrap(),
+        );
+        assert_eq!(sent, [mode, state, torque]);
+        let heartbeat = |axis_error, axis_state| Heartbeat {
+            axis_error,
+            axis_state,
+            procedure_result: 0,
+            trajectory_done: false,
+        };
+        // Within the 20 ms grace an idle heartbeat is the axis still entering closed loop.
+        robot.can_mut().push(odrive_frame(
+            3,
+            Cmd::Heartbeat,
+            &heartbeat(0, AxisState::Idle).emit(),
+        ));
+        robot.poll(t(10)).unwrap();
+        assert!(robot.read_joint(Joint::KneeL).is_ok());
+        // An axis error is the drive's fault.
+        robot.can_mut().push(odrive_frame(
+            2,
+            Cmd::Heartbeat,
+            &heartbeat(0x0100_0000, AxisState::Idle).emit(),
+        ));
+        robot.poll(t(11)).unwrap();
+        assert!(matches!(
+            robot.read_joint(Joint::HipL),
+            Err(BusError::DriveFault(Joint::HipL))
+        ));
+        // Idle 25 ms after closed loop was asked for, torque on: dropped out, as a restart.
+        robot.can_mut().push(odrive_frame(
+            3,
+            Cmd::Heartbeat,
+            &heartbeat(0, AxisState::Idle).emit(),
+        ));
+        robot.poll(t(26)).unwrap();
+        assert!(matches!(
+            robot.read_joint(Joint::KneeL),
+            Err(BusError::DriveRestarted(Joint::KneeL))
+        ));
+        assert_eq!(robot.stats().node_restarts, 1);
+        assert_eq!(robot.stats().malformed, 0);
+    }
+
+    #[test]
+    fn an_e_stop_from_the_bus_is_relayed_to_odrive_axes_which_do_not_hear_it() {
+        use crate::drives::odrive::Cmd;
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::with_robot(odrive_robot()));
+        robot.set_torques(&JointTorques([1.0; 4])).unwrap();
+        robot.can_mut().mailboxes.clear();
+        // The boom board's stop.
+        robot
+            .can_mut()
+            .push(RawFrame::from_parts(0x000, &[6, 0x10]).unwrap());
+        robot.poll(Instant::from_ticks(5_000)).unwrap();
+        let ids: Vec<u16> = robot
+            .can_mut()
+            .mailboxes
+            .drain(..)
+            .map(|f| RawFrame::from_can(&f).unwrap().raw_id())
+            .collect();
+        for node in 2..=5u8 {
+            let estop = crate::drives::odrive::frame_id(node, Cmd::Estop).unwrap();
+            let idle = crate::drives::odrive::frame_id(node, Cmd::SetAxisState).unwrap();
+            let torque = crate::drives::odrive::frame_id(node, Cmd::SetInputTorque).unwrap();
+            assert!(
+                ids.contains(&estop) && ids.contains(&idle),
+                "node {node}: {ids:x?}"
+            );
+            assert!(!ids.contains(&torque));
+        }
+        // No COMMAND: no joint has a Footfall drive.
+        assert!(!ids.contains(&crate::protocol::ids::COMMAND));
+        // Torque stays refused until the stop is cleared; then the axes clear their error first.
+        assert!(robot.set_torques(&JointTorques([1.0; 4])).is_err());
+        robot.can_mut().mailboxes.clear();
+        robot.clear_emergency_stop();
+        robot.set_torques(&JointTorques([1.0; 4])).unwrap();
+        let first: Vec<u16> = robot
+            .can_mut()
+            .mailboxes
+            .drain(..)
+            .map(|f| RawFrame::from_can(&f).unwrap().raw_id())
+            .filter(|id| id >> 5 == 2)
+            .collect();
+        assert_eq!(
+            first[0],
+            crate::drives::odrive::frame_id(2, Cmd::ClearErrors).unwrap()
+        );
+    }
+
     #[test]
     fn a_footfall_only_client_says_which_joint_it_cannot_run() {
         use crate::drives::description::{Drive, JointDrive, RobotBus};

@@ -384,3 +384,164 @@ impl SimDrives {
         (a.state, a.error)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use footfall_hal::drives::description::{FootSwitches, JointDrive};
+    use footfall_hal::drives::mit::MitRanges;
+    use footfall_hal::types::Topology;
+
+    fn robot() -> RobotBus {
+        let odrive = |node_id| JointDrive {
+            drive: Drive::ODrive { node_id },
+            ..JointDrive::FOOTFALL
+        };
+        let mit = |drive_id: u16| JointDrive {
+            drive: Drive::Mit {
+                drive_id,
+                reply_id: 0x0F0 + drive_id,
+                ranges: MitRanges::MINI_CHEETAH,
+            },
+            ..JointDrive::FOOTFALL
+        };
+        let r = RobotBus {
+            topology: Topology::HipsAndKnees,
+            buses: 1,
+            joints: [odrive(2), odrive(3), mit(4), mit(5)],
+            boom_bus: 0,
+            foot_switches: FootSwitches::Boom,
+        };
+        assert_eq!(r.validate(), Ok(()));
+        r
+    }
+
+    const S: JointState = JointState {
+        angle_rad: 0.2,
+        velocity_rad_s: -1.0,
+    };
+
+    fn send(d: &mut SimDrives, id: u16, data: &[u8]) -> (Heard, Vec<RawFrame>) {
+        let mut out = Vec::new();
+        let heard = d.hear(id, data, |_| Some(S), &mut out);
+        (heard, out)
+    }
+
+    fn id(node: u8, cmd: Cmd) -> u16 {
+        odrive::frame_id(node, cmd).unwrap()
+    }
+
+    #[test]
+    fn an_odrive_axis_applies_torque_only_in_closed_loop_torque_control_and_its_watchdog_trips() {
+        let mut d = SimDrives::new(robot());
+        let torque = odrive::input_torque(1.5).unwrap();
+        // Idle: the torque is kept, not applied.
+        send(&mut d, id(2, Cmd::SetInputTorque), &torque);
+        assert_eq!(d.joint_torque(Joint::HipL, S), None);
+        send(
+            &mut d,
+            id(2, Cmd::SetAxisState),
+            &odrive::axis_state_request(AxisState::ClosedLoopControl),
+        );
+        // Closed loop, but not in torque control yet.
+        assert_eq!(d.joint_torque(Joint::HipL, S), None);
+        send(
+            &mut d,
+            id(2, Cmd::SetControllerMode),
+            &odrive::torque_control_mode(),
+        );
+        assert_eq!(d.joint_torque(Joint::HipL, S), Some(1.5));
+        // No Set_Input_Torque for the watchdog's periods: idle, with the error.
+        for _ in 0..9 {
+            d.advance(10);
+        }
+        assert_eq!(d.axis_state(Joint::HipL), (AxisState::ClosedLoopControl, 0));
+        d.advance(10);
+        assert_eq!(
+            d.axis_state(Joint::HipL),
+            (AxisState::Idle, WATCHDOG_TIMER_EXPIRED)
+        );
+        assert_eq!(d.joint_torque(Joint::HipL, S), None);
+        // An axis with an error refuses closed loop until Clear_Errors.
+        send(
+            &mut d,
+            id(2, Cmd::SetAxisState),
+            &odrive::axis_state_request(AxisState::ClosedLoopControl),
+        );
+        assert_eq!(d.axis_state(Joint::HipL).0, AxisState::Idle);
+        send(&mut d, id(2, Cmd::ClearErrors), &[0]);
+        send(
+            &mut d,
+            id(2, Cmd::SetAxisState),
+            &odrive::axis_state_request(AxisState::ClosedLoopControl),
+        );
+        assert_eq!(d.axis_state(Joint::HipL), (AxisState::ClosedLoopControl, 0));
+        // Estop: idle, latched.
+        send(&mut d, id(2, Cmd::Estop), &[]);
+        assert_eq!(
+            d.axis_state(Joint::HipL),
+            (AxisState::Idle, ESTOP_REQUESTED)
+        );
+        // The other axis never heard any of it.
+        assert_eq!(d.axis_state(Joint::KneeL), (AxisState::Idle, 0));
+    }
+
+    #[test]
+    fn a_mit_actuator_answers_every_frame_with_the_state_before_it_acts() {
+        let mut d = SimDrives::new(robot());
+        let ranges = MitRanges::MINI_CHEETAH;
+        let command = MitCommand {
+            torque_nm: 2.0,
+            ..MitCommand::default()
+        }
+        .emit(&ranges)
+        .unwrap();
+        // In rest mode a command is answered, and kept, but gives no torque.
+        let (heard, out) = send(&mut d, 4, &command);
+        assert_eq!(
+            heard,
+            Heard::Drive {
+                joint: Joint::HipR,
+                cycle: true
+            }
+        );
+        assert_eq!(out.len(), 1);
+        assert_eq!(out[0].raw_id(), 0x0F4);
+        let reply = MitReply::parse(out[0].data(), &ranges).unwrap();
+        assert_eq!(reply.drive_id, 4);
+        assert!(
+            (reply.position_rad - 0.2).abs() < 1e-3 && (reply.velocity_rad_s + 1.0).abs() < 0.05
+        );
+        assert_eq!(d.joint_torque(Joint::HipR, S), None);
+        // Enter motor mode (not the cycle's frame), then the command acts: τ_ff, within a step.
+        let (heard, _) = send(&mut d, 4, &mit::ENTER_MOTOR_MODE);
+        assert_eq!(
+            heard,
+            Heard::Drive {
+                joint: Joint::HipR,
+                cycle: false
+            }
+        );
+        send(&mut d, 4, &command);
+        let t = d.joint_torque(Joint::HipR, S).unwrap();
+        assert!((t - 2.0).abs() < 0.01, "{t}");
+        // The PD terms: kp (p − θ) − kd θ̇, at the drive's own state.
+        let pd = MitCommand {
+            position_rad: 0.5,
+            kp_nm_per_rad: 10.0,
+            kd_nm_s_per_rad: 0.5,
+            ..MitCommand::default()
+        }
+        .emit(&ranges)
+        .unwrap();
+        send(&mut d, 4, &pd);
+        let t = d.joint_torque(Joint::HipR, S).unwrap();
+        let expected = 10.0 * (0.5 - S.angle_rad) - 0.5 * S.velocity_rad_s;
+        // The drive's limit, the joint's 5 N·m, does not bind here.
+        assert!((t - expected).abs() < 0.05, "{t} vs {expected}");
+        // Exit motor mode: no torque; the other actuator was never addressed.
+        send(&mut d, 4, &mit::EXIT_MOTOR_MODE);
+        assert_eq!(d.joint_torque(Joint::HipR, S), None);
+        assert!(!d.in_motor_mode(Joint::KneeR));
+    }
+}
