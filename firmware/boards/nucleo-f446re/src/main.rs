@@ -30,6 +30,11 @@
 //!
 //! Wiring: CAN1 on PA12 (TX) and PA11 (RX), on the ST morpho header; a 3.3 V CAN transceiver
 //! (e.g. SN65HVD230) between them and the bus, 120 Ω at each end of the bus.
+//!
+//! The robot: Footfall's own by default (Footfall drives, one bus). `FOOTFALL_ROBOT_BUS=FILE`
+//! builds in a `robot-bus.toml` (build.rs): ODrive or MIT drives, and a second bus on CAN2
+//! (PB13 TX, PB12 RX) with its own RX interrupts and queues; each frame goes on its receiver's
+//! bus (`footfall_hal::drives::routed`).
 #![no_std]
 #![no_main]
 
@@ -47,7 +52,14 @@ use footfall_firmware::learner::{Decision, FootPlacement, Policy, PolicyOnly, St
 use footfall_firmware::params::{self, Contents, Target};
 use footfall_firmware::profile::Profile;
 use footfall_hal::bus::{BusConfig, BusRobot, StampedReceive};
+#[cfg(not(footfall_drives))]
 use footfall_hal::drives::client::FootfallOnly;
+#[cfg(footfall_drives)]
+use footfall_hal::drives::client::Drives;
+use footfall_hal::drives::description::RobotBus;
+#[cfg(footfall_two_buses)]
+use footfall_hal::drives::routed::Routed;
+use footfall_hal::protocol::ids::Role;
 use footfall_hal::protocol::ErrorCode;
 use footfall_hal::protocol::ids;
 use footfall_hal::protocol::segmented::BlobKind;
@@ -57,6 +69,8 @@ use footfall_hal::types::{Command, Duration, Instant, Sample, Sensors};
 use heapless::spsc::Queue;
 
 use stm32f4xx_hal::can::Can;
+#[cfg(footfall_two_buses)]
+use stm32f4xx_hal::pac::CAN2;
 use stm32f4xx_hal::pac::{self, CAN1, Interrupt, TIM2, interrupt};
 use stm32f4xx_hal::prelude::*;
 use stm32f4xx_hal::rcc::Config;
@@ -78,6 +92,29 @@ const BLOB_CAPACITY: usize = 20 * 1024;
 const REST_MS: u64 = 2_000;
 /// IWDG timeout, ms: 20 ticks; long enough for loading a blob between trials (~2 ms).
 const WATCHDOG_MS: u32 = 20;
+
+/// The robot's bus, built in (build.rs, `FOOTFALL_ROBOT_BUS`).
+mod robot_bus {
+    #[allow(unused_imports, reason = "what the generated description names")]
+    use footfall_hal::drives::description::{Drive, FootSwitches, JointDrive, RobotBus};
+    #[allow(unused_imports, reason = "what the generated description names")]
+    use footfall_hal::drives::mit::MitRanges;
+    #[allow(unused_imports, reason = "what the generated description names")]
+    use footfall_hal::types::Topology;
+    include!(concat!(env!("OUT_DIR"), "/robot_bus.rs"));
+}
+
+/// The robot this build runs: the built-in description, or Footfall's own robot.
+const ROBOT: RobotBus = match robot_bus::ROBOT_BUS {
+    Some(robot) => robot,
+    None => RobotBus::builtin(footfall_hal::types::Topology::HipsAndKnees),
+};
+
+/// The bus client's state for drives that are not Footfall's: none unless the robot has some.
+#[cfg(not(footfall_drives))]
+type DriveKinds = FootfallOnly;
+#[cfg(footfall_drives)]
+type DriveKinds = Drives;
 
 /// The policy embedded at build time (build.rs).
 static EMBEDDED_POLICY: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/policy.fflp"));
@@ -119,10 +156,31 @@ type RxState<Fifo> = Option<(Fifo, RxProducer<'static, bxcan::Frame, u32>)>;
 static RX0: Mutex<RefCell<RxState<Rx0<Can1>>>> = Mutex::new(RefCell::new(None));
 static RX1: Mutex<RefCell<RxState<Rx1<Can1>>>> = Mutex::new(RefCell::new(None));
 
-/// The bus client's driver: bxCAN's transmit mailboxes, and the queues the RX interrupts fill,
-/// each frame stamped with its arrival.
+// CAN2's: the same, with queues and counts of its own.
+#[cfg(footfall_two_buses)]
+type Can2 = Can<CAN2>;
+#[cfg(footfall_two_buses)]
+static RX_COUNTS_2: RxCounts = RxCounts::new();
+#[cfg(footfall_two_buses)]
+static mut URGENT_2: Queue<Stamped, URGENT_QUEUE> = Queue::new();
+#[cfg(footfall_two_buses)]
+static mut FEEDBACK_2: Queue<Stamped, FEEDBACK_QUEUE> = Queue::new();
+#[cfg(footfall_two_buses)]
+static RX0_2: Mutex<RefCell<RxState<Rx0<Can2>>>> = Mutex::new(RefCell::new(None));
+#[cfg(footfall_two_buses)]
+static RX1_2: Mutex<RefCell<RxState<Rx1<Can2>>>> = Mutex::new(RefCell::new(None));
+
+/// A bus's transmit mailboxes.
+enum BoardTx {
+    Can1(Tx<Can1>),
+    #[cfg(footfall_two_buses)]
+    Can2(Tx<Can2>),
+}
+
+/// The bus client's driver for one bus: bxCAN's transmit mailboxes, and the queues the RX
+/// interrupts fill, each frame stamped with its arrival.
 struct BoardCan {
-    tx: Tx<Can1>,
+    tx: BoardTx,
     rx: RxDrain<'static, bxcan::Frame, u32>,
     // The tick's time and the cycle counter it was read from.
     tick_us: u64,
@@ -146,7 +204,12 @@ impl footfall_hal::embedded_can::nb::Can for BoardCan {
     fn transmit(&mut self, frame: &bxcan::Frame) -> nb::Result<Option<bxcan::Frame>, Never> {
         // A lower-priority frame bxCAN took out of a mailbox for this one comes back: the
         // client sends it later.
-        match self.tx.transmit(frame) {
+        let sent = match &mut self.tx {
+            BoardTx::Can1(tx) => tx.transmit(frame),
+            #[cfg(footfall_two_buses)]
+            BoardTx::Can2(tx) => tx.transmit(frame),
+        };
+        match sent {
             Ok(status) => Ok(status.dequeued_frame().cloned()),
             Err(nb::Error::WouldBlock) => Err(nb::Error::WouldBlock),
             Err(nb::Error::Other(never)) => match never {},
@@ -182,7 +245,40 @@ impl StampedReceive for BoardCan {
     }
 }
 
+/// One bus: its driver; two: both, each frame on its receiver's bus.
+#[cfg(not(footfall_two_buses))]
 type CanBus = BoardCan;
+#[cfg(footfall_two_buses)]
+type CanBus = Routed<BoardCan>;
+
+/// The buses' drivers.
+#[cfg(not(footfall_two_buses))]
+fn boards(can: &mut CanBus) -> &mut [BoardCan] {
+    core::slice::from_mut(can)
+}
+#[cfg(footfall_two_buses)]
+fn boards(can: &mut CanBus) -> &mut [BoardCan] {
+    can.buses_mut()
+}
+
+/// The receive path's losses over every bus.
+fn losses(can: &mut CanBus) -> RxLosses {
+    boards(can).iter().fold(
+        RxLosses {
+            fifo_overruns: 0,
+            queue_overflows: 0,
+            received: 0,
+        },
+        |sum, b| {
+            let l = b.rx.losses();
+            RxLosses {
+                fifo_overruns: sum.fifo_overruns.saturating_add(l.fifo_overruns),
+                queue_overflows: sum.queue_overflows.saturating_add(l.queue_overflows),
+                received: sum.received.saturating_add(l.received),
+            }
+        },
+    )
+}
 
 /// The policy run as is, over storage a blob from the bus can overwrite between trials.
 struct ReplaceablePolicy {
@@ -231,7 +327,7 @@ impl Clock {
 
 struct App {
     // Footfall's own robot: no state or test in the tick for ODrive or MIT drives.
-    bus: BusRobot<CanBus, &'static mut [u8; BLOB_CAPACITY], FootfallOnly>,
+    bus: BusRobot<CanBus, &'static mut [u8; BLOB_CAPACITY], DriveKinds>,
     controller: Controller<ReplaceablePolicy>,
     fingerprint: u32,
     policy_ok: bool,
@@ -253,8 +349,9 @@ impl App {
     fn tick(&mut self) {
         let cycles = cortex_m::peripheral::DWT::cycle_count();
         let now = self.clock.at(cycles);
-        let can = self.bus.can_mut();
-        (can.tick_us, can.tick_cycles) = (now.as_ticks(), cycles);
+        for can in boards(self.bus.can_mut()) {
+            (can.tick_us, can.tick_cycles) = (now.as_ticks(), cycles);
+        }
         if self.bus.poll(now).is_err() {
             self.bus_errors = self.bus_errors.wrapping_add(1);
             if self.bus_errors.is_power_of_two() {
@@ -262,7 +359,7 @@ impl App {
             }
         }
         self.load_blob();
-        let losses = self.bus.can().rx.losses();
+        let losses = losses(self.bus.can_mut());
         let (start, reported) = self.rx_losses.get_or_insert((losses, losses.lost()));
         if losses.lost() > *reported {
             *reported = losses.lost();
@@ -463,6 +560,50 @@ fn main() -> ! {
             Fifo::Fifo0,
             Mask32::frames_with_std_id(std(ids::DRIVE_FEEDBACK_BASE), std(0x7F0)),
         );
+    // The ODrive and MIT drives on CAN1 (their estimates, heartbeats, replies) into FIFO 0, as
+    // feedback; the protocol's own four filters come first in `RobotBus::filters`.
+    {
+        let mut filters = can.modify_filters();
+        for (k, f) in ROBOT.filters(Role::Controller, 0).iter().skip(4).enumerate() {
+            filters.enable_bank(
+                4 + k as u8,
+                Fifo::Fifo0,
+                Mask32::frames_with_std_id(std(f.id), std(f.mask)),
+            );
+        }
+    }
+    // CAN2 takes its filters from CAN1's banks 14 and up (its master), and starts after CAN1.
+    #[cfg(footfall_two_buses)]
+    let can2 = {
+        let gpiob = dp.GPIOB.split(&mut rcc);
+        let can2 = dp.CAN2.can((gpiob.pb13, gpiob.pb12), &mut rcc);
+        let mut filters = can.modify_filters();
+        filters.set_split(14);
+        let mut slave = filters.slave_filters();
+        slave.enable_bank(
+            14,
+            Fifo::Fifo1,
+            Mask32::frames_with_std_id(std(ids::EMERGENCY_STOP), std(0x7FF)),
+        );
+        slave.enable_bank(
+            15,
+            Fifo::Fifo1,
+            Mask32::frames_with_std_id(std(ids::HEARTBEAT_BASE), std(0x780)),
+        );
+        for (k, f) in ROBOT.filters(Role::Controller, 1).iter().skip(4).enumerate() {
+            slave.enable_bank(
+                16 + k as u8,
+                Fifo::Fifo0,
+                Mask32::frames_with_std_id(std(f.id), std(f.mask)),
+            );
+        }
+        drop(filters);
+        let mut can2 = bxcan::Can::builder(can2).set_bit_timing(CAN_BTR).enable();
+        can2.enable_interrupts(
+            Interrupts::FIFO0_MESSAGE_PENDING | Interrupts::FIFO1_MESSAGE_PENDING,
+        );
+        can2
+    };
     can.enable_interrupts(Interrupts::FIFO0_MESSAGE_PENDING | Interrupts::FIFO1_MESSAGE_PENDING);
     let (tx, rx0, rx1) = can.split();
     #[allow(
@@ -479,13 +620,56 @@ fn main() -> ! {
             .replace(Some((rx1, RxProducer::new(urgent_in, &RX_COUNTS))));
     });
     let board_can = BoardCan {
-        tx,
+        tx: BoardTx::Can1(tx),
         rx: RxDrain::new(urgent_out, feedback_out, &RX_COUNTS),
         tick_us: 0,
         tick_cycles: 0,
     };
-    let bus =
-        BusRobot::footfall_only(board_can, BusConfig::new(controller_config.topology), blob);
+    #[cfg(not(footfall_two_buses))]
+    let can_bus: CanBus = board_can;
+    #[cfg(footfall_two_buses)]
+    let can_bus: CanBus = {
+        let (tx2, rx0_2, rx1_2) = can2.split();
+        #[allow(
+            unsafe_code,
+            reason = "the only references to CAN2's two receive queues, taken once"
+        )]
+        let (urgent, feedback) =
+            unsafe { (&mut *addr_of_mut!(URGENT_2), &mut *addr_of_mut!(FEEDBACK_2)) };
+        let (urgent_in, urgent_out) = urgent.split();
+        let (feedback_in, feedback_out) = feedback.split();
+        critical_section::with(|cs| {
+            RX0_2
+                .borrow(cs)
+                .replace(Some((rx0_2, RxProducer::new(feedback_in, &RX_COUNTS_2))));
+            RX1_2
+                .borrow(cs)
+                .replace(Some((rx1_2, RxProducer::new(urgent_in, &RX_COUNTS_2))));
+        });
+        let second = BoardCan {
+            tx: BoardTx::Can2(tx2),
+            rx: RxDrain::new(urgent_out, feedback_out, &RX_COUNTS_2),
+            tick_us: 0,
+            tick_cycles: 0,
+        };
+        match Routed::new([board_can, second], ROBOT, Role::Controller) {
+            Some(routed) => routed,
+            None => panic!("the built-in description has two buses"),
+        }
+    };
+    defmt::assert!(ROBOT.topology == controller_config.topology);
+    // A drive that gives less torque than the servo may command would clip what the controller
+    // does not know about (the Linux runner refuses such a description the same way).
+    let limits_ok = ROBOT.present().all(|(j, d)| {
+        d.torque_limit_nm >= controller_config.servo.torque_limit_nm[j.index()]
+    });
+    if !limits_ok {
+        defmt::error!(
+            "a drive of FOOTFALL_ROBOT_BUS gives less torque than the servo's limit: torque off"
+        );
+    }
+    let policy_ok = policy_ok && limits_ok;
+    let bus = BusRobot::with_drive_set(can_bus, BusConfig::with_robot(ROBOT), blob);
 
     let mut timer = dp.TIM2.counter_hz(&mut rcc);
     if timer.start(1.kHz()).is_err() {
@@ -536,6 +720,13 @@ fn main() -> ! {
         cp.NVIC.set_priority(Interrupt::TIM2, 0x80);
         cortex_m::peripheral::NVIC::unmask(Interrupt::CAN1_RX1);
         cortex_m::peripheral::NVIC::unmask(Interrupt::CAN1_RX0);
+        #[cfg(footfall_two_buses)]
+        {
+            cp.NVIC.set_priority(Interrupt::CAN2_RX1, 0x10);
+            cp.NVIC.set_priority(Interrupt::CAN2_RX0, 0x20);
+            cortex_m::peripheral::NVIC::unmask(Interrupt::CAN2_RX1);
+            cortex_m::peripheral::NVIC::unmask(Interrupt::CAN2_RX0);
+        }
         cortex_m::peripheral::NVIC::unmask(Interrupt::TIM2);
     }
     loop {
@@ -588,6 +779,30 @@ fn CAN1_RX1() {
     static mut STATE: RxState<Rx1<Can1>> = None;
     if STATE.is_none() {
         *STATE = critical_section::with(|cs| RX1.borrow(cs).take());
+    }
+    if let Some((fifo, queue)) = STATE {
+        drain_fifo(|| fifo.receive(), queue);
+    }
+}
+
+#[cfg(footfall_two_buses)]
+#[interrupt]
+fn CAN2_RX0() {
+    static mut STATE: RxState<Rx0<Can2>> = None;
+    if STATE.is_none() {
+        *STATE = critical_section::with(|cs| RX0_2.borrow(cs).take());
+    }
+    if let Some((fifo, queue)) = STATE {
+        drain_fifo(|| fifo.receive(), queue);
+    }
+}
+
+#[cfg(footfall_two_buses)]
+#[interrupt]
+fn CAN2_RX1() {
+    static mut STATE: RxState<Rx1<Can2>> = None;
+    if STATE.is_none() {
+        *STATE = critical_section::with(|cs| RX1_2.borrow(cs).take());
     }
     if let Some((fifo, queue)) = STATE {
         drain_fifo(|| fifo.receive(), queue);
