@@ -11,30 +11,15 @@
 
 mod runner_rig;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 
 use can_dbc::{Dbc, MessageId as DbcId};
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 
-use runner_rig::vcan::{Monitor, Vcan};
+use runner_rig::vcan::{Monitor, Vcan, program, wait_for_controller};
 use runner_rig::*;
-
-fn program(name: &str) -> PathBuf {
-    let exe = std::env::current_exe().expect("the test's path");
-    let dir = exe
-        .parent()
-        .and_then(|deps| deps.parent())
-        .expect("target/<profile>/deps/<test>");
-    let path = dir.join(name);
-    assert!(
-        path.exists(),
-        "{} is missing: build the programs with the vcan features first (.ci/vm/hil.sh)",
-        path.display()
-    );
-    path
-}
 
 fn dbcs() -> Vec<(&'static str, Dbc)> {
     let hal = Path::new(env!("CARGO_MANIFEST_DIR")).join("../hal");
@@ -98,16 +83,7 @@ fn walk(file: &str, vcans: &[&str]) {
         .stderr(std::fs::File::create(dir.join("controller.stderr")).unwrap())
         .spawn()
         .expect("start footfall-controller");
-    let controller_status = loop {
-        if let Some(status) = controller.try_wait().expect("footfall-controller") {
-            break status;
-        }
-        if let Some(status) = node.try_wait().expect("can-node") {
-            let _ = controller.kill();
-            panic!("{file}: footfall-sim can-node exited first ({status}): see its stderr");
-        }
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    };
+    let controller_status = wait_for_controller(&mut controller, &mut node, file);
     let stderr = std::fs::read_to_string(dir.join("controller.stderr")).unwrap_or_default();
     for m in &mut monitors {
         m.sync();

@@ -10,31 +10,13 @@
 
 mod runner_rig;
 
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 
-use runner_rig::vcan::{Monitor, Vcan};
+use runner_rig::vcan::{Monitor, Vcan, program, wait_for_controller};
 use runner_rig::*;
-
-/// Where cargo put the programs: the folder above this test's `deps/`.
-fn program(name: &str) -> PathBuf {
-    let exe = std::env::current_exe().expect("the test's path");
-    let dir = exe
-        .parent()
-        .and_then(|deps| deps.parent())
-        .expect("target/<profile>/deps/<test>");
-    let path = dir.join(name);
-    assert!(
-        path.exists(),
-        "{} is missing: build the programs with the vcan features first (`cargo build --workspace \
-         --features footfall-hal/vcan_tests,footfall-tests/vcan --bins`, as .ci/vm/hil.sh does)",
-        path.display()
-    );
-    path
-}
 
 #[test]
 fn the_two_programs_walk_the_policy_learn_wrote_50_steps_on_vcan() {
@@ -65,18 +47,7 @@ fn the_two_programs_walk_the_policy_learn_wrote_50_steps_on_vcan() {
         .stderr(std::fs::File::create(dir.join("controller.stderr")).unwrap())
         .spawn()
         .expect("start footfall-controller");
-    // The controller waits at start-up for nodes that may never come: a node that died ends
-    // the test, with the node's word for why, instead of hanging it.
-    let controller_status = loop {
-        if let Some(status) = controller.try_wait().expect("footfall-controller") {
-            break status;
-        }
-        if let Some(status) = node.try_wait().expect("can-node") {
-            let _ = controller.kill();
-            panic!("footfall-sim can-node exited first ({status}): see its stderr above");
-        }
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    };
+    let controller_status = wait_for_controller(&mut controller, &mut node, "hil programs");
     let stderr = std::fs::read_to_string(dir.join("controller.stderr")).unwrap_or_default();
     // Ctrl-C for the node, as a user stops it, once it has been handed every frame.
     monitor.sync();

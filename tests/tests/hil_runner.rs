@@ -22,7 +22,7 @@ use can_dbc::{ByteOrder, Dbc, MessageId as DbcId, Signal, ValueType};
 use clap::Parser;
 use footfall_controller::cli::{self as controller_cli, Cli};
 use footfall_controller::runner::{Limits, RunReport, Runner, StopReason, TrialOutcome};
-use footfall_hal::protocol::ids::Node;
+use footfall_hal::protocol::ids::{MessageId, Node};
 use footfall_hal::protocol::schedule::{LOAD_BUDGET, LoadMeter};
 use footfall_hal::protocol::segmented::{BlobKind, Sender, TransferStatus};
 use footfall_hal::protocol::{
@@ -93,17 +93,18 @@ fn assert_log_decodes_with_the_dbc(log: &[RawFrame]) -> usize {
             .iter()
             .find(|m| m.id == DbcId::Standard(id))
             .unwrap_or_else(|| panic!("frame {n}: 0x{id:03X} is not in the DBC"));
-        // A blob segment is as long as its payload; every other message has its DBC length.
-        if message.name == "BlobSegment" {
-            assert!(data.len() as u64 <= message.size, "frame {n}");
-        } else {
-            assert_eq!(
-                data.len() as u64,
-                message.size,
-                "frame {n}: {}",
-                message.name
-            );
-        }
+        // A frame is as long as its message allows (a blob segment as its payload, the boom's
+        // feedback 6 bytes, or 7 with the foot switches), and the longest is its DBC length.
+        let (min, max) = MessageId::from_raw(id)
+            .map(MessageId::len_range)
+            .unwrap_or_else(|| panic!("frame {n}: 0x{id:03X} is not the protocol's"));
+        assert_eq!(u64::from(max), message.size, "frame {n}: {}", message.name);
+        assert!(
+            (min..=max).contains(&(data.len() as u8)),
+            "frame {n}: {} has {} bytes",
+            message.name,
+            data.len()
+        );
         let parsed = Message::parse(raw).unwrap_or_else(|e| panic!("frame {n}: {e}"));
         match parsed {
             Message::Command(command) => {

@@ -1,4 +1,5 @@
-//! What the vcan tests share: an interface of each test's own, and a monitor socket.
+//! What the vcan tests share: an interface of each test's own, a monitor socket, and the
+//! programs a user starts.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
@@ -374,5 +375,43 @@ impl NodeCli {
     pub fn finish(self) -> footfall_sim::can_node::ServeReport {
         self.stop.store(true, Ordering::Relaxed);
         self.handle.join().expect("can-node thread")
+    }
+}
+
+/// Where cargo put the programs a user starts (`footfall-controller`, `footfall-sim`): the
+/// folder above this test's `deps/`, where `.ci/vm/hil.sh` builds them.
+pub fn program(name: &str) -> std::path::PathBuf {
+    let exe = std::env::current_exe().expect("the test's path");
+    let dir = exe
+        .parent()
+        .and_then(|deps| deps.parent())
+        .expect("target/<profile>/deps/<test>");
+    let path = dir.join(name);
+    assert!(
+        path.exists(),
+        "{} is missing: build the programs with the vcan features first (`cargo build --workspace \
+         --features footfall-hal/vcan_tests,footfall-tests/vcan --bins`, as .ci/vm/hil.sh does)",
+        path.display()
+    );
+    path
+}
+
+/// Waits for the controller's process to exit. The controller waits at start-up for nodes that
+/// may never come: a node that died first ends the test (`what` names the run), with the
+/// node's word for why on its stderr, instead of hanging it.
+pub fn wait_for_controller(
+    controller: &mut std::process::Child,
+    node: &mut std::process::Child,
+    what: &str,
+) -> std::process::ExitStatus {
+    loop {
+        if let Some(status) = controller.try_wait().expect("footfall-controller") {
+            return status;
+        }
+        if let Some(status) = node.try_wait().expect("can-node") {
+            let _ = controller.kill();
+            panic!("{what}: footfall-sim can-node exited first ({status}): see its stderr above");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
     }
 }
