@@ -19,7 +19,7 @@ vm_elapsed() { awk -v a="$1" -v b="$(vm_now)" 'BEGIN { printf "%.2f", b - a }'; 
 #     the workspace crates are rebuilt for the vcan features (measured: 47 s of CPU, against ~8 min
 #     for a static build, which shares nothing with the test stage); run-in-vm.sh copies the
 #     host's loader and C library into the guest.
-#   static: for the explicit target $vm_target with crt-static (DESIGN.md's recipe), so the guest
+#   static: for the explicit target $vm_target with crt-static (the recipe of docs/architecture.md, "vcan in CI"), so the guest
 #     needs no C library; the explicit target keeps crt-static away from build scripts and
 #     proc-macros; line tables only make compiling, the guest's 9p reads and backtraces under TCG
 #     cheaper.

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Prepares the small Linux VM in which the vcan tests run (DESIGN.md, "vcan in CI"): the generic
+# Prepares the small Linux VM in which the vcan tests run (docs/architecture.md, "vcan in CI"): the generic
 # Debian kernel unpacked to a bootable vmlinux, the CAN and 9p modules, and a busybox initramfs
 # whose /init is .ci/vm/init.sh. Everything lands in $FOOTFALL_VM_DIR (default target/vm/).
 # Idempotent: when nothing changed it only checks a stamp and returns in a fraction of a second.
@@ -9,7 +9,7 @@ set -euo pipefail
 # shellcheck source=common.sh
 . "$(dirname "${BASH_SOURCE[0]}")/common.sh"
 
-# Debian packages the VM is made from (DESIGN.md, "vcan in CI").
+# Debian packages the VM is made from (docs/architecture.md, "vcan in CI").
 vm_packages=(qemu-system-x86 busybox-static cpio kmod xz-utils)
 
 # Modules the guest loads; modprobe --show-depends adds what they need (netfs, fscache, virtio_ring...).

@@ -1,4 +1,4 @@
-//! The speed target for the main job: the default `learn` (5 seeds × 150 trials, each
+//! The speed target for the main job: the default `learn` (5 seeds × 150 trials, each
 //! seed on its own thread, as `learn` runs them by default) in at most 30 s of wall time.
 //!
 //! `cargo bench -p footfall-sim --bench learn` runs it three times and prints each wall time and

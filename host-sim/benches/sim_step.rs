@@ -106,7 +106,7 @@ fn bench(c: &mut Criterion) {
             BatchSize::SmallInput,
         )
     });
-    // The case: the firmware controller itself in the loop (safety gate, gait events,
+    // The case that matters: the firmware controller itself in the loop (safety gate, gait events,
     // oscillator, sections, Table III, servo), walking from the learning runs' initial step and
     // put back there whenever a trial ends, as `learn` does between trials.
     group.bench_function("firmware_controller_in_the_loop", |b| {

@@ -1,4 +1,4 @@
-//! Probe (issue #16, item 3): which ground makes the 3-link robot of Section II-B, at the
+//! Probe: which ground makes the 3-link robot of Section II-B, at the
 //! paper's gains from `timing`'s start, fall on 4° at a fixed ω̂ while it walks with the
 //! adaptation on 1° and 4° (Fig. 3 and 4). For each ground (stiffness k, dissipation d,
 //! friction μ) the four walks of II-B, 60 s each (`DURATION`), by `timing`'s walking rule.

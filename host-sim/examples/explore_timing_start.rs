@@ -1,4 +1,4 @@
-//! Probe (issue #16): the 3-link robot of Section II-B at the paper's servo gains from a sweep of
+//! Probe: the 3-link robot of Section II-B at the paper's servo gains from a sweep of
 //! starts, all at the paper's 0.2 m/s: the legs' angle apart in double support and the phase the
 //! oscillator starts at. For each start, the four walks of II-B (fixed and adapted ω̂, on 1° and
 //! 4° downhill) and whether each walks (no fall, ≥ 50 steps, ≥ 5 cm a step: `timing`'s rule).

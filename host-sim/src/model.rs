@@ -3,7 +3,7 @@
 //! A robot is a trunk held upright by the boom and two identical legs, each a thigh and, on the
 //! 5-link robot, a shin. Every link is a rigid body described by its mass, its length and its
 //! moment of inertia about its own centre of mass; the centre of mass sits at mid-length
-//! (DESIGN.md). The 3-link robot's straight leg is its `thigh` with no `shin`.
+//! (docs/architecture.md). The 3-link robot's straight leg is its `thigh` with no `shin`.
 //!
 //! Generalized coordinates, in this order (the simulator's state and the CSV columns):
 //!
@@ -59,7 +59,7 @@ pub struct Link {
 }
 
 impl Link {
-    /// Distance from the proximal joint to the centre of mass, m (mid-length, DESIGN.md).
+    /// Distance from the proximal joint to the centre of mass, m (mid-length, docs/architecture.md).
     pub fn com_distance_m(&self) -> f64 {
         0.5 * self.length_m
     }
@@ -123,7 +123,7 @@ pub enum ModelError {
 // (k = 8 N·m/rad on the stance knee × < 0.5 rad), so the limit never binds in normal gait, and is a
 // plausible peak for a small geared DC drive.
 const DEFAULT_TORQUE_LIMIT_NM: f64 = 5.0;
-// DESIGN.md: feet are small spheres of 1 cm radius.
+// docs/architecture.md: feet are small spheres of 1 cm radius.
 const DEFAULT_FOOT_RADIUS_M: f64 = 0.01;
 // A knee or hip joint housing of about 2 cm diameter: only seen when the robot falls.
 const DEFAULT_JOINT_RADIUS_M: f64 = 0.01;

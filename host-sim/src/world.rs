@@ -73,7 +73,7 @@ pub enum FootClearance {
     /// and clear of the surface; from then on it lands normally. So at a touchdown the trailing
     /// foot swings at once, and a start with both feet down swings the one behind (feet side by
     /// side both stay down until one is behind). A robot with both feet in the air (dropped, or
-    /// in flight) keeps both feet able to land. Knees and hip always touch. For the 3-link robot (issue 4), whose straight swing leg would scuff at
+    /// in flight) keeps both feet able to land. Knees and hip always touch. For the 3-link robot, whose straight swing leg would scuff at
     /// mid-swing; a robot with knees lifts its swing foot and needs none.
     CompassGait,
 }

@@ -246,7 +246,7 @@ fn a_straight_swing_leg_passes_through_the_ground_with_compass_gait_clearance() 
 
 #[test]
 fn with_compass_gait_clearance_a_trailing_foot_still_on_the_ground_swings() {
-    // Both feet down, 0.3 rad apart (issue #16: a dragged trailing foot). The foot behind is the
+    // Both feet down, 0.3 rad apart (a trailing foot must swing, not be dragged). The foot behind is the
     // swing foot from the first step, though it never lifted clear; the foot ahead supports.
     let model = RobotModel::three_link();
     let config = WorldConfig {

@@ -1,5 +1,5 @@
 //! Every truncation and every single-byte change of the board's policy blob is refused by the
-//! loader a running controller uses, and leaves that controller's policy as it was (issue #14).
+//! loader a running controller uses, and leaves that controller's policy as it was.
 //!
 //! The blob is `firmware/boards/nucleo-f446re/policy/default.fflp` (19,633 bytes, the `learning`
 //! profile), loaded as the runner loads a blob from the bus: `Placement::load` into the policy

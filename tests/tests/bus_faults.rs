@@ -1,4 +1,4 @@
-//! Faults of the bus itself (issue #14, item 7), on the simulator's timed in-memory bus
+//! Faults of the bus itself, on the simulator's timed in-memory bus
 //! (`footfall_sim::can_node::MemoryBus::timed`: 1 Mbit/s, arbitration by identifier, each frame
 //! its bit time, three transmit mailboxes per node as bxCAN has). vcan cannot show these: it has
 //! no arbitration, no bit time and no error states, so a babbler there only floods the sockets

@@ -1,4 +1,4 @@
-//! The learned policy walks on the drives people own (issue #15): ODrive axes and MIT
+//! The learned policy walks on the drives people own: ODrive axes and MIT
 //! actuators, as `docs/robot-bus/*.toml` describe them, played by the simulator on the
 //! in-memory bus, read and commanded by the same bus client the runner and the board use.
 //!

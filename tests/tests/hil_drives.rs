@@ -1,4 +1,4 @@
-//! The two programs on the drives people own (issue #15), as processes on vcan:
+//! The two programs on the drives people own, as processes on vcan:
 //! `footfall-sim can-node --bus FILE --lockstep` plays the ODrive axes or MIT actuators (and the
 //! boom board) of a robot bus description, `footfall-controller --bus FILE` walks the policy
 //! `footfall-sim learn` wrote (the board's default), 50 steps, for each file of

@@ -225,7 +225,7 @@ mod tests {
 
     #[test]
     fn four_odrives_or_four_mit_drives_at_1_khz_fill_one_bus() {
-        // By hand (issue #15): a command and a reply per joint per millisecond are 76–92 % for
+        // By hand: a command and a reply per joint per millisecond are 76–92 % for
         // ODrive (a 4-byte torque and an 8-byte estimate: 79 + 111 nominal, 95 + 135 worst-case
         // bits) and 82–100 % for MIT (111 + 95, 135 + 115).
         let odrive = one_bus(DriveKind::ODrive).cycle_load();

@@ -57,8 +57,8 @@ pub const BOOM_PERIOD_US: u32 = 2 * CYCLE_PERIOD_US;
 pub const HEARTBEAT_PERIOD_US: u32 = 100_000;
 /// An active emergency stop is repeated with this period, µs.
 pub const EMERGENCY_STOP_REPEAT_US: u32 = 100_000;
-/// The worst-case load the schedule must stay under (DESIGN.md): the rest is margin for error
-/// frames, retransmissions and clock drift between nodes.
+/// The worst-case load the schedule must stay under (docs/architecture.md, "The bus"): the rest
+/// is margin for error frames, retransmissions and clock drift between nodes.
 pub const LOAD_BUDGET: f32 = 0.60;
 
 /// Bits of a classic frame with an 11-bit identifier that bit stuffing applies to, without data.
