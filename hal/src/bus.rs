@@ -35,7 +35,9 @@ use core::fmt;
 use embedded_can::nb::Can;
 use embedded_can::{Frame, Id};
 
-use crate::drives::client::{DriveError, DriveSet, Drives, FootfallOnly, Frames, Received};
+use crate::drives::client::{
+    AxisCondition, DriveError, DriveSet, Drives, FootfallOnly, Frames, Received,
+};
 use crate::drives::description::{FootSwitches, RobotBus};
 use crate::protocol::ids::Node;
 use crate::protocol::schedule::{EMERGENCY_STOP_REPEAT_US, HEARTBEAT_PERIOD_US};
@@ -179,6 +181,12 @@ pub enum BusError<E> {
     Encode(protocol::Error),
     /// The joint's drive reports a fault.
     DriveFault(Joint),
+    /// The joint's drive (an ODrive axis) is in a procedure of its own: its power-up or a
+    /// calibration. Its reads wait for it to end.
+    DriveBusy(Joint),
+    /// The joint's drive (an ODrive axis) has been in a procedure of its own for
+    /// [`crate::drives::client::PROCEDURE_TIMEOUT_US`]: a fault.
+    DriveStuck(Joint),
     /// The joint's drive restarted (its heartbeat said `Boot`, or its sequence went back): what
     /// it knew is gone, and it stays refused until a new client.
     DriveRestarted(Joint),
@@ -200,9 +208,11 @@ impl<E: embedded_can::Error> Error for BusError<E> {
             BusError::Can(_) | BusError::TransmitBusy => ErrorKind::Bus,
             BusError::Unsupported(_) | BusError::DriveKindUnsupported(_) => ErrorKind::Unsupported,
             BusError::Encode(_) | BusError::DriveEncode(_) => ErrorKind::OutOfRange,
-            BusError::DriveFault(_) | BusError::DriveRestarted(_) | BusError::EmergencyStop(_) => {
-                ErrorKind::DeviceFault
-            }
+            BusError::DriveFault(_)
+            | BusError::DriveBusy(_)
+            | BusError::DriveStuck(_)
+            | BusError::DriveRestarted(_)
+            | BusError::EmergencyStop(_) => ErrorKind::DeviceFault,
             BusError::FrameType => ErrorKind::Other,
         }
     }
@@ -221,6 +231,19 @@ impl<E: fmt::Debug> fmt::Display for BusError<E> {
             ),
             BusError::Encode(e) => write!(f, "cannot encode the command ({e}); torque-off sent"),
             BusError::DriveFault(j) => write!(f, "the {j:?} drive reports a fault"),
+            BusError::DriveBusy(j) => write!(
+                f,
+                "the {j:?} drive (ODrive) is in a procedure of its own (power-up, calibration): \
+                 its reads wait for it to end"
+            ),
+            BusError::DriveStuck(j) => write!(
+                f,
+                "the {j:?} drive (ODrive) has been in a procedure of its own (power-up, \
+                 calibration) for {} s: see its state with `footfall-controller check`, finish \
+                 or stop the procedure in odrivetool, or turn off its axis.config.startup_* \
+                 flags, then restart the controller",
+                crate::drives::client::PROCEDURE_TIMEOUT_US / 1_000_000
+            ),
             BusError::DriveRestarted(j) => write!(
                 f,
                 "the {j:?} drive restarted (its heartbeat sequence began again): check its \
@@ -247,6 +270,9 @@ pub struct BusRobot<C: StampedReceive, B = [u8; 0], D: DriveSet = Drives> {
     now: Instant,
     joints: [Sample<JointState>; 4],
     drive_fault: [bool; 4],
+    // An ODrive axis in a procedure of its own (busy), or for too long (stuck).
+    drive_busy: [bool; 4],
+    drive_stuck: [bool; 4],
     drive_restarted: [bool; 4],
     contacts: [Sample<bool>; 2],
     hip: Sample<HipPosition>,
@@ -308,6 +334,8 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
             now: Instant::from_ticks(0),
             joints: [Sample::default(); 4],
             drive_fault: [false; 4],
+            drive_busy: [false; 4],
+            drive_stuck: [false; 4],
             drive_restarted: [false; 4],
             contacts: [Sample::default(); 2],
             hip: Sample::default(),
@@ -489,10 +517,10 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
             }
             Received::Heartbeat {
                 joint,
-                fault,
+                condition,
                 dropped_out,
             } => {
-                self.drive_fault[joint.index()] = fault;
+                self.set_condition(joint, condition);
                 if dropped_out && self.torque_on && !self.drive_restarted[joint.index()] {
                     self.stats.node_restarts = self.stats.node_restarts.saturating_add(1);
                     self.drive_restarted[joint.index()] = true;
@@ -504,6 +532,13 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
             }
         }
         true
+    }
+
+    fn set_condition(&mut self, joint: Joint, condition: AxisCondition) {
+        let i = joint.index();
+        self.drive_fault[i] = condition == AxisCondition::Fault;
+        self.drive_busy[i] = condition == AxisCondition::Busy;
+        self.drive_stuck[i] = condition == AxisCondition::Stuck;
     }
 
     #[inline(never)]
@@ -674,7 +709,7 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
         let Some(drives) = self.drives.drives_mut() else {
             return Ok(());
         };
-        let frames = drives.off_frames();
+        let frames = drives.off_frames(self.now);
         let sent = self.transmit_all(&frames);
         // The COMMAND goes even if a drive's frame did not.
         if self.config.robot.any_footfall() {
@@ -732,12 +767,26 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
         self.emergency_stop
     }
 
-    /// Clears a latched emergency stop (an operator's decision); torque stays off until the
-    /// next command.
+    /// Clears a latched emergency stop and the ODrive axes' latched errors (an operator's
+    /// decision): each axis gets `Clear_Errors` before its next closed-loop request. Torque
+    /// stays off until the next command.
     pub fn clear_emergency_stop(&mut self) {
         self.emergency_stop = None;
         self.last_emergency_stop = None;
         self.last_drive_stop = None;
+        let now = self.now;
+        if let Some(drives) = self.drives.drives_mut() {
+            drives.operator_clear();
+            for joint in Joint::ALL {
+                if let Some(condition) = self
+                    .drives
+                    .drives()
+                    .and_then(|d| d.odrive_condition(joint, now))
+                {
+                    self.set_condition(joint, condition);
+                }
+            }
+        }
     }
 
     /// The ODrive and MIT drives' state as the client knows it (their heartbeats, for a
@@ -791,15 +840,28 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
         self.can
     }
 
-    // A robot with ODrive or MIT drives: their frames, then, if some joints have Footfall
-    // drives, the COMMAND with their torques (the others' slots off).
+    // A robot with ODrive or MIT drives: their frames (each torque in f32, to its drive's own
+    // codec and range), then, if some joints have Footfall drives, the COMMAND with their
+    // torques (the others' slots off). A torque one of them cannot take sends torque-off.
     #[inline(never)]
     fn set_foreign_torques(
         &mut self,
-        mut command: CommandRepr,
         torques: &JointTorques,
         terms: Option<&ServoTerms>,
     ) -> Result<(), BusError<C::Error>> {
+        let mut footfall = *torques;
+        for (joint, d) in self.config.robot.present() {
+            if d.drive != crate::drives::description::Drive::Footfall {
+                footfall.set(joint, 0.0);
+            }
+        }
+        let mut command = match CommandRepr::from_torques(&footfall, self.config.topology()) {
+            Ok(command) => command,
+            Err(e) => {
+                self.send_torque_off()?;
+                return Err(BusError::Encode(e));
+            }
+        };
         for (joint, d) in self.config.robot.present() {
             if d.drive != crate::drives::description::Drive::Footfall {
                 command.joints[joint.index()] = protocol::JointCommand::Off;
@@ -923,6 +985,12 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> JointEncoders
         if self.drive_fault[joint.index()] {
             return Err(BusError::DriveFault(joint));
         }
+        if D::ENABLED && self.drive_stuck[joint.index()] {
+            return Err(BusError::DriveStuck(joint));
+        }
+        if D::ENABLED && self.drive_busy[joint.index()] {
+            return Err(BusError::DriveBusy(joint));
+        }
         Ok(self.joints[joint.index()])
     }
 }
@@ -953,11 +1021,12 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> JointMotors
             self.send_torque_off()?;
             return Err(BusError::EmergencyStop(stop));
         }
-        // One call of the encoder, whatever the drives: inlined here, as the board's tick wants.
+        // Foreign drives take their torques in their own codecs, not through COMMAND's i16.
+        if D::ENABLED && self.foreign {
+            return self.set_foreign_torques(torques, None);
+        }
+        // One call of the encoder: inlined here, as the board's tick wants.
         match CommandRepr::from_torques(torques, self.config.topology()) {
-            Ok(command) if D::ENABLED && self.foreign => {
-                self.set_foreign_torques(command, torques, None)
-            }
             Ok(command) => {
                 self.transmit(Message::Command(command).emit())?;
                 self.torque_on = true;
@@ -985,13 +1054,7 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> JointMotors
             self.send_torque_off()?;
             return Err(BusError::EmergencyStop(stop));
         }
-        match CommandRepr::from_torques(torques, self.config.topology()) {
-            Ok(command) => self.set_foreign_torques(command, torques, Some(terms)),
-            Err(e) => {
-                self.send_torque_off()?;
-                Err(BusError::Encode(e))
-            }
-        }
+        self.set_foreign_torques(torques, Some(terms))
     }
 }
 
@@ -1441,12 +1504,14 @@ mod tests {
             .map(|f| RawFrame::from_can(&f).unwrap().raw_id())
             .filter(|id| id >> 5 == 3)
             .collect();
-        let (mode, state, torque) = (
+        let (clear, mode, state, torque) = (
+            crate::drives::odrive::frame_id(3, Cmd::ClearErrors).unwrap(),
             crate::drives::odrive::frame_id(3, Cmd::SetControllerMode).unwrap(),
             crate::drives::odrive::frame_id(3, Cmd::SetAxisState).unwrap(),
             crate::drives::odrive::frame_id(3, Cmd::SetInputTorque).unwrap(),
         );
-        assert_eq!(sent, [mode, state, torque]);
+        // The first closed loop of a client clears what the axis held before it started.
+        assert_eq!(sent, [clear, mode, state, torque]);
         let heartbeat = |axis_error, axis_state| Heartbeat {
             axis_error,
             axis_state,
@@ -1461,13 +1526,13 @@ mod tests {
         ));
         robot.poll(t(10)).unwrap();
         assert!(robot.read_joint(Joint::KneeL).is_ok());
-        // An axis error is the drive's fault.
+        // An axis error once the clear has had its grace is the drive's fault.
         robot.can_mut().push(odrive_frame(
             2,
             Cmd::Heartbeat,
-            &heartbeat(0x0100_0000, AxisState::Idle).emit(),
+            &heartbeat(0x0000_2000, AxisState::ClosedLoopControl).emit(),
         ));
-        robot.poll(t(11)).unwrap();
+        robot.poll(t(22)).unwrap();
         assert!(matches!(
             robot.read_joint(Joint::HipL),
             Err(BusError::DriveFault(Joint::HipL))
@@ -1498,12 +1563,13 @@ mod tests {
             .can_mut()
             .push(RawFrame::from_parts(0x000, &[6, 0x10]).unwrap());
         robot.poll(Instant::from_ticks(5_000)).unwrap();
-        let ids: Vec<u16> = robot
+        let frames: Vec<RawFrame> = robot
             .can_mut()
             .mailboxes
             .drain(..)
-            .map(|f| RawFrame::from_can(&f).unwrap().raw_id())
+            .map(|f| RawFrame::from_can(&f).unwrap())
             .collect();
+        let ids: Vec<u16> = frames.iter().map(RawFrame::raw_id).collect();
         for node in 2..=5u8 {
             let estop = crate::drives::odrive::frame_id(node, Cmd::Estop).unwrap();
             let idle = crate::drives::odrive::frame_id(node, Cmd::SetAxisState).unwrap();
@@ -1512,7 +1578,14 @@ mod tests {
                 ids.contains(&estop) && ids.contains(&idle),
                 "node {node}: {ids:x?}"
             );
-            assert!(!ids.contains(&torque));
+            // Torque-off holds the axis's setpoint at zero.
+            assert!(
+                frames
+                    .iter()
+                    .filter(|f| f.raw_id() == torque)
+                    .all(|f| f.data() == 0f32.to_le_bytes()),
+                "node {node}"
+            );
         }
         // No COMMAND: no joint has a Footfall drive.
         assert!(!ids.contains(&crate::protocol::ids::COMMAND));
@@ -1531,6 +1604,170 @@ mod tests {
         assert_eq!(
             first[0],
             crate::drives::odrive::frame_id(2, Cmd::ClearErrors).unwrap()
+        );
+    }
+
+    // The frames the client put in its mailboxes since the last call, for `node`'s `cmd`.
+    fn sent_to(
+        robot: &mut BusRobot<Loopback>,
+        node: u8,
+        cmd: crate::drives::odrive::Cmd,
+    ) -> Vec<RawFrame> {
+        let id = crate::drives::odrive::frame_id(node, cmd).unwrap();
+        let frames: Vec<RawFrame> = robot
+            .can_mut()
+            .mailboxes
+            .drain(..)
+            .map(|f| RawFrame::from_can(&f).unwrap())
+            .collect();
+        frames.into_iter().filter(|f| f.raw_id() == id).collect()
+    }
+
+    #[test]
+    fn torque_off_sends_an_odrive_axis_idle_at_10_hz_and_leaves_a_calibration_alone() {
+        use crate::drives::odrive::{AxisState, Cmd, Heartbeat};
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::with_robot(odrive_robot()));
+        let t = |ms: u64| Instant::from_ticks(ms * 1_000);
+        robot.poll(t(1)).unwrap();
+        robot.set_torques(&JointTorques([1.0; 4])).unwrap();
+        robot.can_mut().mailboxes.clear();
+        // 1 s of torque-off ticks with no heartbeat: IDLE when torque goes off, then 10 Hz.
+        let mut idles = 0;
+        for ms in 2..1_002 {
+            robot.poll(t(ms)).unwrap();
+            robot.torque_off().unwrap();
+            idles += sent_to(&mut robot, 2, Cmd::SetAxisState).len();
+        }
+        assert!((9..=11).contains(&idles), "{idles} IDLE frames in 1 s");
+        // A calibration started from ODrive's tool (MOTOR_CALIBRATION, 4): no IDLE cancels it,
+        // and the zero torque of each cycle is all the axis gets.
+        let calibrating = Heartbeat {
+            axis_error: 0,
+            axis_state: AxisState::Other(4),
+            procedure_result: 0,
+            trajectory_done: false,
+        };
+        robot
+            .can_mut()
+            .push(odrive_frame(2, Cmd::Heartbeat, &calibrating.emit()));
+        let (mut idles, mut torques) = (0, 0);
+        for ms in 1_002..2_002 {
+            robot.poll(t(ms)).unwrap();
+            robot.torque_off().unwrap();
+            let frames: Vec<RawFrame> = robot
+                .can_mut()
+                .mailboxes
+                .drain(..)
+                .map(|f| RawFrame::from_can(&f).unwrap())
+                .collect();
+            let id = |cmd| crate::drives::odrive::frame_id(2, cmd).unwrap();
+            idles += frames
+                .iter()
+                .filter(|f| f.raw_id() == id(Cmd::SetAxisState))
+                .count();
+            for f in frames
+                .iter()
+                .filter(|f| f.raw_id() == id(Cmd::SetInputTorque))
+            {
+                assert_eq!(f.data(), 0f32.to_le_bytes());
+                torques += 1;
+            }
+        }
+        assert_eq!((idles, torques), (0, 1_000));
+        // Its calibration is a procedure the joint's reads wait for, not a fault.
+        assert!(matches!(
+            robot.read_joint(Joint::HipL),
+            Err(BusError::DriveBusy(Joint::HipL))
+        ));
+    }
+
+    #[test]
+    fn an_odrive_joint_takes_torques_beyond_the_i16_command_slot_in_f32() {
+        use crate::drives::odrive::{Cmd, parse_input_torque};
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::with_robot(odrive_robot()));
+        robot.poll(Instant::from_ticks(1_000)).unwrap();
+        // 40 N·m at the knee, beyond COMMAND's ±32.767 N·m: an ODrive takes f32 N·m.
+        robot
+            .set_torques(&JointTorques([0.0, 40.0, -55.5, 0.0]))
+            .unwrap();
+        let frames: Vec<RawFrame> = robot
+            .can_mut()
+            .mailboxes
+            .drain(..)
+            .map(|f| RawFrame::from_can(&f).unwrap())
+            .collect();
+        let torque_of = |node| {
+            let id = crate::drives::odrive::frame_id(node, Cmd::SetInputTorque).unwrap();
+            let f = frames.iter().find(|f| f.raw_id() == id).unwrap();
+            parse_input_torque(f.data()).unwrap()
+        };
+        assert_eq!((torque_of(3), torque_of(4)), (40.0, -55.5));
+        // A Footfall joint's torque still goes through the i16 slot, which refuses 40 N·m.
+        let mut mixed = odrive_robot();
+        mixed.joints[0] = crate::drives::description::JointDrive::FOOTFALL;
+        assert_eq!(mixed.validate(), Ok(()));
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::with_robot(mixed));
+        assert!(matches!(
+            robot.set_torques(&JointTorques([40.0, 1.0, 1.0, 1.0])),
+            Err(BusError::Encode(_))
+        ));
+        robot
+            .set_torques(&JointTorques([1.0, 40.0, 1.0, 1.0]))
+            .unwrap();
+    }
+
+    #[test]
+    fn an_odrive_axis_powering_up_is_waited_for_then_a_fault_that_says_so() {
+        use crate::drives::client::PROCEDURE_TIMEOUT_US;
+        use crate::drives::odrive::{AxisState, Cmd, Heartbeat, axis_error};
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::with_robot(odrive_robot()));
+        let starting = Heartbeat {
+            axis_error: axis_error::INITIALIZING,
+            axis_state: AxisState::StartupSequence,
+            procedure_result: 0,
+            trajectory_done: false,
+        };
+        let idle = Heartbeat {
+            axis_error: 0,
+            axis_state: AxisState::Idle,
+            ..starting
+        };
+        let at = |us: u64| Instant::from_ticks(us);
+        robot
+            .can_mut()
+            .push(odrive_frame(2, Cmd::Heartbeat, &starting.emit()));
+        robot.poll(at(1_000)).unwrap();
+        assert!(matches!(
+            robot.read_joint(Joint::HipL),
+            Err(BusError::DriveBusy(Joint::HipL))
+        ));
+        // Its power-up ends: the joint reads, nothing latched.
+        robot
+            .can_mut()
+            .push(odrive_frame(2, Cmd::Heartbeat, &idle.emit()));
+        robot.poll(at(5_000_000)).unwrap();
+        assert!(robot.read_joint(Joint::HipL).is_ok());
+        // One that never ends is a fault once the wait is over, with what to do.
+        for us in [6_000_000, 6_000_000 + PROCEDURE_TIMEOUT_US - 1] {
+            robot
+                .can_mut()
+                .push(odrive_frame(2, Cmd::Heartbeat, &starting.emit()));
+            robot.poll(at(us)).unwrap();
+            assert!(matches!(
+                robot.read_joint(Joint::HipL),
+                Err(BusError::DriveBusy(_))
+            ));
+        }
+        robot
+            .can_mut()
+            .push(odrive_frame(2, Cmd::Heartbeat, &starting.emit()));
+        robot.poll(at(6_000_000 + PROCEDURE_TIMEOUT_US)).unwrap();
+        let e = robot.read_joint(Joint::HipL).unwrap_err();
+        assert!(matches!(e, BusError::DriveStuck(Joint::HipL)));
+        let text = std::format!("{e}");
+        assert!(
+            text.contains("odrivetool") && text.contains("startup"),
+            "{text}"
         );
     }
 

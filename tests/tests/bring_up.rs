@@ -1,4 +1,4 @@
-//! `footfall-controller check` on a new robot (issue #15, item 6), against the simulator's
+//! `footfall-controller check` on a new robot, against the simulator's
 //! ODrive axes on the in-memory bus: the check's own loop (`footfall_controller::check::Check`)
 //! as the command runs it, one cycle a millisecond, the robot held on its step (the node holds
 //! it until a torque command, which the check never sends).
@@ -167,4 +167,37 @@ fn the_offset_the_check_gives_makes_the_joint_read_its_true_angle() {
     // The robot has no offset: the one the check gives is the truth's, to the encoder's
     // resolution through a 6:1 gear.
     assert!(offset.abs() < 1e-3, "offset {offset}");
+}
+
+#[test]
+fn the_check_says_each_odrive_axis_state_and_what_to_do() {
+    use footfall_hal::drives::odrive::{self, AxisState, Cmd};
+    let mut bench = Bench::new(description(), description());
+    bench.run_ms(200);
+    // The hip's axis e-stopped by its own input; the knee's calibrating from odrivetool.
+    let drives = bench.node.drives_mut().unwrap();
+    let estop = odrive::frame_id(2, Cmd::Estop).unwrap();
+    drives.hear(estop, &[], |_| None, &mut Vec::new());
+    drives.run_procedure(Joint::KneeL, AxisState::Other(4), 5_000);
+    bench.run_ms(600);
+    let lines = bench.check.odrive_lines(bench.now());
+    assert_eq!(lines.len(), 4, "{lines:#?}");
+    let line = |key: &str| lines.iter().find(|l| l.contains(key)).unwrap().clone();
+    let hip = line("joints.hip_l");
+    assert!(
+        hip.contains("ESTOP_REQUESTED") && hip.contains("restart footfall-controller"),
+        "{hip}"
+    );
+    let knee = line("joints.knee_l");
+    assert!(
+        knee.contains("MOTOR_CALIBRATION") && knee.contains("wait for it to end"),
+        "{knee}"
+    );
+    assert!(
+        line("joints.hip_r").contains("IDLE, no error: ready"),
+        "{lines:#?}"
+    );
+    // The check's torque-off left the calibration running.
+    let (state, _) = bench.node.drives().unwrap().axis_state(Joint::KneeL);
+    assert_eq!(state, AxisState::Other(4));
 }

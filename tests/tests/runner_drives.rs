@@ -1,4 +1,4 @@
-//! The Linux runner on ODrive axes and MIT actuators (issue #15), over the in-memory bus: the
+//! The Linux runner on ODrive axes and MIT actuators, over the in-memory bus: the
 //! runner code of `footfall-controller --bus FILE` and the node code of `footfall-sim can-node
 //! --bus FILE`, on one `MemoryBus` per bus of the file, each side's buses joined by
 //! `footfall_hal::drives::routed::Routed` as the programs join their sockets
@@ -198,5 +198,51 @@ fn an_e_stop_from_the_boom_board_stops_odrive_axes_that_do_not_hear_it() {
             .iter()
             .all(|f| f.raw_id() != torque_id),
         "a torque command after the e-stop"
+    );
+}
+
+#[test]
+fn the_runner_rests_and_restarts_trials_on_odrive_axes_in_step_with_idle_at_10_hz() {
+    // A constant policy (any blob of the runner's fingerprint): the trials end however they
+    // end; what is measured is the rest between them.
+    let robot = description("odrive.toml");
+    let bus = MemoryBus::new();
+    let node = NodeThread::spawn(node_of(robot, vec![bus.port()]), |_| {});
+    let can = Routed::new([bus.port()], robot, Role::Controller).unwrap();
+    let mut config = RunnerConfig::of_profile(Profile::learning());
+    config.pacing = footfall_controller::runner::Pacing::Lockstep {
+        feedback_timeout: Duration::from_secs(5),
+    };
+    config.limits = Limits {
+        cycles: Some(4_000),
+        ..Limits::trials(3)
+    };
+    let mut placement = Placement::policy_only(&config.learner).unwrap();
+    let blob = footfall_controller::runner::constant_policy_blob(&config, 0.3).unwrap();
+    placement.load(&blob, config.fingerprint()).unwrap();
+    let mut runner = Runner::with_robot_bus(can, config, placement, robot);
+    let report = runner.run(&AtomicBool::new(false), |_, _| {}).unwrap();
+    let node = node.finish();
+    // Every cycle of the rests was answered in step: the zero torque of each off cycle is the
+    // axes' frame of the cycle.
+    assert_eq!(report.feedback_timeouts, 0);
+    assert!(report.trials_ended >= 1, "{:?}", report.trials);
+    assert_eq!(node.stats().malformed, 0);
+    let log: Vec<RawFrame> = bus
+        .take_log()
+        .iter()
+        .map(|f| RawFrame::from_can(f).unwrap())
+        .collect();
+    let idle = odrive::frame_id(2, odrive::Cmd::SetAxisState).unwrap();
+    let idles = log
+        .iter()
+        .filter(|f| f.raw_id() == idle && f.data() == odrive::axis_state_request(AxisState::Idle))
+        .count() as u64;
+    let off = report.torque_off_commands;
+    // IDLE when torque goes off and at 10 Hz while an axis says closed loop, not each off cycle.
+    assert!(off > 500, "{off} torque-off cycles");
+    assert!(
+        idles * 20 < off,
+        "{idles} IDLE frames in {off} torque-off cycles"
     );
 }

@@ -2,9 +2,12 @@
 //! `footfall-controller zero JOINT --bus robot-bus.toml`.
 //!
 //! ```text
-//!  check   torque off on every drive, every cycle (ODrive: idle; MIT: rest mode, which answers)
+//!  check   torque off on every drive, every cycle (ODrive: a zero torque, IDLE while it says
+//!            closed loop, a calibration left alone; MIT: rest mode, which answers)
 //!          finds every node: a joint or the boom that has not answered in 0.5 s is named, with
 //!            what to look at for its kind
+//!          reads each ODrive axis's heartbeat: one line an axis, its state and errors, and what
+//!            to run or set
 //!          prints each joint's angle and velocity, the foot switches and the hip, 10 times a s
 //!          guided (a terminal): for each joint, "move it the positive way" → does the angle
 //!            grow? (else: sign = -1); "hold it at zero" → the zero_offset_rad to write
@@ -19,7 +22,9 @@
 use std::fmt::Write as _;
 
 use footfall_hal::bus::{BusConfig, BusRobot, StampedReceive};
+use footfall_hal::drives::client::{AxisCondition, PROCEDURE_TIMEOUT_US};
 use footfall_hal::drives::description::{Drive, JointDrive, RobotBus, joint_key};
+use footfall_hal::drives::odrive::axis_error;
 use footfall_hal::robot::{Boom, FootContacts, JointEncoders, JointMotors};
 use footfall_hal::types::{Duration, Instant, Joint, Leg, Sample};
 
@@ -136,6 +141,74 @@ impl<C: StampedReceive> Check<C> {
                 format!("joints.{} (on {}): {what}", joint_key(joint), iface(d.bus))
             }
         }
+    }
+
+    /// One line for each ODrive axis at `now`: its state and errors as its last heartbeat says,
+    /// and what the operator runs or sets.
+    pub fn odrive_lines(&self, now: Instant) -> Vec<String> {
+        let mut lines = Vec::new();
+        let Some(drives) = self.robot.drives() else {
+            return lines;
+        };
+        for (joint, d) in self.description.present() {
+            let Drive::ODrive { node_id } = d.drive else {
+                continue;
+            };
+            let head = format!("joints.{} (ODrive node {node_id})", joint_key(joint));
+            let Some(h) = drives.odrive_heartbeat(joint) else {
+                lines.push(format!(
+                    "{head}: no heartbeat — set axis.config.can.heartbeat_msg_rate_ms = 100 \
+                     (the controller reads the axis's errors and state from it)"
+                ));
+                continue;
+            };
+            let (state, error) = (h.value.axis_state, h.value.axis_error);
+            let names: Vec<&str> = axis_error::names(error).collect();
+            let errors = if error == 0 {
+                "no error".to_string()
+            } else if names.is_empty() {
+                format!("error {error:#010x}")
+            } else {
+                format!("error {error:#010x} ({})", names.join(", "))
+            };
+            let what = match drives.odrive_condition(joint, now) {
+                Some(AxisCondition::Busy) => format!(
+                    "running a procedure of its own: wait for it to end (at most {} s)",
+                    PROCEDURE_TIMEOUT_US / 1_000_000
+                ),
+                Some(AxisCondition::Stuck) => format!(
+                    "in a procedure for {} s or more: look at it in odrivetool \
+                     (odrv{node_id}.axis0.procedure_result, dump_errors), stop it with \
+                     axis.requested_state = AXIS_STATE_IDLE, or turn off its \
+                     axis.config.startup_* flags",
+                    PROCEDURE_TIMEOUT_US / 1_000_000
+                ),
+                _ if error & axis_error::ESTOP_REQUESTED != 0 => "e-stopped: release what \
+                     raised it (the boom board's button, the axis's e-stop input), then \
+                     restart footfall-controller, which clears the axis before its first \
+                     closed loop (or run clear_errors() in odrivetool)"
+                    .to_string(),
+                _ if error == axis_error::WATCHDOG_TIMER_EXPIRED => "its watchdog tripped \
+                     while torque was off: the controller clears it at the next trial; \
+                     nothing to do"
+                    .to_string(),
+                _ if error != 0 => "see dump_errors() in odrivetool and fix the cause; \
+                     the controller clears what the axis holds before its first closed loop, \
+                     an error that comes back is a fault"
+                    .to_string(),
+                _ if state == footfall_hal::drives::odrive::AxisState::ClosedLoopControl => {
+                    "in closed loop with torque off: the controller sends IDLE at 10 Hz; if it \
+                     stays, another program is commanding it"
+                        .to_string()
+                }
+                _ => "ready for torque (axis.config.enable_watchdog and \
+                     controller.config.enable_torque_mode_vel_limit as the README's ODrive \
+                     setup says)"
+                    .to_string(),
+            };
+            lines.push(format!("{head}: {}, {errors}: {what}", state.name()));
+        }
+        lines
     }
 
     /// One line of every reading: the joints' angles and velocities, the switches, the hip.

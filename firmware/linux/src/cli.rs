@@ -342,7 +342,8 @@ pub fn warn_bus_load(bus: &RobotBusDescription) {
 }
 
 /// Refuses a description whose drives deliver less than the servo may command: the drive would
-/// clip a torque the controller does not know about (DESIGN.md, "the robot's limits").
+/// clip a torque the controller does not know about (docs/architecture.md: the robot's limits
+/// are the controller's).
 pub fn check_torque_limits(
     bus: &RobotBusDescription,
     torque_limit_nm: [f32; 4],
@@ -672,6 +673,9 @@ pub fn run_check(args: &CheckArgs, stop: &AtomicBool) -> Result<bool, CliError> 
             }
             if missing.is_empty() {
                 eprintln!("  every node answers");
+            }
+            for line in check.odrive_lines(now) {
+                eprintln!("  {line}");
             }
             if guided && let Some(&j) = joints.first() {
                 eprintln!("\n{}: {}, then press Enter", joint_key(j), pose_words(j).1);

@@ -2,32 +2,59 @@
 //! cycle, and what their frames say. [`crate::bus::BusRobot`] holds one and sends its frames.
 //!
 //! ```text
-//!  kind    torque on (each cycle)                 torque off (each cycle)    e-stop (latched, 10 Hz)
-//!  ODrive  [Clear_Errors] [Set_Controller_Mode   Set_Axis_State 1 (IDLE)    Estop
-//!          torque, passthrough] [Set_Axis_State 8] (estimates keep coming)
+//!  kind    torque on (each cycle)                 torque off (each cycle)      e-stop (latched, 10 Hz)
+//!  ODrive  [Clear_Errors] [Set_Controller_Mode   Set_Input_Torque 0           Estop
+//!          torque, passthrough] [Set_Axis_State 8] [Set_Axis_State 1 (IDLE)]
 //!          Set_Input_Torque τ_motor
-//!  MIT     [enter motor mode] command (0,0,0,0,τ) exit motor mode (replied)  exit motor mode
+//!  MIT     [enter motor mode] command (0,0,0,0,τ) exit motor mode (replied)    exit motor mode
 //! ```
 //!
-//! Brackets: only on the way from torque-off. An ODrive axis stopped by `Estop` holds an error
-//! until `Clear_Errors`, sent before the next closed-loop request, once an operator cleared the
-//! stop. Reading back: `Get_Encoder_Estimates` (turns) and a MIT reply (rad) become the joint's
-//! state through [`JointDrive::joint_state`]; an ODrive heartbeat with an axis error is the
-//! drive's fault, and one that says the axis is not in closed loop 20 ms after it was asked to
-//! be, while torque is on, is a drive that restarted (or dropped out on its own): either holds
-//! the joint's reads failing, as a Footfall drive's fault bit and restart do.
+//! Brackets: only some cycles. `Clear_Errors` goes before the first closed-loop request of a
+//! client, after an operator's clear ([`Drives::operator_clear`]) and after a watchdog trip
+//! while torque was off. IDLE goes when torque goes off, then every 100 ms while the axis's
+//! heartbeat says closed loop (or none came yet, the first 100 ms after the off cycles begin):
+//! an axis that reports idle, its power-up or a calibration started from ODrive's tool is left
+//! alone. The zero torque each cycle keeps the axis's
+//! setpoint at zero for the next closed loop.
+//!
+//! An axis's heartbeat reads as one of three conditions ([`AxisCondition`]):
+//!
+//! ```text
+//!  Busy    in a procedure of its own (UNDEFINED or STARTUP_SEQUENCE at power-up, a
+//!          calibration; or the INITIALIZING error bit): reads wait, no fault, for at most
+//!          PROCEDURE_TIMEOUT_US
+//!  Stuck   Busy for longer: a fault, which says so
+//!  Fault   ESTOP_REQUESTED raised since the last clear (latched until an operator clear); any
+//!          other error once a clear has gone and the closed-loop grace is over; WATCHDOG while
+//!          torque is on
+//!  Ready   no error; or an error the next closed-loop request clears: one held from before the
+//!          client started or the operator's clear, or WATCHDOG_TIMER_EXPIRED while torque is off
+//! ```
+//!
+//! Reading back: `Get_Encoder_Estimates` (turns) and a MIT reply (rad) become the joint's state
+//! through [`JointDrive::joint_state`]. A heartbeat that says the axis is not in closed loop
+//! 20 ms after it was asked to be, while torque is on, with no error, is a drive that restarted
+//! (or dropped out on its own): it holds the joint's reads failing, as a Footfall drive's
+//! restart does.
 
 use core::f32::consts::TAU;
 
 use super::description::{Drive, JointDrive, RobotBus};
 use super::mit::{self, MitCommand, MitError, MitReply};
-use super::odrive::{self, AxisState, Cmd, EncoderEstimates, Heartbeat, OdriveError};
+use super::odrive::{self, AxisState, Cmd, EncoderEstimates, Heartbeat, OdriveError, axis_error};
 use crate::protocol::RawFrame;
 use crate::types::{Duration, Instant, Joint, JointState, JointTorques, Sample, ServoTerms};
 
 /// How long an ODrive axis may take to enter closed loop before a heartbeat that says
 /// otherwise counts, µs (ODrive enters it within a control period once calibrated).
 pub const CLOSED_LOOP_GRACE_US: u64 = 20_000;
+
+/// How long an ODrive axis may stay in a procedure of its own (power-up, calibration) before
+/// its joint is a fault, µs: ODrive's full calibration sequence takes some 15 s.
+pub const PROCEDURE_TIMEOUT_US: u64 = 30_000_000;
+
+/// How often IDLE is sent again while torque is off and the axis says closed loop, µs (10 Hz).
+pub const IDLE_REPEAT_US: u64 = 100_000;
 
 /// The most frames one cycle sends to the drives: four per joint (an ODrive axis's way into
 /// closed loop).
@@ -43,12 +70,12 @@ pub enum Received {
     NotOurs,
     /// A joint's new state.
     State(Joint, JointState),
-    /// An ODrive heartbeat: the joint's fault, and whether the axis dropped out of closed loop.
+    /// An ODrive heartbeat: the axis's condition, and whether it dropped out of closed loop.
     Heartbeat {
         /// The joint.
         joint: Joint,
-        /// Its axis reports an error.
-        fault: bool,
+        /// What the heartbeat says of the axis.
+        condition: AxisCondition,
         /// Its axis left closed loop while torque was on.
         dropped_out: bool,
     },
@@ -57,6 +84,19 @@ pub enum Received {
     Ignored,
     /// A frame of these drives' that did not decode.
     Malformed(DriveError),
+}
+
+/// What an ODrive axis's heartbeat says of it, for its joint's reads (the module's table).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AxisCondition {
+    /// Ready for torque, or holding an error the next closed-loop request clears.
+    Ready,
+    /// In a procedure of its own (power-up, calibration): reads wait.
+    Busy,
+    /// In a procedure of its own for [`PROCEDURE_TIMEOUT_US`] or more: a fault.
+    Stuck,
+    /// A fault: the joint's reads fail.
+    Fault,
 }
 
 /// A frame that could not be sent or read.
@@ -128,20 +168,34 @@ pub struct Drives {
     robot: RobotBus,
     // ODrive: when closed loop was last asked for (None: the axis is meant to be idle).
     closed_loop_since: [Option<Instant>; 4],
-    // ODrive: an Estop was sent; Clear_Errors must go before closed loop.
+    // ODrive: Clear_Errors goes before the next closed-loop request.
     needs_clear: [bool; 4],
+    // ODrive: the errors the axis held when a clear was decided on (at the client's start, an
+    // operator's clear: its first heartbeat after), which the pending Clear_Errors is for.
+    held: [Option<u32>; 4],
+    // ODrive: the axis holds an e-stop raised since the last clear; only an operator clears it.
+    estop_latched: [bool; 4],
+    // ODrive: when IDLE was last sent while torque was off, or the off cycles began.
+    last_idle: [Option<Instant>; 4],
+    // ODrive: the stamp of the first heartbeat of the procedure the axis is in.
+    procedure_since: [Option<Instant>; 4],
     // MIT: motor mode was entered.
     motor_mode: [bool; 4],
     heartbeats: [Option<Sample<Heartbeat>>; 4],
 }
 
 impl Drives {
-    /// The drives of `robot` (a validated description), all torque-off.
+    /// The drives of `robot` (a validated description), all torque-off. An ODrive axis may hold
+    /// an error from before the client started: it is cleared before the first closed loop.
     pub fn new(robot: RobotBus) -> Self {
         Drives {
             robot,
             closed_loop_since: [None; 4],
-            needs_clear: [false; 4],
+            needs_clear: [true; 4],
+            held: [None; 4],
+            estop_latched: [false; 4],
+            last_idle: [None; 4],
+            procedure_since: [None; 4],
             motor_mode: [false; 4],
             heartbeats: [None; 4],
         }
@@ -160,6 +214,26 @@ impl Drives {
             .filter(|(_, d)| d.drive != Drive::Footfall)
             .map(|(j, d)| (j, *d))
             .collect()
+    }
+
+    /// An operator's clear (the e-stop cleared, a fault reset): every ODrive axis's latched
+    /// e-stop is let go, and `Clear_Errors` goes before its next closed-loop request.
+    pub fn operator_clear(&mut self) {
+        for (joint, d) in self.foreign() {
+            if let Drive::ODrive { .. } = d.drive {
+                let i = joint.index();
+                self.estop_latched[i] = false;
+                self.needs_clear[i] = true;
+                self.held[i] = None;
+            }
+        }
+    }
+
+    /// What the last heartbeat of `joint`'s ODrive axis says of it at `now` (`None`: not an
+    /// ODrive axis, or no heartbeat yet).
+    pub fn odrive_condition(&self, joint: Joint, now: Instant) -> Option<AxisCondition> {
+        let h = self.heartbeats[joint.index()]?;
+        Some(self.condition_of(joint.index(), h.value, h.stamp.max(now)))
     }
 
     /// The last heartbeat of the ODrive axis of `joint`.
@@ -235,6 +309,7 @@ impl Drives {
                         if self.needs_clear[i] {
                             push(&mut out, odrive_id(node_id, Cmd::ClearErrors), &[0]);
                             self.needs_clear[i] = false;
+                            self.held[i] = None;
                         }
                         push(
                             &mut out,
@@ -247,6 +322,7 @@ impl Drives {
                             &odrive::axis_state_request(AxisState::ClosedLoopControl),
                         );
                         self.closed_loop_since[i] = Some(now);
+                        self.last_idle[i] = None;
                     }
                     push(
                         &mut out,
@@ -266,20 +342,39 @@ impl Drives {
         Ok(out)
     }
 
-    /// The frames that remove torque from every foreign drive (sent each cycle torque is off:
-    /// a lost one is sent again, and a MIT drive answers each with its state).
-    pub fn off_frames(&mut self) -> Frames {
+    /// The frames that remove torque from every foreign drive at `now` (sent each cycle torque
+    /// is off): an ODrive axis gets a zero torque, and IDLE when torque goes off and every
+    /// [`IDLE_REPEAT_US`] after while its heartbeat says closed loop (or none came yet); a MIT
+    /// drive gets exit motor mode, which it answers with its state.
+    pub fn off_frames(&mut self, now: Instant) -> Frames {
         let mut out = Frames::new();
         for (joint, d) in self.foreign() {
             let i = joint.index();
             match d.drive {
                 Drive::Footfall => {}
                 Drive::ODrive { node_id } => {
-                    self.closed_loop_since[i] = None;
+                    let going_off = self.closed_loop_since[i].take().is_some();
+                    // Without a heartbeat yet (a client that starts), the first IDLE waits a
+                    // period: an axis powering up or calibrating says so first.
+                    let last = *self.last_idle[i].get_or_insert(now);
+                    let armed = self.heartbeats[i]
+                        .is_none_or(|h| h.value.axis_state == AxisState::ClosedLoopControl);
+                    let due = armed
+                        && now
+                            .checked_duration_since(last)
+                            .is_none_or(|elapsed| elapsed >= Duration::from_ticks(IDLE_REPEAT_US));
+                    if going_off || due {
+                        push(
+                            &mut out,
+                            odrive_id(node_id, Cmd::SetAxisState),
+                            &odrive::axis_state_request(AxisState::Idle),
+                        );
+                        self.last_idle[i] = Some(now);
+                    }
                     push(
                         &mut out,
-                        odrive_id(node_id, Cmd::SetAxisState),
-                        &odrive::axis_state_request(AxisState::Idle),
+                        odrive_id(node_id, Cmd::SetInputTorque),
+                        &0f32.to_le_bytes(),
                     );
                 }
                 Drive::Mit { drive_id, .. } => {
@@ -301,8 +396,11 @@ impl Drives {
             match d.drive {
                 Drive::Footfall => {}
                 Drive::ODrive { node_id } => {
-                    self.closed_loop_since[i] = None;
-                    self.needs_clear[i] = true;
+                    // The torque-off that follows sends IDLE if torque was on (`Estop` idles
+                    // the axis itself); the axis latches the stop, an operator's clear lets
+                    // it go.
+                    self.estop_latched[i] = true;
+                    self.needs_clear[i] = false;
                     push(&mut out, odrive_id(node_id, Cmd::Estop), &[]);
                 }
                 Drive::Mit { drive_id, .. } => {
@@ -375,16 +473,72 @@ impl Drives {
     fn on_heartbeat(&mut self, joint: Joint, h: Heartbeat, stamp: Instant) -> Received {
         let i = joint.index();
         self.heartbeats[i] = Some(Sample { value: h, stamp });
+        let since_request = self.closed_loop_since[i].map(|since| {
+            stamp
+                .checked_duration_since(since)
+                .unwrap_or(Duration::from_ticks(0))
+        });
+        let in_grace =
+            since_request.is_some_and(|d| d < Duration::from_ticks(CLOSED_LOOP_GRACE_US));
+        // Out of closed loop with no error to say why: the axis restarted, or dropped out on
+        // its own (one with an error is that error's fault).
         let dropped_out = h.axis_state != AxisState::ClosedLoopControl
-            && self.closed_loop_since[i].is_some_and(|since| {
-                stamp
-                    .checked_duration_since(since)
-                    .is_some_and(|d| d >= Duration::from_ticks(CLOSED_LOOP_GRACE_US))
-            });
+            && h.axis_error == 0
+            && since_request.is_some()
+            && !in_grace;
+        if h.axis_state.is_procedure() || h.axis_error & axis_error::INITIALIZING != 0 {
+            self.procedure_since[i].get_or_insert(stamp);
+        } else {
+            self.procedure_since[i] = None;
+        }
+        if self.needs_clear[i] {
+            self.held[i].get_or_insert(h.axis_error);
+        }
+        // A watchdog trip while torque is off (the IDLE came late, or was lost) is cleared at
+        // the next closed-loop request.
+        if h.axis_error == axis_error::WATCHDOG_TIMER_EXPIRED && since_request.is_none() {
+            self.needs_clear[i] = true;
+            self.held[i].get_or_insert(h.axis_error);
+        }
+        // An e-stop raised since the last clear latches: not one the pending clear is for (held
+        // when it was decided on), nor one a clear just sent has not reached yet.
+        let estop = axis_error::ESTOP_REQUESTED;
+        let cleared_next =
+            self.needs_clear[i] && self.held[i].is_some_and(|held| held & estop != 0);
+        if h.axis_error & estop != 0 && !cleared_next && !in_grace {
+            self.estop_latched[i] = true;
+        }
         Received::Heartbeat {
             joint,
-            fault: h.axis_error != 0,
+            condition: self.condition_of(i, h, stamp),
             dropped_out,
+        }
+    }
+
+    // The module's table, for axis `i`'s heartbeat `h` at `now`.
+    fn condition_of(&self, i: usize, h: Heartbeat, now: Instant) -> AxisCondition {
+        if self.estop_latched[i] {
+            return AxisCondition::Fault;
+        }
+        if let Some(since) = self.procedure_since[i] {
+            let long = now
+                .checked_duration_since(since)
+                .is_some_and(|d| d >= Duration::from_ticks(PROCEDURE_TIMEOUT_US));
+            return if long {
+                AxisCondition::Stuck
+            } else {
+                AxisCondition::Busy
+            };
+        }
+        let in_grace = self.closed_loop_since[i].is_some_and(|since| {
+            now.checked_duration_since(since)
+                .is_none_or(|d| d < Duration::from_ticks(CLOSED_LOOP_GRACE_US))
+        });
+        let torque_off = self.closed_loop_since[i].is_none();
+        if h.axis_error == 0 || (torque_off && self.needs_clear[i]) || in_grace {
+            AxisCondition::Ready
+        } else {
+            AxisCondition::Fault
         }
     }
 }

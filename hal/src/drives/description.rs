@@ -13,6 +13,10 @@
 //!   τ_motor = sign · τ_joint / gear                      (÷ torque constant if the drive takes A)
 //! ```
 //!
+//! An ODrive or MIT joint's torque goes to its drive in f32, in the drive's own codec (ODrive's
+//! f32 N·m; MIT's 12 bits over ±T_MAX): Footfall's i16 COMMAND slot (±32.767 N·m) carries only
+//! Footfall drives' torques.
+//!
 //! [`RobotBus::validate`] refuses what cannot work, each with the fix named: identifiers that
 //! collide with each other or with Footfall's own on the same bus, a MIT drive that answers on
 //! the e-stop's identifier 0x000, encoding ranges that cannot carry the joint's limits, a
@@ -77,7 +81,8 @@ pub struct JointDrive {
     /// Motor turns per joint turn (1 for direct drive).
     pub gear_ratio: f32,
     /// For a drive that takes current instead of torque, its torque constant, N·m/A (at the
-    /// motor); `None` when the drive takes N·m (ODrive 0.6, MIT).
+    /// motor). Every kind described here takes N·m (ODrive 0.6 in torque control, MIT; a
+    /// Footfall drive joint N·m): [`RobotBus::validate`] refuses it on each.
     pub torque_constant_nm_per_a: Option<f32>,
     /// The most torque the drive is set up to give, at the joint, N·m.
     pub torque_limit_nm: f32,
@@ -320,6 +325,11 @@ impl RobotBus {
         {
             return bad("torque_constant_nm_per_a", kt, "N·m/A, > 0");
         }
+        if d.torque_constant_nm_per_a.is_some()
+            && matches!(d.drive, Drive::ODrive { .. } | Drive::Mit { .. })
+        {
+            return Err(DescriptionError::TorqueConstant { joint });
+        }
         if !(d.torque_limit_nm.is_finite() && d.torque_limit_nm > 0.0) {
             return bad(
                 "torque_limit_nm",
@@ -542,6 +552,11 @@ pub enum DescriptionError {
         /// The joint.
         joint: Joint,
     },
+    /// A torque constant for a drive that takes N·m (ODrive in torque control, MIT).
+    TorqueConstant {
+        /// The joint.
+        joint: Joint,
+    },
     /// `servo = "drive"` on a drive that cannot run eq. (8) itself.
     ServoInDrive {
         /// The joint.
@@ -643,6 +658,14 @@ impl fmt::Display for DescriptionError {
                 f,
                 "joints.{}: a Footfall drive reports and takes joint units: remove its sign, \
                  zero_offset_rad, gear_ratio and torque_constant_nm_per_a",
+                joint_key(joint)
+            ),
+            DescriptionError::TorqueConstant { joint } => write!(
+                f,
+                "joints.{}.torque_constant_nm_per_a: this drive takes torque in N·m (an ODrive \
+                 axis in torque control converts with its own motor.config.torque_constant; a \
+                 MIT drive's T_MAX is N·m): remove the field, and set the constant in the \
+                 drive's own configuration",
                 joint_key(joint)
             ),
             DescriptionError::ServoInDrive { joint } => write!(
@@ -808,6 +831,31 @@ mod tests {
         // 4.5 N·m at the joint is 0.5 N·m at the motor, the other way: −10 A.
         assert!((d.drive_torque(4.5) + 10.0).abs() < 1e-5);
         assert!((d.joint_torque(-10.0) - 4.5).abs() < 1e-5);
+    }
+
+    #[test]
+    fn a_torque_constant_is_refused_for_drives_that_take_newton_metres() {
+        // An ODrive axis in torque control and a MIT drive both take N·m: dividing by a torque
+        // constant would send amps where the drive reads N·m.
+        let mit = Drive::Mit {
+            drive_id: 0x102,
+            reply_id: 0x1F2,
+            ranges: MitRanges::MINI_CHEETAH,
+        };
+        for drive in [Drive::ODrive { node_id: 2 }, mit] {
+            let mut b = all_odrive();
+            b.joints[0].drive = drive;
+            assert_eq!(b.validate(), Ok(()), "{drive:?}");
+            b.joints[0].torque_constant_nm_per_a = Some(0.083);
+            let e = b.validate().unwrap_err();
+            assert_eq!(e, DescriptionError::TorqueConstant { joint: Joint::HipL });
+            let mut text = heapless::String::<512>::new();
+            core::fmt::Write::write_fmt(&mut text, format_args!("{e}")).unwrap();
+            assert!(
+                text.contains("joints.hip_l.torque_constant_nm_per_a") && text.contains("remove"),
+                "{text}"
+            );
+        }
     }
 
     #[test]

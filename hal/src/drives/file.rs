@@ -20,7 +20,6 @@
 //! gear_ratio = 1.0             # motor turns per joint turn
 //! torque_limit_nm = 5.0        # at the joint
 //! velocity_limit_rad_s = 30.0  # at the joint
-//! # torque_constant_nm_per_a = 0.083   # only for a drive that takes current
 //! # servo = "controller"       # where eq. (8) runs: "controller" (torque over the bus), or
 //! #                            # "drive" (MIT only: θ_d, k, b over the bus)
 //!
@@ -443,6 +442,20 @@ reply_id = 0x0F0
             (
                 ODRIVE.replace("[[bus]]", "[boom]\nbus = 1\n[[bus]]"),
                 "boom: bus = 1",
+            ),
+            (
+                ODRIVE.replace(
+                    "gear_ratio = 6.0",
+                    "gear_ratio = 6.0\ntorque_constant_nm_per_a = 0.083",
+                ),
+                "joints.knee_l.torque_constant_nm_per_a: this drive takes torque in N·m",
+            ),
+            (
+                ODRIVE.replace(
+                    "drive_id = 5",
+                    "drive_id = 5\ntorque_constant_nm_per_a = 0.1",
+                ),
+                "joints.knee_r.torque_constant_nm_per_a: this drive takes torque in N·m",
             ),
         ];
         for (text, expected) in cases {

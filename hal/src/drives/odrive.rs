@@ -102,8 +102,12 @@ pub const fn split_id(id: u16) -> Option<(u8, Cmd)> {
 /// An axis state (ODrive's `AxisState`), the values this subset uses; others are kept as read.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum AxisState {
+    /// 0: not yet known (an axis reports it while it powers up).
+    Undefined,
     /// 1: disarmed, no current.
     Idle,
+    /// 2: the power-up procedure its `config.startup_*` flags choose.
+    StartupSequence,
     /// 8: the controller runs; torque commands act.
     ClosedLoopControl,
     /// Any other state (calibration, homing, ...), by its number.
@@ -114,7 +118,9 @@ impl AxisState {
     /// Its number on the wire.
     pub const fn code(self) -> u8 {
         match self {
+            AxisState::Undefined => 0,
             AxisState::Idle => 1,
+            AxisState::StartupSequence => 2,
             AxisState::ClosedLoopControl => 8,
             AxisState::Other(code) => code,
         }
@@ -123,10 +129,83 @@ impl AxisState {
     /// The state of a number.
     pub const fn from_code(code: u8) -> AxisState {
         match code {
+            0 => AxisState::Undefined,
             1 => AxisState::Idle,
+            2 => AxisState::StartupSequence,
             8 => AxisState::ClosedLoopControl,
             other => AxisState::Other(other),
         }
+    }
+
+    /// Whether the axis is busy with a procedure of its own, from which it returns to idle: its
+    /// power-up (undefined, the startup sequence) or a calibration (full sequence 3, motor 4,
+    /// encoder index search 6, encoder offset 7), run at power-up or from ODrive's tool. Torque
+    /// waits for it to end.
+    pub const fn is_procedure(self) -> bool {
+        matches!(
+            self,
+            AxisState::Undefined | AxisState::StartupSequence | AxisState::Other(3 | 4 | 6 | 7)
+        )
+    }
+
+    /// ODrive's name of the state.
+    pub const fn name(self) -> &'static str {
+        match self.code() {
+            0 => "UNDEFINED",
+            1 => "IDLE",
+            2 => "STARTUP_SEQUENCE",
+            3 => "FULL_CALIBRATION_SEQUENCE",
+            4 => "MOTOR_CALIBRATION",
+            6 => "ENCODER_INDEX_SEARCH",
+            7 => "ENCODER_OFFSET_CALIBRATION",
+            8 => "CLOSED_LOOP_CONTROL",
+            9 => "LOCKIN_SPIN",
+            10 => "ENCODER_DIR_FIND",
+            11 => "HOMING",
+            _ => "(a state outside CANSimple 0.6's list)",
+        }
+    }
+}
+
+/// ODrive 0.6's `ODriveError` bits (`Axis_Error` of the heartbeat), the ones the client acts on.
+pub mod axis_error {
+    /// The axis is starting up or reconfiguring: it clears itself.
+    pub const INITIALIZING: u32 = 0x0000_0001;
+    /// The axis was armed and no torque command came within `axis.config.watchdog_timeout`.
+    pub const WATCHDOG_TIMER_EXPIRED: u32 = 0x0100_0000;
+    /// An `Estop` (CAN, or the axis's own e-stop input): latched until `Clear_Errors`.
+    pub const ESTOP_REQUESTED: u32 = 0x0200_0000;
+
+    /// ODrive's names of the bits of `error`, the known ones, in bit order.
+    pub fn names(error: u32) -> impl Iterator<Item = &'static str> {
+        const NAMES: [(u32, &str); 22] = [
+            (0x0000_0001, "INITIALIZING"),
+            (0x0000_0002, "SYSTEM_LEVEL"),
+            (0x0000_0004, "TIMING_ERROR"),
+            (0x0000_0008, "MISSING_ESTIMATE"),
+            (0x0000_0010, "BAD_CONFIG"),
+            (0x0000_0020, "DRV_FAULT"),
+            (0x0000_0040, "MISSING_INPUT"),
+            (0x0000_0100, "DC_BUS_OVER_VOLTAGE"),
+            (0x0000_0200, "DC_BUS_UNDER_VOLTAGE"),
+            (0x0000_0400, "DC_BUS_OVER_CURRENT"),
+            (0x0000_0800, "DC_BUS_OVER_REGEN_CURRENT"),
+            (0x0000_1000, "CURRENT_LIMIT_VIOLATION"),
+            (0x0000_2000, "MOTOR_OVER_TEMP"),
+            (0x0000_4000, "INVERTER_OVER_TEMP"),
+            (0x0000_8000, "VELOCITY_LIMIT_VIOLATION"),
+            (0x0001_0000, "POSITION_LIMIT_VIOLATION"),
+            (0x0100_0000, "WATCHDOG_TIMER_EXPIRED"),
+            (0x0200_0000, "ESTOP_REQUESTED"),
+            (0x0400_0000, "SPINOUT_DETECTED"),
+            (0x0800_0000, "BRAKE_RESISTOR_DISARMED"),
+            (0x1000_0000, "THERMISTOR_DISCONNECTED"),
+            (0x4000_0000, "CALIBRATION_ERROR"),
+        ];
+        NAMES
+            .into_iter()
+            .filter(move |(bit, _)| error & bit != 0)
+            .map(|(_, name)| name)
     }
 }
 

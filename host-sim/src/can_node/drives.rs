@@ -3,11 +3,16 @@
 //!
 //! ```text
 //!  ODrive axis (CANSimple 0.6)
-//!    Set_Axis_State 8   → closed loop, if it has no error; 1 → idle
+//!    Set_Axis_State 8   → closed loop, if it has no error and runs no procedure; 1 → idle
+//!                         (which ends a procedure: a calibration is cancelled)
 //!    Set_Controller_Mode → torque control (Set_Input_Torque acts only in torque control)
 //!    Set_Input_Torque   → the motor torque held, in closed loop; feeds the watchdog
 //!    Estop              → idle, with ESTOP_REQUESTED until Clear_Errors
 //!    watchdog           → in closed loop, N periods without Set_Input_Torque: idle, WATCHDOG_TIMER_EXPIRED
+//!    procedure          power-up (STARTUP_SEQUENCE, INITIALIZING) or a calibration started from
+//!                       ODrive's tool: N periods, then idle
+//!    errors             kept until Clear_Errors or a power cycle: a controller that restarts
+//!                       finds them as the last one left them
 //!    sends              Get_Encoder_Estimates each period (turns), Heartbeat every 100 ms
 //!  MIT actuator
 //!    every frame        → a reply first: its id, the state before the frame acts (rad)
@@ -21,14 +26,14 @@
 
 use footfall_hal::drives::description::{Drive, RobotBus};
 use footfall_hal::drives::mit::{self, MitCommand, MitReply};
-use footfall_hal::drives::odrive::{self, AxisState, Cmd, EncoderEstimates, Heartbeat};
+use footfall_hal::drives::odrive::{self, AxisState, Cmd, EncoderEstimates, Heartbeat, axis_error};
 use footfall_hal::protocol::RawFrame;
 use footfall_hal::types::{Joint, JointState};
 
 /// ODrive's `ESTOP_REQUESTED` axis error bit (firmware 0.6, `ODriveError`).
-pub const ESTOP_REQUESTED: u32 = 0x0200_0000;
+pub const ESTOP_REQUESTED: u32 = axis_error::ESTOP_REQUESTED;
 /// ODrive's `WATCHDOG_TIMER_EXPIRED` axis error bit (firmware 0.6, `ODriveError`).
-pub const WATCHDOG_TIMER_EXPIRED: u32 = 0x0100_0000;
+pub const WATCHDOG_TIMER_EXPIRED: u32 = axis_error::WATCHDOG_TIMER_EXPIRED;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Axis {
@@ -37,6 +42,8 @@ struct Axis {
     torque_mode: bool,
     torque_motor_nm: f32,
     periods_since_input: u32,
+    // Periods left of the procedure the axis runs (its state then is the procedure's).
+    procedure_periods: u32,
 }
 
 impl Axis {
@@ -46,6 +53,7 @@ impl Axis {
         torque_mode: false,
         torque_motor_nm: 0.0,
         periods_since_input: 0,
+        procedure_periods: 0,
     };
 }
 
@@ -133,17 +141,23 @@ impl SimDrives {
                     let cycle = match odrive::split_id(id).map(|(_, cmd)| cmd) {
                         Some(Cmd::SetAxisState) => match odrive::parse_axis_state_request(data) {
                             Ok(AxisState::ClosedLoopControl) => {
-                                if axis.error == 0 {
+                                if axis.error == 0 && axis.procedure_periods == 0 {
                                     axis.state = AxisState::ClosedLoopControl;
                                     axis.periods_since_input = 0;
                                 }
                                 false
                             }
+                            // Not the cycle's frame: the controller sends it when torque goes
+                            // off and at 10 Hz, its zero torque each cycle.
                             Ok(AxisState::Idle) => {
                                 axis.state = AxisState::Idle;
-                                true
+                                axis.procedure_periods = 0;
+                                if axis.error == axis_error::INITIALIZING {
+                                    axis.error = 0;
+                                }
+                                false
                             }
-                            Ok(AxisState::Other(_)) => false,
+                            Ok(_) => false,
                             Err(_) => return Heard::Malformed,
                         },
                         Some(Cmd::SetControllerMode) => {
@@ -352,9 +366,17 @@ impl SimDrives {
         }
     }
 
-    /// One period passes: the watchdogs count (`watchdog_periods` without a torque command).
+    /// One period passes: the watchdogs count (`watchdog_periods` without a torque command),
+    /// and the axes' procedures run.
     pub fn advance(&mut self, watchdog_periods: u32) {
         for axis in &mut self.axes {
+            if axis.procedure_periods > 0 {
+                axis.procedure_periods -= 1;
+                if axis.procedure_periods == 0 {
+                    axis.state = AxisState::Idle;
+                    axis.error &= !axis_error::INITIALIZING;
+                }
+            }
             axis.periods_since_input = axis.periods_since_input.saturating_add(1);
             if axis.state == AxisState::ClosedLoopControl
                 && axis.periods_since_input >= watchdog_periods
@@ -376,6 +398,18 @@ impl SimDrives {
     pub fn reboot(&mut self, joint: Joint) {
         self.axes[joint.index()] = Axis::BOOT;
         self.actuators[joint.index()] = Actuator::BOOT;
+    }
+
+    /// `joint`'s ODrive axis runs a procedure of its own in `state` for `periods`, then goes
+    /// idle: its power-up (`StartupSequence`, with the INITIALIZING error bit while it runs), or
+    /// a calibration started from ODrive's tool (`Other(4)`, MOTOR_CALIBRATION, ...).
+    pub fn run_procedure(&mut self, joint: Joint, state: AxisState, periods: u32) {
+        let axis = &mut self.axes[joint.index()];
+        axis.state = state;
+        axis.procedure_periods = periods.max(1);
+        if state == AxisState::StartupSequence {
+            axis.error |= axis_error::INITIALIZING;
+        }
     }
 
     /// The ODrive axis state of `joint` (tests).
