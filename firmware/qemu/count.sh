@@ -5,7 +5,7 @@
 # three times: the policy-only controller, the learning controller, and the policy-only
 # controller behind the bus client as the board runs it) with -singlestep -d exec,nochain, so that its execution log has one line per
 # instruction; the instructions between the calls of footfall_marker around each tick are that
-# tick's count (the method of DESIGN.md, "Cortex-M4F under QEMU"). The log is ~1 GB of text: it
+# tick's count (the method of docs/architecture.md, "The Cortex-M4F under QEMU"). The log is ~1 GB of text: it
 # is streamed through awk, never written.
 #
 # QEMU counts no cycles. Each executed instruction is also costed with the Cortex-M4's timings
@@ -17,6 +17,7 @@
 #   MHZ=180 bash firmware/qemu/count.sh    # another core clock
 #   PROFILE=1 bash firmware/qemu/count.sh  # instead: where the longest ticks' time goes
 #   PROFILE=1 SPAN_MIN=25000 SPAN_MAX=30000 bash firmware/qemu/count.sh  # ... of ticks that long
+#   TIMEOUT_S=1800 bash firmware/qemu/count.sh  # on a loaded machine (QEMU single-steps: slow)
 set -euo pipefail
 cd "$(dirname "$0")"
 mhz=${MHZ:-168}
@@ -70,7 +71,7 @@ awk -v profile="${PROFILE:-0}" -v lo="${SPAN_MIN:-20000}" -v hi="${SPAN_MAX:-100
           for (k in byf) printf "insns %.0f %s\n", byf[k] / big, k } }' \
   "$tmp/cost" "$tmp/exec.log" >"$tmp/spans" &
 awk_pid=$!
-timeout 600 qemu-system-arm -cpu cortex-m4 -machine mps2-an386 -nographic \
+timeout "${TIMEOUT_S:-600}" qemu-system-arm -cpu cortex-m4 -machine mps2-an386 -nographic \
   -semihosting-config enable=on,target=native -singlestep -d exec,nochain -D "$tmp/exec.log" \
   -kernel "$elf" >"$tmp/stdout"
 wait "$awk_pid"

@@ -23,10 +23,11 @@
 //! the foot lies at x_hip − l₁ sin θ_h − l₂ sin(θ_h + θ_k).
 
 use footfall_hal::types::{
-    Command, Instant, Joint, JointState, JointTorques, Leg, Sample, Sensors, ServoTerms, Topology,
+    Command, Instant, Joint, JointState, JointTorques, Leg, Sensors, ServoTerms, Topology,
 };
 use heapless::Vec;
 
+use crate::estimator::{Estimate, Estimator, EstimatorConfig};
 use crate::learner::{Decision, FootPlacement, State, TrialEnd};
 use crate::oscillator::{Oscillator, OscillatorConfig, Section};
 use crate::safety::{Fault, FaultCode, Recovery, SafetyConfig, SafetyGate, Source, Stage};
@@ -98,14 +99,14 @@ pub struct ControllerConfig {
     pub geometry: LegGeometry,
     /// The nominal control period, s (1 ms); the first tick of a trial advances by this.
     pub control_period_s: f32,
-    /// How old a reading is when it arrives, s: from the drive's sample to the frame's arrival.
-    /// A reading's stamp is its arrival (docs/protocol.md), so its age at a tick is this plus
-    /// the time since the stamp; the servo and the section state use the joints predicted
-    /// forward by that age. 0 here: the simulator read directly gives the state of now, and
-    /// Footfall's drives sample when a `COMMAND` arrives and answer at once, so their
-    /// feedback, stamped when the controller takes it in, is a frame time old (~0.1 ms,
-    /// neglected) plus the wait until the next tick, which the stamp measures.
-    pub reading_delay_s: f32,
+    /// How readings become the state a tick uses: the joints' and the hip's estimate at the
+    /// tick's time, from readings that arrive a period or more after they were measured
+    /// ([`crate::estimator`]). Its `reading_delay_s` is how old a reading is known to be beyond
+    /// its stamp (a reading's stamp is its arrival, docs/protocol.md): 0 by default, since
+    /// Footfall's drives sample when a `COMMAND` arrives and answer at once, so their feedback
+    /// is a frame time old (~0.1 ms, neglected) plus the wait until the next tick, which the
+    /// stamp measures; what else a real robot adds, the estimator estimates.
+    pub estimator: EstimatorConfig,
     /// The phase oscillator.
     pub oscillator: OscillatorConfig,
     /// The trajectory generator.
@@ -128,7 +129,7 @@ impl ControllerConfig {
                 shin_m: 0.2,
             },
             control_period_s: 0.001,
-            reading_delay_s: 0.0,
+            estimator: EstimatorConfig::kalman(),
             oscillator: OscillatorConfig::five_link_fixed(),
             pattern: Pattern::FiveLink(FiveLinkPattern::default()),
             servo: ServoConfig::five_link(),
@@ -146,7 +147,7 @@ impl ControllerConfig {
                 shin_m: 0.0,
             },
             control_period_s: 0.001,
-            reading_delay_s: 0.0,
+            estimator: EstimatorConfig::kalman(),
             oscillator: OscillatorConfig::three_link_fixed(),
             pattern: Pattern::ThreeLink(ThreeLinkPattern::default()),
             servo: ServoConfig::three_link(),
@@ -258,6 +259,8 @@ pub struct Telemetry {
     pub saturated: [bool; 4],
     /// θ_act per leg in force, rad.
     pub theta_act_rad: [f32; 2],
+    /// The joints as the tick estimated them for its time, [`Joint::ALL`] order.
+    pub joints: [JointState; 4],
 }
 
 /// Why [`Controller::start_trial`] refused.
@@ -335,13 +338,8 @@ pub struct Controller<P> {
     total_reward: f32,
     sections_in_trial: u32,
     telemetry: Telemetry,
-    // Per joint, the last reading (by its measurement stamp) and the acceleration estimated
-    // from the last two: the predictor's memory.
-    last_reading: [Option<Sample<JointState>>; 4],
-    acceleration_rad_s2: [f32; 4],
-    // `config.reading_delay_s` in whole µs (truncated), worked out once: the conversion is a
-    // soft-float call on a Cortex-M4F.
-    reading_delay_us: u64,
+    // The joints' and the hip's state at the tick's time, from the readings.
+    estimator: Estimator,
 }
 
 impl<P: FootPlacement> Controller<P> {
@@ -363,56 +361,13 @@ impl<P: FootPlacement> Controller<P> {
             total_reward: 0.0,
             sections_in_trial: 0,
             telemetry: Telemetry::default(),
-            last_reading: [None; 4],
-            acceleration_rad_s2: [0.0; 4],
-            reading_delay_us: (config.reading_delay_s * 1.0e6) as u64,
+            estimator: Estimator::new(config.estimator, config.control_period_s),
         }
     }
 
-    /// The joints predicted to `now` from readings measured earlier (over a bus, one period
-    /// old at the next tick: the stamp's age, plus [`ControllerConfig::reading_delay_s`]). A
-    /// reading measured `age` ago is carried forward with its velocity, and the velocity with
-    /// the acceleration of the last two readings; a reading of now is used as it is. Only the
-    /// joints, in [`Joint::ALL`] order: the contacts and the hip are used as they arrived.
-    fn predicted(&mut self, now: Instant, sensors: &Sensors) -> [JointState; 4] {
-        let mut out = sensors.joints.map(|s| s.value);
-        let max_age_us = u64::from(self.config.safety.stale_timeout_us);
-        let topology = self.config.topology;
-        // Over all four joints, skipping the absent ones: a fixed count the compiler unrolls.
-        for joint in Joint::ALL {
-            if !topology.has(joint) {
-                continue;
-            }
-            let i = joint.index();
-            let reading = sensors.joints[i];
-            let stamp_us = reading.stamp.as_ticks();
-            match self.last_reading[i] {
-                Some(prev) => {
-                    let prev_us = prev.stamp.as_ticks();
-                    if stamp_us > prev_us {
-                        let dt_s = seconds_f32(stamp_us - prev_us);
-                        self.acceleration_rad_s2[i] =
-                            (reading.value.velocity_rad_s - prev.value.velocity_rad_s) / dt_s;
-                        self.last_reading[i] = Some(reading);
-                    }
-                }
-                None => self.last_reading[i] = Some(reading),
-            }
-            // A stamp from the future counts as of now.
-            let age_us =
-                (self.reading_delay_us + now.as_ticks().saturating_sub(stamp_us)).min(max_age_us);
-            if age_us == 0 {
-                continue;
-            }
-            let age_s = seconds_f32(age_us);
-            let v = reading.value.velocity_rad_s;
-            let a = self.acceleration_rad_s2[i];
-            out[i] = JointState {
-                angle_rad: reading.value.angle_rad + age_s * v + 0.5 * age_s * age_s * a,
-                velocity_rad_s: v + age_s * a,
-            };
-        }
-        out
+    /// The state estimator (its age estimate, its gains).
+    pub fn estimator(&self) -> &Estimator {
+        &self.estimator
     }
 
     /// The configuration.
@@ -496,8 +451,7 @@ impl<P: FootPlacement> Controller<P> {
         self.steps = 0;
         self.total_reward = 0.0;
         self.sections_in_trial = 0;
-        self.last_reading = [None; 4];
-        self.acceleration_rad_s2 = [0.0; 4];
+        self.estimator.restart();
         self.mode = Mode::Walking;
         Ok(())
     }
@@ -604,15 +558,9 @@ impl<P: FootPlacement> Controller<P> {
         if self.mode != Mode::Walking {
             return self.torque_off();
         }
-        // Readings older than now (over the bus: one period, at the next tick) are predicted
-        // to now; readings of now (the simulator read directly) are used as they are.
-        let joints: [JointState; 4] = if self.config.reading_delay_s > 0.0
-            || sensors.joints.iter().any(|joint| joint.stamp < now)
-        {
-            self.predicted(now, sensors)
-        } else {
-            sensors.joints.map(|s| s.value)
-        };
+        // The state of now from readings measured earlier (over the bus: one period, at the
+        // next tick, and whatever the robot adds).
+        let Estimate { joints, hip } = self.estimator.estimate(now, sensors);
 
         let dt_s = match self.last_tick {
             Some(prev) => now
@@ -671,7 +619,7 @@ impl<P: FootPlacement> Controller<P> {
         section = self.oscillator.advance(dt_s).or(section);
 
         // 4. Trial termination: the reward's fall (Section III-A.3), then the step limit.
-        if sensors.hip.value.z_m < self.config.gait.min_hip_height_m {
+        if hip.z_m < self.config.gait.min_hip_height_m {
             let reward = self.config.gait.fall_reward;
             self.total_reward += reward;
             self.end_trial(Outcome::Fell, TrialEnd::Fell { reward }, events);
@@ -767,7 +715,10 @@ impl<P: FootPlacement> Controller<P> {
             torques: servo.torques,
             saturated: servo.saturated,
             theta_act_rad: self.theta_act_rad,
+            joints,
         };
+        self.estimator
+            .commanded(Joint::ALL.map(|j| servo.torques.get(j)));
         out.command = Command::Torques(servo.torques);
     }
 
@@ -807,6 +758,7 @@ impl<P: FootPlacement> Controller<P> {
     // are all good).
     fn torque_off(&mut self) {
         self.telemetry.torques = JointTorques::ZERO;
+        self.estimator.commanded([0.0; 4]);
     }
 }
 
@@ -953,15 +905,16 @@ mod tests {
         // age with its velocity and the acceleration of the last two readings: exact for this
         // motion (the closed form), from the second reading on, to f32 rounding.
         let config = ControllerConfig::five_link();
-        let mut c = Controller::new(config, FixedPlacement { theta_act_rad: 0.1 });
+        let plain = EstimatorConfig::extrapolate();
+        let mut c = Estimator::new(plain, config.control_period_s);
         // The same readings stamped a period late, with that period as their age at arrival
         // (reading_delay_s), are predicted the same.
-        let mut late = Controller::new(
-            ControllerConfig {
+        let mut late = Estimator::new(
+            EstimatorConfig {
                 reading_delay_s: config.control_period_s,
-                ..config
+                ..plain
             },
-            FixedPlacement { theta_act_rad: 0.1 },
+            config.control_period_s,
         );
         let (theta0, omega0, alpha) = (0.2f32, -1.5f32, 12.0f32);
         let state = |t_s: f32| JointState {
@@ -979,12 +932,12 @@ mod tests {
                 robot.set_joint(j, state(measured_s));
             }
             let sensors = read_sensors(&mut robot).unwrap();
-            let predicted = c.predicted(now, &sensors);
+            let predicted = c.estimate(now, &sensors).joints;
             let mut stamped_late = sensors;
             for joint in &mut stamped_late.joints {
                 joint.stamp = now;
             }
-            assert_eq!(late.predicted(now, &stamped_late)[0], predicted[0]);
+            assert_eq!(late.estimate(now, &stamped_late).joints[0], predicted[0]);
             let exact = state(k as f32 * 1e-3);
             let p = predicted[0];
             if k == 1 {
@@ -998,16 +951,13 @@ mod tests {
         }
         assert!(worst.0 < 2e-6 && worst.1 < 1e-3, "worst error {worst:?}");
         // A reading of now (the simulator read directly) is used as it is.
-        let mut direct = Controller::new(
-            ControllerConfig::five_link(),
-            FixedPlacement { theta_act_rad: 0.1 },
-        );
+        let mut direct = Estimator::new(plain, config.control_period_s);
         let now = Instant::from_ticks(PERIOD_US);
         robot.set_time(now);
         robot.set_joint(Joint::HipL, state(0.3));
         let sensors = read_sensors(&mut robot).unwrap();
         assert_eq!(
-            direct.predicted(now, &sensors),
+            direct.estimate(now, &sensors).joints,
             sensors.joints.map(|s| s.value)
         );
     }

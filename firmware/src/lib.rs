@@ -36,6 +36,7 @@ extern crate alloc;
 extern crate std;
 
 pub mod controller;
+pub mod estimator;
 pub mod learner;
 pub mod oscillator;
 pub mod params;

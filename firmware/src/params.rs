@@ -206,7 +206,8 @@ fn digest_grid<const N: usize>(digest: &mut crc::Digest<'_, u32>, grid: &RfwrCon
 
 /// The fingerprint of a controller and learner configuration: a CRC-32 over the little-endian
 /// bytes of everything that gives the learned numbers their meaning or shaped them: robot
-/// topology and geometry, walking frequency, servo gains and torque limits, the grids with their
+/// topology and geometry, walking frequency, servo gains and torque limits, the state
+/// estimator, the grids with their
 /// metrics and priors, γ, α, β and the exploration schedule ([`crate::profile::Profile`]). The
 /// seed is a run's, not the configuration's, and stays out.
 pub fn fingerprint(controller: &ControllerConfig, learner: &LearnerConfig) -> u32 {
@@ -228,6 +229,24 @@ pub fn fingerprint(controller: &ControllerConfig, learner: &LearnerConfig) -> u3
     for limit in servo.torque_limit_nm {
         digest.update(&limit.to_le_bytes());
     }
+    // The estimator shapes the states the map was learned between, and the servo's damping.
+    let e = &controller.estimator;
+    digest.update(&[match e.estimation {
+        crate::estimator::Estimation::Extrapolate => 1,
+        crate::estimator::Estimation::Kalman => 2,
+    }]);
+    for x in [
+        e.reading_delay_s,
+        e.angle_noise_rad,
+        e.velocity_noise_rad_s,
+        e.jerk_rad_s3,
+        e.hip_acceleration_m_s2,
+        e.hip_noise_m,
+        e.age_time_constant_s,
+    ] {
+        digest.update(&x.to_le_bytes());
+    }
+    digest.update(&[e.max_extra_periods]);
     digest_grid(&mut digest, &learner.state_grid);
     digest_grid(&mut digest, &learner.map_grid);
     for x in [learner.gamma, learner.beta, learner.alpha] {

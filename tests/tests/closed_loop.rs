@@ -72,6 +72,9 @@ fn run(
 fn walking() -> ControllerConfig {
     let mut config = ControllerConfig::five_link();
     config.gait.steps_per_trial = None;
+    // The readings as they are: these tests hold the controller's sections and touchdowns
+    // against the simulator's exact kinematics, which the estimator's filter would blur.
+    config.estimator = footfall_firmware::estimator::EstimatorConfig::extrapolate();
     config
 }
 
