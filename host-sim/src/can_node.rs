@@ -58,6 +58,7 @@ use crate::world::{State, WorldError};
 #[cfg(all(feature = "socketcan", target_os = "linux"))]
 pub mod cli;
 pub mod drives;
+pub mod variation;
 
 use drives::{Heard, SimDrives};
 use footfall_hal::drives::description::{DescriptionError, Drive, FootSwitches, RobotBus};
@@ -274,6 +275,12 @@ impl<C: Can> CanNode<C> {
     /// The simulated ODrive and MIT drives, if the robot has any.
     pub fn drives(&self) -> Option<&SimDrives> {
         self.drives.as_ref()
+    }
+
+    /// The simulated ODrive and MIT drives, mutably (a test puts an axis in a state: an e-stop
+    /// of its own, a procedure).
+    pub fn drives_mut(&mut self) -> Option<&mut SimDrives> {
+        self.drives.as_mut()
     }
 
     // The state of each joint now, `None` for a joint absent or silent.

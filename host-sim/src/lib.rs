@@ -9,6 +9,7 @@
 //!   matrix, Newton–Euler bias forces, point Jacobians.
 //! - [`contact`]: the ground plane with slope, Hunt–Crossley normal force, regularised Coulomb
 //!   friction, and why the parameters are what they are.
+//! - [`envelope`]: the family of robots a policy is learned for: sensing and plant ranges, sampled per trial.
 //! - [`world`]: the state, the kick–drift–kick integrator with implicit damping (fixed step,
 //!   torques held over each 1 ms tick), stand mode, swing-foot clearance, energy and momentum.
 //! - [`robot`]: the simulated robot behind the HAL traits: torque limits, encoders, foot switches, boom.
@@ -20,6 +21,7 @@
 pub mod can_node;
 pub mod contact;
 pub mod dynamics;
+pub mod envelope;
 pub mod experiments;
 pub mod model;
 pub mod render;

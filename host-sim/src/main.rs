@@ -54,9 +54,14 @@ enum Command {
     Timing(footfall_sim::experiments::timing::TimingArgs),
     /// The learned cycle's fixed point, its Jacobian (eq. 21) and eigenvalues (Section IV-C).
     Stability(footfall_sim::experiments::stability::StabilityArgs),
-    /// The policies `learn` wrote, walked under worse sensing than they learned with: coarser
-    /// encoders, velocity noise, older readings.
+    /// The policies `learn` wrote, walked on a grid of robots other than the one they learned
+    /// on: sensing (coarser encoders, velocity noise, older readings) × plant (link masses
+    /// ±20 %, ground stiffness and damping ±50 %, friction −50 %) × slope (0°, 1°, 3°); a table,
+    /// robustness.json and a heat map (robustness.svg, .png) in the directory.
     Robustness(footfall_sim::experiments::robustness::RobustnessArgs),
+    /// The controller's state estimate against the simulator's true state, per sensing and
+    /// estimator, for the policies `learn` wrote.
+    Estimation(footfall_sim::experiments::estimation::EstimationArgs),
     /// The simulated robot as the drives and boom board on a CAN bus (docs/protocol.md), until
     /// SIGINT or SIGTERM.
     #[cfg(all(feature = "socketcan", target_os = "linux"))]
@@ -140,6 +145,7 @@ fn main() -> ExitCode {
         Command::Timing(args) => footfall_sim::experiments::timing::run(args),
         Command::Stability(args) => footfall_sim::experiments::stability::run(args),
         Command::Robustness(args) => footfall_sim::experiments::robustness::main(args),
+        Command::Estimation(args) => footfall_sim::experiments::estimation::main(args),
         #[cfg(all(feature = "socketcan", target_os = "linux"))]
         Command::CanNode(args) => can_node(args),
     };
@@ -171,7 +177,9 @@ fn can_node(args: &footfall_sim::can_node::cli::CanNodeArgs) -> Result<()> {
             "lockstep"
         }
     );
-    let report = cli::run(args, &stop)?;
+    let node = cli::prepare(args)?;
+    eprintln!("footfall-sim: playing {}", node.describe());
+    let report = node.serve(&stop)?;
     let s = report.stats;
     eprintln!(
         "footfall-sim: {} COMMANDs, {} periods ({:.3} s), {} frames sent, {} malformed received, {} resets, {} overruns",

@@ -433,6 +433,21 @@ impl SimRobot {
         self.commanded.is_none()
     }
 
+    /// The joints' true state now, [`Joint::ALL`] order (absent joints default): what an
+    /// estimate of the readings is measured against.
+    pub fn true_joints(&self) -> [JointState; 4] {
+        let state = self.world.state();
+        let model = self.world.model();
+        Joint::ALL.map(|joint| {
+            model
+                .coordinate_index(joint)
+                .map_or(JointState::default(), |i| JointState {
+                    angle_rad: state.q[i] as f32,
+                    velocity_rad_s: state.qd[i] as f32,
+                })
+        })
+    }
+
     /// The simulated world (true state, contact forces, energy).
     pub fn world(&self) -> &World {
         &self.world

@@ -422,11 +422,12 @@ fn learn_scales_the_servo_gains_on_request_and_refuses_a_scale_that_is_not_posit
     }
 }
 
-// `robustness` walks the policies `learn` wrote; its first row (the sensing they learned with)
-// is `learn`'s own policy check, walk for walk, noise and all; a directory without a summary
-// is refused with the command that makes one.
+// `robustness` walks the policies `learn` wrote on a grid of robots; its first cell (the
+// sensing they learned with, the nominal robot, level) is `learn`'s own policy check, walk for
+// walk, noise and all; the JSON, the heat map and the table are written; a directory without a
+// summary is refused with the command that makes one.
 #[test]
-fn robustness_repeats_learns_policy_check_in_its_first_row() {
+fn robustness_repeats_learns_policy_check_in_its_first_cell() {
     let dir = tempfile::tempdir().unwrap();
     let out = learn(
         dir.path(),
@@ -438,7 +439,7 @@ fn robustness_repeats_learns_policy_check_in_its_first_row() {
         String::from_utf8_lossy(&out.stderr)
     );
     let ran = sim()
-        .args(["robustness", "--from"])
+        .args(["robustness", "--short", "--from"])
         .arg(dir.path())
         .output()
         .unwrap();
@@ -449,20 +450,25 @@ fn robustness_repeats_learns_policy_check_in_its_first_row() {
     );
     let table = String::from_utf8_lossy(&ran.stdout);
     assert!(table.contains("as learned"), "{table}");
+    assert!(table.contains("worst cell: "), "{table}");
     let r: footfall_sim::experiments::robustness::Robustness =
         serde_json::from_slice(&std::fs::read(dir.path().join("robustness.json")).unwrap())
             .unwrap();
     let s = summary(dir.path());
-    assert_eq!(r.variants.len(), 8);
-    let first = &r.variants[0];
+    assert_eq!(r.cells.len(), 4 * 3 * 2);
+    let first = &r.cells[0];
+    assert!(first.variation.is_nominal());
     assert_eq!(first.walks.len(), s.seeds.len());
     for ((seed, check), learned) in first.walks.iter().zip(&s.seeds) {
         assert_eq!(*seed, learned.seed);
         assert_eq!(*check, learned.board_policy.check, "seed {seed}");
     }
-    // The others read worse: a coarser encoder is coarser.
-    let coarse = &r.variants[2].variant.sensors;
-    assert_eq!(coarse.encoder_counts_per_rev, Some(1_024));
+    // The other rows read worse: the second row's encoder is coarser.
+    assert_eq!(r.cell(1, 0, 0).variation.encoder_bits, Some(12));
+    for picture in ["robustness.svg", "robustness.png"] {
+        let bytes = std::fs::metadata(dir.path().join(picture)).unwrap().len();
+        assert!(bytes > 1_000, "{picture}: {bytes} bytes");
+    }
 
     let empty = tempfile::tempdir().unwrap();
     let refused = sim()

@@ -369,3 +369,50 @@ fn learning_through_the_bus_resumes_bit_identically_and_differs_from_ideal_sensi
     let ideal = straight(&ideal, 3, 8);
     assert_ne!(records(&ideal), records(&reference));
 }
+
+#[test]
+fn each_trial_learns_on_the_robot_the_envelope_draws_for_it() {
+    use footfall_sim::envelope::{Envelope, Resample};
+    let across = LearnConfig::section_iv_a();
+    assert!(
+        !across.envelope.is_none(),
+        "the default learns across an envelope"
+    );
+    let one = LearnConfig {
+        envelope: Envelope::none(),
+        ..across.clone()
+    };
+    let a = straight(&across, 4, 4);
+    let b = straight(&one, 4, 4);
+    // Every trial records its robot: the envelope's draw for (seed, trial), each another.
+    let robots: Vec<_> = a.trials().iter().map(|t| t.robot.expect("drawn")).collect();
+    for (n, robot) in robots.iter().enumerate() {
+        assert_eq!(
+            *robot,
+            across.envelope.sample(4, n as u64),
+            "trial {}",
+            n + 1
+        );
+    }
+    assert!(robots.windows(2).all(|w| w[0] != w[1]), "{robots:?}");
+    assert!(b.trials().iter().all(|t| t.robot.is_none()));
+    // The same seed explores the same way on both; the robots differ, so the trials do.
+    let walked = |run: &SeedRun| -> Vec<(u32, f64)> {
+        run.trials()
+            .iter()
+            .map(|t| (t.steps, t.distance_m))
+            .collect()
+    };
+    assert_ne!(walked(&a), walked(&b));
+    // One robot per seed: every trial's draw is the first.
+    let per_seed = LearnConfig {
+        envelope: Envelope {
+            resample: Resample::Seed,
+            ..across.envelope
+        },
+        ..across.clone()
+    };
+    let c = straight(&per_seed, 4, 2);
+    let first = per_seed.envelope.sample(4, 0);
+    assert!(c.trials().iter().all(|t| t.robot == Some(first)));
+}

@@ -3,7 +3,7 @@
 //! interface, as `candump` would), and a tool socket sending blobs, e-stops and junk.
 //!
 //! Each test makes its own vcan interface, but the tests run one at a time ([`one_at_a_time`]:
-//! side by side they once lost frames in the kernel, issue #12). They need root and a kernel
+//! side by side they once lost frames in the kernel). They need root and a kernel
 //! with vcan: `.ci/vm/hil.sh` runs them in a QEMU VM (`required-features = ["vcan"]`).
 //!
 //! References: the same trial in process (no bus) must walk too; the same runner and node code
@@ -189,7 +189,7 @@ fn spawn_runner(
 /// The tests of this binary run one at a time, so that a lockstep walk has the VM's two emulated
 /// CPUs to itself and the monitors' large receive buffers do not add up in the guest's memory.
 ///
-/// Issue #12's short counts were the rig's: a monitor that stopped reading before the kernel had
+/// Short counts here are the rig's: a monitor that stopped reading before the kernel had
 /// delivered the runner's last frames (now the per-CPU flush, [`Monitor::finish_counted`]), and a
 /// node stopped before it had been handed the runner's final torque-off (one run here: monitor and
 /// runner 20,209 COMMANDs, node 20,208; now [`Monitor::sync`] first, and a lockstep node answers

@@ -19,7 +19,11 @@ const TRIALS: u32 = 150;
 fn learned() -> &'static (LearnConfig, SeedResult) {
     static RUN: OnceLock<(LearnConfig, SeedResult)> = OnceLock::new();
     RUN.get_or_init(|| {
-        let config = LearnConfig::section_iv_a();
+        let config = LearnConfig {
+            // The one robot: what these tests hold learning to is acquisition on it.
+            envelope: footfall_sim::envelope::Envelope::none(),
+            ..LearnConfig::section_iv_a()
+        };
         let result = learn_seed(&config, SEED, TRIALS, |_| {}).expect("the trials run");
         (config, result)
     })
@@ -109,7 +113,11 @@ fn a_saved_policy_loads_and_walks_50_steps_without_exploration() {
 #[test]
 fn a_damaged_policy_file_is_refused_before_anything_runs() {
     // Independent of the learning result: any blob of the right configuration will do.
-    let config = LearnConfig::section_iv_a();
+    let config = LearnConfig {
+        // The one robot: what these tests hold learning to is acquisition on it.
+        envelope: footfall_sim::envelope::Envelope::none(),
+        ..LearnConfig::section_iv_a()
+    };
     let result = learn_seed(&config, SEED, 1, |_| {}).unwrap();
     let mut blob = result.encode(&config, Contents::POLICY).unwrap();
     let mid = blob.len() / 2;
@@ -140,7 +148,11 @@ fn the_boards_default_policy_walks_50_steps_at_the_boards_gains() {
     // profile, as `learn` does, so the blob's fingerprint must match the learning
     // configuration's and the policy must walk.
     let blob = include_bytes!("../../firmware/boards/nucleo-f446re/policy/default.fflp");
-    let config = LearnConfig::section_iv_a();
+    let config = LearnConfig {
+        // The one robot: what these tests hold learning to is acquisition on it.
+        envelope: footfall_sim::envelope::Envelope::none(),
+        ..LearnConfig::section_iv_a()
+    };
     let board = footfall_firmware::profile::Profile::learning();
     assert_eq!(board.fingerprint(), config.fingerprint());
     let loaded = params::decode(blob, config.fingerprint(), Target::None).unwrap();

@@ -1,4 +1,4 @@
-//! `footfall-controller --learn` learns as `footfall-sim learn --sensing bus` does (issue #13).
+//! `footfall-controller --learn` learns as `footfall-sim learn --sensing bus --envelope none` does.
 //!
 //! The runner, configured by its own command line (`--learn --lockstep --seed S`, everything else
 //! its defaults: the `learning` profile, 50 steps a trial, 500 ms of rest), learns against the
@@ -54,6 +54,8 @@ fn bits(sections: impl Iterator<Item = ([f32; 2], f32)>) -> Vec<([u32; 2], u32)>
 fn learn_trials(trials: u32, time_limit_s: Option<f64>) -> Vec<Trial> {
     let mut config = LearnConfig {
         sensing: Sensing::Bus,
+        // The runner learns on the robot it has: the one robot, as `learn --envelope none`.
+        envelope: footfall_sim::envelope::Envelope::none(),
         ..LearnConfig::default()
     };
     if let Some(s) = time_limit_s {

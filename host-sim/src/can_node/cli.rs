@@ -3,6 +3,7 @@
 //! ```text
 //! footfall-sim can-node --iface vcan0 --robot five-link [--lockstep | --realtime] [--slope DEG]
 //!                       [--reset-after-ms 100 | --no-reset] [--duration-s S]
+//!                       [--sensing bus|noisy | --variation FILE] [--encoder-bits N] …
 //! footfall-sim can-node --bus robot-bus.toml …
 //! ```
 //!
@@ -10,7 +11,9 @@
 //! controller's heartbeat), builds the robot on its initial step and [`serve`]s until SIGINT or
 //! SIGTERM (or `--duration-s` of node time), then prints what it did. With `--bus`, it plays
 //! every node of the file (ODrive axes, MIT actuators, Footfall drives, the boom board) on its
-//! interfaces, one or two (`super::drives`).
+//! interfaces, one or two (`super::drives`). Either way the robot is the variation of the
+//! model and of Footfall's drives that the sensing and plant options describe
+//! ([`super::variation`]).
 
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -24,8 +27,9 @@ use footfall_hal::drives::routed::Routed;
 use footfall_hal::protocol::ids::{Filter, Role};
 use footfall_hal::socketcan::{SocketBus, SocketError};
 
+use super::variation::{VariationArgs, check_slope, describe, varied_drive_sim};
 use super::{CanNode, NodeConfig, Pacing, TrialReset, serve};
-use crate::experiments::walk::{InitialStep, drive_sim};
+use crate::envelope::Variation;
 use crate::model::load_robot;
 
 /// `footfall-sim can-node`'s arguments.
@@ -63,6 +67,9 @@ pub struct CanNodeArgs {
     /// Stop after this much node time, s [default: run until SIGINT or SIGTERM].
     #[arg(long)]
     pub duration_s: Option<f64>,
+    /// The robot's sensing and plant: a preset or a file, and each field on its own.
+    #[command(flatten)]
+    pub variation: VariationArgs,
 }
 
 /// Opens `iface` for the nodes, with an error that says what to do when it is missing.
@@ -89,14 +96,19 @@ pub fn node_for<C: footfall_hal::embedded_can::nb::Can>(
     args: &CanNodeArgs,
     can: C,
 ) -> Result<CanNode<C>> {
+    node_playing(args, &args.variation.variation()?, can)
+}
+
+// The node for `args` playing `variation` (`args.variation`'s).
+fn node_playing<C: footfall_hal::embedded_can::nb::Can>(
+    args: &CanNodeArgs,
+    variation: &Variation,
+    can: C,
+) -> Result<CanNode<C>> {
     let model = load_robot(&args.robot)?;
-    if !(args.slope.is_finite() && args.slope.abs() <= 20.0) {
-        bail!("--slope {}: must be degrees in [-20, 20]", args.slope);
-    }
-    let slope_rad = args.slope.to_radians();
-    let initial = InitialStep::default().state(&model, slope_rad);
-    // Footfall's drives: their encoders and velocity estimate (docs/choices.md, "Sensing").
-    let sim = drive_sim(model, slope_rad, initial).context("building the simulated robot")?;
+    // Footfall's drives (docs/choices.md, "Sensing"), or as the options vary them; the same
+    // robot behind a --bus file's drives.
+    let (sim, initial) = varied_drive_sim(model, args.slope, variation, args.variation.noise_seed)?;
     let config = NodeConfig {
         pacing: if args.realtime {
             Pacing::Realtime
@@ -141,10 +153,14 @@ pub struct Prepared {
     node: CanNode<Routed<SocketBus>>,
     max_periods: Option<u64>,
     iface: String,
+    variation: Variation,
 }
 
 /// Opens the socket and builds the node of `args`, without serving yet.
 pub fn prepare(args: &CanNodeArgs) -> Result<Prepared> {
+    // The options' mistakes before the interface's.
+    let variation = args.variation.variation()?;
+    check_slope(args.slope, &variation)?;
     let bus = match &args.bus {
         Some(path) => RobotBusDescription::read(path)
             .map_err(|e| anyhow::anyhow!("--bus {}: {e}", path.display()))?,
@@ -163,7 +179,7 @@ pub fn prepare(args: &CanNodeArgs) -> Result<Prepared> {
     let can = Routed::new(sockets, bus.robot, Role::Node).ok_or_else(|| {
         anyhow::anyhow!("the description's bus count and its [[bus]] tables differ")
     })?;
-    let node = node_for(args, can)?;
+    let node = node_playing(args, &variation, can)?;
     let max_periods = match args.duration_s {
         Some(s) if s.is_finite() && s > 0.0 => {
             Some((s * 1.0e6 / node.control_period_us() as f64).round() as u64)
@@ -180,10 +196,16 @@ pub fn prepare(args: &CanNodeArgs) -> Result<Prepared> {
             .map(|b| b.interface.as_str())
             .collect::<Vec<_>>()
             .join(" and "),
+        variation,
     })
 }
 
 impl Prepared {
+    /// What the node plays, in one line with units ([`describe`]).
+    pub fn describe(&self) -> String {
+        describe(&self.variation, self.node.sim())
+    }
+
     /// Serves until `stop` is set or the periods asked for have passed.
     pub fn serve(mut self, stop: &AtomicBool) -> Result<super::ServeReport> {
         serve(
@@ -205,4 +227,49 @@ pub fn stop_on_signals() -> Result<Arc<AtomicBool>> {
             .context("installing the signal handler")?;
     }
     Ok(stop)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    use clap::Parser;
+
+    use crate::can_node::MemoryBus;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: CanNodeArgs,
+    }
+
+    #[test]
+    fn the_drives_of_a_bus_file_read_the_robot_the_options_vary() {
+        let bus = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/robot-bus/odrive.toml");
+        let cli = Cli::try_parse_from([
+            "can-node",
+            "--bus",
+            bus,
+            "--extra-delay-periods",
+            "2",
+            "--encoder-bits",
+            "12",
+            "--mass-scale",
+            "1.5",
+        ])
+        .unwrap();
+        let memory = MemoryBus::new();
+        let node = node_for(&cli.args, memory.port()).unwrap();
+        assert!(node.drives().is_some(), "the file's drives are played");
+        let sim = node.sim();
+        assert_eq!(sim.sensors().delay_periods, 2);
+        assert_eq!(sim.sensors().encoder_counts_per_rev, Some(4096));
+        let nominal = crate::model::RobotModel::five_link();
+        let ratio = sim.world().model().total_mass_kg() / nominal.total_mass_kg();
+        assert!((ratio - 1.5).abs() < 1e-12, "mass ×{ratio}");
+        // A mistake is refused before any interface is opened.
+        let cli = Cli::try_parse_from(["can-node", "--bus", bus, "--mass-scale", "3"]).unwrap();
+        let e = prepare(&cli.args).err().unwrap();
+        assert!(format!("{e:#}").contains("--mass-scale 3"), "{e:#}");
+    }
 }

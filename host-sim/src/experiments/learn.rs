@@ -33,6 +33,7 @@ use std::time::Instant;
 
 use anyhow::Context as _;
 use footfall_firmware::controller::{Controller, ControllerConfig, Outcome};
+use footfall_firmware::estimator::{Estimation, EstimatorConfig};
 use footfall_firmware::learner::{Learner, LearnerConfig, Models, Policy, PolicyOnly};
 use footfall_firmware::oscillator::OscillatorState;
 use footfall_firmware::params::{self, Contents, ParamsError, Snapshot, Target};
@@ -45,10 +46,11 @@ use serde::{Deserialize, Serialize};
 use super::plots;
 use super::stability::{self, StabilityEstimate};
 use super::walk::{self, InitialStep, Sensing, Testbed, TrialError, ground_sim};
+use crate::envelope::{Envelope, Resample, Variation};
 use crate::model::RobotModel;
 use crate::robot::{SensorConfig, SimRobot};
 
-/// Consecutive successful trials that make walking "acquired" (issue 4: 10).
+/// Consecutive successful trials that make walking "acquired": 10 (docs/choices.md, "Learning on this plant").
 pub const ACQUISITION_RUN: u32 = 10;
 /// Trials whose stick figures are kept for Fig. 8: before learning, and after 30 trials.
 pub const FIGURE_TRIALS: [u32; 2] = [1, 31];
@@ -160,6 +162,10 @@ pub struct LearnConfig {
     /// time, s, in whole control periods ([`TRIAL_TIME_LIMIT_S`], 60 s: three times the 20 s
     /// that 50 steps take at T = 0.79 s).
     pub max_trial_duration_s: f64,
+    /// The robots learned across: each trial (or each seed) on a robot drawn from these ranges
+    /// of sensing and body ([`Envelope::default_envelope`] by default; [`Envelope::none`]: the
+    /// one robot of `model`, `slope_rad` and `sensing`).
+    pub envelope: Envelope,
 }
 
 impl LearnConfig {
@@ -190,6 +196,7 @@ impl LearnConfig {
             initial_step: InitialStep::default(),
             sensing: Sensing::default(),
             max_trial_duration_s: f64::from(TRIAL_TIME_LIMIT_S),
+            envelope: Envelope::default_envelope(),
         }
     }
 
@@ -293,6 +300,10 @@ impl LearnConfig {
                 self.sensing.sensors(0)
             ));
         }
+        // The one robot adds nothing, so checkpoints learned on it still resume.
+        if !self.envelope.is_none() {
+            text.push_str(&format!("|{:?}", self.envelope));
+        }
         format!("{:016x}", IDENTITY_CRC.checksum(text.as_bytes()))
     }
 
@@ -364,6 +375,9 @@ pub struct TrialSummary {
     /// The policy A(x) as the trial left it, walked once without exploration or learning: what
     /// a board flashed with it after this trial would do.
     pub policy: PolicyCheck,
+    /// The robot of this trial, drawn from the envelope (`None`: the one robot).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robot: Option<Variation>,
 }
 
 impl TrialSummary {
@@ -518,6 +532,23 @@ impl PolicyCheck {
     }
 }
 
+impl PolicyCheck {
+    /// Walks `policy` as [`PolicyCheck`] says on the robot `variation` makes of `config`'s
+    /// ([`walk_policy_on`]).
+    pub fn on(
+        config: &LearnConfig,
+        policy: &Policy,
+        variation: &Variation,
+    ) -> Result<Self, LearnError> {
+        let record = walk_policy_on(config, policy, config.max_trial_duration_s, variation)?;
+        Ok(PolicyCheck {
+            steps: record.steps,
+            walks: record.outcome == Some(Outcome::Success),
+            distance_m: (record.distance_m * 1000.0).round() / 1000.0,
+        })
+    }
+}
+
 impl SeedResult {
     /// The blob of what was learned with `config`, holding `contents`.
     pub fn encode(&self, config: &LearnConfig, contents: Contents) -> Result<Vec<u8>, ParamsError> {
@@ -636,9 +667,25 @@ impl SeedRun {
         let trial = self.trials_done() + 1;
         let c = &self.config;
         let fail = |source| LearnError::Trial { trial, source };
-        self.robot
-            .reset(c.initial_step.state(&c.model, c.slope_rad))
-            .map_err(fail)?;
+        let mut drawn = None;
+        if c.envelope.is_none() {
+            self.robot
+                .reset(c.initial_step.state(&c.model, c.slope_rad))
+                .map_err(fail)?;
+        } else {
+            // A robot drawn from the envelope, standing on its initial step: per trial, or the
+            // seed's one robot.
+            let index = match c.envelope.resample {
+                Resample::Trial => u64::from(trial - 1),
+                Resample::Seed => 0,
+            };
+            let variation = c.envelope.sample(self.seed, index);
+            let (sim, sensors) = varied_sim(c, &variation, c.sensing.sensors(self.seed ^ index))
+                .map_err(|e| fail(TrialError::World(e)))?;
+            self.robot =
+                Testbed::with_sensors(sim, c.sensing.over_the_bus(), sensors).map_err(fail)?;
+            drawn = Some(variation);
+        }
         self.controller.reset_fault();
         // The learner's trial count is the run's (it draws trial N's noise from (seed, N − 1)).
         self.controller.placement_mut().set_trials(trial - 1);
@@ -687,6 +734,7 @@ impl SeedRun {
             exploration_std_rad: learner.config().exploration.std_rad(trial),
             stability: stability::estimate_near(learner.models(), learner.config(), &states),
             policy,
+            robot: drawn,
         };
         if keep {
             self.frames.push(TrialFrames { trial, frames });
@@ -1205,6 +1253,71 @@ fn walk_policy_trial(
     )
 }
 
+/// One trial of `policy` alone, as [`PolicyCheck`] walks it, on the robot `variation` makes of
+/// `config`'s (its body, ground and slope; its sensors from `config.sensing`'s, the noise
+/// seeded with [`CHECK_NOISE_SEED`]).
+pub fn walk_policy_on(
+    config: &LearnConfig,
+    policy: &footfall_firmware::learner::Policy,
+    max_duration_s: f64,
+    variation: &Variation,
+) -> Result<walk::TrialRecord, LearnError> {
+    walk_policy_observed(
+        config,
+        config.controller,
+        policy,
+        max_duration_s,
+        variation,
+        |_| {},
+    )
+    .map(|(record, _)| record)
+}
+
+/// [`walk_policy_on`] with the controller `controller` (another estimator, say), each tick
+/// shown to `observe`; returns the trial and the controller after it.
+pub fn walk_policy_observed<'p>(
+    config: &LearnConfig,
+    controller: ControllerConfig,
+    policy: &'p Policy,
+    max_duration_s: f64,
+    variation: &Variation,
+    observe: impl FnMut(walk::TickView<'_>),
+) -> Result<(walk::TrialRecord, Controller<PolicyOnly<&'p Policy>>), LearnError> {
+    let fail = |source| LearnError::Trial { trial: 0, source };
+    let sim = varied_sim(config, variation, config.sensing.sensors(CHECK_NOISE_SEED))
+        .map_err(|e| fail(TrialError::World(e)))?;
+    let mut robot =
+        Testbed::with_sensors(sim.0, config.sensing.over_the_bus(), sim.1).map_err(fail)?;
+    let placement = PolicyOnly::new(policy, config.learner.action_range_rad());
+    let mut controller = Controller::new(controller, placement);
+    let record = walk::run_trial(
+        robot.plant(),
+        &mut controller,
+        config.initial_step.trial_start(),
+        max_duration_s,
+        observe,
+    )
+    .map_err(fail)?;
+    Ok((record, controller))
+}
+
+/// The simulated robot `variation` makes of `config`'s, standing on its initial step, and the
+/// sensors it is read with (`base` varied).
+pub fn varied_sim(
+    config: &LearnConfig,
+    variation: &Variation,
+    base: SensorConfig,
+) -> Result<(SimRobot, SensorConfig), crate::world::WorldError> {
+    let slope_rad = config.slope_rad + variation.slope_deg.to_radians();
+    let model = variation.model(&config.model);
+    let initial = config.initial_step.state(&model, slope_rad);
+    let mut sim_config = ground_sim(config.model.clone(), config.slope_rad, initial);
+    sim_config.sensors = base;
+    let sim_config = variation.sim_config(sim_config);
+    let sensors = sim_config.sensors;
+    Ok((SimRobot::new(sim_config)?, sensors))
+}
+
 // `walk_policy_trial` with the robot read with `sensors`.
 fn walk_policy_read(
     config: &LearnConfig,
@@ -1293,6 +1406,12 @@ pub struct Settings {
     /// estimate, noise and extra delay (a run's trials seed the noise with the run's seed).
     #[serde(default)]
     pub sensors: Option<SensorConfig>,
+    /// The robots learned across ([`LearnConfig::envelope`]; absent: the one robot).
+    #[serde(default)]
+    pub envelope: Envelope,
+    /// The controller's state estimator (`learn --estimator`).
+    #[serde(default = "kalman")]
+    pub estimation: Estimation,
     /// Steps that make a successful trial.
     pub steps_per_trial: Option<u32>,
     /// Trials per seed.
@@ -1419,6 +1538,8 @@ pub fn summarize(
             value_policy_p_init: config.learner.state_grid.p_init,
             sensing: config.sensing,
             sensors: Some(config.sensing.sensors(0)),
+            envelope: config.envelope,
+            estimation: config.controller.estimator.estimation,
             steps_per_trial: config.controller.gait.steps_per_trial,
             trials,
             acquisition_run: ACQUISITION_RUN,
@@ -1562,6 +1683,11 @@ pub struct LearnArgs {
     /// Write summary.json and the policies but no figures.
     #[arg(long)]
     pub no_plots: bool,
+    /// Skip the short robustness grid printed at the end (the board policies walked under
+    /// worse sensing, heavier and lighter links and a slope; `footfall-sim robustness` walks
+    /// the full grid).
+    #[arg(long)]
+    pub no_robustness: bool,
     /// How the controller reads the robot: `bus`, as `footfall-controller` reads `can-node`
     /// (Footfall's drives: 14-bit encoders and the velocity from their counts; the codec's
     /// resolution, the drives' readings one period old and predicted to now, the boom at
@@ -1569,6 +1695,19 @@ pub struct LearnArgs {
     /// or `ideal` (the simulator's exact state, no delay; docs/choices.md, "Sensing").
     #[arg(long, value_enum, default_value_t = Sensing::Bus)]
     pub sensing: Sensing,
+    /// The robots to learn across: `default` (12–14-bit encoders, 0–0.2 rad/s of velocity
+    /// noise, 0–1 extra period of delay, a velocity loop of 500–2000 rad/s, each link's mass
+    /// ±20 %, the ground's stiffness, damping and friction ±50 %, slopes 0–3°, a robot drawn per
+    /// trial), `none` (the one robot of --robot, --slope and --sensing), or a TOML file of
+    /// ranges (the `envelope.toml` `learn` writes beside summary.json is one; docs/choices.md,
+    /// "Learning across an envelope").
+    #[arg(long, value_name = "default|none|FILE", default_value = "default")]
+    pub envelope: String,
+    /// How the controller turns its readings into the state it uses: `kalman` (a filter per
+    /// joint that also estimates the readings' age) or `extrapolate` (the last reading carried
+    /// forward by its stamp's age).
+    #[arg(long, value_enum, default_value_t = EstimatorArg::Kalman)]
+    pub estimator: EstimatorArg,
     /// Start from the paper's printed servo gains and exploration schedule instead of this
     /// project's (docs/choices.md, "Learning on this plant"); the options below still apply.
     #[arg(long)]
@@ -1618,6 +1757,11 @@ impl LearnArgs {
             .on(model, self.slope.to_radians())
             .context("--slope/--robot")?;
         config.sensing = self.sensing;
+        config.envelope = Envelope::from_arg(&self.envelope).context("--envelope")?;
+        config.controller.estimator = match self.estimator {
+            EstimatorArg::Kalman => EstimatorConfig::kalman(),
+            EstimatorArg::Extrapolate => EstimatorConfig::extrapolate(),
+        };
         let check = |name: &str, value: f32, ok: bool, range: &str| {
             if value.is_finite() && ok {
                 Ok(value)
@@ -1658,6 +1802,37 @@ impl LearnArgs {
         config.validate()?;
         Ok(config)
     }
+}
+
+// `Settings::estimation` of a summary that does not say.
+fn kalman() -> Estimation {
+    Estimation::Kalman
+}
+
+impl LearnConfig {
+    /// The configuration a `summary.json` of the default `learn` was learned with: the
+    /// defaults with its sensing, envelope and estimator (check it with [`Self::identity`]).
+    pub fn of_settings(settings: &Settings) -> Self {
+        let mut config = LearnConfig {
+            sensing: settings.sensing,
+            envelope: settings.envelope,
+            ..LearnConfig::default()
+        };
+        config.controller.estimator = match settings.estimation {
+            Estimation::Kalman => EstimatorConfig::kalman(),
+            Estimation::Extrapolate => EstimatorConfig::extrapolate(),
+        };
+        config
+    }
+}
+
+/// `learn --estimator`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum EstimatorArg {
+    /// [`EstimatorConfig::kalman`].
+    Kalman,
+    /// [`EstimatorConfig::extrapolate`].
+    Extrapolate,
 }
 
 /// The most seeds `learn` runs at once without `--threads` (each thread holds its seed's models
@@ -1765,6 +1940,10 @@ pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
     let summary = summarize(&config, args.trials, &done, started.elapsed().as_secs_f64());
     let json = serde_json::to_vec_pretty(&summary).context("summary.json")?;
     write_atomic(&args.out.join("summary.json"), &json)?;
+    write_atomic(
+        &args.out.join("envelope.toml"),
+        config.envelope.to_toml().as_bytes(),
+    )?;
     print!("{}", table(&summary));
     for s in &summary.seeds {
         let path = board_policy_path(&args.out, s.seed);
@@ -1787,8 +1966,24 @@ pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
             );
         }
     }
+    if !args.no_robustness {
+        // The short robustness grid over the board policies: how they walk on robots that
+        // are not the one of the table above (`footfall-sim robustness` walks the full grid).
+        let mut policies = Vec::new();
+        for s in &summary.seeds {
+            let path = board_policy_path(&args.out, s.seed);
+            let blob =
+                std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+            policies.push((s.seed, load_policy(&config, &blob)?));
+        }
+        let threads = args.threads.map(|t| t as usize);
+        print!(
+            "{}",
+            super::robustness::short_form_of(&config, &policies, threads)?
+        );
+    }
     eprintln!(
-        "footfall-sim: {} seeds × {} trials in {:.1} s; wrote summary.json, policy-<seed>.bin, policy-<seed>.fflp (policy only, for a board), trials-<seed>.json and {} figure files to {}",
+        "footfall-sim: {} seeds × {} trials in {:.1} s; wrote summary.json, envelope.toml, policy-<seed>.bin, policy-<seed>.fflp (policy only, for a board), trials-<seed>.json and {} figure files to {}",
         seeds.len(),
         args.trials,
         summary.wall_time.total_s,
@@ -1892,6 +2087,7 @@ mod tests {
                 walks: false,
                 distance_m: 0.3,
             },
+            robot: None,
         }
     }
 

@@ -5,9 +5,12 @@
 //! - [`learn`]: `footfall-sim learn`, learning foot placement over trials, several seeds at once.
 //! - [`timing`]: `footfall-sim timing`, fixed against adapted walking frequency on slopes.
 //! - [`stability`]: `footfall-sim stability`, the learned cycle's fixed point and eq. (21).
-//! - [`robustness`]: `footfall-sim robustness`, learned policies under worse sensing.
+//! - [`robustness`]: `footfall-sim robustness`, learned policies on a grid of
+//!   sensing, plant and slope.
+//! - [`estimation`]: `footfall-sim estimation`, the controller's state estimate against the truth.
 //! - [`plots`]: the paper's figures as SVG and PNG.
 
+pub mod estimation;
 pub mod learn;
 pub mod plots;
 pub mod robustness;

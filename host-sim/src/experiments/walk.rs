@@ -8,11 +8,12 @@ use footfall_firmware::controller::{
 };
 use footfall_firmware::learner::FootPlacement;
 use footfall_hal::robot::{apply, read_sensors};
-use footfall_hal::types::{Command, Leg, Sensors, ServoTerms};
+use footfall_hal::types::{Command, JointState, Leg, Sensors, ServoTerms};
 
 use serde::{Deserialize, Serialize};
 
 use crate::can_node::BusPlant;
+use crate::envelope::Variation;
 use crate::model::RobotModel;
 use crate::robot::{SensorConfig, SimConfig, SimError, SimRobot};
 use crate::world::{FootClearance, Mode as WorldMode, State, WorldConfig, WorldError};
@@ -91,7 +92,25 @@ pub fn drive_sim(
     slope_rad: f64,
     initial: State,
 ) -> Result<SimRobot, WorldError> {
-    SimRobot::new(ground_sim(model, slope_rad, initial))?.with_sensors(Sensing::Bus.sensors(0))
+    drive_sim_varied(model, slope_rad, initial, &Variation::NOMINAL, 0)
+}
+
+/// [`drive_sim`]'s robot made `variation`'s ([`Variation::sim_config`]): its links' masses, its
+/// ground, its slope (added to `slope_rad`), and Footfall's drives read as `variation` says,
+/// their noise seeded with `noise_seed`. `initial` stands on the slope the robot walks on,
+/// `slope_rad` plus the variation's (the caller's: [`InitialStep::state`] of
+/// [`Variation::model`]`(&model)` there). [`Variation::NOMINAL`] and seed 0 give [`drive_sim`].
+pub fn drive_sim_varied(
+    model: RobotModel,
+    slope_rad: f64,
+    initial: State,
+    variation: &Variation,
+    noise_seed: u64,
+) -> Result<SimRobot, WorldError> {
+    let mut config = ground_sim(model, slope_rad, initial);
+    config.sensors = Sensing::Bus.sensors(noise_seed);
+    config.sensors.seed = noise_seed;
+    SimRobot::new(variation.sim_config(config))
 }
 
 /// Why a trial could not run.
@@ -155,6 +174,11 @@ pub struct TickView<'a> {
     pub phase_rad: f32,
     /// The controller's ω̂, rad/s.
     pub omega_hat_rad_s: f32,
+    /// The joints' true state at the tick's time (before the step), [`Joint::ALL`] order:
+    /// what the controller's estimate (its telemetry's `joints`) is measured against.
+    pub truth_at_tick: [JointState; 4],
+    /// The controller's estimate of the joints at the tick's time.
+    pub estimate_at_tick: [JointState; 4],
 }
 
 /// What a trial runs on: the simulated robot read directly (ideal sensing), or through the bus
@@ -379,12 +403,16 @@ pub fn run_trial<P: FootPlacement, R: Plant + ?Sized>(
         }
         let phase_rad = controller.telemetry().phase_rad;
         let omega_hat_rad_s = controller.telemetry().omega_hat_rad_s;
+        let estimate_at_tick = controller.telemetry().joints;
+        let truth_at_tick = robot.sim().true_joints();
         robot.step()?;
         observe(TickView {
             robot: robot.sim(),
             command: &out.command,
             phase_rad,
             omega_hat_rad_s,
+            truth_at_tick,
+            estimate_at_tick,
         });
     }
     if controller.mode() == Mode::Walking {

@@ -36,9 +36,10 @@ pub const GAIN_SCALE: f32 = 6.0;
 /// The policy the runner starts with, rad: 50 steps, 7.4 m in process, 13.2 m over the bus.
 pub const THETA_A_RAD: f32 = -0.2;
 /// The policy sent over the bus, rad: 50 steps over the bus. Read through Footfall's drives
-/// (their velocity estimate), constant policies from −0.25 to −0.10 rad walk 50 steps, all but
-/// −0.15, which falls after 12 steps (on vcan as over the in-memory bus): −0.17 lies inside.
-pub const THETA_B_RAD: f32 = -0.17;
+/// (their velocity estimate) by the controller's estimator, constant policies from −0.26 to
+/// −0.18 rad walk 50 steps forward (11.8–12.5 m over the in-memory bus), −0.17 and −0.16 fall
+/// (18 and 39 steps), −0.15 to −0.10 walk 50 steps short (3–6 m): −0.23 lies inside the first.
+pub const THETA_B_RAD: f32 = -0.23;
 /// Less than this in 50 steps is not walking (a shuffle covers under 1 m), m.
 pub const WALKED_50_STEPS_M: f64 = 5.0;
 /// How close a constant policy's A(x) is to its constant: the RFWR's weighted mean of equal

@@ -361,6 +361,7 @@ impl NodeCli {
             no_reset: false,
             duration_s: None,
             bus: None,
+            variation: Default::default(),
         };
         let stop = Arc::new(AtomicBool::new(false));
         let flag = Arc::clone(&stop);
