@@ -116,6 +116,18 @@ pub trait StampedReceive: Can {
     fn frames_lost(&self) -> u32 {
         0
     }
+
+    /// Frames queued in the driver for the control cycle that is ending which have not gone out
+    /// yet: dropped (their cycle is over), their count returned. The client calls it before each
+    /// cycle's command ([`crate::tx`]). 0 for a driver without a queue of its own.
+    fn expire_transmits(&mut self) -> usize {
+        0
+    }
+
+    /// The driver's transmit queue's counts, if it has one ([`crate::tx::Queued`]).
+    fn transmit_stats(&self) -> Option<crate::tx::TxStats> {
+        None
+    }
 }
 
 /// A CAN driver that cannot tell when frames arrived (a peripheral polled in the tick, an
@@ -165,6 +177,11 @@ pub struct BusStats {
     /// Frames the driver lost on receive ([`StampedReceive::frames_lost`]), as of the last
     /// poll; the client's heartbeat carries it (saturated at 255).
     pub receive_lost: u32,
+    /// Frames still in the driver's transmit queue when their cycle ended, dropped
+    /// ([`StampedReceive::expire_transmits`]).
+    pub transmit_late: u32,
+    /// Cycles whose frames did not all go out before the next cycle began.
+    pub late_cycles: u32,
 }
 
 /// An error of the bus client.
@@ -174,6 +191,9 @@ pub enum BusError<E> {
     Can(E),
     /// The driver's transmit queue is full.
     TransmitBusy,
+    /// Frames missed their cycle (still queued when the next began) for
+    /// [`crate::tx::LATE_CYCLES_FAULT`] cycles in a row: the bus cannot carry the schedule.
+    TransmitLate(u32),
     /// The robot has no such joint.
     Unsupported(Joint),
     /// A value cannot be put on the wire (a torque NaN or beyond ±32.767 N·m); torque-off was
@@ -205,7 +225,7 @@ pub enum BusError<E> {
 impl<E: embedded_can::Error> Error for BusError<E> {
     fn kind(&self) -> ErrorKind {
         match self {
-            BusError::Can(_) | BusError::TransmitBusy => ErrorKind::Bus,
+            BusError::Can(_) | BusError::TransmitBusy | BusError::TransmitLate(_) => ErrorKind::Bus,
             BusError::Unsupported(_) | BusError::DriveKindUnsupported(_) => ErrorKind::Unsupported,
             BusError::Encode(_) | BusError::DriveEncode(_) => ErrorKind::OutOfRange,
             BusError::DriveFault(_)
@@ -222,7 +242,16 @@ impl<E: fmt::Debug> fmt::Display for BusError<E> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             BusError::Can(e) => write!(f, "CAN driver error: {e:?}"),
-            BusError::TransmitBusy => f.write_str("CAN transmit queue full"),
+            BusError::TransmitBusy => f.write_str(
+                "CAN transmit queue full: the bus is jammed or off (check its wiring, its \
+                 termination and that every node runs at 1 Mbit/s)",
+            ),
+            BusError::TransmitLate(n) => write!(
+                f,
+                "frames missed their control cycle {n} cycles in a row: the bus is busier than \
+                 the schedule allows (see `footfall-controller` for the bus load; put a leg's \
+                 drives on a second bus)"
+            ),
             BusError::Unsupported(j) => write!(f, "the robot has no {j:?}"),
             BusError::DriveKindUnsupported(j) => write!(
                 f,
@@ -294,6 +323,8 @@ pub struct BusRobot<C: StampedReceive, B = [u8; 0], D: DriveSet = Drives> {
     // Joints described with a drive `D` does not run (bit j).
     unrun_bits: u8,
     last_drive_stop: Option<Instant>,
+    // Consecutive cycles with frames that missed their cycle.
+    late_run: u32,
     // Per joint, worked out once from the description (which the client never changes): whether
     // its DRIVE_FEEDBACK is read (a Footfall drive the robot has), and whether that carries its
     // leg's foot switch; and whether the boom's feedback does. The test of every frame received.
@@ -362,6 +393,7 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
                 })
             },
             last_drive_stop: None,
+            late_run: 0,
             reads_feedback: Joint::ALL.map(|j| reads_feedback(&config.robot, j)),
             switch_in_feedback: Joint::ALL.map(|j| {
                 reads_feedback(&config.robot, j)
@@ -886,6 +918,25 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
         sent
     }
 
+    // A cycle's command is about to go: what the last cycle queued and could not send is
+    // dropped and counted; frames late [`crate::tx::LATE_CYCLES_FAULT`] cycles in a row fail
+    // the command (torque-off is sent).
+    fn begin_cycle(&mut self) -> Result<(), BusError<C::Error>> {
+        let late = self.can.expire_transmits();
+        if late == 0 {
+            self.late_run = 0;
+            return Ok(());
+        }
+        self.stats.transmit_late = self.stats.transmit_late.saturating_add(late as u32);
+        self.stats.late_cycles = self.stats.late_cycles.saturating_add(1);
+        self.late_run = self.late_run.saturating_add(1);
+        if self.late_run >= crate::tx::LATE_CYCLES_FAULT {
+            self.send_torque_off()?;
+            return Err(BusError::TransmitLate(self.late_run));
+        }
+        Ok(())
+    }
+
     fn check_stop(&self) -> Result<(), BusError<C::Error>> {
         match self.emergency_stop {
             Some(stop) => Err(BusError::EmergencyStop(stop)),
@@ -935,12 +986,7 @@ const fn node_slot(node: Node) -> usize {
     node.id() as usize - 1
 }
 
-fn raw_id<F: embedded_can::Frame>(frame: &F) -> u32 {
-    match frame.id() {
-        embedded_can::Id::Standard(id) => u32::from(id.as_raw()),
-        embedded_can::Id::Extended(id) => id.as_raw(),
-    }
-}
+use crate::tx::raw_id;
 
 /// Whether a node whose last heartbeat was `last` restarted to send `now`: it says `Boot`, or its
 /// sequence went back (by less than half the counter: lost heartbeats move it forward, and 255 →
@@ -1017,6 +1063,7 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> JointMotors
     /// Sends one `COMMAND` with every torque; joints the robot lacks get torque-off. A torque
     /// that cannot be encoded, or a latched e-stop, sends torque-off instead and fails.
     fn set_torques(&mut self, torques: &JointTorques) -> Result<(), Self::Error> {
+        self.begin_cycle()?;
         if let Some(stop) = self.emergency_stop {
             self.send_torque_off()?;
             return Err(BusError::EmergencyStop(stop));
@@ -1041,7 +1088,9 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> JointMotors
 
     /// Sends a `COMMAND` with every drive torque-off.
     fn torque_off(&mut self) -> Result<(), Self::Error> {
-        self.send_torque_off()
+        let late = self.begin_cycle();
+        self.send_torque_off()?;
+        late
     }
 
     /// [`JointMotors::set_torques`], but a MIT drive with `servo = "drive"` gets the servo's
@@ -1050,6 +1099,7 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> JointMotors
         if !(D::ENABLED && self.foreign) {
             return self.set_torques(torques);
         }
+        self.begin_cycle()?;
         if let Some(stop) = self.emergency_stop {
             self.send_torque_off()?;
             return Err(BusError::EmergencyStop(stop));
@@ -1495,15 +1545,21 @@ mod tests {
         assert!((s.value.angle_rad - core::f32::consts::PI).abs() < 1e-6);
         assert!((s.value.velocity_rad_s - core::f32::consts::TAU).abs() < 1e-6);
         assert_eq!(s.stamp, t(1));
-        // Torque on: each axis is asked for torque control and closed loop, then its torque.
-        robot.set_torques(&JointTorques([1.0; 4])).unwrap();
-        let sent: Vec<u16> = robot
-            .can_mut()
-            .mailboxes
-            .drain(..)
-            .map(|f| RawFrame::from_can(&f).unwrap().raw_id())
-            .filter(|id| id >> 5 == 3)
-            .collect();
+        // Torque on: each axis is asked for torque control and closed loop, then its torque,
+        // one step a cycle (by identifier the state request would otherwise go first).
+        let mut sent: Vec<Vec<u16>> = Vec::new();
+        for _ in 0..4 {
+            robot.set_torques(&JointTorques([1.0; 4])).unwrap();
+            sent.push(
+                robot
+                    .can_mut()
+                    .mailboxes
+                    .drain(..)
+                    .map(|f| RawFrame::from_can(&f).unwrap().raw_id())
+                    .filter(|id| id >> 5 == 3)
+                    .collect(),
+            );
+        }
         let (clear, mode, state, torque) = (
             crate::drives::odrive::frame_id(3, Cmd::ClearErrors).unwrap(),
             crate::drives::odrive::frame_id(3, Cmd::SetControllerMode).unwrap(),
@@ -1511,7 +1567,15 @@ mod tests {
             crate::drives::odrive::frame_id(3, Cmd::SetInputTorque).unwrap(),
         );
         // The first closed loop of a client clears what the axis held before it started.
-        assert_eq!(sent, [clear, mode, state, torque]);
+        assert_eq!(
+            sent,
+            [
+                std::vec![clear],
+                std::vec![mode],
+                std::vec![state, torque],
+                std::vec![torque]
+            ]
+        );
         let heartbeat = |axis_error, axis_state| Heartbeat {
             axis_error,
             axis_state,
@@ -1686,10 +1750,14 @@ mod tests {
         use crate::drives::odrive::{Cmd, parse_input_torque};
         let mut robot = BusRobot::new(Loopback::new(), BusConfig::with_robot(odrive_robot()));
         robot.poll(Instant::from_ticks(1_000)).unwrap();
-        // 40 N·m at the knee, beyond COMMAND's ±32.767 N·m: an ODrive takes f32 N·m.
-        robot
-            .set_torques(&JointTorques([0.0, 40.0, -55.5, 0.0]))
-            .unwrap();
+        // 40 N·m at the knee, beyond COMMAND's ±32.767 N·m: an ODrive takes f32 N·m (the
+        // first torques go with the third cycle, after the axes' clear and mode).
+        for _ in 0..3 {
+            robot.can_mut().mailboxes.clear();
+            robot
+                .set_torques(&JointTorques([0.0, 40.0, -55.5, 0.0]))
+                .unwrap();
+        }
         let frames: Vec<RawFrame> = robot
             .can_mut()
             .mailboxes

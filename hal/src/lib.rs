@@ -58,6 +58,7 @@ pub mod robot;
 pub mod rx;
 #[cfg(all(feature = "socketcan", target_os = "linux"))]
 pub mod socketcan;
+pub mod tx;
 pub mod types;
 
 #[cfg(all(feature = "socketcan", not(target_os = "linux")))]

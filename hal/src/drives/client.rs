@@ -179,6 +179,8 @@ pub struct Drives {
     last_idle: [Option<Instant>; 4],
     // ODrive: the stamp of the first heartbeat of the procedure the axis is in.
     procedure_since: [Option<Instant>; 4],
+    // ODrive: the next step of the axis's bring-up to closed loop.
+    up_step: [UpStep; 4],
     // MIT: motor mode was entered.
     motor_mode: [bool; 4],
     heartbeats: [Option<Sample<Heartbeat>>; 4],
@@ -196,6 +198,7 @@ impl Drives {
             estop_latched: [false; 4],
             last_idle: [None; 4],
             procedure_since: [None; 4],
+            up_step: [UpStep::Up; 4],
             motor_mode: [false; 4],
             heartbeats: [None; 4],
         }
@@ -306,23 +309,46 @@ impl Drives {
                 Drive::Footfall => {}
                 Drive::ODrive { node_id } => {
                     if self.closed_loop_since[i].is_none() {
-                        if self.needs_clear[i] {
+                        // The grace for the axis's heartbeats runs from here.
+                        self.closed_loop_since[i] = Some(now);
+                        self.last_idle[i] = None;
+                        self.up_step[i] = if self.needs_clear[i] {
+                            UpStep::Clear
+                        } else {
+                            UpStep::Mode
+                        };
+                    }
+                    // One step a cycle: the mailboxes and the bus send by identifier, which
+                    // would put the state request (0x07) before the mode (0x0B) and the
+                    // clear (0x18) if they went in one cycle; and four axes coming up add one
+                    // frame each to a cycle, not three.
+                    match self.up_step[i] {
+                        UpStep::Clear => {
                             push(&mut out, odrive_id(node_id, Cmd::ClearErrors), &[0]);
                             self.needs_clear[i] = false;
                             self.held[i] = None;
+                            self.up_step[i] = UpStep::Mode;
+                            continue;
                         }
-                        push(
-                            &mut out,
-                            odrive_id(node_id, Cmd::SetControllerMode),
-                            &odrive::torque_control_mode(),
-                        );
-                        push(
-                            &mut out,
-                            odrive_id(node_id, Cmd::SetAxisState),
-                            &odrive::axis_state_request(AxisState::ClosedLoopControl),
-                        );
-                        self.closed_loop_since[i] = Some(now);
-                        self.last_idle[i] = None;
+                        UpStep::Mode => {
+                            push(
+                                &mut out,
+                                odrive_id(node_id, Cmd::SetControllerMode),
+                                &odrive::torque_control_mode(),
+                            );
+                            self.up_step[i] = UpStep::Request;
+                            continue;
+                        }
+                        UpStep::Request => {
+                            // With the first torque, which goes after it by identifier.
+                            push(
+                                &mut out,
+                                odrive_id(node_id, Cmd::SetAxisState),
+                                &odrive::axis_state_request(AxisState::ClosedLoopControl),
+                            );
+                            self.up_step[i] = UpStep::Up;
+                        }
+                        UpStep::Up => {}
                     }
                     push(
                         &mut out,
@@ -541,6 +567,17 @@ impl Drives {
             AxisCondition::Fault
         }
     }
+}
+
+/// An ODrive axis's way to closed loop, one frame a cycle: `Clear_Errors` if it holds an error
+/// to clear, `Set_Controller_Mode` (torque, passthrough), `Set_Axis_State` (closed loop) with
+/// the first torque.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum UpStep {
+    Clear,
+    Mode,
+    Request,
+    Up,
 }
 
 fn odrive_id(node_id: u8, cmd: Cmd) -> u16 {

@@ -163,6 +163,28 @@ impl<C: StampedReceive> StampedReceive for Routed<C> {
             .map(StampedReceive::frames_lost)
             .fold(0, u32::saturating_add)
     }
+
+    /// Every bus's, summed.
+    fn expire_transmits(&mut self) -> usize {
+        self.buses
+            .iter_mut()
+            .map(StampedReceive::expire_transmits)
+            .sum()
+    }
+
+    /// Every bus's queue's, summed (`high_water`: the highest).
+    fn transmit_stats(&self) -> Option<crate::tx::TxStats> {
+        self.buses
+            .iter()
+            .filter_map(StampedReceive::transmit_stats)
+            .reduce(|a, b| crate::tx::TxStats {
+                queued: a.queued.saturating_add(b.queued),
+                expired: a.expired.saturating_add(b.expired),
+                refused: a.refused.saturating_add(b.refused),
+                displaced: a.displaced.saturating_add(b.displaced),
+                high_water: a.high_water.max(b.high_water),
+            })
+    }
 }
 
 #[cfg(test)]
