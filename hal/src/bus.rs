@@ -124,6 +124,13 @@ pub trait StampedReceive: Can {
         0
     }
 
+    /// Moves frames waiting in the driver's own transmit queue into the hardware as far as it
+    /// takes them, and returns how many still wait (a driver polled by its caller between
+    /// cycles; one with a transmit interrupt pumps there). 0 for a driver without a queue.
+    fn pump_transmits(&mut self) -> usize {
+        0
+    }
+
     /// The driver's transmit queue's counts, if it has one ([`crate::tx::Queued`]).
     fn transmit_stats(&self) -> Option<crate::tx::TxStats> {
         None
@@ -860,6 +867,12 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
     /// The driver.
     pub fn can(&self) -> &C {
         &self.can
+    }
+
+    /// Hands the driver's queued frames to the hardware as far as it takes them
+    /// ([`StampedReceive::pump_transmits`]); the frames still waiting for this cycle.
+    pub fn pump_transmits(&mut self) -> usize {
+        self.can.pump_transmits()
     }
 
     /// The driver, mutably (to reconfigure it, or to inject frames in tests).

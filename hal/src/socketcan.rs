@@ -217,9 +217,18 @@ impl embedded_can::nb::Can for SocketBus {
     type Frame = CanFrame;
     type Error = SocketError;
 
+    /// A full socket or interface queue (`EAGAIN`; `ENOBUFS`, which a `can0` whose transmit
+    /// queue of `txqueuelen` frames is full returns) is `WouldBlock`: back-pressure, which a
+    /// [`crate::tx::Queued`] in front of the socket waits out.
     fn transmit(&mut self, frame: &CanFrame) -> nb::Result<Option<CanFrame>, SocketError> {
-        NonBlockingCan::transmit(&mut self.socket, frame)
-            .map_err(|e| e.map(SocketError::from_socketcan))
+        match NonBlockingCan::transmit(&mut self.socket, frame) {
+            Err(nb::Error::Other(::socketcan::Error::Io(e)))
+                if e.raw_os_error() == Some(libc::ENOBUFS) =>
+            {
+                Err(nb::Error::WouldBlock)
+            }
+            other => other.map_err(|e| e.map(SocketError::from_socketcan)),
+        }
     }
 
     /// The next frame; an error frame from the kernel is returned as an error.

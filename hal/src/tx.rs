@@ -274,6 +274,12 @@ impl<C: StampedReceive, const N: usize> StampedReceive for Queued<C, N> {
         self.queue.expire()
     }
 
+    fn pump_transmits(&mut self) -> usize {
+        // A driver error here shows at the next transmit or receive.
+        let _ = self.queue.pump(&mut self.can);
+        self.queue.len()
+    }
+
     fn transmit_stats(&self) -> Option<TxStats> {
         Some(self.queue.stats())
     }

@@ -31,6 +31,7 @@ use footfall_hal::drives::routed::Routed;
 use footfall_hal::protocol::ids::{Filter, Role};
 use footfall_hal::protocol::schedule::LOAD_BUDGET;
 use footfall_hal::socketcan::{SocketBus, SocketError};
+use footfall_hal::tx::Queued;
 use footfall_hal::types::{Instant, Joint, Topology};
 
 use super::check::{
@@ -300,23 +301,24 @@ impl ControllerArgs {
     }
 }
 
-/// Opens `iface` for the controller, saying what to do when that fails.
-pub fn open(iface: &str) -> Result<SocketBus, CliError> {
-    open_with_filters(iface, Role::Controller.filters())
+/// Opens `iface` for the controller, saying what to do when that fails; behind a transmit queue
+/// (a full socket is back-pressure: the runner sends what waits as the interface drains).
+pub fn open(iface: &str) -> Result<Queued<SocketBus>, CliError> {
+    open_with_filters(iface, Role::Controller.filters()).map(Queued::new)
 }
 
-/// Opens every interface of `bus` for the controller, with the filters of its drives, as one
-/// routed driver; and checks that the drives can give the torque the servo may ask
+/// Opens every interface of `bus` for the controller, with the filters of its drives, each behind
+/// a transmit queue, as one routed driver; and checks that the drives can give the torque the servo may ask
 /// (`torque_limit_nm`: the servo's saturation, per joint).
 pub fn open_bus(
     bus: &RobotBusDescription,
     torque_limit_nm: [f32; 4],
-) -> Result<Routed<SocketBus>, CliError> {
+) -> Result<Routed<Queued<SocketBus>>, CliError> {
     check_torque_limits(bus, torque_limit_nm)?;
     let mut sockets = Vec::with_capacity(bus.buses.len());
     for (i, b) in bus.buses.iter().enumerate() {
         let filters = bus.robot.filters(Role::Controller, i as u8);
-        sockets.push(open_with_filters(&b.interface, &filters)?);
+        sockets.push(Queued::new(open_with_filters(&b.interface, &filters)?));
     }
     Routed::new(sockets, bus.robot, Role::Controller)
         .ok_or_else(|| "the description's bus count and its [[bus]] tables differ".into())

@@ -58,6 +58,10 @@ use footfall_firmware::safety::{FaultCode, Recovery};
 use super::jitter::{JitterHistogram, JitterReport};
 use super::realtime::{monotonic_us, sleep_until_us};
 
+/// How often the runner hands queued frames to a full socket while it waits for the next
+/// deadline, µs: a frame's time on a 1 Mbit/s wire is 50–130 µs.
+const PUMP_SLICE_US: u64 = 100;
+
 /// How the loop keeps time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Pacing {
@@ -428,6 +432,15 @@ pub struct BusReport {
     /// Frames the driver lost on receive (SocketCAN: the kernel's drops of a full socket);
     /// the controller's heartbeat carries it too.
     pub receive_lost: u32,
+    /// Frames that waited in the transmit queue because the socket was full (`ENOBUFS`: the
+    /// interface's `txqueuelen` frames were queued).
+    pub transmit_queued: u32,
+    /// Frames still queued when their cycle ended: never sent.
+    pub transmit_late: u32,
+    /// Cycles with such frames; three in a row latch `RobotError`.
+    pub late_cycles: u32,
+    /// The most frames the transmit queue held at once.
+    pub transmit_queue_high_water: u32,
 }
 
 impl From<&BusStats> for BusReport {
@@ -440,6 +453,10 @@ impl From<&BusStats> for BusReport {
             transmit_dropped: s.transmit_dropped,
             node_restarts: s.node_restarts,
             receive_lost: s.receive_lost,
+            transmit_queued: 0,
+            transmit_late: s.transmit_late,
+            late_cycles: s.late_cycles,
+            transmit_queue_high_water: 0,
         }
     }
 }
@@ -595,6 +612,10 @@ impl<C: StampedReceive> Runner<C> {
         report.halted = self.phase == Phase::Halted;
         report.emergency_stop = self.robot.emergency_stop().is_some();
         report.bus = BusReport::from(self.robot.stats());
+        if let Some(tx) = self.robot.can().transmit_stats() {
+            report.bus.transmit_queued = tx.queued;
+            report.bus.transmit_queue_high_water = tx.high_water;
+        }
         report
     }
 
@@ -642,6 +663,14 @@ impl<C: StampedReceive> Runner<C> {
                 }
             };
             self.cycle_at(now, &mut on_trial_end);
+            if let Pacing::Deadlines = self.config.pacing {
+                // What the socket could not take yet goes as the interface drains, until the
+                // next deadline; what is left then is late, and counted at the next command.
+                let next_us = t0_us + (k + 1) * period_us;
+                while self.robot.pump_transmits() > 0 && monotonic_us()? + PUMP_SLICE_US < next_us {
+                    std::thread::sleep(StdDuration::from_micros(PUMP_SLICE_US));
+                }
+            }
             self.cycle += 1;
             k += 1;
         };

@@ -172,6 +172,14 @@ impl<C: StampedReceive> StampedReceive for Routed<C> {
             .sum()
     }
 
+    /// Every bus's, summed.
+    fn pump_transmits(&mut self) -> usize {
+        self.buses
+            .iter_mut()
+            .map(StampedReceive::pump_transmits)
+            .sum()
+    }
+
     /// Every bus's queue's, summed (`high_water`: the highest).
     fn transmit_stats(&self) -> Option<crate::tx::TxStats> {
         self.buses

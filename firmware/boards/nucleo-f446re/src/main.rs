@@ -52,19 +52,20 @@ use footfall_firmware::learner::{Decision, FootPlacement, Policy, PolicyOnly, St
 use footfall_firmware::params::{self, Contents, Target};
 use footfall_firmware::profile::Profile;
 use footfall_hal::bus::{BusConfig, BusRobot, StampedReceive};
-#[cfg(not(footfall_drives))]
-use footfall_hal::drives::client::FootfallOnly;
 #[cfg(footfall_drives)]
 use footfall_hal::drives::client::Drives;
+#[cfg(not(footfall_drives))]
+use footfall_hal::drives::client::FootfallOnly;
 use footfall_hal::drives::description::RobotBus;
 #[cfg(footfall_two_buses)]
 use footfall_hal::drives::routed::Routed;
-use footfall_hal::protocol::ids::Role;
 use footfall_hal::protocol::ErrorCode;
 use footfall_hal::protocol::ids;
+use footfall_hal::protocol::ids::Role;
 use footfall_hal::protocol::segmented::BlobKind;
 use footfall_hal::robot::{apply, read_sensors_into};
 use footfall_hal::rx::{self, RxCounts, RxDrain, RxLosses, RxProducer};
+use footfall_hal::tx::{QUEUE_FRAMES, TxQueue, TxStats};
 use footfall_hal::types::{Command, Duration, Instant, Sample, Sensors};
 use heapless::spsc::Queue;
 
@@ -170,11 +171,111 @@ static RX0_2: Mutex<RefCell<RxState<Rx0<Can2>>>> = Mutex::new(RefCell::new(None)
 #[cfg(footfall_two_buses)]
 static RX1_2: Mutex<RefCell<RxState<Rx1<Can2>>>> = Mutex::new(RefCell::new(None));
 
-/// A bus's transmit mailboxes.
+/// A bus's transmit side: bxCAN's three mailboxes and the queue in front of them, shared by the
+/// tick (which queues a cycle's frames) and the bus's transmit-mailbox-empty interrupt (which
+/// refills the mailboxes as frames go out). bxcan takes a frame only if it is more urgent than
+/// every pending one, so the mailboxes hold the cycle's frames one after another in the
+/// queue's order.
+struct TxSide<I: bxcan::Instance> {
+    tx: Tx<I>,
+    queue: TxQueue<bxcan::Frame, QUEUE_FRAMES>,
+}
+
+type TxShared<I> = Mutex<RefCell<Option<TxSide<I>>>>;
+
+static TX1: TxShared<Can1> = Mutex::new(RefCell::new(None));
+#[cfg(footfall_two_buses)]
+static TX2: TxShared<Can2> = Mutex::new(RefCell::new(None));
+
+/// bxCAN's mailboxes as embedded-can's transmit, for the queue to fill.
+struct Mailboxes<'a, I: bxcan::Instance>(&'a mut Tx<I>);
+
+impl<I: bxcan::Instance> footfall_hal::embedded_can::nb::Can for Mailboxes<'_, I> {
+    type Frame = bxcan::Frame;
+    type Error = Never;
+
+    fn transmit(&mut self, frame: &bxcan::Frame) -> nb::Result<Option<bxcan::Frame>, Never> {
+        // A lower-priority frame bxCAN took out of a mailbox for this one comes back to the
+        // queue.
+        match self.0.transmit(frame) {
+            Ok(status) => Ok(status.dequeued_frame().cloned()),
+            Err(nb::Error::WouldBlock) => Err(nb::Error::WouldBlock),
+            Err(nb::Error::Other(never)) => match never {},
+        }
+    }
+
+    fn receive(&mut self) -> nb::Result<bxcan::Frame, Never> {
+        Err(nb::Error::WouldBlock)
+    }
+}
+
+/// Runs `f` on a bus's transmit side (nothing before `main` put it in place).
+fn with_tx<I: bxcan::Instance, R>(
+    side: &TxShared<I>,
+    f: impl FnOnce(&mut TxSide<I>) -> R,
+) -> Option<R> {
+    critical_section::with(|cs| side.borrow_ref_mut(cs).as_mut().map(f))
+}
+
+/// Which bus's transmit side a driver uses.
+#[derive(Clone, Copy)]
 enum BoardTx {
-    Can1(Tx<Can1>),
+    Can1,
     #[cfg(footfall_two_buses)]
-    Can2(Tx<Can2>),
+    Can2,
+}
+
+impl BoardTx {
+    fn send(self, frame: &bxcan::Frame) -> nb::Result<(), Never> {
+        fn send<I: bxcan::Instance>(
+            side: &TxShared<I>,
+            frame: &bxcan::Frame,
+        ) -> nb::Result<(), Never> {
+            with_tx(side, |s| {
+                s.queue.send(&mut Mailboxes(&mut s.tx), frame.clone())
+            })
+            .unwrap_or(Err(nb::Error::WouldBlock))
+        }
+        match self {
+            BoardTx::Can1 => send(&TX1, frame),
+            #[cfg(footfall_two_buses)]
+            BoardTx::Can2 => send(&TX2, frame),
+        }
+    }
+
+    fn expire(self) -> usize {
+        fn expire<I: bxcan::Instance>(side: &TxShared<I>) -> usize {
+            with_tx(side, |s| {
+                let _ = s.queue.pump(&mut Mailboxes(&mut s.tx));
+                s.queue.expire()
+            })
+            .unwrap_or(0)
+        }
+        match self {
+            BoardTx::Can1 => expire(&TX1),
+            #[cfg(footfall_two_buses)]
+            BoardTx::Can2 => expire(&TX2),
+        }
+    }
+
+    fn stats(self) -> Option<TxStats> {
+        fn stats<I: bxcan::Instance>(side: &TxShared<I>) -> Option<TxStats> {
+            with_tx(side, |s| s.queue.stats())
+        }
+        match self {
+            BoardTx::Can1 => stats(&TX1),
+            #[cfg(footfall_two_buses)]
+            BoardTx::Can2 => stats(&TX2),
+        }
+    }
+}
+
+/// A transmit-mailbox-empty interrupt: the flags cleared, the mailboxes refilled from the queue.
+fn refill<I: bxcan::Instance>(side: &TxShared<I>) {
+    with_tx(side, |s| {
+        s.tx.clear_interrupt_flags();
+        let _ = s.queue.pump(&mut Mailboxes(&mut s.tx));
+    });
 }
 
 /// The bus client's driver for one bus: bxCAN's transmit mailboxes, and the queues the RX
@@ -201,19 +302,10 @@ impl footfall_hal::embedded_can::nb::Can for BoardCan {
     type Frame = bxcan::Frame;
     type Error = Never;
 
+    /// Into the bus's queue, and from there into the mailboxes as they free: never refused
+    /// unless the queue is full.
     fn transmit(&mut self, frame: &bxcan::Frame) -> nb::Result<Option<bxcan::Frame>, Never> {
-        // A lower-priority frame bxCAN took out of a mailbox for this one comes back: the
-        // client sends it later.
-        let sent = match &mut self.tx {
-            BoardTx::Can1(tx) => tx.transmit(frame),
-            #[cfg(footfall_two_buses)]
-            BoardTx::Can2(tx) => tx.transmit(frame),
-        };
-        match sent {
-            Ok(status) => Ok(status.dequeued_frame().cloned()),
-            Err(nb::Error::WouldBlock) => Err(nb::Error::WouldBlock),
-            Err(nb::Error::Other(never)) => match never {},
-        }
+        self.tx.send(frame).map(|()| None)
     }
 
     fn receive(&mut self) -> nb::Result<bxcan::Frame, Never> {
@@ -242,6 +334,14 @@ impl StampedReceive for BoardCan {
     /// FIFO overruns and full queues: the board's heartbeat carries them.
     fn frames_lost(&self) -> u32 {
         self.rx.losses().lost()
+    }
+
+    fn expire_transmits(&mut self) -> usize {
+        self.tx.expire()
+    }
+
+    fn transmit_stats(&self) -> Option<TxStats> {
+        self.tx.stats()
     }
 }
 
@@ -379,8 +479,7 @@ impl App {
 
         let command = match read_sensors_into(&mut self.bus, &mut self.sensors) {
             Ok(()) => {
-                self.controller
-                    .tick_into(now, &self.sensors, &mut self.out);
+                self.controller.tick_into(now, &self.sensors, &mut self.out);
                 for event in &self.out.events {
                     log_event(event);
                 }
@@ -564,7 +663,12 @@ fn main() -> ! {
     // feedback; the protocol's own four filters come first in `RobotBus::filters`.
     {
         let mut filters = can.modify_filters();
-        for (k, f) in ROBOT.filters(Role::Controller, 0).iter().skip(4).enumerate() {
+        for (k, f) in ROBOT
+            .filters(Role::Controller, 0)
+            .iter()
+            .skip(4)
+            .enumerate()
+        {
             filters.enable_bank(
                 4 + k as u8,
                 Fifo::Fifo0,
@@ -590,7 +694,12 @@ fn main() -> ! {
             Fifo::Fifo1,
             Mask32::frames_with_std_id(std(ids::HEARTBEAT_BASE), std(0x780)),
         );
-        for (k, f) in ROBOT.filters(Role::Controller, 1).iter().skip(4).enumerate() {
+        for (k, f) in ROBOT
+            .filters(Role::Controller, 1)
+            .iter()
+            .skip(4)
+            .enumerate()
+        {
             slave.enable_bank(
                 16 + k as u8,
                 Fifo::Fifo0,
@@ -600,12 +709,24 @@ fn main() -> ! {
         drop(filters);
         let mut can2 = bxcan::Can::builder(can2).set_bit_timing(CAN_BTR).enable();
         can2.enable_interrupts(
-            Interrupts::FIFO0_MESSAGE_PENDING | Interrupts::FIFO1_MESSAGE_PENDING,
+            Interrupts::FIFO0_MESSAGE_PENDING
+                | Interrupts::FIFO1_MESSAGE_PENDING
+                | Interrupts::TRANSMIT_MAILBOX_EMPTY,
         );
         can2
     };
-    can.enable_interrupts(Interrupts::FIFO0_MESSAGE_PENDING | Interrupts::FIFO1_MESSAGE_PENDING);
+    can.enable_interrupts(
+        Interrupts::FIFO0_MESSAGE_PENDING
+            | Interrupts::FIFO1_MESSAGE_PENDING
+            | Interrupts::TRANSMIT_MAILBOX_EMPTY,
+    );
     let (tx, rx0, rx1) = can.split();
+    critical_section::with(|cs| {
+        TX1.borrow(cs).replace(Some(TxSide {
+            tx,
+            queue: TxQueue::new(),
+        }))
+    });
     #[allow(
         unsafe_code,
         reason = "the only references to the two receive queues, taken once"
@@ -620,7 +741,7 @@ fn main() -> ! {
             .replace(Some((rx1, RxProducer::new(urgent_in, &RX_COUNTS))));
     });
     let board_can = BoardCan {
-        tx: BoardTx::Can1(tx),
+        tx: BoardTx::Can1,
         rx: RxDrain::new(urgent_out, feedback_out, &RX_COUNTS),
         tick_us: 0,
         tick_cycles: 0,
@@ -630,6 +751,12 @@ fn main() -> ! {
     #[cfg(footfall_two_buses)]
     let can_bus: CanBus = {
         let (tx2, rx0_2, rx1_2) = can2.split();
+        critical_section::with(|cs| {
+            TX2.borrow(cs).replace(Some(TxSide {
+                tx: tx2,
+                queue: TxQueue::new(),
+            }))
+        });
         #[allow(
             unsafe_code,
             reason = "the only references to CAN2's two receive queues, taken once"
@@ -647,7 +774,7 @@ fn main() -> ! {
                 .replace(Some((rx1_2, RxProducer::new(urgent_in, &RX_COUNTS_2))));
         });
         let second = BoardCan {
-            tx: BoardTx::Can2(tx2),
+            tx: BoardTx::Can2,
             rx: RxDrain::new(urgent_out, feedback_out, &RX_COUNTS_2),
             tick_us: 0,
             tick_cycles: 0,
@@ -660,9 +787,9 @@ fn main() -> ! {
     defmt::assert!(ROBOT.topology == controller_config.topology);
     // A drive that gives less torque than the servo may command would clip what the controller
     // does not know about (the Linux runner refuses such a description the same way).
-    let limits_ok = ROBOT.present().all(|(j, d)| {
-        d.torque_limit_nm >= controller_config.servo.torque_limit_nm[j.index()]
-    });
+    let limits_ok = ROBOT
+        .present()
+        .all(|(j, d)| d.torque_limit_nm >= controller_config.servo.torque_limit_nm[j.index()]);
     if !limits_ok {
         defmt::error!(
             "a drive of FOOTFALL_ROBOT_BUS gives less torque than the servo's limit: torque off"
@@ -709,7 +836,8 @@ fn main() -> ! {
     critical_section::with(|cs| APP.borrow(cs).replace(Some(app)));
     defmt::info!("footfall: policy only, 1 kHz tick on TIM2");
     // The RX interrupts preempt the tick (a lower number is a higher priority), FIFO 1's
-    // (the e-stop's) first: a frame waits in its FIFO for microseconds, never for a tick.
+    // (the e-stop's) first: a frame waits in its FIFO for microseconds, never for a tick. The
+    // TX interrupts too: a mailbox that frees mid-tick is refilled from the queue at once.
     #[allow(
         unsafe_code,
         reason = "priorities and unmasking after the handlers' state is in place"
@@ -717,15 +845,19 @@ fn main() -> ! {
     unsafe {
         cp.NVIC.set_priority(Interrupt::CAN1_RX1, 0x10);
         cp.NVIC.set_priority(Interrupt::CAN1_RX0, 0x20);
+        cp.NVIC.set_priority(Interrupt::CAN1_TX, 0x30);
         cp.NVIC.set_priority(Interrupt::TIM2, 0x80);
         cortex_m::peripheral::NVIC::unmask(Interrupt::CAN1_RX1);
         cortex_m::peripheral::NVIC::unmask(Interrupt::CAN1_RX0);
+        cortex_m::peripheral::NVIC::unmask(Interrupt::CAN1_TX);
         #[cfg(footfall_two_buses)]
         {
             cp.NVIC.set_priority(Interrupt::CAN2_RX1, 0x10);
             cp.NVIC.set_priority(Interrupt::CAN2_RX0, 0x20);
+            cp.NVIC.set_priority(Interrupt::CAN2_TX, 0x30);
             cortex_m::peripheral::NVIC::unmask(Interrupt::CAN2_RX1);
             cortex_m::peripheral::NVIC::unmask(Interrupt::CAN2_RX0);
+            cortex_m::peripheral::NVIC::unmask(Interrupt::CAN2_TX);
         }
         cortex_m::peripheral::NVIC::unmask(Interrupt::TIM2);
     }
@@ -761,6 +893,17 @@ fn drain_fifo(
             Err(nb::Error::WouldBlock) => break,
         }
     }
+}
+
+#[interrupt]
+fn CAN1_TX() {
+    refill(&TX1);
+}
+
+#[cfg(footfall_two_buses)]
+#[interrupt]
+fn CAN2_TX() {
+    refill(&TX2);
 }
 
 #[interrupt]
