@@ -124,6 +124,11 @@ pub trait StampedReceive: Can {
         0
     }
 
+    /// Drops every frame waiting in the driver's own transmit queue (an operator's clear: a
+    /// stop queued before it must not reach a drive after the clear). Nothing to do for a
+    /// driver without a queue.
+    fn discard_transmits(&mut self) {}
+
     /// Moves frames waiting in the driver's own transmit queue into the hardware as far as it
     /// takes them, and returns how many still wait (a driver polled by its caller between
     /// cycles; one with a transmit interrupt pumps there). 0 for a driver without a queue.
@@ -810,6 +815,7 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
     /// decision): each axis gets `Clear_Errors` before its next closed-loop request. Torque
     /// stays off until the next command.
     pub fn clear_emergency_stop(&mut self) {
+        self.can.discard_transmits();
         self.emergency_stop = None;
         self.last_emergency_stop = None;
         self.last_drive_stop = None;

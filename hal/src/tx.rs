@@ -9,7 +9,7 @@
 //! whenever the socket takes frames again.
 //!
 //! A queued frame belongs to its control cycle. [`TxQueue::expire`] drops what is still queued
-//! when the next cycle starts (a torque a millisecond late is worse than none: the next cycle's
+//! a whole cycle after it was sent (a torque that late is worse than none: the next cycle's
 //! replaces it) and says how many, so that the bus client counts them and faults only when
 //! frames miss their cycle several cycles in a row ([`LATE_CYCLES_FAULT`]).
 //!
@@ -55,6 +55,8 @@ pub struct TxQueue<F, const N: usize> {
     // Sorted with the most urgent last (popped first): (identifier, sequence) descending.
     frames: heapless::Vec<(u32, u64, F), N>,
     sequence: u64,
+    // The sequence when the last cycle began ([`TxQueue::expire`]).
+    mark: u64,
     stats: TxStats,
 }
 
@@ -70,6 +72,7 @@ impl<F, const N: usize> TxQueue<F, N> {
         TxQueue {
             frames: heapless::Vec::new(),
             sequence: 0,
+            mark: 0,
             stats: TxStats {
                 queued: 0,
                 expired: 0,
@@ -95,10 +98,23 @@ impl<F, const N: usize> TxQueue<F, N> {
         self.stats
     }
 
-    /// Drops every waiting frame (their cycle is over) and returns how many there were.
-    pub fn expire(&mut self) -> usize {
-        let n = self.frames.len();
+    /// Drops every waiting frame, uncounted (an operator's clear: what was queued before it,
+    /// a drive's stop among it, must not reach the drives after it).
+    pub fn discard(&mut self) {
         self.frames.clear();
+        self.mark = self.sequence;
+    }
+
+    /// Called as each cycle begins: drops the frames that were already waiting when the
+    /// previous cycle began (a whole cycle in the queue: the cycle they were for is over) and
+    /// returns how many. A frame queued just before a cycle begins (an e-stop handled in the
+    /// tick's receive, a bring-up step) keeps the next cycle to go out in.
+    pub fn expire(&mut self) -> usize {
+        let mark = self.mark;
+        let before = self.frames.len();
+        self.frames.retain(|&(_, seq, _)| seq > mark);
+        self.mark = self.sequence;
+        let n = before - self.frames.len();
         self.stats.expired = self.stats.expired.saturating_add(n as u32);
         n
     }
@@ -274,6 +290,10 @@ impl<C: StampedReceive, const N: usize> StampedReceive for Queued<C, N> {
         self.queue.expire()
     }
 
+    fn discard_transmits(&mut self) {
+        self.queue.discard();
+    }
+
     fn pump_transmits(&mut self) -> usize {
         // A driver error here shows at the next transmit or receive.
         let _ = self.queue.pump(&mut self.can);
@@ -384,6 +404,13 @@ mod tests {
         MemoryFrame::new(StandardId::new(id).unwrap(), &[tag]).unwrap()
     }
 
+    fn tags_of_queue<const N: usize>(q: &TxQueue<MemoryFrame, N>) -> Vec<(u32, u8)> {
+        q.frames
+            .iter()
+            .map(|(_, _, f)| (raw_id(f), f.data()[0]))
+            .collect()
+    }
+
     fn tags(frames: &[MemoryFrame]) -> Vec<(u32, u8)> {
         frames.iter().map(|f| (raw_id(f), f.data()[0])).collect()
     }
@@ -474,9 +501,15 @@ mod tests {
         }
         assert_eq!(hw.pending.len(), 1);
         assert_eq!(q.len(), 3);
+        // Queued in this cycle: they keep the next one to go out in.
+        assert_eq!(q.expire(), 0);
+        q.send(&mut hw, frame(0x20, 9)).unwrap();
+        // The next cycle begins: the three are a cycle old and go; the one sent since stays.
         assert_eq!(q.expire(), 3);
+        assert_eq!(tags_of_queue(&q), [(0x20, 9)]);
+        assert_eq!(q.expire(), 1);
         assert!(q.is_empty());
-        assert_eq!(q.stats().expired, 3);
-        assert_eq!(q.stats().high_water, 3);
+        assert_eq!(q.stats().expired, 4);
+        assert_eq!(q.stats().high_water, 4);
     }
 }

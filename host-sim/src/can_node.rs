@@ -50,6 +50,7 @@ use footfall_hal::protocol::{
     JointCommand, Message, NodeState, RawFrame, emergency_stop_of,
 };
 use footfall_hal::robot::{Boom, FootContacts, JointEncoders, JointMotors};
+use footfall_hal::tx::Queued;
 use footfall_hal::types::{Instant, Joint, JointTorques, Leg, Topology};
 
 use crate::robot::SimRobot;
@@ -1264,7 +1265,8 @@ pub struct BusPlant {
     robot_bus: RobotBus,
     bus: MemoryBus,
     node: CanNode<MemoryPort>,
-    robot: BusRobot<MemoryPort>,
+    // The controller's port behind a transmit queue, as on the board and the runner.
+    robot: BusRobot<Queued<MemoryPort>>,
     period_us: u64,
     now_us: u64,
     // A timed bus at this bit rate ([`BusPlant::timed`]), or none.
@@ -1297,6 +1299,20 @@ impl BusPlant {
         BusPlant::build(sim, Some(bits_per_s), robot)
     }
 
+    /// [`BusPlant::timed`] behind the drives of `robot` ([`BusPlant::with_robot_bus`]): one
+    /// wire carries every bus of the description.
+    pub fn timed_with_robot_bus(
+        sim: SimRobot,
+        robot: RobotBus,
+        bits_per_s: u32,
+    ) -> Result<BusPlant, DescriptionError> {
+        robot.validate()?;
+        if robot.topology != sim.topology() {
+            return Err(DescriptionError::Buses { count: 0 });
+        }
+        Ok(BusPlant::build(sim, Some(bits_per_s), robot))
+    }
+
     fn build(sim: SimRobot, bits_per_s: Option<u32>, robot_bus: RobotBus) -> BusPlant {
         let bus = match bits_per_s {
             None => MemoryBus::new(),
@@ -1316,7 +1332,7 @@ impl BusPlant {
             Err(_) => unreachable!("the description was validated for this robot"),
         };
         let period_us = node.control_period_us().max(1);
-        let robot = BusRobot::new(bus.port(), BusConfig::with_robot(robot_bus));
+        let robot = BusRobot::new(Queued::new(bus.port()), BusConfig::with_robot(robot_bus));
         debug_assert_eq!(robot.config().topology(), topology);
         BusPlant {
             robot_bus,
@@ -1343,7 +1359,7 @@ impl BusPlant {
 
     /// Takes the controller's port bus-off for `us` µs ([`MemoryBus::set_bus_off`]).
     pub fn controller_bus_off(&self, us: u64) {
-        self.bus.set_bus_off(self.robot.can(), us);
+        self.bus.set_bus_off(self.robot.can().inner(), us);
     }
 
     /// Puts the robot in `state` behind a fresh bus, nodes and client (as a robot powered up
@@ -1417,7 +1433,7 @@ impl BusPlant {
     }
 
     /// The controller's client (the HAL robot the controller reads and commands).
-    pub fn robot(&mut self) -> &mut BusRobot<MemoryPort> {
+    pub fn robot(&mut self) -> &mut BusRobot<Queued<MemoryPort>> {
         &mut self.robot
     }
 
@@ -1449,15 +1465,20 @@ impl BusPlant {
 }
 
 impl BusPlant {
-    // One period on a timed bus: the wire runs until the controller's mailboxes are empty (its
-    // COMMAND is out: 10 µs steps) or the period is over, the nodes answer what reached them,
+    // One period on a timed bus: the wire runs until the controller's mailboxes and its queue
+    // are empty (its cycle is out: 10 µs steps, the queue refilling the mailboxes after each as
+    // the board's transmit interrupt does) or the period is over, the nodes answer what reached them,
     // and the wire runs the rest of the period; the client then reads what arrived, stamped by
     // the wire. A COMMAND that did not get through is a period without one for the drives.
     fn step_timed(&mut self) -> Result<(), NodeError<MemoryBusError>> {
         let start_us = self.now_us;
         let end_us = start_us + self.period_us;
-        while self.bus.pending(self.robot.can()) > 0 && self.bus_clock_us() < end_us {
+        while (self.bus.pending(self.robot.can().inner()) > 0
+            || !self.robot.can().queue().is_empty())
+            && self.bus_clock_us() < end_us
+        {
             self.bus.run_for(10);
+            self.robot.pump_transmits();
         }
         let commands = self.node.poll()?;
         if commands == 0 {

@@ -172,6 +172,13 @@ impl<C: StampedReceive> StampedReceive for Routed<C> {
             .sum()
     }
 
+    /// Every bus's.
+    fn discard_transmits(&mut self) {
+        for bus in &mut self.buses {
+            bus.discard_transmits();
+        }
+    }
+
     /// Every bus's, summed.
     fn pump_transmits(&mut self) -> usize {
         self.buses

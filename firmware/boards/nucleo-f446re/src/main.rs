@@ -258,6 +258,17 @@ impl BoardTx {
         }
     }
 
+    fn discard(self) {
+        fn discard<I: bxcan::Instance>(side: &TxShared<I>) {
+            with_tx(side, |s| s.queue.discard());
+        }
+        match self {
+            BoardTx::Can1 => discard(&TX1),
+            #[cfg(footfall_two_buses)]
+            BoardTx::Can2 => discard(&TX2),
+        }
+    }
+
     fn stats(self) -> Option<TxStats> {
         fn stats<I: bxcan::Instance>(side: &TxShared<I>) -> Option<TxStats> {
             with_tx(side, |s| s.queue.stats())
@@ -338,6 +349,10 @@ impl StampedReceive for BoardCan {
 
     fn expire_transmits(&mut self) -> usize {
         self.tx.expire()
+    }
+
+    fn discard_transmits(&mut self) {
+        self.tx.discard();
     }
 
     fn transmit_stats(&self) -> Option<TxStats> {
