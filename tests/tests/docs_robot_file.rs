@@ -7,6 +7,10 @@ use footfall_hal::types::{Joint, Topology};
 use footfall_sim::model::{RobotModel, load_robot};
 
 #[test]
+#[expect(
+    clippy::float_cmp,
+    reason = "the file's decimal values parse to exactly these"
+)]
 fn the_example_robot_file_loads_with_its_values() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/robot-file.example.toml");
     let robot = load_robot(path.to_str().expect("a UTF-8 path")).expect("the example loads");
@@ -17,7 +21,11 @@ fn the_example_robot_file_loads_with_its_values() {
     assert_eq!(robot.torque_limit_nm(Joint::KneeR), 5.0);
     assert_eq!(robot.torque_limits_nm(), [6.0, 5.0, 6.0, 5.0]);
     assert_eq!(
-        (robot.trunk.mass_kg, robot.trunk.length_m, robot.trunk.inertia_kg_m2),
+        (
+            robot.trunk.mass_kg,
+            robot.trunk.length_m,
+            robot.trunk.inertia_kg_m2
+        ),
         (2.4, 0.01, 1.2e-4)
     );
     // The legs are the built-in 5-link robot's (Table II).
