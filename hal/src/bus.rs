@@ -1564,7 +1564,7 @@ mod tests {
         assert!((s.value.angle_rad - core::f32::consts::PI).abs() < 1e-6);
         assert!((s.value.velocity_rad_s - core::f32::consts::TAU).abs() < 1e-6);
         assert_eq!(s.stamp, t(1));
-        // Torque on: each axis is asked for torque control and closed loop, then its torque,
+        // Torque on: each axis is asked for torque control and closed loop beside its torque,
         // one step a cycle (by identifier the state request would otherwise go first).
         let mut sent: Vec<Vec<u16>> = Vec::new();
         for _ in 0..4 {
@@ -1589,8 +1589,8 @@ mod tests {
         assert_eq!(
             sent,
             [
-                std::vec![clear],
-                std::vec![mode],
+                std::vec![clear, torque],
+                std::vec![mode, torque],
                 std::vec![state, torque],
                 std::vec![torque]
             ]

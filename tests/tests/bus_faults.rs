@@ -9,7 +9,8 @@
 //! reading refused is an e-stop or a robot error for the controller, and so is a COMMAND that
 //! cannot be sent. Each test states what the robot does and in how many cycles, and checks it
 //! against what the protocol's numbers give: the drives' watchdog of 10 periods
-//! (`NodeConfig::watchdog_periods`), the controller's 5 ms stale timeout, three mailboxes.
+//! (`NodeConfig::watchdog_periods`), the controller's 5 ms stale timeout, three mailboxes and
+//! the transmit queue in front of them (`footfall_hal::tx`).
 
 use footfall_firmware::controller::{Controller, Mode};
 use footfall_firmware::learner::{Policy, PolicyOnly};
@@ -19,6 +20,7 @@ use footfall_hal::embedded_can::{Frame as _, StandardId};
 use footfall_hal::protocol::RawFrame;
 use footfall_hal::protocol::schedule::frame_bits;
 use footfall_hal::robot::{Robot as _, apply, read_sensors};
+use footfall_hal::tx::LATE_CYCLES_FAULT;
 use footfall_hal::types::Command;
 use footfall_sim::can_node::{BusPlant, NodeConfig, TX_MAILBOXES};
 use footfall_sim::experiments::learn::{LearnConfig, load_policy};
@@ -145,17 +147,22 @@ fn a_babbling_node_below_command_leaves_the_drives_watchdog_to_remove_torque() {
         after.iter().all(|t| t.commands_received == commands_before),
         "{after:?}"
     );
-    // The controller's COMMANDs (and a heartbeat when one is due) fill its mailboxes; the
-    // first that finds none free is a bus error for the controller, which latches it in that
-    // cycle (torque-off asked, and it cannot be sent either).
+    // The controller's COMMANDs fill its three mailboxes and then wait in its transmit queue;
+    // the readings stop, so the gate's 5 ms stale timeout is the first fault (the 5th jammed
+    // tick). Frames a whole cycle in the queue are dropped; the third such cycle in a row
+    // fails the command: from then on nothing the controller sends is taken.
+    let stale_at = after.iter().position(|t| !t.torque_on).unwrap();
+    assert_eq!(stale_at, 4, "{after:?}");
+    let fault = rig.controller.fault().unwrap();
+    assert_eq!(fault.code, FaultCode::Stale);
+    assert!(after[stale_at..].iter().all(|t| !t.torque_on));
     let first_refused = after.iter().position(|t| !t.sent).unwrap();
+    let late = LATE_CYCLES_FAULT as usize;
     assert!(
-        (1..=TX_MAILBOXES).contains(&first_refused),
+        (late..=TX_MAILBOXES + late + 1).contains(&first_refused),
         "refused at {first_refused}: {after:?}"
     );
-    let fault = rig.controller.fault().unwrap();
-    assert_eq!(fault.code, FaultCode::RobotError);
-    assert!(after[first_refused + 1..].iter().all(|t| !t.torque_on));
+    assert!(after[first_refused..].iter().all(|t| !t.sent));
     // The torque goes off at the drives only by their own watchdog: in the 10th period
     // counted from the last COMMAND's own (the period before the babbler), the 9th jammed one.
     let watchdog = u64::from(NodeConfig::default().watchdog_periods);
@@ -180,7 +187,7 @@ fn a_babbling_node_below_command_leaves_the_drives_watchdog_to_remove_torque() {
     assert!(cleared.iter().all(|t| !t.torque_on));
     assert!(cleared.iter().all(|t| t.drives_torque_off), "{cleared:?}");
     assert!(rig.plant.node().stats().commands > commands_before);
-    assert_eq!(rig.controller.fault().unwrap().code, FaultCode::RobotError);
+    assert_eq!(rig.controller.fault().unwrap().code, FaultCode::Stale);
 }
 
 #[test]
@@ -228,16 +235,19 @@ fn frames_held_up_a_period_are_walked_through_and_longer_hold_ups_latch_a_fault(
     assert!(jam.iter().chain(&after).all(|t| t.sent && t.torque_on));
     assert_eq!(rig.controller.fault(), None);
     assert_eq!(rig.controller.mode(), Mode::Walking);
-    // Three periods: the mailboxes fill (two COMMANDs and the heartbeat due then) and the
-    // first COMMAND refused latches the fault, in the cycle it is refused; the drives, which
-    // still heard a COMMAND less than 10 periods ago, get torque-off once the wire is free.
-    let (rig, jam, after) = jammed(3);
-    let refused = jam.iter().chain(&after).position(|t| !t.sent).unwrap();
-    assert!(refused < 3 + 1, "refused in period {refused}");
-    assert_eq!(rig.controller.fault().unwrap().code, FaultCode::RobotError);
+    // Three periods: the COMMANDs wait in the mailboxes and the transmit queue and all go out
+    // (none refused, none late), but the boom, which answers every second COMMAND, has then
+    // not been heard for more than 5 ms: the gate's stale fault. The drives, which heard a
+    // COMMAND less than 10 periods ago, get torque-off once the wire is free.
+    let (mut rig, jam, after) = jammed(3);
+    assert!(jam.iter().chain(&after).all(|t| t.sent));
+    let fault = rig.controller.fault().unwrap();
+    assert_eq!(fault.code, FaultCode::Stale);
+    assert_eq!(rig.plant.robot().stats().transmit_late, 0);
     assert!(
         after[2..]
             .iter()
-            .all(|t| !t.torque_on && t.drives_torque_off)
+            .all(|t| !t.torque_on && t.drives_torque_off),
+        "{after:?}"
     );
 }

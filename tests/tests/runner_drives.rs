@@ -246,3 +246,117 @@ fn the_runner_rests_and_restarts_trials_on_odrive_axes_in_step_with_idle_at_10_h
         "{idles} IDLE frames in {off} torque-off cycles"
     );
 }
+
+/// A socket whose interface queue holds `capacity` frames, as a Linux `can0` with its
+/// `txqueuelen` (10 by default): a full queue refuses with `ENOBUFS` (`WouldBlock` from
+/// `SocketBus`), and the wire takes `per_poll` frames from it each time the runner polls.
+struct InterfaceQueue {
+    port: MemoryPort,
+    queue: std::collections::VecDeque<footfall_hal::bus::MemoryFrame>,
+    capacity: usize,
+    per_poll: usize,
+    refused: u32,
+}
+
+impl InterfaceQueue {
+    fn new(port: MemoryPort, capacity: usize, per_poll: usize) -> Self {
+        InterfaceQueue {
+            port,
+            queue: std::collections::VecDeque::new(),
+            capacity,
+            per_poll,
+            refused: 0,
+        }
+    }
+
+    fn drain(&mut self) {
+        for _ in 0..self.per_poll {
+            let Some(frame) = self.queue.pop_front() else {
+                return;
+            };
+            let _ = footfall_hal::embedded_can::nb::Can::transmit(&mut self.port, &frame);
+        }
+    }
+}
+
+impl footfall_hal::embedded_can::nb::Can for InterfaceQueue {
+    type Frame = footfall_hal::bus::MemoryFrame;
+    type Error = <MemoryPort as footfall_hal::embedded_can::nb::Can>::Error;
+
+    fn transmit(&mut self, frame: &Self::Frame) -> nb::Result<Option<Self::Frame>, Self::Error> {
+        if self.queue.len() >= self.capacity {
+            self.refused += 1;
+            return Err(nb::Error::WouldBlock);
+        }
+        self.queue.push_back(*frame);
+        Ok(None)
+    }
+
+    fn receive(&mut self) -> nb::Result<Self::Frame, Self::Error> {
+        self.drain();
+        self.port.receive()
+    }
+}
+
+impl footfall_hal::bus::StampedReceive for InterfaceQueue {
+    fn receive_stamped(
+        &mut self,
+        now: footfall_hal::types::Instant,
+    ) -> nb::Result<(Self::Frame, Option<footfall_hal::types::Instant>), Self::Error> {
+        self.drain();
+        self.port.receive_stamped(now)
+    }
+}
+
+fn walk_behind_interface_queue(capacity: usize) -> footfall_controller::runner::RunReport {
+    let file = "odrive.toml";
+    let robot = description(file);
+    let bus = MemoryBus::new();
+    let node = NodeThread::spawn(node_of(robot, vec![bus.port()]), |_| {});
+    let socket = footfall_hal::tx::Queued::<_>::new(InterfaceQueue::new(bus.port(), capacity, 1));
+    let can = Routed::new([socket], robot, Role::Controller).unwrap();
+    let (config, placement) = config(Limits::trials(1));
+    let mut runner = Runner::with_robot_bus(can, config, placement, robot);
+    let report = runner.run(&AtomicBool::new(false), |_, _| {}).unwrap();
+    let node = node.finish();
+    let trial = report.trials[0];
+    assert_eq!(
+        (trial.outcome, trial.steps),
+        (TrialOutcome::Success, 50),
+        "a queue of {capacity}"
+    );
+    assert_eq!(
+        report.feedback_timeouts, 0,
+        "a queue of {capacity}: {:?}",
+        report.bus
+    );
+    assert_eq!(
+        report.bus.transmit_late, 0,
+        "a queue of {capacity}: {:?}",
+        report.bus
+    );
+    assert_eq!(node.stats().malformed, 0);
+    assert!(node.sim().world().state().q[0] > WALKED_50_STEPS_M);
+    report
+}
+
+#[test]
+fn the_runner_walks_behind_an_interface_queue_of_ten_frames() {
+    // A walking cycle of four axes is four frames; the bring-up and a trial's end more: what
+    // meets the full interface waits in the runner's queue, none late.
+    let report = walk_behind_interface_queue(10);
+    assert!(report.bus.transmit_queued < 10, "{:?}", report.bus);
+}
+
+#[test]
+fn a_full_interface_queue_is_back_pressure_not_a_fault() {
+    // Two frames: every cycle's four torques and each bring-up meet a full queue (ENOBUFS);
+    // they wait in the runner's queue and go as the interface drains, none late.
+    let report = walk_behind_interface_queue(2);
+    assert!(report.bus.transmit_queued > 1_000, "{:?}", report.bus);
+    assert!(
+        report.bus.transmit_queue_high_water >= 2,
+        "{:?}",
+        report.bus
+    );
+}

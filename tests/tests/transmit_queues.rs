@@ -35,8 +35,8 @@ fn description(file: &str) -> RobotBus {
 #[test]
 fn four_odrive_axes_coming_up_overflow_three_mailboxes_but_not_the_queue() {
     let robot = description("odrive.toml");
-    // The bare mailboxes: the first torque-on cycle asks for a frame per axis (its
-    // Clear_Errors), four into three mailboxes, and the fourth is refused.
+    // The bare mailboxes: the first torque-on cycle asks for two frames an axis (its torque
+    // and its Clear_Errors), eight into three mailboxes, and the fourth is refused.
     let bus = MemoryBus::timed(BITS_PER_S, 0);
     let mut bare = BusRobot::new(bus.port(), BusConfig::with_robot(robot));
     bare.poll(Instant::from_ticks(1_000)).unwrap();
@@ -65,11 +65,11 @@ fn four_odrive_axes_coming_up_overflow_three_mailboxes_but_not_the_queue() {
         "the bring-up waited in the queue: {stats:?}"
     );
     let per_cycle: Vec<usize> = wire.iter().map(Vec::len).collect();
-    // Clear_Errors, Set_Controller_Mode, then Set_Axis_State with the first torque: 4, 4, 8;
-    // then a torque per axis (and the controller's heartbeat in its cycle).
+    // Each axis's torque with Clear_Errors, then Set_Controller_Mode, then Set_Axis_State:
+    // 8 frames a cycle (and the controller's heartbeat in its cycle); then a torque an axis.
     assert_eq!(
         &per_cycle[..3],
-        &[4 + 1, 4, 8],
+        &[8 + 1, 8, 8],
         "frames per cycle {per_cycle:?}"
     );
     assert!(per_cycle[3..].iter().all(|&n| n == 4), "{per_cycle:?}");

@@ -321,14 +321,15 @@ impl Drives {
                     // One step a cycle: the mailboxes and the bus send by identifier, which
                     // would put the state request (0x07) before the mode (0x0B) and the
                     // clear (0x18) if they went in one cycle; and four axes coming up add one
-                    // frame each to a cycle, not three.
+                    // frame each to a cycle, not three. The torque goes every cycle (an axis
+                    // not yet in closed loop ignores it): it is the cycle's frame for the
+                    // drive, which a simulated one in lockstep answers.
                     match self.up_step[i] {
                         UpStep::Clear => {
                             push(&mut out, odrive_id(node_id, Cmd::ClearErrors), &[0]);
                             self.needs_clear[i] = false;
                             self.held[i] = None;
                             self.up_step[i] = UpStep::Mode;
-                            continue;
                         }
                         UpStep::Mode => {
                             push(
@@ -337,10 +338,9 @@ impl Drives {
                                 &odrive::torque_control_mode(),
                             );
                             self.up_step[i] = UpStep::Request;
-                            continue;
                         }
                         UpStep::Request => {
-                            // With the first torque, which goes after it by identifier.
+                            // The torque goes after it by identifier.
                             push(
                                 &mut out,
                                 odrive_id(node_id, Cmd::SetAxisState),
@@ -569,9 +569,9 @@ impl Drives {
     }
 }
 
-/// An ODrive axis's way to closed loop, one frame a cycle: `Clear_Errors` if it holds an error
-/// to clear, `Set_Controller_Mode` (torque, passthrough), `Set_Axis_State` (closed loop) with
-/// the first torque.
+/// An ODrive axis's way to closed loop, one frame a cycle beside its torque: `Clear_Errors` if
+/// it holds an error to clear, `Set_Controller_Mode` (torque, passthrough), `Set_Axis_State`
+/// (closed loop).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum UpStep {
     Clear,

@@ -22,10 +22,11 @@ use footfall_hal::drives::client::FootfallOnly;
 use footfall_hal::protocol::{BoomFeedbackRepr, DriveFeedbackRepr, Message};
 use footfall_hal::robot::{apply, read_sensors_into};
 use footfall_hal::rx::{self, RxCounts, RxDrain, RxProducer};
+use footfall_hal::tx::Queued;
 use footfall_hal::types::{Instant, Joint, JointState, Sample, Sensors};
-use heapless::spsc::Queue;
 use footfall_qemu::memory_can::{Frame, MemoryCan};
 use footfall_qemu::replay::{self, Log};
+use heapless::spsc::Queue;
 
 use footfall_qemu::{POLICY, SENSOR_LOG, exit, footfall_marker, stack};
 
@@ -106,7 +107,7 @@ fn feed(can: &mut MemoryCan, sensors: &Sensors) {
 #[inline(never)]
 fn run_board<P: FootPlacement>(
     log: &Log<'_>,
-    bus: &mut BusRobot<MemoryCan, [u8; 0], FootfallOnly>,
+    bus: &mut BusRobot<Queued<MemoryCan>, [u8; 0], FootfallOnly>,
     controller: &mut Controller<P>,
     kinds: &mut [u8],
 ) -> usize {
@@ -120,7 +121,7 @@ fn run_board<P: FootPlacement>(
     };
     let mut out = TickOutput::default();
     replay_log(log, controller, kinds, |controller, sensors| {
-        feed(bus.can_mut(), sensors);
+        feed(bus.can_mut().inner_mut(), sensors);
         footfall_marker(1);
         let _ = bus.poll(sensors.now);
         let kind = match read_sensors_into(bus, &mut read) {
@@ -231,8 +232,13 @@ fn main() -> ! {
     if replay::load_policy(POLICY, &mut models.policy).is_err() {
         exit(false)
     }
-    // The board's client: Footfall's own robot, no ODrive or MIT drives.
-    let mut bus = BusRobot::footfall_only(MemoryCan::default(), BusConfig::new(log.topology), []);
+    // The board's client: Footfall's own robot, no ODrive or MIT drives, its frames through the
+    // transmit queue as on the board.
+    let mut bus = BusRobot::footfall_only(
+        Queued::new(MemoryCan::default()),
+        BusConfig::new(log.topology),
+        [],
+    );
     let sp = stack::paint();
     let n_board = run_board(
         &log,
