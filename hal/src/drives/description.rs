@@ -261,14 +261,13 @@ impl RobotBus {
                 }
             }
         }
-        // Every identifier each joint's drive uses, against every other's on the same bus.
+        // Every identifier each joint's drive uses, against every other's, on any bus: the
+        // client and the routing tell drives apart by identifier alone (one identifier on two
+        // buses would be one joint to them).
         let present: heapless::Vec<(Joint, JointDrive), 4> =
             self.present().map(|(j, d)| (j, *d)).collect();
         for (i, &(a, da)) in present.iter().enumerate() {
             for &(b, db) in &present[i + 1..] {
-                if da.bus != db.bus {
-                    continue;
-                }
                 for (lo, hi, reply) in id_ranges(&da.drive) {
                     for (lo2, hi2, reply2) in id_ranges(&db.drive) {
                         // MIT drives may share a reply id (CubeMars' master id): the first
@@ -417,6 +416,18 @@ impl RobotBus {
                 }
             }
         }
+        // The controller's e-stop and heartbeat go on every bus; the rest of Footfall's
+        // identifiers where Footfall nodes are.
+        let everywhere = [
+            crate::protocol::ids::EMERGENCY_STOP,
+            crate::protocol::ids::HEARTBEAT_BASE
+                + u16::from(crate::protocol::ids::Node::Controller.id()),
+        ];
+        for (lo, hi, _) in id_ranges(&d.drive) {
+            if let Some(&id) = everywhere.iter().find(|&&id| (lo..=hi).contains(&id)) {
+                return Err(DescriptionError::FootfallCollision { joint, id });
+            }
+        }
         if self.footfall_on(d.bus) {
             for (lo, hi, _) in id_ranges(&d.drive) {
                 if let Some(id) = MessageId::ALL
@@ -526,7 +537,8 @@ pub enum DescriptionError {
         /// The range given.
         range: f32,
     },
-    /// Two drives on one bus share an identifier.
+    /// Two drives share an identifier (on one bus or on two: drives are told apart by
+    /// identifier alone).
     Collision {
         /// One joint.
         first: Joint,
@@ -535,7 +547,8 @@ pub enum DescriptionError {
         /// The first shared identifier.
         id: u16,
     },
-    /// A drive uses one of Footfall's identifiers on a bus where Footfall nodes are.
+    /// A drive uses one of Footfall's identifiers: the controller's e-stop or heartbeat (sent on
+    /// every bus), or any of Footfall's on a bus where Footfall nodes are.
     FootfallCollision {
         /// The joint.
         joint: Joint,
@@ -635,15 +648,16 @@ impl fmt::Display for DescriptionError {
             ),
             DescriptionError::Collision { first, second, id } => write!(
                 f,
-                "joints.{} and joints.{} both use identifier {id:#05x} on one bus: give them \
-                 other ids (an ODrive axis uses node_id·32 .. node_id·32+31)",
+                "joints.{} and joints.{} both use identifier {id:#05x}: give them other ids, \
+                 also when they are on different buses, which the controller tells apart by \
+                 identifier alone (an ODrive axis uses node_id·32 .. node_id·32+31)",
                 joint_key(first),
                 joint_key(second)
             ),
             DescriptionError::FootfallCollision { joint, id } => write!(
                 f,
                 "joints.{}: its drive uses identifier {id:#05x}, which is Footfall's {} on that \
-                 bus: choose another id (ODrive node ids 2..=55, except 0x3C; MIT ids away \
+                 bus (the e-stop and the controller's heartbeat are on every bus): choose another id (ODrive node ids 2..=55, except 0x3C; MIT ids away \
                  from 0x000, 0x010, 0x020..0x028, 0x700..0x707, 0x780, 0x781)",
                 joint_key(joint),
                 MessageId::from_raw(id).map_or("identifier", message_name)
@@ -746,12 +760,25 @@ mod tests {
                 "node {node}"
             );
         }
-        // On a bus with no Footfall node, node 1 is fine.
+        // On a bus with no Footfall node, node 1 is fine: Footfall sends no feedback there.
         let mut b = all_odrive();
         b.buses = 2;
         b.joints[2] = odrive(1, 1);
         assert_eq!(b.validate(), Ok(()));
-        // Two axes with one id on one bus collide; on two buses they do not.
+        // But the controller's e-stop (0x000) and heartbeat (0x701) go on every bus.
+        for (node, id) in [(0, 0x000), (0x38, 0x701)] {
+            b.joints[2] = odrive(node, 1);
+            assert_eq!(
+                b.validate(),
+                Err(DescriptionError::FootfallCollision {
+                    joint: Joint::HipR,
+                    id
+                }),
+                "node {node} on the second bus"
+            );
+        }
+        // Two axes with one id collide, on one bus and on two: the client and the routing
+        // tell drives apart by identifier alone.
         let mut b = all_odrive();
         b.joints[1] = odrive(2, 0);
         assert!(matches!(
@@ -760,7 +787,10 @@ mod tests {
         ));
         b.buses = 2;
         b.joints[1].bus = 1;
-        assert_eq!(b.validate(), Ok(()));
+        assert!(matches!(
+            b.validate(),
+            Err(DescriptionError::Collision { id: 0x040, .. })
+        ));
     }
 
     #[test]
