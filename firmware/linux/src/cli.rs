@@ -38,6 +38,7 @@ use super::check::{
     Check, Direction, MISSING_AFTER_US, MOVED_RAD, Missing, direction, pose_words, zero_offset,
 };
 use super::realtime::{lock_memory, set_fifo_priority};
+use super::recorder::{self, Recorder};
 use super::runner::{Limits, Pacing, Placement, RunReport, Runner, RunnerConfig, TrialRecord};
 use footfall_firmware::controller::{Controller, ControllerConfig};
 use footfall_firmware::params::{self, Contents, Snapshot};
@@ -117,6 +118,16 @@ pub struct ControllerArgs {
     /// Where to write report.json (and, with --learn, policy.bin after every trial).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// The flight recorder: every tick, section, event and the bus at 10 Hz in an MCAP log
+    /// (Foxglove, PlotJuggler) [default: <out>/run.mcap with --out, else none].
+    #[arg(long, value_name = "FILE.mcap", conflicts_with = "no_log")]
+    pub log: Option<PathBuf>,
+    /// No flight recorder log, even with --out.
+    #[arg(long)]
+    pub no_log: bool,
+    /// The log is finished and the next file begun past this size, MiB.
+    #[arg(long, default_value_t = 1024)]
+    pub log_max_mib: u64,
     /// The robot: five-link or three-link (with --bus, the file says).
     #[arg(long, default_value = "five-link", conflicts_with = "bus")]
     pub robot: String,
@@ -179,6 +190,16 @@ pub struct ControllerArgs {
 }
 
 impl ControllerArgs {
+    /// Where the flight recorder logs: `--log`, else `<out>/run.mcap`, unless `--no-log`.
+    pub fn log_path(&self) -> Option<PathBuf> {
+        if self.no_log {
+            return None;
+        }
+        self.log
+            .clone()
+            .or_else(|| self.out.as_ref().map(|dir| dir.join("run.mcap")))
+    }
+
     /// The profile these arguments select: `--profile`, on `--robot`, at `--servo-gain-scale`.
     pub fn profile(&self) -> Result<Profile, CliError> {
         let name = ProfileName::parse(&self.profile)
@@ -532,6 +553,15 @@ pub fn run(args: &ControllerArgs, stop: &AtomicBool) -> Result<RunReport, CliErr
         _ => None,
     };
     let mut runner = Runner::with_robot_bus(can, config, placement, bus.robot);
+    if let Some(path) = args.log_path() {
+        let limits = recorder::Limits {
+            max_bytes: args.log_max_mib.saturating_mul(1 << 20),
+        };
+        let recorder =
+            Recorder::start(&path, limits).map_err(|e| format!("--log {}: {e}", path.display()))?;
+        eprintln!("logging every tick to {}", path.display());
+        runner = runner.with_recorder(recorder);
+    }
     let report = runner.run(stop, |_: &TrialRecord, controller| {
         if let Some(saver) = saver.as_mut() {
             saver.save(controller);
@@ -541,6 +571,21 @@ pub fn run(args: &ControllerArgs, stop: &AtomicBool) -> Result<RunReport, CliErr
         saver
             .finish(runner.controller())
             .map_err(|e| format!("saving the policy: {e}"))?;
+    }
+    if let Some(log) = runner.finish_log() {
+        let log = log.map_err(|e| format!("finishing the log: {e}"))?;
+        eprintln!(
+            "log: {} tick, {} section, {} event messages in {} ({} records dropped)",
+            log.messages[0],
+            log.messages[1],
+            log.messages[3],
+            log.files
+                .iter()
+                .map(|f| f.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
+            log.dropped
+        );
     }
     if let Some(dir) = &args.out {
         let json = serde_json::to_vec_pretty(&report)?;

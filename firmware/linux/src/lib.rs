@@ -2,7 +2,7 @@
 //! over SocketCAN — `can0` on the boom robot, `vcan0` against the simulator's bus nodes.
 //!
 //! ```text
-//!  footfall-controller (cli) ── Runner (runner) ── BusRobot<SocketBus> ── can0 ── drives, boom board
+//!  footfall-controller (cli) ── Runner (runner) ── BusRobot<Queued<SocketBus>> ── can0 ── drives, boom board
 //!                                   │
 //!                      1 kHz on absolute deadlines (realtime), jitter histogram (jitter)
 //! ```
@@ -12,6 +12,7 @@
 //! - [`realtime`]: CLOCK_MONOTONIC, `clock_nanosleep` to an absolute deadline, SCHED_FIFO,
 //!   `mlockall`.
 //! - [`jitter`]: wake-up lateness in a fixed histogram: p50, p99, max, overruns.
+//! - [`recorder`]: the flight recorder, every tick in an MCAP log (Foxglove, PlotJuggler).
 //! - [`check`]: bring-up of a new robot, `footfall-controller check` and `zero`.
 //! - [`cli`]: `footfall-controller`'s arguments, policy files, signals, `--out` (report.json,
 //!   policy.bin saved atomically as learning goes).
@@ -23,4 +24,5 @@ pub mod check;
 pub mod cli;
 pub mod jitter;
 pub mod realtime;
+pub mod recorder;
 pub mod runner;

@@ -41,7 +41,7 @@ use footfall_hal::drives::description::RobotBus;
 use footfall_hal::protocol::ErrorCode;
 use footfall_hal::protocol::segmented::BlobKind;
 use footfall_hal::robot::{Boom, JointEncoders, JointMotors, apply_servo, read_sensors};
-use footfall_hal::types::{Command, Instant};
+use footfall_hal::types::{Command, Instant, Joint, Sensors};
 use serde::Serialize;
 
 use footfall_firmware::controller::{
@@ -57,6 +57,10 @@ use footfall_firmware::safety::{FaultCode, Recovery};
 
 use super::jitter::{JitterHistogram, JitterReport};
 use super::realtime::{monotonic_us, sleep_until_us};
+use super::recorder::{
+    BusRecord, EventRecord, LogSummary, Reading, Record, Recorder, SectionRecord as LogSection,
+    TickRecord,
+};
 
 /// How often the runner hands queued frames to a full socket while it waits for the next
 /// deadline, µs: a frame's time on a 1 Mbit/s wire is 50–130 µs.
@@ -494,6 +498,8 @@ pub struct RunReport {
     pub sections_total: u64,
     /// Blobs received over the bus.
     pub blobs: Vec<BlobRecord>,
+    /// The flight recorder's records dropped because its queue was full (`None`: no log).
+    pub log_dropped: Option<u64>,
     /// The fault latched at the end (`FaultCode` number).
     pub fault: Option<u8>,
     /// Whether trials were halted by a fault that is not the gait's.
@@ -531,6 +537,9 @@ pub struct Runner<C: StampedReceive> {
     jitter: JitterHistogram,
     overruns: u64,
     report: RunReport,
+    // The flight recorder, if logging; the last tick's lateness, µs.
+    recorder: Option<Recorder>,
+    last_late_us: u64,
 }
 
 impl<C: StampedReceive> Runner<C> {
@@ -571,6 +580,7 @@ impl<C: StampedReceive> Runner<C> {
             sections: Vec::with_capacity(config.max_section_records),
             sections_total: 0,
             blobs: Vec::with_capacity(64),
+            log_dropped: None,
             fault: None,
             halted: false,
             emergency_stop: false,
@@ -589,7 +599,20 @@ impl<C: StampedReceive> Runner<C> {
             jitter: JitterHistogram::new(),
             overruns: 0,
             report,
+            recorder: None,
+            last_late_us: 0,
         }
+    }
+
+    /// Logs every tick to `recorder` (the flight recorder, [`crate::recorder`]).
+    pub fn with_recorder(mut self, recorder: Recorder) -> Self {
+        self.recorder = Some(recorder);
+        self
+    }
+
+    /// Ends the log, if there is one: what it wrote.
+    pub fn finish_log(&mut self) -> Option<std::io::Result<LogSummary>> {
+        self.recorder.take().map(Recorder::finish)
     }
 
     /// The controller.
@@ -612,6 +635,7 @@ impl<C: StampedReceive> Runner<C> {
         report.halted = self.phase == Phase::Halted;
         report.emergency_stop = self.robot.emergency_stop().is_some();
         report.bus = BusReport::from(self.robot.stats());
+        report.log_dropped = self.recorder.as_ref().map(Recorder::dropped);
         if let Some(tx) = self.robot.can().transmit_stats() {
             report.bus.transmit_queued = tx.queued;
             report.bus.transmit_queue_high_water = tx.high_water;
@@ -647,6 +671,7 @@ impl<C: StampedReceive> Runner<C> {
                     let wake_us = monotonic_us()?;
                     let late_us = wake_us.saturating_sub(deadline_us);
                     self.jitter.record(late_us);
+                    self.last_late_us = late_us;
                     if late_us > period_us {
                         // Skip the deadlines already missed: this tick takes the latest one.
                         self.overruns += 1;
@@ -797,6 +822,9 @@ impl<C: StampedReceive> Runner<C> {
                 self.report.startup_cycles += 1;
                 // Nodes may not be there yet: a refused torque-off is counted, not a fault.
                 let _ = self.send(&Command::TorqueOff);
+                if self.recorder.is_some() {
+                    self.log_tick(now, None, &Command::TorqueOff, &[]);
+                }
                 return;
             }
         }
@@ -816,10 +844,10 @@ impl<C: StampedReceive> Runner<C> {
             self.controller.stop_trial();
             self.end_trial(TrialOutcome::TimeLimit, on_trial_end);
         }
-        let (command, events) = match read_sensors(&mut self.robot) {
+        let (command, events, sensors) = match read_sensors(&mut self.robot) {
             Ok(sensors) => {
                 let out = self.controller.tick(now, &sensors);
-                (out.command, out.events)
+                (out.command, out.events, Some(sensors))
             }
             // No readings to tick with: an e-stop on the bus, or a drive's fault bit. The
             // controller latches it and ends the trial, as at any fault.
@@ -829,9 +857,12 @@ impl<C: StampedReceive> Runner<C> {
                 } else {
                     self.controller.robot_error(now)
                 };
-                (Command::TorqueOff, events)
+                (Command::TorqueOff, events, None)
             }
         };
+        if self.recorder.is_some() {
+            self.log_tick(now, sensors.as_ref(), &command, &events);
+        }
         self.on_events(&events, on_trial_end);
         let code = self
             .controller
@@ -843,6 +874,101 @@ impl<C: StampedReceive> Runner<C> {
             // bus error: latched, as the board latches it (docs/choices.md, "Bus faults").
             let events = self.controller.robot_error(now);
             self.on_events(&events, on_trial_end);
+        }
+    }
+
+    // The tick in the flight recorder; the bus at 10 Hz.
+    fn log_tick(
+        &self,
+        now: Instant,
+        sensors: Option<&Sensors>,
+        command: &Command,
+        events: &[Event],
+    ) {
+        let Some(recorder) = &self.recorder else {
+            return;
+        };
+        let t_us = now.as_ticks();
+        let topology = self.config.controller.topology;
+        let telemetry = self.controller.telemetry();
+        let readings = Joint::ALL.map(|j| {
+            let s = sensors.filter(|_| topology.has(j))?;
+            let r = s.joints[j.index()];
+            Some(Reading {
+                angle_rad: r.value.angle_rad,
+                velocity_rad_s: r.value.velocity_rad_s,
+                stamp_us: r.stamp.as_ticks(),
+            })
+        });
+        let gate = match (self.phase, self.controller.fault()) {
+            (_, Some(f)) => format!("{:?}", f.code),
+            (Phase::Startup, None) => "startup".to_string(),
+            (_, None) => "ok".to_string(),
+        };
+        recorder.record(Record::Tick(Box::new(TickRecord {
+            t_us,
+            cycle: self.cycle,
+            readings,
+            contacts: [0, 1].map(|i| sensors.map(|s| s.contacts[i].value)),
+            hip_m: sensors.map(|s| [s.hip.value.x_m, s.hip.value.z_m]),
+            estimate: telemetry.joints.map(|j| [j.angle_rad, j.velocity_rad_s]),
+            phase_rad: telemetry.phase_rad,
+            omega_hat_rad_s: telemetry.omega_hat_rad_s,
+            target_rad: telemetry.desired_rad,
+            theta_act_rad: telemetry.theta_act_rad,
+            torque_nm: match command {
+                Command::Torques(t) => Some(t.0),
+                Command::TorqueOff => None,
+            },
+            gate,
+        })));
+        let trial = self.report.trials_ended + 1;
+        for event in events {
+            let record = match *event {
+                Event::Section { x, decision, .. } => Record::Section(LogSection {
+                    t_us,
+                    trial,
+                    x,
+                    theta_act_rad: decision.theta_act_rad,
+                    value: decision.value,
+                    td_error: decision.td_error,
+                }),
+                Event::TrialEnded {
+                    outcome,
+                    steps,
+                    total_reward,
+                } => Record::Event(EventRecord {
+                    t_us,
+                    kind: "trial_end",
+                    detail: format!(
+                        "trial {trial}: {outcome:?} after {steps} steps, reward {total_reward}"
+                    ),
+                }),
+                Event::Fault(fault) => Record::Event(EventRecord {
+                    t_us,
+                    kind: "fault",
+                    detail: format!("{:?} from {:?}", fault.code, fault.source),
+                }),
+                Event::Touchdown { leg, steps, .. } => Record::Event(EventRecord {
+                    t_us,
+                    kind: "touchdown",
+                    detail: format!("{leg:?}, step {steps}"),
+                }),
+            };
+            recorder.record(record);
+        }
+        if self.cycle.is_multiple_of(100) {
+            let s = self.robot.stats();
+            recorder.record(Record::Bus(BusRecord {
+                t_us,
+                frames_received: s.frames_received,
+                frames_sent: s.frames_sent,
+                malformed: s.malformed,
+                receive_lost: s.receive_lost,
+                transmit_late: s.transmit_late,
+                late_us: self.last_late_us,
+                log_dropped: recorder.dropped(),
+            }));
         }
     }
 
@@ -971,6 +1097,13 @@ impl<C: StampedReceive> Runner<C> {
         }
         self.phase = Phase::Trial;
         self.trial_start_cycle = self.cycle;
+        if let Some(recorder) = &self.recorder {
+            recorder.record(Record::Event(EventRecord {
+                t_us: (self.cycle + 1) * self.config.period_us(),
+                kind: "trial_start",
+                detail: format!("trial {trial}"),
+            }));
+        }
         let blobs_loaded = self
             .report
             .blobs
