@@ -81,10 +81,14 @@ fn a_lockstep_run_logs_every_tick_section_and_trial() {
     assert_eq!(sections.len() as u64, report.sections_total);
     for (logged, reported) in sections.iter().zip(&report.sections) {
         let x = logged.1["x"].as_array().unwrap();
-        assert_eq!(x[0].as_f64().unwrap() as f32, reported.x[0]);
+        // JSON carries an f32 exactly (serde_json writes its shortest round-trip form).
         assert_eq!(
-            logged.1["theta_act_rad"].as_f64().unwrap() as f32,
-            reported.theta_act_rad
+            (x[0].as_f64().unwrap() as f32).to_bits(),
+            reported.x[0].to_bits()
+        );
+        assert_eq!(
+            (logged.1["theta_act_rad"].as_f64().unwrap() as f32).to_bits(),
+            reported.theta_act_rad.to_bits()
         );
     }
     // Both trials' starts and ends, the bus at 10 Hz, and the log's own end.
