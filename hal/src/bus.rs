@@ -559,6 +559,18 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
                     stamp,
                 };
             }
+            Received::MitState {
+                joint,
+                state,
+                fault,
+            } => {
+                self.joints[joint.index()] = Sample {
+                    value: state,
+                    stamp,
+                };
+                // As a Footfall drive's fault bit: each reply says.
+                self.drive_fault[joint.index()] = fault;
+            }
             Received::Heartbeat {
                 joint,
                 condition,

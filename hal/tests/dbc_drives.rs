@@ -455,11 +455,35 @@ fn mit_messages_have_the_codec_identifiers_and_lengths() {
         assert_eq!(command.transmitter.as_deref(), Some("Master"));
         let reply = message(dbc, reply_id(drive));
         assert_eq!(reply.name, format!("Drive{drive}_Reply"));
-        assert_eq!(reply.size, mit::REPLY_LEN as u64);
+        // The 8-byte form; the 6-byte one is its first four signals.
+        assert_eq!(reply.size, mit::REPLY_WITH_STATUS_LEN as u64);
         assert_eq!(reply.transmitter, Some(format!("MIT_Drive{drive}")));
         for s in command.signals.iter().chain(&reply.signals) {
             assert_eq!(s.byte_order, ByteOrder::BigEndian, "{}", s.name);
-            assert_eq!(s.value_type, can_dbc::ValueType::Unsigned, "{}", s.name);
+            let signed = s.name == "Temperature";
+            let expected = if signed {
+                can_dbc::ValueType::Signed
+            } else {
+                can_dbc::ValueType::Unsigned
+            };
+            assert_eq!(s.value_type, expected, "{}", s.name);
+        }
+        for name in ["Drive_ID", "Position", "Velocity", "Torque"] {
+            let s = signal(dbc, reply_id(drive), name);
+            assert!(
+                bit_positions(s)
+                    .iter()
+                    .all(|&at| at < 8 * mit::REPLY_LEN as u64),
+                "{name} must decode from a 6-byte reply"
+            );
+        }
+        // Bytes 6 and 7, whole: the temperature and the error code.
+        for (name, byte) in [("Temperature", 6u64), ("Error_Code", 7)] {
+            let s = signal(dbc, reply_id(drive), name);
+            let mut at = bit_positions(s);
+            at.sort_unstable();
+            assert_eq!(at, (8 * byte..8 * byte + 8).collect::<Vec<_>>(), "{name}");
+            assert_eq!((s.factor, s.offset), (1.0, 0.0), "{name}");
         }
     }
 }
@@ -515,6 +539,17 @@ fn mit_fields_sit_where_the_reference_firmware_puts_them() {
         .map(|name| raw(signal(dbc, reply_id(2), name), &reply))
         .collect();
     assert_eq!(raws, [0x01, 0x8000, 0x800, 0x7FF]);
+    // mit.rs's 8-byte fixture: id 7, p 0x4000, v 0xC00, t 0x3FF, then −30 °C and error code 3.
+    let long = [0x07, 0x40, 0x00, 0xC0, 0x03, 0xFF, 0xE2, 0x03];
+    let raws: Vec<u64> = ["Drive_ID", "Position", "Velocity", "Torque", "Error_Code"]
+        .iter()
+        .map(|name| raw(signal(dbc, reply_id(2), name), &long))
+        .collect();
+    assert_eq!(raws, [0x07, 0x4000, 0xC00, 0x3FF, 3]);
+    assert_eq!(
+        physical(signal(dbc, reply_id(2), "Temperature"), &long),
+        -30.0
+    );
     // The special commands: every field at its top but the torque's last nibble.
     for (data, code) in [
         (mit::ENTER_MOTOR_MODE, 0xFFC),
@@ -587,7 +622,7 @@ proptest! {
         t in -30.0f32..=30.0,
     ) {
         let dbc = mit_dbc();
-        let data = MitReply { drive_id: id, position_rad: p, velocity_rad_s: v, torque_nm: t }.emit(&R);
+        let data = MitReply { drive_id: id, position_rad: p, velocity_rad_s: v, torque_nm: t, status: None }.emit(&R);
         prop_assert_eq!(data.len(), mit::REPLY_LEN);
         prop_assert_eq!(raw(signal(dbc, reply_id(drive), "Drive_ID"), &data), u64::from(id));
         for (f, x) in reply_fields().iter().zip([p, v, t]) {
@@ -602,9 +637,18 @@ proptest! {
     }
 
     #[test]
-    fn any_reply_bytes_decode_as_the_codec_reads_them(drive in drive(), data in any::<[u8; 6]>()) {
+    fn any_reply_bytes_decode_as_the_codec_reads_them(
+        drive in drive(), data in any::<[u8; 8]>(), long in any::<bool>(),
+    ) {
         let dbc = mit_dbc();
-        let codec = MitReply::parse(&data, &R).unwrap();
+        let data = if long { &data[..] } else { &data[..6] };
+        let codec = MitReply::parse(data, &R).unwrap();
+        if let Some(status) = codec.status {
+            let temperature = physical(signal(dbc, reply_id(drive), "Temperature"), data);
+            prop_assert_eq!(temperature, f64::from(status.temperature_c));
+            prop_assert_eq!(raw(signal(dbc, reply_id(drive), "Error_Code"), data), u64::from(status.error_code));
+        }
+        prop_assert_eq!(codec.status.is_some(), long);
         prop_assert_eq!(raw(signal(dbc, reply_id(drive), "Drive_ID"), &data), u64::from(codec.drive_id));
         for (f, x) in reply_fields().iter().zip([codec.position_rad, codec.velocity_rad_s, codec.torque_nm]) {
             let got = physical(signal(dbc, reply_id(drive), f.name), &data);

@@ -39,7 +39,9 @@ fn decoding_dbc<'a>(dbcs: &'a [(&'static str, Dbc)], id: u16, len: usize) -> Opt
         dbc.messages
             .iter()
             .find(|m| m.id == DbcId::Standard(id))
-            .filter(|m| m.size == len as u64)
+            // mit.dbc's replies are the 8-byte form; a drive that sends no status sends the
+            // first 6, whose signals decode alone.
+            .filter(|m| m.size == len as u64 || (*name == "mit.dbc" && m.size == 8 && len == 6))
             .map(|_| *name)
     })
 }

@@ -32,7 +32,9 @@
 //! ```
 //!
 //! Reading back: `Get_Encoder_Estimates` (turns) and a MIT reply (rad) become the joint's state
-//! through [`JointDrive::joint_state`]. A heartbeat that says the axis is not in closed loop
+//! through [`JointDrive::joint_state`]. A MIT reply of 8 bytes carries the drive's temperature
+//! (kept, [`Drives::temperature_c`]) and error code: one other than 0 fails the joint's reads as
+//! a drive fault until a reply with 0, or a 6-byte one, comes. A heartbeat that says the axis is not in closed loop
 //! 20 ms after it was asked to be, while torque is on, with no error, is a drive that restarted
 //! (or dropped out on its own): it holds the joint's reads failing, as a Footfall drive's
 //! restart does.
@@ -40,7 +42,7 @@
 use core::f32::consts::TAU;
 
 use super::description::{Drive, JointDrive, RobotBus};
-use super::mit::{self, MitCommand, MitError, MitReply};
+use super::mit::{self, MitCommand, MitError, MitReply, MitStatus};
 use super::odrive::{self, AxisState, Cmd, EncoderEstimates, Heartbeat, OdriveError, axis_error};
 use crate::protocol::RawFrame;
 use crate::types::{Duration, Instant, Joint, JointState, JointTorques, Sample, ServoTerms};
@@ -70,6 +72,16 @@ pub enum Received {
     NotOurs,
     /// A joint's new state.
     State(Joint, JointState),
+    /// A MIT drive's reply: the joint's new state, and whether the drive reports a fault (an
+    /// 8-byte reply with an error code other than 0; a 6-byte reply reports none).
+    MitState {
+        /// The joint.
+        joint: Joint,
+        /// Its state.
+        state: JointState,
+        /// The drive reports a fault.
+        fault: bool,
+    },
     /// An ODrive heartbeat: the axis's condition, and whether it dropped out of closed loop.
     Heartbeat {
         /// The joint.
@@ -183,6 +195,8 @@ pub struct Drives {
     up_step: [UpStep; 4],
     // MIT: motor mode was entered.
     motor_mode: [bool; 4],
+    // MIT: the status of the last 8-byte reply (temperature, error code).
+    mit_status: [Option<Sample<MitStatus>>; 4],
     heartbeats: [Option<Sample<Heartbeat>>; 4],
 }
 
@@ -200,6 +214,7 @@ impl Drives {
             procedure_since: [None; 4],
             up_step: [UpStep::Up; 4],
             motor_mode: [false; 4],
+            mit_status: [None; 4],
             heartbeats: [None; 4],
         }
     }
@@ -237,6 +252,17 @@ impl Drives {
     pub fn odrive_condition(&self, joint: Joint, now: Instant) -> Option<AxisCondition> {
         let h = self.heartbeats[joint.index()]?;
         Some(self.condition_of(joint.index(), h.value, h.stamp.max(now)))
+    }
+
+    /// The temperature and error code of the last 8-byte reply of `joint`'s MIT drive (`None`:
+    /// not a MIT drive, or one that sends 6-byte replies, or no reply yet).
+    pub fn mit_status(&self, joint: Joint) -> Option<Sample<MitStatus>> {
+        self.mit_status[joint.index()]
+    }
+
+    /// The motor temperature `joint`'s MIT drive last reported, °C, for a log ([`Drives::mit_status`]).
+    pub fn temperature_c(&self, joint: Joint) -> Option<i8> {
+        self.mit_status(joint).map(|s| s.value.temperature_c)
     }
 
     /// The last heartbeat of the ODrive axis of `joint`.
@@ -486,7 +512,14 @@ impl Drives {
                     }
                     return match MitReply::parse(data, &ranges) {
                         Ok(r) => {
-                            Received::State(joint, d.joint_state(r.position_rad, r.velocity_rad_s))
+                            if let Some(value) = r.status {
+                                self.mit_status[joint.index()] = Some(Sample { value, stamp });
+                            }
+                            Received::MitState {
+                                joint,
+                                state: d.joint_state(r.position_rad, r.velocity_rad_s),
+                                fault: r.status.is_some_and(|s| s.is_fault()),
+                            }
                         }
                         Err(e) => Received::Malformed(DriveError::Mit(joint, e)),
                     };
@@ -660,5 +693,39 @@ mod tests {
         let c = command_to(&frames, 3);
         assert!((c.torque_nm - 1.0).abs() <= step(18.0, 12), "{c:?}");
         assert!(c.kp_nm_per_rad.abs() <= step(250.0, 12) && c.kd_nm_s_per_rad.abs() < 0.01);
+    }
+
+    #[test]
+    fn a_mit_reply_of_eight_bytes_reports_its_fault_and_keeps_its_temperature() {
+        let mut drives = Drives::new(mit_robot(false));
+        let stamp = Instant::from_ticks(5_000);
+        // Drive 2 (reply id 0x0F2): p 0x8000, v 0x800, t 0x7FF; 40 °C; sign −1, gear 2.
+        let six = [0x02, 0x80, 0x00, 0x80, 0x07, 0xFF];
+        let state = |data: &[u8], drives: &mut Drives| match drives.receive(0x0F2, data, stamp) {
+            Received::MitState {
+                joint: Joint::HipL,
+                state,
+                fault,
+            } => (state, fault),
+            other => panic!("{other:?}"),
+        };
+        let (short, fault) = state(&six, &mut drives);
+        assert!(!fault);
+        assert_eq!(drives.temperature_c(Joint::HipL), None);
+        let (long, fault) = state(&[0x02, 0x80, 0x00, 0x80, 0x07, 0xFF, 40, 0], &mut drives);
+        assert!(!fault);
+        assert_eq!(long, short);
+        // The joint's angle: −(32768·25/65535 − 12.5)/2, by hand −0.0000954 rad.
+        assert!((long.angle_rad + 0.000_095_4).abs() < 1e-6, "{long:?}");
+        assert_eq!(drives.temperature_c(Joint::HipL), Some(40));
+        assert_eq!(drives.mit_status(Joint::HipL).unwrap().stamp, stamp);
+        let (_, fault) = state(&[0x02, 0x80, 0x00, 0x80, 0x07, 0xFF, 0xE2, 5], &mut drives);
+        assert!(fault);
+        assert_eq!(drives.temperature_c(Joint::HipL), Some(-30));
+        // 7 bytes: malformed.
+        assert!(matches!(
+            drives.receive(0x0F2, &[0x02, 0, 0, 0, 0, 0, 0], stamp),
+            Received::Malformed(DriveError::Mit(Joint::HipL, MitError::Length { actual: 7 }))
+        ));
     }
 }

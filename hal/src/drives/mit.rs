@@ -12,10 +12,11 @@
 //!          pppppppp pppppppp vvvvvvvv vvvvKKKK KKKKKKKK dddddddd ddddtttt tttttttt
 //!          p position 16 bits · v velocity 12 · K kp 12 · d kd 12 · t feed-forward torque 12
 //!
-//!  reply, drive → controller, 6 bytes:
-//!    byte  0        1        2        3        4        5
-//!          iiiiiiii pppppppp pppppppp vvvvvvvv vvvvtttt tttttttt
+//!  reply, drive → controller, 6 bytes, or 8 (CubeMars firmware that adds its status):
+//!    byte  0        1        2        3        4        5        6        7
+//!          iiiiiiii pppppppp pppppppp vvvvvvvv vvvvtttt tttttttt TTTTTTTT eeeeeeee
 //!          i the drive's id · p position 16 · v velocity 12 · t torque 12
+//!          T temperature, °C (signed byte) · e error code (0: none)
 //!
 //!  special commands, 8 bytes: FF FF FF FF FF FF FF FC  enter motor mode
 //!                             FF FF FF FF FF FF FF FD  exit motor mode
@@ -49,8 +50,23 @@ pub struct MitRanges {
     pub kd_max_nm_s_per_rad: f32,
 }
 
+// The CubeMars AK series' MIT-mode ranges, from "AK Series Actuator Driver Manual" V1.0.8
+// (CubeMars), section 5.3 "MIT power mode communication protocol", the table of each module's
+// position, speed, torque, Kp and Kd ranges (pp. 49–50): position ±12.5 rad, Kp 0–500 and Kd
+// 0–5 for every module; speed and torque per module. docs/choices.md, "MIT actuator models".
+const fn ak(velocity_rad_s: f32, torque_nm: f32) -> MitRanges {
+    MitRanges {
+        position_rad: 12.5,
+        velocity_rad_s,
+        torque_nm,
+        kp_max_nm_per_rad: 500.0,
+        kd_max_nm_s_per_rad: 5.0,
+    }
+}
+
 impl MitRanges {
-    /// The mini-cheetah actuator's firmware: ±12.5 rad, ±65 rad/s, ±18 N·m, kp ≤ 500, kd ≤ 5.
+    /// The mini-cheetah actuator's firmware (Ben Katz's motor controller, `P_MAX` … `KD_MAX` of
+    /// its `CAN_com`): ±12.5 rad, ±65 rad/s, ±18 N·m, kp ≤ 500, kd ≤ 5.
     pub const MINI_CHEETAH: MitRanges = MitRanges {
         position_rad: 12.5,
         velocity_rad_s: 65.0,
@@ -58,6 +74,24 @@ impl MitRanges {
         kp_max_nm_per_rad: 500.0,
         kd_max_nm_s_per_rad: 5.0,
     };
+    /// CubeMars AK10-9 in MIT mode: ±12.5 rad, ±50 rad/s, ±65 N·m, kp ≤ 500, kd ≤ 5 (AK Series
+    /// Actuator Driver Manual V1.0.8, section 5.3).
+    pub const AK10_9: MitRanges = ak(50.0, 65.0);
+    /// CubeMars AK60-6 in MIT mode: ±12.5 rad, ±45 rad/s, ±15 N·m, kp ≤ 500, kd ≤ 5 (AK Series
+    /// Actuator Driver Manual V1.0.8, section 5.3).
+    pub const AK60_6: MitRanges = ak(45.0, 15.0);
+    /// CubeMars AK70-10 in MIT mode: ±12.5 rad, ±50 rad/s, ±25 N·m, kp ≤ 500, kd ≤ 5 (AK Series
+    /// Actuator Driver Manual V1.0.8, section 5.3).
+    pub const AK70_10: MitRanges = ak(50.0, 25.0);
+    /// CubeMars AK80-6 in MIT mode: ±12.5 rad, ±76 rad/s, ±12 N·m, kp ≤ 500, kd ≤ 5 (AK Series
+    /// Actuator Driver Manual V1.0.8, section 5.3).
+    pub const AK80_6: MitRanges = ak(76.0, 12.0);
+    /// CubeMars AK80-9 in MIT mode: ±12.5 rad, ±50 rad/s, ±18 N·m, kp ≤ 500, kd ≤ 5 (AK Series
+    /// Actuator Driver Manual V1.0.8, section 5.3).
+    pub const AK80_9: MitRanges = ak(50.0, 18.0);
+    /// CubeMars AK80-64 in MIT mode: ±12.5 rad, ±8 rad/s, ±144 N·m, kp ≤ 500, kd ≤ 5 (AK Series
+    /// Actuator Driver Manual V1.0.8, section 5.3).
+    pub const AK80_64: MitRanges = ak(8.0, 144.0);
 
     /// Every range finite and wider than zero.
     pub fn validate(&self) -> Result<(), MitError> {
@@ -71,6 +105,70 @@ impl MitRanges {
         match fields.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
             Some(&(field, value)) => Err(MitError::Range { field, value }),
             None => Ok(()),
+        }
+    }
+}
+
+/// A MIT actuator model whose ranges are known here: `model = "AK80-9"` in a robot bus file
+/// instead of its five ranges.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MitModel {
+    /// CubeMars AK10-9.
+    Ak10_9,
+    /// CubeMars AK60-6.
+    Ak60_6,
+    /// CubeMars AK70-10.
+    Ak70_10,
+    /// CubeMars AK80-6.
+    Ak80_6,
+    /// CubeMars AK80-9.
+    Ak80_9,
+    /// CubeMars AK80-64.
+    Ak80_64,
+    /// The mini-cheetah actuator's firmware.
+    MiniCheetah,
+}
+
+impl MitModel {
+    /// Every model, in the order a message lists them.
+    pub const ALL: [MitModel; 7] = [
+        MitModel::Ak80_9,
+        MitModel::Ak10_9,
+        MitModel::Ak60_6,
+        MitModel::Ak70_10,
+        MitModel::Ak80_64,
+        MitModel::Ak80_6,
+        MitModel::MiniCheetah,
+    ];
+
+    /// The model's name in a robot bus file.
+    pub const fn name(self) -> &'static str {
+        match self {
+            MitModel::Ak10_9 => "AK10-9",
+            MitModel::Ak60_6 => "AK60-6",
+            MitModel::Ak70_10 => "AK70-10",
+            MitModel::Ak80_6 => "AK80-6",
+            MitModel::Ak80_9 => "AK80-9",
+            MitModel::Ak80_64 => "AK80-64",
+            MitModel::MiniCheetah => "mini-cheetah",
+        }
+    }
+
+    /// The model of a name ([`MitModel::name`], exactly).
+    pub fn from_name(name: &str) -> Option<MitModel> {
+        MitModel::ALL.into_iter().find(|m| m.name() == name)
+    }
+
+    /// Its encoding ranges.
+    pub const fn ranges(self) -> MitRanges {
+        match self {
+            MitModel::Ak10_9 => MitRanges::AK10_9,
+            MitModel::Ak60_6 => MitRanges::AK60_6,
+            MitModel::Ak70_10 => MitRanges::AK70_10,
+            MitModel::Ak80_6 => MitRanges::AK80_6,
+            MitModel::Ak80_9 => MitRanges::AK80_9,
+            MitModel::Ak80_64 => MitRanges::AK80_64,
+            MitModel::MiniCheetah => MitRanges::MINI_CHEETAH,
         }
     }
 }
@@ -173,7 +271,7 @@ pub enum MitError {
         /// The range's upper end.
         max: f32,
     },
-    /// A reply that is not 6 bytes long.
+    /// A reply that is not 6 or 8 bytes long.
     Length {
         /// Its length, bytes.
         actual: usize,
@@ -208,8 +306,8 @@ impl fmt::Display for MitError {
             ),
             MitError::Length { actual } => write!(
                 f,
-                "a MIT reply has 6 data bytes, this frame {actual}: is another protocol's node \
-                 on this identifier?"
+                "a MIT reply has 6 or 8 data bytes, this frame {actual}: is another protocol's \
+                 node on this identifier?"
             ),
             MitError::Range { field, value } => write!(
                 f,
@@ -224,8 +322,10 @@ impl core::error::Error for MitError {}
 
 /// A command's data length, bytes.
 pub const COMMAND_LEN: usize = 8;
-/// A reply's data length, bytes.
+/// A reply's data length, bytes (the state only; the bus load is costed at it).
 pub const REPLY_LEN: usize = 6;
+/// The data length of a reply that carries the drive's status as well, bytes.
+pub const REPLY_WITH_STATUS_LEN: usize = 8;
 
 /// The data of a command that enters motor mode (the drive starts servoing).
 pub const ENTER_MOTOR_MODE: [u8; 8] = special(0xFC);
@@ -306,6 +406,22 @@ fn unpack_command(d: &[u8; 8]) -> [u32; 5] {
     ]
 }
 
+/// What an 8-byte reply adds to the state: the drive's temperature and error code.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct MitStatus {
+    /// The motor's temperature, °C (byte 6, read as a signed byte).
+    pub temperature_c: i8,
+    /// The drive's error code (byte 7): 0 none, any other a fault of the drive's.
+    pub error_code: u8,
+}
+
+impl MitStatus {
+    /// Whether the drive reports a fault.
+    pub const fn is_fault(&self) -> bool {
+        self.error_code != 0
+    }
+}
+
 /// A MIT drive's answer: its id and its state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MitReply {
@@ -317,14 +433,26 @@ pub struct MitReply {
     pub velocity_rad_s: f32,
     /// Torque (the drive's current times its torque constant), N·m.
     pub torque_nm: f32,
+    /// The temperature and error code of an 8-byte reply; `None` for a 6-byte one.
+    pub status: Option<MitStatus>,
 }
 
 impl MitReply {
-    /// Reads a reply; any 6 bytes are one (every field's whole range is valid).
+    /// Reads a reply of 6 bytes, or of 8 with the drive's status; any 6 or 8 bytes are one
+    /// (every field's whole range is valid). Other lengths are refused.
     pub fn parse(data: &[u8], ranges: &MitRanges) -> Result<MitReply, MitError> {
-        let &[id, p0, p1, v0, vt, t1] = data else {
-            return Err(MitError::Length { actual: data.len() });
+        let (state, status) = match *data {
+            [id, p0, p1, v0, vt, t1] => ([id, p0, p1, v0, vt, t1], None),
+            [id, p0, p1, v0, vt, t1, temperature, error_code] => (
+                [id, p0, p1, v0, vt, t1],
+                Some(MitStatus {
+                    temperature_c: temperature as i8,
+                    error_code,
+                }),
+            ),
+            _ => return Err(MitError::Length { actual: data.len() }),
         };
+        let [id, p0, p1, v0, vt, t1] = state;
         let [p, v, _, _, t] = fields(ranges);
         let (p0, p1, v0, vt, t1) = (
             u32::from(p0),
@@ -338,12 +466,13 @@ impl MitReply {
             position_rad: p.to_float((p0 << 8) | p1),
             velocity_rad_s: v.to_float((v0 << 4) | (vt >> 4)),
             torque_nm: t.to_float(((vt & 0xF) << 8) | t1),
+            status,
         })
     }
 
     /// The 6 data bytes a drive sends for this state (the simulator's drive): each value
     /// clamped into the drive's range, as a drive's firmware does, then encoded as a command's
-    /// fields are. NaN is sent as the range's lower end.
+    /// fields are. NaN is sent as the range's lower end. The status, if any, is not sent.
     pub fn emit(&self, ranges: &MitRanges) -> [u8; 6] {
         let [p, v, _, _, t] = fields(ranges);
         let clamp = |f: Field, x: f32| {
@@ -367,6 +496,14 @@ impl MitReply {
             (((vu & 0xF) << 4) | (tu >> 8)) as u8,
             tu as u8,
         ]
+    }
+
+    /// The 8 data bytes of a drive that sends its status: [`MitReply::emit`]'s 6, then the
+    /// temperature and the error code (no status given: 0 °C, no error).
+    pub fn emit_with_status(&self, ranges: &MitRanges) -> [u8; 8] {
+        let [a, b, c, d, e, f] = self.emit(ranges);
+        let s = self.status.unwrap_or_default();
+        [a, b, c, d, e, f, s.temperature_c as u8, s.error_code]
     }
 }
 
@@ -413,10 +550,86 @@ mod tests {
         assert!((f64::from(reply.position_rad) - back(32768.0, 16, 12.5)).abs() < 1e-5);
         assert!((f64::from(reply.velocity_rad_s) - back(2048.0, 12, 65.0)).abs() < 1e-4);
         assert!((f64::from(reply.torque_nm) - back(2047.0, 12, 18.0)).abs() < 1e-4);
+        assert_eq!(reply.status, None);
+        for len in [0, 5, 7, 9] {
+            assert_eq!(
+                MitReply::parse(&[0; 9][..len], &R),
+                Err(MitError::Length { actual: len })
+            );
+        }
+    }
+
+    #[test]
+    fn an_eight_byte_reply_reads_its_state_as_six_bytes_do_then_temperature_and_error_code() {
+        // AK10-9's ranges (±12.5 rad, ±50 rad/s, ±65 N·m). By hand: p 0x4000 = 16384 →
+        // 16384·25/65535 − 12.5 = −6.249905…; v 0xC00 = 3072 → 3072·100/4095 − 50 = 25.018315…;
+        // t 0x3FF = 1023 → 1023·130/4095 − 65 = −32.523809…; byte 6 0x28 = 40 °C, byte 7 0.
+        let r = MitRanges::AK10_9;
+        let six = [0x07, 0x40, 0x00, 0xC0, 0x03, 0xFF];
+        let eight = [0x07, 0x40, 0x00, 0xC0, 0x03, 0xFF, 0x28, 0x00];
+        let long = MitReply::parse(&eight, &r).unwrap();
+        assert_eq!(long.drive_id, 7);
+        assert!((f64::from(long.position_rad) - -6.249_905).abs() < 2e-5);
+        assert!((f64::from(long.velocity_rad_s) - 25.018_315).abs() < 2e-4);
+        assert!((f64::from(long.torque_nm) - -32.523_809).abs() < 2e-4);
         assert_eq!(
-            MitReply::parse(&[0; 8], &R),
-            Err(MitError::Length { actual: 8 })
+            long.status,
+            Some(MitStatus {
+                temperature_c: 40,
+                error_code: 0
+            })
         );
+        assert!(!long.status.unwrap().is_fault());
+        let short = MitReply::parse(&six, &r).unwrap();
+        assert_eq!(
+            (short.position_rad, short.velocity_rad_s, short.torque_nm),
+            (long.position_rad, long.velocity_rad_s, long.torque_nm)
+        );
+        // A signed temperature byte (0xE2 = −30 °C) and an error code.
+        let fault = MitReply::parse(&[0x07, 0x40, 0x00, 0xC0, 0x03, 0xFF, 0xE2, 0x03], &r)
+            .unwrap()
+            .status
+            .unwrap();
+        assert_eq!((fault.temperature_c, fault.error_code), (-30, 3));
+        assert!(fault.is_fault());
+        // Written back: the same bytes.
+        assert_eq!(long.emit(&r), six);
+        assert_eq!(long.emit_with_status(&r), eight);
+    }
+
+    #[test]
+    fn the_model_table_is_the_manuals() {
+        // AK Series Actuator Driver Manual V1.0.8, section 5.3, typed from its table: (name,
+        // speed ±rad/s, torque ±N·m); position ±12.5 rad, Kp 0–500, Kd 0–5 for every module.
+        let manual = [
+            ("AK10-9", 50.0, 65.0),
+            ("AK60-6", 45.0, 15.0),
+            ("AK70-10", 50.0, 25.0),
+            ("AK80-6", 76.0, 12.0),
+            ("AK80-9", 50.0, 18.0),
+            ("AK80-64", 8.0, 144.0),
+            // Ben Katz's mini-cheetah motor controller firmware.
+            ("mini-cheetah", 65.0, 18.0),
+        ];
+        for (name, v, t) in manual {
+            let model = MitModel::from_name(name).unwrap();
+            assert_eq!(model.name(), name);
+            assert_eq!(
+                model.ranges(),
+                MitRanges {
+                    position_rad: 12.5,
+                    velocity_rad_s: v,
+                    torque_nm: t,
+                    kp_max_nm_per_rad: 500.0,
+                    kd_max_nm_s_per_rad: 5.0,
+                },
+                "{name}"
+            );
+            assert_eq!(model.ranges().validate(), Ok(()));
+        }
+        assert_eq!(MitModel::ALL.len(), manual.len());
+        assert_eq!(MitModel::from_name("ak80-9"), None);
+        assert_eq!(MitModel::from_name("AK80-8"), None);
     }
 
     #[test]
@@ -483,7 +696,7 @@ mod tests {
         fn a_reply_a_drive_sends_reads_back_within_one_step(
             id in any::<u8>(), p in -12.5f32..=12.5, v in -65.0f32..=65.0, t in -18.0f32..=18.0,
         ) {
-            let sent = MitReply { drive_id: id, position_rad: p, velocity_rad_s: v, torque_nm: t };
+            let sent = MitReply { drive_id: id, position_rad: p, velocity_rad_s: v, torque_nm: t, status: None };
             let got = MitReply::parse(&sent.emit(&R), &R).unwrap();
             prop_assert_eq!(got.drive_id, id);
             prop_assert!((got.position_rad - p).abs() <= 25.0 / 65535.0 * 1.001);
@@ -493,10 +706,11 @@ mod tests {
 
         #[test]
         fn any_bytes_read_as_a_reply_or_a_length_error_without_a_panic(
-            data in proptest::collection::vec(any::<u8>(), 0..=8),
+            data in proptest::collection::vec(any::<u8>(), 0..=9),
         ) {
             let r = MitReply::parse(&data, &R);
-            prop_assert_eq!(r.is_ok(), data.len() == 6);
+            prop_assert_eq!(r.is_ok(), data.len() == 6 || data.len() == 8);
+            prop_assert_eq!(r.is_ok_and(|r| r.status.is_some()), data.len() == 8);
             if let Ok(reply) = r {
                 prop_assert!(reply.position_rad.abs() <= 12.5 + 1e-5);
                 prop_assert!(reply.velocity_rad_s.abs() <= 65.0 + 1e-4);

@@ -19,13 +19,15 @@
 //!    enter / exit motor mode, set zero (in rest mode), or a command (kept; acts in motor mode)
 //!    torque             τ = kp (p − θ) + kd (v − θ̇) + τ_ff at the motor, at the period's start
 //!    timeout            → in motor mode, N periods without a command: zero torque
+//!    replies            6 bytes; 8 with a temperature and an error code once given one
+//!                       ([`SimDrives::set_mit_status`]: newer CubeMars firmware's replies)
 //! ```
 //!
 //! Neither hears Footfall's e-stop frame (real ones do not): the controller relays the stop to
 //! them in their own protocol ([`footfall_hal::drives::client`]).
 
 use footfall_hal::drives::description::{Drive, RobotBus};
-use footfall_hal::drives::mit::{self, MitCommand, MitReply};
+use footfall_hal::drives::mit::{self, MitCommand, MitReply, MitStatus};
 use footfall_hal::drives::odrive::{self, AxisState, Cmd, EncoderEstimates, Heartbeat, axis_error};
 use footfall_hal::protocol::RawFrame;
 use footfall_hal::types::{Joint, JointState};
@@ -104,6 +106,8 @@ pub struct SimDrives {
     robot: RobotBus,
     axes: [Axis; 4],
     actuators: [Actuator; 4],
+    // MIT: the status an 8-byte reply carries; `None`: 6-byte replies.
+    mit_status: [Option<MitStatus>; 4],
 }
 
 impl SimDrives {
@@ -113,7 +117,14 @@ impl SimDrives {
             robot,
             axes: [Axis::BOOT; 4],
             actuators: [Actuator::BOOT; 4],
+            mit_status: [None; 4],
         }
+    }
+
+    /// `joint`'s MIT actuator answers with 8 bytes carrying `status` (its temperature and error
+    /// code), or with 6 (`None`, the default).
+    pub fn set_mit_status(&mut self, joint: Joint, status: Option<MitStatus>) {
+        self.mit_status[joint.index()] = status;
     }
 
     /// The description.
@@ -336,8 +347,13 @@ impl SimDrives {
                 .clamp(-ranges.position_rad, ranges.position_rad),
             velocity_rad_s: v.clamp(-ranges.velocity_rad_s, ranges.velocity_rad_s),
             torque_nm: 0.0,
+            status: self.mit_status[joint.index()],
         };
-        if let Some(frame) = RawFrame::from_parts(reply_id, &reply.emit(&ranges)) {
+        let frame = match reply.status {
+            Some(_) => RawFrame::from_parts(reply_id, &reply.emit_with_status(&ranges)),
+            None => RawFrame::from_parts(reply_id, &reply.emit(&ranges)),
+        };
+        if let Some(frame) = frame {
             out.push(frame);
         }
     }
@@ -577,5 +593,31 @@ mod tests {
         send(&mut d, 4, &mit::EXIT_MOTOR_MODE);
         assert_eq!(d.joint_torque(Joint::HipR, S), None);
         assert!(!d.in_motor_mode(Joint::KneeR));
+    }
+
+    #[test]
+    fn a_mit_actuator_given_a_status_answers_eight_bytes_with_it() {
+        let mut d = SimDrives::new(robot());
+        let ranges = MitRanges::MINI_CHEETAH;
+        let (_, six) = send(&mut d, 4, &mit::EXIT_MOTOR_MODE);
+        assert_eq!(six[0].data().len(), 6);
+        d.set_mit_status(
+            Joint::HipR,
+            Some(MitStatus {
+                temperature_c: 41,
+                error_code: 2,
+            }),
+        );
+        let (_, eight) = send(&mut d, 4, &mit::EXIT_MOTOR_MODE);
+        let data = eight[0].data();
+        assert_eq!(data.len(), 8);
+        // The state's 6 bytes as before, then 41 °C and code 2.
+        assert_eq!(&data[..6], six[0].data());
+        assert_eq!(&data[6..], &[41, 2]);
+        let reply = MitReply::parse(data, &ranges).unwrap();
+        assert!(reply.status.unwrap().is_fault());
+        // The other actuator still answers 6.
+        let (_, other) = send(&mut d, 5, &mit::EXIT_MOTOR_MODE);
+        assert_eq!(other[0].data().len(), 6);
     }
 }
