@@ -27,8 +27,15 @@
 //! kind = "mit"
 //! drive_id = 3                 # its CAN id
 //! reply_id = 0x0F3             # its CAN master id: never 0 (Footfall's e-stop)
-//! mit_ranges = { p_max_rad = 12.5, v_max_rad_s = 65.0, t_max_nm = 18.0, kp_max = 500.0, kd_max = 5.0 }
+//! model = "AK80-9"             # its encoding ranges: "AK80-9", "AK10-9", "AK60-6", "AK70-10",
+//!                              # "AK80-64", "AK80-6" or "mini-cheetah"; for other firmware,
+//!                              # instead of model, its own:
+//! # mit_ranges = { p_max_rad = 12.5, v_max_rad_s = 50.0, t_max_nm = 18.0, kp_max = 500.0, kd_max = 5.0 }
 //! ```
+//!
+//! A MIT joint names its `model` or gives its `mit_ranges`, exactly one of the two: the ranges
+//! are the drive firmware's, and a reply read with another model's is read wrong (an AK10-9's
+//! ±65 N·m read as ±18 N·m is 3.6 times too small).
 //!
 //! Every joint of the robot must be described, and nothing else: an unknown key is an error
 //! that names it. A joint of kind `footfall` takes no address and no unit map. The parsed file
@@ -43,7 +50,7 @@ use serde::Deserialize;
 use super::description::{
     DescriptionError, Drive, FootSwitches, JointDrive, MAX_BUSES, RobotBus, joint_key,
 };
-use super::mit::MitRanges;
+use super::mit::{MitModel, MitRanges};
 use crate::protocol::schedule::BIT_RATE_BPS;
 use crate::types::{Joint, Topology};
 
@@ -97,6 +104,7 @@ struct JointFile {
     node_id: Option<u8>,
     drive_id: Option<u16>,
     reply_id: Option<u16>,
+    model: Option<String>,
     mit_ranges: Option<RangesFile>,
     sign: Option<f32>,
     zero_offset_rad: Option<f32>,
@@ -268,6 +276,7 @@ fn joint_drive(joint: Joint, j: &JointFile) -> Result<JointDrive, FileError> {
                 ("node_id", j.node_id.is_some()),
                 ("drive_id", j.drive_id.is_some()),
                 ("reply_id", j.reply_id.is_some()),
+                ("model", j.model.is_some()),
                 ("mit_ranges", j.mit_ranges.is_some()),
             ];
             if let Some((field, _)) = extra.iter().find(|(_, given)| *given) {
@@ -281,6 +290,9 @@ fn joint_drive(joint: Joint, j: &JointFile) -> Result<JointDrive, FileError> {
             }
             if j.reply_id.is_some() {
                 return Err(refuse("reply_id"));
+            }
+            if j.model.is_some() {
+                return Err(refuse("model"));
             }
             if j.mit_ranges.is_some() {
                 return Err(refuse("mit_ranges"));
@@ -302,13 +314,7 @@ fn joint_drive(joint: Joint, j: &JointFile) -> Result<JointDrive, FileError> {
                 reply_id: j
                     .reply_id
                     .ok_or_else(|| needs("reply_id", "the actuator's CAN master id, not 0"))?,
-                ranges: j.mit_ranges.map_or(MitRanges::MINI_CHEETAH, |r| MitRanges {
-                    position_rad: r.p_max_rad,
-                    velocity_rad_s: r.v_max_rad_s,
-                    torque_nm: r.t_max_nm,
-                    kp_max_nm_per_rad: r.kp_max,
-                    kd_max_nm_s_per_rad: r.kd_max,
-                }),
+                ranges: mit_ranges(key, j)?,
             }
         }
     };
@@ -324,6 +330,49 @@ fn joint_drive(joint: Joint, j: &JointFile) -> Result<JointDrive, FileError> {
         velocity_limit_rad_s: j.velocity_limit_rad_s.unwrap_or(d.velocity_limit_rad_s),
         servo_in_drive: j.servo == Some(ServoFile::Drive),
     })
+}
+
+// The models a message lists: "AK80-9", "AK10-9", … .
+fn model_list() -> String {
+    let names: Vec<String> = MitModel::ALL
+        .iter()
+        .map(|m| std::format!("{:?}", m.name()))
+        .collect();
+    names.join(", ")
+}
+
+// A MIT joint's ranges: its model's, or its own; exactly one of the two.
+fn mit_ranges(key: &str, j: &JointFile) -> Result<MitRanges, FileError> {
+    let own = "mit_ranges = { p_max_rad, v_max_rad_s, t_max_nm, kp_max, kd_max }";
+    match (&j.model, j.mit_ranges) {
+        (Some(name), None) => MitModel::from_name(name)
+            .map(MitModel::ranges)
+            .ok_or_else(|| {
+                FileError::Invalid(std::format!(
+                    "[joints.{key}].model = {name:?}: not a model known here; give one of {} \
+                 (as written), or, for another firmware, its own ranges instead: {own}",
+                    model_list()
+                ))
+            }),
+        (None, Some(r)) => Ok(MitRanges {
+            position_rad: r.p_max_rad,
+            velocity_rad_s: r.v_max_rad_s,
+            torque_nm: r.t_max_nm,
+            kp_max_nm_per_rad: r.kp_max,
+            kd_max_nm_s_per_rad: r.kd_max,
+        }),
+        (None, None) => Err(FileError::Invalid(std::format!(
+            "[joints.{key}] kind = \"mit\" needs the drive's encoding ranges: add model = one \
+             of {} (the actuator's model, as its firmware is), or, for another firmware, {own} \
+             from its source or datasheet",
+            model_list()
+        ))),
+        (Some(name), Some(_)) => Err(FileError::Invalid(std::format!(
+            "[joints.{key}]: model = {name:?} and mit_ranges are both given: keep one, model for \
+             one of {}, or mit_ranges for another firmware",
+            model_list()
+        ))),
+    }
 }
 
 /// Why a `robot-bus.toml` was refused.
@@ -373,10 +422,12 @@ gear_ratio = 6.0
 kind = "mit"
 drive_id = 4
 reply_id = 0x0F0
+model = "AK10-9"
 [joints.knee_r]
 kind = "mit"
 drive_id = 5
 reply_id = 0x0F0
+mit_ranges = { p_max_rad = 12.5, v_max_rad_s = 65.0, t_max_nm = 18.0, kp_max = 500.0, kd_max = 5.0 }
 "#;
 
     #[test]
@@ -394,6 +445,64 @@ reply_id = 0x0F0
             d.robot.joint(Joint::KneeR).drive,
             Drive::Mit { drive_id: 5, reply_id: 0x0F0, ranges } if ranges == MitRanges::MINI_CHEETAH
         ));
+        // The AK10-9's ±65 N·m and ±50 rad/s (the manual's table), by its name.
+        let Drive::Mit { ranges, .. } = d.robot.joint(Joint::HipR).drive else {
+            panic!("hip_r is a MIT joint");
+        };
+        assert_eq!((ranges.torque_nm, ranges.velocity_rad_s), (65.0, 50.0));
+    }
+
+    #[test]
+    fn a_mit_joint_names_its_model_or_gives_its_ranges_but_not_neither_or_both() {
+        let models = "\"AK80-9\", \"AK10-9\", \"AK60-6\", \"AK70-10\", \"AK80-64\", \"AK80-6\", \
+                      \"mini-cheetah\"";
+        let ranges_line = "mit_ranges = { p_max_rad = 12.5, v_max_rad_s = 65.0, t_max_nm = 18.0, \
+                           kp_max = 500.0, kd_max = 5.0 }\n";
+        let neither = ODRIVE.replace("model = \"AK10-9\"\n", "");
+        let e = error_of(&neither);
+        assert!(
+            e.contains("[joints.hip_r] kind = \"mit\" needs")
+                && e.contains("add model = ")
+                && e.contains(models)
+                && e.contains("mit_ranges = {"),
+            "{e}"
+        );
+        let both = ODRIVE.replace(
+            "model = \"AK10-9\"\n",
+            &std::format!("model = \"AK10-9\"\n{ranges_line}"),
+        );
+        let e = error_of(&both);
+        assert!(
+            e.contains("[joints.hip_r]: model = \"AK10-9\" and mit_ranges are both given")
+                && e.contains(models),
+            "{e}"
+        );
+        let unknown = ODRIVE.replace("\"AK10-9\"", "\"AK80-8\"");
+        let e = error_of(&unknown);
+        assert!(
+            e.contains("[joints.hip_r].model = \"AK80-8\": not a model") && e.contains(models),
+            "{e}"
+        );
+        // Every model by its name (at 5 rad/s: the AK80-64 turns at most 8); a model on an
+        // ODrive joint is refused.
+        for name in [
+            "AK80-9",
+            "AK10-9",
+            "AK60-6",
+            "AK70-10",
+            "AK80-64",
+            "AK80-6",
+            "mini-cheetah",
+        ] {
+            let text = ODRIVE.replace(
+                "model = \"AK10-9\"\n",
+                &std::format!("model = {name:?}\nvelocity_limit_rad_s = 5.0\n"),
+            );
+            let d = RobotBusDescription::from_toml_str(&text);
+            assert!(d.is_ok(), "{name}: {d:?}");
+        }
+        let odrive_model = ODRIVE.replace("node_id = 2\n", "node_id = 2\nmodel = \"AK80-9\"\n");
+        assert!(error_of(&odrive_model).contains("no model; remove it"));
     }
 
     fn error_of(text: &str) -> String {
@@ -408,10 +517,7 @@ reply_id = 0x0F0
             (ODRIVE.replace("gear_ratio", "gera_ratio"), "gera_ratio"),
             (ODRIVE.replace("node_id = 3\n", ""), "needs node_id"),
             (
-                ODRIVE.replace(
-                    "reply_id = 0x0F0\n[joints.knee_r]",
-                    "reply_id = 0\n[joints.knee_r]",
-                ),
+                ODRIVE.replace("reply_id = 0x0F0\nmodel", "reply_id = 0\nmodel"),
                 "master id",
             ),
             (
