@@ -24,7 +24,7 @@ use std::thread;
 use std::time::Duration;
 
 use clap::{Args, Parser, Subcommand};
-use footfall_hal::drives::description::{Drive, joint_key};
+use footfall_hal::drives::description::{Drive, JointDemand, joint_key};
 use footfall_hal::drives::file::RobotBusDescription;
 use footfall_hal::drives::load::loads;
 use footfall_hal::drives::routed::Routed;
@@ -366,6 +366,37 @@ pub fn check_torque_limits(
     Ok(())
 }
 
+/// What `controller` may ask of each joint: its mechanical limits (the safety gate's) and the
+/// largest gains of eq. (8) there (a knee's, stance or swing).
+pub fn joint_demands(controller: &ControllerConfig) -> [JointDemand; 4] {
+    let (safety, servo) = (&controller.safety, &controller.servo);
+    Joint::ALL.map(|joint| {
+        let (limit, gains) = if joint.is_knee() {
+            (safety.knee_limit_rad, [servo.swing_knee, servo.stance_knee])
+        } else {
+            (safety.hip_limit_rad, [servo.hip, servo.hip])
+        };
+        JointDemand {
+            angle_min_rad: limit.min,
+            angle_max_rad: limit.max,
+            k_max_nm_per_rad: gains[0].k_nm_per_rad.max(gains[1].k_nm_per_rad),
+            b_max_nm_s_per_rad: gains[0].b_nm_s_per_rad.max(gains[1].b_nm_s_per_rad),
+        }
+    })
+}
+
+/// Refuses a description whose MIT drives cannot carry what `controller` asks: a P_MAX short of
+/// a joint's limits at the motor, or, where the drive runs the servo, a gain at the motor beyond
+/// its KP_MAX or KD_MAX (`RobotBus::check_mit_demands`; the message names the fix).
+pub fn check_mit_demands(
+    bus: &RobotBusDescription,
+    controller: &ControllerConfig,
+) -> Result<(), CliError> {
+    bus.robot
+        .check_mit_demands(&joint_demands(controller))
+        .map_err(|e| format!("robot bus description: {e}").into())
+}
+
 fn open_with_filters(iface: &str, filters: &[Filter]) -> Result<SocketBus, CliError> {
     SocketBus::open_with_filters(iface, filters).map_err(|e| -> CliError {
         match &e {
@@ -519,6 +550,7 @@ pub fn run(args: &ControllerArgs, stop: &AtomicBool) -> Result<RunReport, CliErr
     }
     let bus = args.robot_bus()?;
     warn_bus_load(&bus);
+    check_mit_demands(&bus, &config.controller)?;
     let can = open_bus(&bus, config.controller.servo.torque_limit_nm)?;
     if args.lock_memory {
         lock_memory().map_err(|e| format!("--lock-memory: mlockall failed: {e}"))?;
@@ -853,5 +885,64 @@ mod tests {
         assert!(three.args.placement(&config).is_ok());
         let bad = Cli::parse_from(["footfall-controller", "--robot", "seven-link"]);
         assert!(bad.args.config().is_err());
+    }
+
+    fn mit_description(model: &str, extra: &str) -> RobotBusDescription {
+        let joint = |name: &str, id: u16| {
+            format!(
+                "[joints.{name}]\nkind = \"mit\"\ndrive_id = {id}\nreply_id = {}\n\
+                 model = \"{model}\"\nvelocity_limit_rad_s = 5.0\n{extra}",
+                0x0F0 + id
+            )
+        };
+        let text = format!(
+            "robot = \"five-link\"\nfoot_switches = \"boom\"\n[[bus]]\ninterface = \"can0\"\n{}{}{}{}",
+            joint("hip_l", 2),
+            joint("knee_l", 3),
+            joint("hip_r", 4),
+            joint("knee_r", 5)
+        );
+        RobotBusDescription::from_toml_str(&text).unwrap()
+    }
+
+    #[test]
+    fn mit_drives_must_carry_the_joint_limits_and_the_servo_gains() {
+        let learning = Profile::learning().controller;
+        // The examples' AK80-9s, direct and servoing: 130° = 2.27 rad ≪ 12.5; the learning
+        // gains (k 8 × 5.25 = 42 at most) ≪ 500.
+        assert!(
+            check_mit_demands(&mit_description("AK80-9", "servo = \"drive\"\n"), &learning).is_ok()
+        );
+        // Through a 6:1 gear the knee's 130° is 13.6 rad at the motor: over P_MAX.
+        let geared = mit_description("AK80-9", "gear_ratio = 6.0\n");
+        let e = check_mit_demands(&geared, &learning)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("P_MAX = 12.5") && e.contains("zero_offset_rad"),
+            "{e}"
+        );
+        // The knee at 6:1 is refused (the hips' ±70° is 7.3 rad, within): the knee's limit is
+        // the one named.
+        let demands = joint_demands(&learning);
+        let knee = demands[Joint::KneeL.index()];
+        assert!((knee.angle_max_rad - 130f32.to_radians()).abs() < 1e-6);
+        assert!(6.0 * 70f32.to_radians() < 12.5 && 6.0 * knee.angle_max_rad > 12.5);
+        assert!(e.contains("joints.knee_l:"), "{e}");
+        // Gains the drive cannot encode: a servo gain scale of 100 puts the stance knee's k at
+        // 800 N·m/rad, over KP_MAX 500 with the drive servoing.
+        let stiff = Profile::learning().with_servo_gain_scale(100.0).controller;
+        let servoing = mit_description("AK80-9", "servo = \"drive\"\n");
+        let e = check_mit_demands(&servoing, &stiff)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("k = 800")
+                && e.contains("kp_max = 500")
+                && e.contains("servo = \"controller\""),
+            "{e}"
+        );
+        // The same gains with the controller servoing never reach the drive.
+        assert!(check_mit_demands(&mit_description("AK80-9", ""), &stiff).is_ok());
     }
 }

@@ -143,6 +143,20 @@ impl JointDrive {
     }
 }
 
+/// What the controller may ask of a joint, for [`RobotBus::check_mit_demands`]: the angles its
+/// limits allow, and the largest servo gains of eq. (8) it uses there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointDemand {
+    /// The joint's lower angle limit, rad.
+    pub angle_min_rad: f32,
+    /// The joint's upper angle limit, rad.
+    pub angle_max_rad: f32,
+    /// The largest stiffness k, N·m/rad (at the joint).
+    pub k_max_nm_per_rad: f32,
+    /// The largest damping b, N·m·s/rad (at the joint).
+    pub b_max_nm_s_per_rad: f32,
+}
+
 /// Which node reports the foot switches.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FootSwitches {
@@ -283,6 +297,66 @@ impl RobotBus {
                             });
                         }
                     }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks each MIT joint against what the controller may ask of it (`demands`, in
+    /// [`Joint::ALL`] order), which the description alone does not say: P_MAX must carry the
+    /// joint's angle limits to the motor (`sign`, `zero_offset_rad`, `gear_ratio`: a reply past
+    /// it cannot say where the motor is, a target past it cannot be sent), and with
+    /// `servo = "drive"` the servo's gains at the motor, k/gear² and b/gear², must be within
+    /// KP_MAX and KD_MAX. The first problem found, with its fix.
+    pub fn check_mit_demands(&self, demands: &[JointDemand; 4]) -> Result<(), DescriptionError> {
+        for (joint, d) in self.present() {
+            let Drive::Mit { ranges, .. } = d.drive else {
+                continue;
+            };
+            let demand = demands[joint.index()];
+            let (lo, hi) = (demand.angle_min_rad, demand.angle_max_rad);
+            // |θ − zero_offset|·gear at either end: the motor's angle there, either sign (a NaN
+            // limit is kept: `f32::max` would drop it).
+            let (at_lo, at_hi) = (
+                d.gear_ratio * (lo - d.zero_offset_rad).abs(),
+                d.gear_ratio * (hi - d.zero_offset_rad).abs(),
+            );
+            let needed_rad = if at_lo.is_nan() || at_lo > at_hi {
+                at_lo
+            } else {
+                at_hi
+            };
+            if !(needed_rad <= ranges.position_rad) {
+                return Err(DescriptionError::MitPosition {
+                    joint,
+                    min_rad: lo,
+                    max_rad: hi,
+                    needed_rad,
+                    p_max_rad: ranges.position_rad,
+                });
+            }
+            if !d.servo_in_drive {
+                continue;
+            }
+            let gear_sq = d.gear_ratio * d.gear_ratio;
+            for (field, gain, range) in [
+                ("kp_max", demand.k_max_nm_per_rad, ranges.kp_max_nm_per_rad),
+                (
+                    "kd_max",
+                    demand.b_max_nm_s_per_rad,
+                    ranges.kd_max_nm_s_per_rad,
+                ),
+            ] {
+                let motor = gain / gear_sq;
+                if !(motor <= range) {
+                    return Err(DescriptionError::MitGain {
+                        joint,
+                        field,
+                        gain,
+                        motor,
+                        range,
+                    });
                 }
             }
         }
@@ -526,6 +600,32 @@ pub enum DescriptionError {
         /// The range given.
         range: f32,
     },
+    /// A MIT drive's P_MAX that cannot carry the joint's angle limits to the motor.
+    MitPosition {
+        /// The joint.
+        joint: Joint,
+        /// The joint's lower limit, rad.
+        min_rad: f32,
+        /// The joint's upper limit, rad.
+        max_rad: f32,
+        /// The motor angle the farther limit is, rad.
+        needed_rad: f32,
+        /// The drive's P_MAX, rad.
+        p_max_rad: f32,
+    },
+    /// A servo gain beyond a MIT drive's range for it, with `servo = "drive"`.
+    MitGain {
+        /// The joint.
+        joint: Joint,
+        /// `kp_max` or `kd_max`.
+        field: &'static str,
+        /// The servo's gain at the joint (k, N·m/rad, or b, N·m·s/rad).
+        gain: f32,
+        /// The gain at the motor, ÷ gear².
+        motor: f32,
+        /// The drive's KP_MAX or KD_MAX.
+        range: f32,
+    },
     /// Two drives on one bus share an identifier.
     Collision {
         /// One joint.
@@ -629,10 +729,50 @@ impl fmt::Display for DescriptionError {
                 range,
             } => write!(
                 f,
-                "joints.{}.mit_ranges.{field} = {range}: the joint's limit needs {needed} at the \
-                 motor; give the model's real range, or lower the joint's limit",
+                "joints.{}: the MIT drive's {field} = {range} (its model's, or \
+                 mit_ranges.{field}) is under the {needed} the joint's limit needs at the motor: \
+                 check that model names the actuator (or mit_ranges is its firmware's), or lower \
+                 the joint's limit",
                 joint_key(joint)
             ),
+            DescriptionError::MitPosition {
+                joint,
+                min_rad,
+                max_rad,
+                needed_rad,
+                p_max_rad,
+            } => write!(
+                f,
+                "joints.{}: the controller's joint limits [{min_rad:.3}, {max_rad:.3}] rad are \
+                 {needed_rad:.3} rad at the motor (from zero_offset_rad, × gear_ratio), beyond \
+                 the MIT drive's P_MAX = {p_max_rad} rad (its model's, or mit_ranges.p_max_rad): \
+                 check that model names the actuator and gear_ratio is the joint's, set \
+                 zero_offset_rad so both limits lie within ±P_MAX, or use a drive with a wider \
+                 position range",
+                joint_key(joint)
+            ),
+            DescriptionError::MitGain {
+                joint,
+                field,
+                gain,
+                motor,
+                range,
+            } => {
+                let (name, motor_name, unit) = if field == "kp_max" {
+                    ("k", "kp", "N·m/rad")
+                } else {
+                    ("b", "kd", "N·m·s/rad")
+                };
+                write!(
+                    f,
+                    "joints.{}: servo = \"drive\" sends the servo's {name} = {gain} {unit} as \
+                     {motor_name} = {name}/gear_ratio² = {motor} at the motor, over the MIT \
+                     drive's {field} = {range} (its model's, or mit_ranges.{field}): use \
+                     servo = \"controller\", lower --servo-gain-scale, or check that model \
+                     names the actuator",
+                    joint_key(joint)
+                )
+            }
             DescriptionError::Collision { first, second, id } => write!(
                 f,
                 "joints.{} and joints.{} both use identifier {id:#05x} on one bus: give them \
@@ -811,6 +951,126 @@ mod tests {
         ));
         b.joints[0].velocity_limit_rad_s = 10.0;
         assert_eq!(b.validate(), Ok(()));
+    }
+
+    fn mit_joint(ranges: MitRanges) -> RobotBus {
+        let mut b = all_odrive();
+        b.joints[1] = JointDrive {
+            drive: Drive::Mit {
+                drive_id: 0x103,
+                reply_id: 0x1F3,
+                ranges,
+            },
+            ..JointDrive::FOOTFALL
+        };
+        assert_eq!(b.validate(), Ok(()));
+        b
+    }
+
+    const KNEE: JointDemand = JointDemand {
+        angle_min_rad: -0.9,
+        angle_max_rad: 2.3,
+        k_max_nm_per_rad: 42.0,
+        b_max_nm_s_per_rad: 0.2,
+    };
+
+    fn message(e: DescriptionError) -> heapless::String<512> {
+        let mut text = heapless::String::<512>::new();
+        core::fmt::Write::write_fmt(&mut text, format_args!("{e}")).unwrap();
+        text
+    }
+
+    #[test]
+    fn p_max_must_carry_the_joint_angle_limits_to_the_motor() {
+        let mut b = mit_joint(MitRanges::AK80_9);
+        let demands = [KNEE; 4];
+        // Direct: 2.3 rad within ±12.5.
+        assert_eq!(b.check_mit_demands(&demands), Ok(()));
+        // Through a 6:1 gear the farther limit is 13.8 rad at the motor.
+        b.joints[1].gear_ratio = 6.0;
+        b.joints[1].velocity_limit_rad_s = 5.0;
+        let e = b.check_mit_demands(&demands).unwrap_err();
+        let DescriptionError::MitPosition {
+            joint, needed_rad, ..
+        } = e
+        else {
+            panic!("{e:?}");
+        };
+        assert_eq!(joint, Joint::KneeL);
+        assert!((needed_rad - 13.8).abs() < 1e-4, "{needed_rad}");
+        let text = message(e);
+        assert!(
+            text.starts_with("joints.knee_l:")
+                && text.contains("P_MAX = 12.5")
+                && text.contains("13.800 rad")
+                && text.contains("zero_offset_rad"),
+            "{text}"
+        );
+        // A zero offset centred on the limits: |−0.9 − 0.7|·6 = |2.3 − 0.7|·6 = 9.6 rad.
+        b.joints[1].zero_offset_rad = 0.7;
+        assert_eq!(b.check_mit_demands(&demands), Ok(()));
+        // A NaN limit is refused, not passed.
+        let nan = [JointDemand {
+            angle_max_rad: f32::NAN,
+            ..KNEE
+        }; 4];
+        assert!(matches!(
+            b.check_mit_demands(&nan),
+            Err(DescriptionError::MitPosition { .. })
+        ));
+    }
+
+    #[test]
+    fn servo_gains_at_the_motor_must_be_within_kp_max_and_kd_max_when_the_drive_servos() {
+        // A firmware with KP_MAX 50, KD_MAX 0.5 (a mini-cheetah build with smaller gain ranges).
+        let small = MitRanges {
+            kp_max_nm_per_rad: 50.0,
+            kd_max_nm_s_per_rad: 0.5,
+            ..MitRanges::MINI_CHEETAH
+        };
+        let mut b = mit_joint(small);
+        let stiff = [JointDemand {
+            k_max_nm_per_rad: 60.0,
+            b_max_nm_s_per_rad: 0.6,
+            ..KNEE
+        }; 4];
+        // The controller servos: the gains never reach the drive.
+        assert_eq!(b.check_mit_demands(&stiff), Ok(()));
+        b.joints[1].servo_in_drive = true;
+        let e = b.check_mit_demands(&stiff).unwrap_err();
+        assert_eq!(
+            e,
+            DescriptionError::MitGain {
+                joint: Joint::KneeL,
+                field: "kp_max",
+                gain: 60.0,
+                motor: 60.0,
+                range: 50.0
+            }
+        );
+        let text = message(e);
+        assert!(
+            text.contains("servo = \"drive\" sends the servo's k = 60")
+                && text.contains("kp = k/gear_ratio² = 60")
+                && text.contains("kp_max = 50")
+                && text.contains("servo = \"controller\""),
+            "{text}"
+        );
+        // Through a 1.2:1 gear: kp 60/1.44 = 41.7 fits, kd 0.6/1.44 = 0.42 too.
+        b.joints[1].gear_ratio = 1.2;
+        assert_eq!(b.check_mit_demands(&stiff), Ok(()));
+        // Damping alone over: b 0.8 → kd 0.556 at the motor.
+        let damped = [JointDemand {
+            b_max_nm_s_per_rad: 0.8,
+            ..stiff[0]
+        }; 4];
+        assert!(matches!(
+            b.check_mit_demands(&damped),
+            Err(DescriptionError::MitGain {
+                field: "kd_max",
+                ..
+            })
+        ));
     }
 
     #[test]
