@@ -546,10 +546,8 @@ fn mit_fields_sit_where_the_reference_firmware_puts_them() {
         .map(|name| raw(signal(dbc, reply_id(2), name), &long))
         .collect();
     assert_eq!(raws, [0x07, 0x4000, 0xC00, 0x3FF, 3]);
-    assert_eq!(
-        physical(signal(dbc, reply_id(2), "Temperature"), &long),
-        -30.0
-    );
+    let temperature = physical(signal(dbc, reply_id(2), "Temperature"), &long);
+    assert!((temperature + 30.0).abs() < 1e-12, "{temperature}");
     // The special commands: every field at its top but the torque's last nibble.
     for (data, code) in [
         (mit::ENTER_MOTOR_MODE, 0xFFC),
@@ -645,13 +643,13 @@ proptest! {
         let codec = MitReply::parse(data, &R).unwrap();
         if let Some(status) = codec.status {
             let temperature = physical(signal(dbc, reply_id(drive), "Temperature"), data);
-            prop_assert_eq!(temperature, f64::from(status.temperature_c));
+            prop_assert!((temperature - f64::from(status.temperature_c)).abs() < 1e-12);
             prop_assert_eq!(raw(signal(dbc, reply_id(drive), "Error_Code"), data), u64::from(status.error_code));
         }
         prop_assert_eq!(codec.status.is_some(), long);
-        prop_assert_eq!(raw(signal(dbc, reply_id(drive), "Drive_ID"), &data), u64::from(codec.drive_id));
+        prop_assert_eq!(raw(signal(dbc, reply_id(drive), "Drive_ID"), data), u64::from(codec.drive_id));
         for (f, x) in reply_fields().iter().zip([codec.position_rad, codec.velocity_rad_s, codec.torque_nm]) {
-            let got = physical(signal(dbc, reply_id(drive), f.name), &data);
+            let got = physical(signal(dbc, reply_id(drive), f.name), data);
             prop_assert!(f32_close(got, f64::from(x), f), "{}: DBC {} codec {}", f.name, got, x);
         }
     }

@@ -327,7 +327,8 @@ impl RobotBus {
             } else {
                 at_hi
             };
-            if !(needed_rad <= ranges.position_rad) {
+            // A NaN is not within: refused.
+            if needed_rad.is_nan() || needed_rad > ranges.position_rad {
                 return Err(DescriptionError::MitPosition {
                     joint,
                     min_rad: lo,
@@ -349,7 +350,7 @@ impl RobotBus {
                 ),
             ] {
                 let motor = gain / gear_sq;
-                if !(motor <= range) {
+                if motor.is_nan() || motor > range {
                     return Err(DescriptionError::MitGain {
                         joint,
                         field,
