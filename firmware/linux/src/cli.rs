@@ -68,6 +68,34 @@ pub enum Tool {
     Check(CheckArgs),
     /// Sets a joint's zero where its drive can (MIT), or prints the zero_offset_rad to write.
     Zero(ZeroArgs),
+    /// Sends the emergency stop as the tool node, at once and every 100 ms, until Ctrl-C. Every
+    /// controller and drive on the bus latches it; a controller is cleared by restarting it
+    /// (the board: by its reset).
+    Estop(BusArgs),
+    /// Sends a policy (.fflp) to the controller running on the bus (the runner or the board)
+    /// and says whether it arrived whole or why not; the controller loads it at its next trial.
+    SendPolicy(SendPolicyArgs),
+}
+
+/// The bus of a tool: Footfall's robot on an interface, or a bus description.
+#[derive(Debug, Clone, Args)]
+pub struct BusArgs {
+    /// The robot's bus description [default: Footfall's robot on --iface].
+    #[arg(long, value_name = "FILE")]
+    pub bus: Option<PathBuf>,
+    /// The interface of Footfall's own robot, without --bus.
+    #[arg(long, default_value = "can0", conflicts_with = "bus")]
+    pub iface: String,
+}
+
+/// `footfall-controller send-policy`'s arguments.
+#[derive(Debug, Clone, Args)]
+pub struct SendPolicyArgs {
+    /// The policy: a .fflp that `footfall-sim learn` wrote.
+    pub policy: PathBuf,
+    /// The bus the controller is on.
+    #[command(flatten)]
+    pub bus: BusArgs,
 }
 
 /// `footfall-controller check`'s arguments.
@@ -899,6 +927,56 @@ pub fn run_zero(args: &ZeroArgs, stop: &AtomicBool) -> Result<(), CliError> {
         ),
     }
     Ok(())
+}
+
+// A tool's socket on the boom's bus (where the controller is): the description's, or
+// Footfall's robot on `--iface`; a monitor's filters (every frame).
+fn open_tool(args: &BusArgs) -> Result<SocketBus, CliError> {
+    let iface = match &args.bus {
+        Some(path) => {
+            let bus =
+                RobotBusDescription::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+            let boom = usize::from(bus.robot.boom_bus);
+            bus.buses
+                .get(boom)
+                .map(|b| b.interface.clone())
+                .ok_or("the description has no boom bus")?
+        }
+        None => args.iface.clone(),
+    };
+    open_with_filters(&iface, Role::Monitor.filters())
+}
+
+/// `footfall-controller estop`: the emergency stop until `stop`.
+pub fn run_estop(args: &BusArgs, stop: &AtomicBool) -> Result<u64, CliError> {
+    let mut can = open_tool(args)?;
+    eprintln!("emergency stop sent every 100 ms; Ctrl-C to stop sending (the stop stays latched)");
+    Ok(crate::tools::emergency_stop(&mut can, stop)?)
+}
+
+/// `footfall-controller send-policy`: the transfer, with progress.
+pub fn run_send_policy(
+    args: &SendPolicyArgs,
+    stop: &AtomicBool,
+) -> Result<crate::tools::SendOutcome, CliError> {
+    let blob = fs::read(&args.policy)
+        .map_err(|e| format!("cannot read {}: {e}", args.policy.display()))?;
+    let mut can = open_tool(&args.bus)?;
+    let period = crate::tools::segment_period();
+    eprintln!(
+        "sending {} ({} bytes, {} segments, {:.0} s)",
+        args.policy.display(),
+        blob.len(),
+        blob.len().div_ceil(7) + 1,
+        (blob.len().div_ceil(7) + 1) as f64 * period.as_secs_f64()
+    );
+    let outcome = crate::tools::send_policy(&mut can, &blob, period, stop, |sent, total| {
+        if sent % 100 == 0 || sent == total {
+            eprint!("\r  {sent}/{total} segments");
+        }
+    })?;
+    eprintln!();
+    Ok(outcome)
 }
 
 #[cfg(test)]

@@ -14,6 +14,7 @@
 //! - [`jitter`]: wake-up lateness in a fixed histogram: p50, p99, max, overruns.
 //! - [`recorder`]: the flight recorder, every tick in an MCAP log (Foxglove, PlotJuggler).
 //! - [`check`]: bring-up of a new robot, `footfall-controller check` and `zero`.
+//! - [`tools`]: the operator's `estop` and `send-policy` on a running robot's bus.
 //! - [`cli`]: `footfall-controller`'s arguments, policy files, signals, `--out` (report.json,
 //!   policy.bin saved atomically as learning goes).
 //!
@@ -26,3 +27,4 @@ pub mod jitter;
 pub mod realtime;
 pub mod recorder;
 pub mod runner;
+pub mod tools;

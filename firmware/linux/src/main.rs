@@ -37,6 +37,34 @@ fn main() -> ExitCode {
                 }
             };
         }
+        Some(Tool::Estop(args)) => {
+            return match cli::run_estop(args, &stop) {
+                Ok(n) => {
+                    eprintln!("footfall-controller estop: {n} e-stop frames sent");
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("footfall-controller estop: error: {e}");
+                    ExitCode::FAILURE
+                }
+            };
+        }
+        Some(Tool::SendPolicy(args)) => {
+            return match cli::run_send_policy(args, &stop) {
+                Ok(outcome @ footfall_controller::tools::SendOutcome::Complete) => {
+                    eprintln!("footfall-controller send-policy: {outcome}");
+                    ExitCode::SUCCESS
+                }
+                Ok(outcome) => {
+                    eprintln!("footfall-controller send-policy: {outcome}");
+                    ExitCode::FAILURE
+                }
+                Err(e) => {
+                    eprintln!("footfall-controller send-policy: error: {e}");
+                    ExitCode::FAILURE
+                }
+            };
+        }
         None => {}
     }
     match cli::run(&cli.args, &stop) {
