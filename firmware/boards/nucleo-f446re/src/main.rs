@@ -153,9 +153,28 @@ static mut URGENT: Queue<Stamped, URGENT_QUEUE> = Queue::new();
 static mut FEEDBACK: Queue<Stamped, FEEDBACK_QUEUE> = Queue::new();
 /// An RX interrupt's state: its FIFO and its queue's producer.
 type RxState<Fifo> = Option<(Fifo, RxProducer<'static, bxcan::Frame, u32>)>;
-// Handed from main to the RX interrupts once.
-static RX0: Mutex<RefCell<RxState<Rx0<Can1>>>> = Mutex::new(RefCell::new(None));
-static RX1: Mutex<RefCell<RxState<Rx1<Can1>>>> = Mutex::new(RefCell::new(None));
+
+/// A receive FIFO's hand-over static and its interrupt: `main` puts the FIFO and its queue's
+/// producer in `$shared` once; the interrupt `$handler` takes them on its first run and, on
+/// every run, empties the FIFO into the queue ([`drain_fifo`]).
+macro_rules! rx_interrupt {
+    ($(#[$cfg:meta])* $shared:ident: $fifo:ty => $handler:ident) => {
+        $(#[$cfg])*
+        static $shared: Mutex<RefCell<RxState<$fifo>>> = Mutex::new(RefCell::new(None));
+
+        $(#[$cfg])*
+        #[interrupt]
+        fn $handler() {
+            static mut STATE: RxState<$fifo> = None;
+            if STATE.is_none() {
+                *STATE = critical_section::with(|cs| $shared.borrow(cs).take());
+            }
+            if let Some((fifo, queue)) = STATE {
+                drain_fifo(|| fifo.receive(), queue);
+            }
+        }
+    };
+}
 
 // CAN2's: the same, with queues and counts of its own.
 #[cfg(footfall_two_buses)]
@@ -166,10 +185,12 @@ static RX_COUNTS_2: RxCounts = RxCounts::new();
 static mut URGENT_2: Queue<Stamped, URGENT_QUEUE> = Queue::new();
 #[cfg(footfall_two_buses)]
 static mut FEEDBACK_2: Queue<Stamped, FEEDBACK_QUEUE> = Queue::new();
-#[cfg(footfall_two_buses)]
-static RX0_2: Mutex<RefCell<RxState<Rx0<Can2>>>> = Mutex::new(RefCell::new(None));
-#[cfg(footfall_two_buses)]
-static RX1_2: Mutex<RefCell<RxState<Rx1<Can2>>>> = Mutex::new(RefCell::new(None));
+
+// The four receive FIFOs: feedback into FIFO 0, the urgent frames into FIFO 1, on each bus.
+rx_interrupt!(RX0: Rx0<Can1> => CAN1_RX0);
+rx_interrupt!(RX1: Rx1<Can1> => CAN1_RX1);
+rx_interrupt!(#[cfg(footfall_two_buses)] RX0_2: Rx0<Can2> => CAN2_RX0);
+rx_interrupt!(#[cfg(footfall_two_buses)] RX1_2: Rx1<Can2> => CAN2_RX1);
 
 /// A bus's transmit side: bxCAN's three mailboxes and the queue in front of them, shared by the
 /// tick (which queues a cycle's frames) and the bus's transmit-mailbox-empty interrupt (which
@@ -919,50 +940,4 @@ fn CAN1_TX() {
 #[interrupt]
 fn CAN2_TX() {
     refill(&TX2);
-}
-
-#[interrupt]
-fn CAN1_RX0() {
-    static mut STATE: RxState<Rx0<Can1>> = None;
-    if STATE.is_none() {
-        *STATE = critical_section::with(|cs| RX0.borrow(cs).take());
-    }
-    if let Some((fifo, queue)) = STATE {
-        drain_fifo(|| fifo.receive(), queue);
-    }
-}
-
-#[interrupt]
-fn CAN1_RX1() {
-    static mut STATE: RxState<Rx1<Can1>> = None;
-    if STATE.is_none() {
-        *STATE = critical_section::with(|cs| RX1.borrow(cs).take());
-    }
-    if let Some((fifo, queue)) = STATE {
-        drain_fifo(|| fifo.receive(), queue);
-    }
-}
-
-#[cfg(footfall_two_buses)]
-#[interrupt]
-fn CAN2_RX0() {
-    static mut STATE: RxState<Rx0<Can2>> = None;
-    if STATE.is_none() {
-        *STATE = critical_section::with(|cs| RX0_2.borrow(cs).take());
-    }
-    if let Some((fifo, queue)) = STATE {
-        drain_fifo(|| fifo.receive(), queue);
-    }
-}
-
-#[cfg(footfall_two_buses)]
-#[interrupt]
-fn CAN2_RX1() {
-    static mut STATE: RxState<Rx1<Can2>> = None;
-    if STATE.is_none() {
-        *STATE = critical_section::with(|cs| RX1_2.borrow(cs).take());
-    }
-    if let Some((fifo, queue)) = STATE {
-        drain_fifo(|| fifo.receive(), queue);
-    }
 }
