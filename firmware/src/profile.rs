@@ -22,8 +22,9 @@
 use core::fmt;
 
 use crate::controller::ControllerConfig;
-use crate::learner::{Exploration, LearnerConfig};
+use crate::learner::{Exploration, LearnerConfig, Policy};
 use crate::params;
+use crate::rfwr::ConfigError;
 use crate::servo::ServoConfig;
 
 /// The servo gain scale of the `learning` profile: every stiffness of eq. (8) × 5.25 and every
@@ -216,6 +217,21 @@ impl Profile {
         })
     }
 
+    /// Loads the policy of `blob`, learned with this profile, into `policy`: installs the
+    /// profile's state grid, then [`Profile::decode`]s the blob into [`params::Target::Policy`].
+    /// What every program that walks a saved policy loads it with. On an error `policy` holds
+    /// nothing learned (or, with an invalid grid, what it held).
+    pub fn load_policy(
+        &self,
+        blob: &[u8],
+        policy: &mut Policy,
+    ) -> Result<params::Loaded, LoadError> {
+        policy
+            .reset(self.learner.state_grid)
+            .map_err(LoadError::Grid)?;
+        self.decode(blob, params::Target::Policy(policy))
+    }
+
     /// Why a blob with fingerprint `blob` is not for this profile, in words: which known profile
     /// (at the usual gain scales) it was learned with, and what differs; or that it matches none
     /// that this build knows. `Display` it.
@@ -269,13 +285,15 @@ impl Default for Profile {
     }
 }
 
-/// Why [`Profile::decode`] refused a blob.
+/// Why [`Profile::decode`] or [`Profile::load_policy`] refused a blob.
 #[derive(Debug, Clone, Copy)]
 pub enum LoadError {
     /// The blob is damaged, truncated, of another format or holds invalid values.
     Params(params::ParamsError),
     /// The blob is sound but was learned with another configuration.
     Profile(FingerprintMismatch),
+    /// The profile's own state grid is invalid ([`Profile::load_policy`]).
+    Grid(ConfigError),
 }
 
 impl fmt::Display for LoadError {
@@ -283,6 +301,7 @@ impl fmt::Display for LoadError {
         match self {
             LoadError::Params(e) => e.fmt(f),
             LoadError::Profile(m) => write!(f, "blob learned for another configuration: {m}"),
+            LoadError::Grid(e) => write!(f, "the profile's state grid: {e}"),
         }
     }
 }

@@ -67,8 +67,7 @@ use footfall_firmware::learner::{
     Decision, FootPlacement, Policy, PolicyOnly, State as LearnerState, TrialEnd,
 };
 use footfall_firmware::oscillator::OscillatorConfig;
-use footfall_firmware::params;
-use footfall_firmware::profile::{Profile, ProfileName, UnknownProfile};
+use footfall_firmware::profile::{LoadError, Profile, ProfileName, UnknownProfile};
 use footfall_firmware::servo::{PdGains, ServoConfig};
 use footfall_firmware::trajectory::ThreeLinkPattern;
 use footfall_hal::robot::{apply, read_sensors};
@@ -1364,12 +1363,14 @@ impl FullDriver {
                     scenario.invalid(field, format!("cannot read {}: {e}", path.display()))
                 })?;
                 let mut policy: Box<Policy> = bytemuck::zeroed_box();
-                policy.reset(learner.state_grid).map_err(|e| {
-                    scenario.invalid(field, format!("the policy grid is invalid: {e:?}"))
-                })?;
                 let loaded = profile
-                    .decode(&blob, params::Target::Policy(&mut policy))
-                    .map_err(|e| scenario.invalid(field, format!("{}: {e}", path.display())))?;
+                    .load_policy(&blob, &mut policy)
+                    .map_err(|e| match e {
+                        LoadError::Grid(e) => {
+                            scenario.invalid(field, format!("the policy grid is invalid: {e:?}"))
+                        }
+                        e => scenario.invalid(field, format!("{}: {e}", path.display())),
+                    })?;
                 loaded_oscillator = Some(loaded.oscillator);
                 Placement::Policy(PolicyOnly::new(policy, learner.action_range_rad()))
             }

@@ -29,8 +29,7 @@ use footfall_firmware::controller::{Controller, Event, TickOutput, TrialStart};
 use footfall_firmware::learner::{
     FootPlacement, Learner, LearnerConfig, Models, Policy, PolicyOnly,
 };
-use footfall_firmware::params::{self, ParamsError, Target};
-use footfall_firmware::profile::Profile;
+use footfall_firmware::profile::{LoadError, Profile};
 use footfall_firmware::rfwr::ConfigError;
 use footfall_hal::types::{Command, HipPosition, Instant, JointState, Sample, Sensors, Topology};
 
@@ -243,20 +242,20 @@ pub fn learner_config() -> LearnerConfig {
 }
 
 /// Why a replay could not be set up.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy)]
 pub enum SetupError {
     /// The learner's grids are invalid.
     Grid(ConfigError),
     /// The policy blob was refused.
-    Params(ParamsError),
+    Load(LoadError),
 }
 
-/// Loads the policy of `blob` (learned with [`profile`]) into `policy`.
+/// Loads the policy of `blob` (learned with [`profile`]) into `policy`
+/// ([`Profile::load_policy`]).
 pub fn load_policy(blob: &[u8], policy: &mut Policy) -> Result<(), SetupError> {
-    let learner = learner_config();
-    policy.reset(learner.state_grid).map_err(SetupError::Grid)?;
-    let fingerprint = params::fingerprint(&profile().controller, &learner);
-    params::decode(blob, fingerprint, Target::Policy(policy)).map_err(SetupError::Params)?;
+    profile()
+        .load_policy(blob, policy)
+        .map_err(SetupError::Load)?;
     Ok(())
 }
 

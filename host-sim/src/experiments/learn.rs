@@ -125,6 +125,7 @@ impl LearnError {
         match e {
             LoadError::Params(source) => LearnError::Params { path, source },
             LoadError::Profile(source) => LearnError::Profile { path, source },
+            LoadError::Grid(e) => LearnError::Grids(format!("{e:?}")),
         }
     }
 }
@@ -1225,14 +1226,12 @@ pub fn walk_saved_policy(
     walk_policy_trial(config, &policy, max_duration_s)
 }
 
-/// The policy in `blob`, a blob of `config`'s learner.
+/// The policy in `blob`, a blob of `config`'s learner ([`Profile::load_policy`]).
 pub fn load_policy(config: &LearnConfig, blob: &[u8]) -> Result<Box<Policy>, LearnError> {
-    let mut policy = Box::new(
-        Policy::new(config.learner.state_grid).map_err(|e| LearnError::Grids(format!("{e:?}")))?,
-    );
+    let mut policy: Box<Policy> = bytemuck::zeroed_box();
     config
         .as_profile()
-        .decode(blob, Target::Policy(&mut policy))
+        .load_policy(blob, &mut policy)
         .map_err(|e| LearnError::of_load(PathBuf::from("<blob>"), e))?;
     Ok(policy)
 }

@@ -33,7 +33,6 @@ use anyhow::Context as _;
 use footfall_firmware::controller::{Controller, ControllerConfig, FixedPlacement, Outcome};
 use footfall_firmware::learner::{FootPlacement, Policy, PolicyOnly};
 use footfall_firmware::oscillator::OscillatorConfig;
-use footfall_firmware::params::Target;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
@@ -522,15 +521,17 @@ fn steps(n: u32) -> String {
 const DEFAULT_SEED: u64 = 1;
 const DEFAULT_TRIALS: u32 = 150;
 
-/// Loads the policy in `path` for `learn`'s configuration.
+/// Loads the policy in the file `path` for `learn`'s configuration ([`Profile::load_policy`]),
+/// an error naming the file.
+///
+/// [`Profile::load_policy`]: footfall_firmware::profile::Profile::load_policy
 pub fn load_policy(path: &Path, learn: &LearnConfig) -> anyhow::Result<Box<Policy>> {
     let blob =
         std::fs::read(path).with_context(|| format!("cannot read policy {}", path.display()))?;
-    let mut policy =
-        Box::new(Policy::new(learn.learner.state_grid).map_err(|e| anyhow::anyhow!("{e:?}"))?);
+    let mut policy: Box<Policy> = bytemuck::zeroed_box();
     learn
         .as_profile()
-        .decode(&blob, Target::Policy(&mut policy))
+        .load_policy(&blob, &mut policy)
         .map_err(|e| anyhow::anyhow!("{e}"))
         .with_context(|| format!("policy {}", path.display()))?;
     Ok(policy)

@@ -23,9 +23,9 @@ use footfall_hal::protocol::{BoomFeedbackRepr, DriveFeedbackRepr, Message};
 use footfall_hal::robot::{apply, read_sensors_into};
 use footfall_hal::rx::{self, RxCounts, RxDrain, RxProducer};
 use footfall_hal::types::{Instant, Joint, JointState, Sample, Sensors};
-use heapless::spsc::Queue;
 use footfall_qemu::memory_can::{Frame, MemoryCan};
 use footfall_qemu::replay::{self, Log};
+use heapless::spsc::Queue;
 
 use footfall_qemu::{POLICY, SENSOR_LOG, exit, footfall_marker, stack};
 
