@@ -975,13 +975,13 @@ impl Wire {
                 break;
             }
             let mut winner: Option<(u32, Option<(usize, usize)>)> =
-                t.babbler.map(|frame| (raw_id_of(&frame), None));
+                t.babbler.map(|frame| (arbitration_key(&frame), None));
             for (port, outbox) in t.outboxes.iter().enumerate() {
                 if t.is_bus_off(port) {
                     continue;
                 }
                 for (slot, frame) in outbox.iter().enumerate() {
-                    let id = raw_id_of(frame);
+                    let id = arbitration_key(frame);
                     if winner.is_none_or(|(best, _)| id < best) {
                         winner = Some((id, Some((port, slot))));
                     }
@@ -1010,7 +1010,9 @@ impl Wire {
 // The 3 recessive bits between frames (ISO 11898-1 intermission).
 const INTERFRAME_BITS: u32 = 3;
 
-fn raw_id_of(frame: &MemoryFrame) -> u32 {
+// Which of two frames wins arbitration (the lower key), an extended identifier by its base
+// identifier and IDE bit; a queue's order is `footfall_hal::tx::raw_id`'s, the whole identifier.
+fn arbitration_key(frame: &MemoryFrame) -> u32 {
     match embedded_can::Frame::id(frame) {
         embedded_can::Id::Standard(id) => u32::from(id.as_raw()),
         // An extended identifier's base identifier arbitrates first; then the IDE bit loses.

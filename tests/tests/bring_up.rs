@@ -16,11 +16,9 @@ use footfall_hal::drives::routed::Routed;
 use footfall_hal::protocol::ids::Role;
 use footfall_hal::robot::JointEncoders;
 use footfall_hal::types::{Instant, Joint};
-use footfall_sim::can_node::{CanNode, MemoryBus, MemoryPort, NodeConfig, TrialReset};
-use footfall_sim::experiments::walk::{InitialStep, drive_sim};
-use footfall_sim::model::RobotModel;
+use footfall_sim::can_node::{CanNode, MemoryBus, MemoryPort};
 
-use runner_rig::RESET_AFTER_PERIODS;
+use runner_rig::drives_node;
 
 fn description() -> RobotBus {
     let path = format!(
@@ -42,21 +40,7 @@ impl Bench {
     // The robot as built (`truth`) and the file the user wrote (`file`).
     fn new(truth: RobotBus, file: RobotBus) -> Bench {
         let bus = MemoryBus::new();
-        let model = RobotModel::five_link();
-        let initial = InitialStep::default().state(&model, 0.0);
-        let sim = drive_sim(model, 0.0, initial).unwrap();
-        let node = CanNode::new(
-            Routed::new([bus.port()], truth, Role::Node).unwrap(),
-            sim,
-            NodeConfig::default(),
-        )
-        .with_robot_bus(truth)
-        .unwrap()
-        .with_trial_reset(TrialReset {
-            initial,
-            after_torque_off_periods: RESET_AFTER_PERIODS,
-        })
-        .unwrap();
+        let node = drives_node(Routed::new([bus.port()], truth, Role::Node).unwrap(), truth);
         let can = Routed::new([bus.port()], file, Role::Controller).unwrap();
         Bench {
             node,

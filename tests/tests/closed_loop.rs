@@ -7,10 +7,10 @@ use footfall_firmware::controller::{
 };
 use footfall_hal::robot::{apply, read_sensors};
 use footfall_hal::types::{Command, Leg};
-use footfall_sim::experiments::walk::{InitialStep, ground_sim};
-use footfall_sim::model::RobotModel;
-use footfall_sim::robot::{SensorConfig, SimRobot};
+use footfall_sim::experiments::walk::InitialStep;
+use footfall_sim::robot::SensorConfig;
 use footfall_sim::world::World;
+use footfall_tests::five_link_sim;
 
 /// What the world looked like when the controller read it, and what the controller said.
 struct Tick {
@@ -42,11 +42,11 @@ fn run(
     theta_act_rad: f32,
     ticks: usize,
 ) -> (Vec<Tick>, Controller<FixedPlacement>) {
-    let model = RobotModel::five_link();
-    let step = InitialStep::default();
-    let mut robot = SimRobot::new(ground_sim(model.clone(), 0.0, step.state(&model, 0.0))).unwrap();
+    let mut robot = five_link_sim();
     let mut controller = Controller::new(config, FixedPlacement { theta_act_rad });
-    controller.start_trial(step.trial_start()).unwrap();
+    controller
+        .start_trial(InitialStep::default().trial_start())
+        .unwrap();
     let mut log = Vec::new();
     for _ in 0..ticks {
         let (left_contact, right_contact, foot_minus_hip_m, hip_height_m) = observe(robot.world());

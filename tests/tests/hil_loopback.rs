@@ -20,9 +20,10 @@ use footfall_hal::types::{
     Command, HipPosition, Instant, JointState, JointTorques, Leg, Sample, Sensors, Topology,
 };
 use footfall_sim::can_node::{CanNode, MemoryBus, MemoryPort, NodeConfig};
-use footfall_sim::experiments::walk::{InitialStep, ground_sim};
+use footfall_sim::experiments::walk::InitialStep;
 use footfall_sim::model::RobotModel;
 use footfall_sim::robot::SimRobot;
+use footfall_tests::five_link_sim;
 
 /// The control period, µs.
 const PERIOD_US: u64 = 1_000;
@@ -32,12 +33,6 @@ const TICKS: u64 = 2_000;
 const MIN_TICKS: usize = 1_500;
 /// The fixed foot placement, rad (the value `tests/tests/closed_loop.rs` walks with).
 const THETA_ACT_RAD: f32 = 0.2;
-
-fn five_link_sim() -> SimRobot {
-    let model = RobotModel::five_link();
-    let step = InitialStep::default();
-    SimRobot::new(ground_sim(model.clone(), 0.0, step.state(&model, 0.0))).unwrap()
-}
 
 fn controller() -> Controller<FixedPlacement> {
     let mut config = ControllerConfig::five_link();

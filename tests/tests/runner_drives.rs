@@ -22,9 +22,7 @@ use footfall_hal::drives::routed::Routed;
 use footfall_hal::protocol::RawFrame;
 use footfall_hal::protocol::ids::Role;
 use footfall_sim::can_node::drives::ESTOP_REQUESTED;
-use footfall_sim::can_node::{CanNode, MemoryBus, MemoryPort, NodeConfig, TrialReset};
-use footfall_sim::experiments::walk::{InitialStep, drive_sim};
-use footfall_sim::model::RobotModel;
+use footfall_sim::can_node::{CanNode, MemoryBus, MemoryPort};
 
 use runner_rig::*;
 
@@ -54,18 +52,7 @@ fn config(limits: Limits) -> (RunnerConfig, Placement) {
 }
 
 fn node_of(robot: RobotBus, ports: Vec<MemoryPort>) -> CanNode<Routed<MemoryPort>> {
-    let model = RobotModel::five_link();
-    let initial = InitialStep::default().state(&model, 0.0);
-    let sim = drive_sim(model, 0.0, initial).unwrap();
-    let can = Routed::new(ports, robot, Role::Node).unwrap();
-    CanNode::new(can, sim, NodeConfig::default())
-        .with_robot_bus(robot)
-        .unwrap()
-        .with_trial_reset(TrialReset {
-            initial,
-            after_torque_off_periods: RESET_AFTER_PERIODS,
-        })
-        .unwrap()
+    drives_node(Routed::new(ports, robot, Role::Node).unwrap(), robot)
 }
 
 fn walk(file: &str) {

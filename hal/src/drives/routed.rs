@@ -85,7 +85,8 @@ impl<C: Can> Routed<C> {
     }
 }
 
-fn raw_id_of<F: Frame>(frame: &F) -> u16 {
+// The identifier [`Routed::route`] goes by (a frame's whole identifier is [`crate::tx::raw_id`]).
+fn route_id<F: Frame>(frame: &F) -> u16 {
     match frame.id() {
         Id::Standard(id) => id.as_raw(),
         // Not the protocol's; sent where the boom is.
@@ -100,7 +101,7 @@ impl<C: Can> Can for Routed<C> {
     /// Sends on each bus the frame goes on; the first bus's answer (a displaced frame) is
     /// returned, and the first error after trying them all.
     fn transmit(&mut self, frame: &C::Frame) -> nb::Result<Option<C::Frame>, C::Error> {
-        let route = self.route(raw_id_of(frame));
+        let route = self.route(route_id(frame));
         let mut result = Ok(None);
         for (i, bus) in self.buses.iter_mut().enumerate() {
             if route & (1 << i) == 0 {

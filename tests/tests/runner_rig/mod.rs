@@ -25,6 +25,7 @@ use footfall_controller::runner::{
 use footfall_firmware::controller::{ControllerConfig, FixedPlacement, Outcome};
 use footfall_firmware::profile::Profile;
 use footfall_hal::bus::StampedReceive;
+use footfall_hal::drives::description::RobotBus;
 use footfall_hal::embedded_can::nb::Can;
 use footfall_hal::protocol::{CommandRepr, HeartbeatRepr, Message, NodeState, RawFrame};
 use footfall_sim::can_node::{CanNode, NodeConfig, NodeError, TrialReset};
@@ -100,15 +101,27 @@ pub fn placement(config: &RunnerConfig, theta_act_rad: f32) -> Placement {
 
 /// The simulated robot on its initial step as bus nodes in lockstep, with trial resets.
 pub fn node<C: Can>(can: C) -> CanNode<C> {
+    five_link_node(can, None)
+}
+
+/// [`node`] behind the drives `robot` describes (their protocols, identifiers and buses).
+pub fn drives_node<C: Can>(can: C, robot: RobotBus) -> CanNode<C> {
+    five_link_node(can, Some(robot))
+}
+
+fn five_link_node<C: Can>(can: C, robot: Option<RobotBus>) -> CanNode<C> {
     let model = RobotModel::five_link();
     let initial = InitialStep::default().state(&model, 0.0);
     let sim = drive_sim(model, 0.0, initial).unwrap();
-    CanNode::new(can, sim, NodeConfig::default())
-        .with_trial_reset(TrialReset {
-            initial,
-            after_torque_off_periods: RESET_AFTER_PERIODS,
-        })
-        .unwrap()
+    let mut node = CanNode::new(can, sim, NodeConfig::default());
+    if let Some(robot) = robot {
+        node = node.with_robot_bus(robot).unwrap();
+    }
+    node.with_trial_reset(TrialReset {
+        initial,
+        after_torque_off_periods: RESET_AFTER_PERIODS,
+    })
+    .unwrap()
 }
 
 /// The same trial in process, no bus: the constant placement from the initial step, gains ×6.
