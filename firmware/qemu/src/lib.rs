@@ -4,7 +4,7 @@
 //! output over semihosting. Two programs:
 //!
 //! - `footfall-qemu-replay` replays [`SENSOR_LOG`], a sensor log recorded from the simulator
-//!   (`host-sim/examples/record_sensor_log.rs`), through the policy-only controller
+//!   (`host-sim/examples/fixtures/record_sensor_log.rs`), through the policy-only controller
 //!   ([`POLICY`]) and through the learning controller (fresh models, 0.8 MB, in this machine's
 //!   4 MiB of data RAM), and prints every tick's torques as bits ([`replay::format_line`]).
 //!   `tests/tests/qemu_replay.rs` replays the same log on the host and checks that the two

@@ -1,7 +1,7 @@
 //! A sensor log recorded from the simulator, and its replay through the controller.
 //!
 //! The same file is compiled three times: into the recorder (`host-sim/examples/
-//! record_sensor_log.rs`, which writes logs), into the QEMU target (which replays one on the
+//! fixtures/record_sensor_log.rs`, which writes logs), into the QEMU target (which replays one on the
 //! Cortex-M4F) and into the host test `tests/tests/qemu_replay.rs` (which replays it on the host
 //! and compares the two, bit for bit). Sharing the file, not a crate, keeps the QEMU crate out
 //! of the host workspace.

@@ -1,6 +1,6 @@
 //! Probe: cross-entropy search over linear foot-placement policies and the initial speed.
 //!
-//! `cargo run --release -p footfall-sim --example explore_cem -- GAIN_SCALE [OMEGA_RAD_S]`
+//! `cargo run --release -p footfall-sim --example probe_cem -- GAIN_SCALE [OMEGA_RAD_S]`
 //! prints, per generation, the most half cycles survived and the distance walked. `NOISE=σ` adds
 //! the exploration noise σ·n of eq. (14) to every action and scores a policy by its mean over 8
 //! noisy runs.

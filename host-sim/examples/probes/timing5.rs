@@ -1,7 +1,7 @@
 //! Probe: a learned 5-link policy on a downhill slope with the timing adaptation of Section IV-B,
 //! under other oscillator settings.
 //!
-//! `cargo run --release -p footfall-sim --example explore_timing5 -- POLICY.bin [SLOPE_DEG…]`
+//! `cargo run --release -p footfall-sim --example probe_timing5 -- POLICY.bin [SLOPE_DEG…]`
 //!
 //! Environment: `KOMEGA`, `KPHI` (adaptation gains; the paper's 0.3), `PHIL`, `PHIR` (initial φ̄
 //! of the left and right legs, rad), `FIXED` (no adaptation), `DURATION` (s, 60), `TRACE` (ω̂ at

@@ -2,7 +2,7 @@
 //! with and without the timing adaptation, for servo gain scales (× the paper's k = 5, b = 0.1)
 //! and start speeds.
 //!
-//! `cargo run --release -p footfall-sim --example explore_timing -- [SCALE…]`
+//! `cargo run --release -p footfall-sim --example probe_timing -- [SCALE…]`
 //!
 //! Environment: `V0` (start speed, m/s; the paper's 0.2), `DURATION` (s, 60), `KPHI`, `KOMEGA`
 //! (adaptation gains; the paper's 0.3).

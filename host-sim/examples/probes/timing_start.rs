@@ -3,7 +3,7 @@
 //! oscillator starts at. For each start, the four walks of II-B (fixed and adapted ω̂, on 1° and
 //! 4° downhill) and whether each walks (no fall, ≥ 50 steps, ≥ 5 cm a step: `timing`'s rule).
 //!
-//! `cargo run --release -p footfall-sim --example explore_timing_start -- [GAIN_SCALE]`
+//! `cargo run --release -p footfall-sim --example probe_timing_start -- [GAIN_SCALE]`
 //!
 //! GAIN_SCALE multiplies the paper's k = 5, b = 0.1 (damping by its square root; default 1: the
 //! paper's). Environment: `DURATION` (s, default 30). Prints one line per start:

@@ -3,7 +3,7 @@
 //! adaptation on 1° and 4° (Fig. 3 and 4). For each ground (stiffness k, dissipation d,
 //! friction μ) the four walks of II-B, 60 s each (`DURATION`), by `timing`'s walking rule.
 //!
-//! `cargo run --release -p footfall-sim --example explore_timing_ground`
+//! `cargo run --release -p footfall-sim --example probe_timing_ground`
 use footfall_sim::contact::ContactParams;
 use footfall_sim::experiments::timing::{
     MIN_ADVANCE_PER_STEP_M, three_link_controller, three_link_start, walk_three_link_on,

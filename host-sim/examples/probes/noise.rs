@@ -1,7 +1,7 @@
 //! Probe: the share of 50-step trials of the 5-link robot under a constant θ_act plus the
 //! paper's exploration noise σ·n (eq. 14), per gain scale (docs/choices.md, "Learning on this plant").
 //!
-//! `cargo run --release -p footfall-sim --example explore_noise -- GAIN_SCALE THETA [V0]`
+//! `cargo run --release -p footfall-sim --example probe_noise -- GAIN_SCALE THETA [V0]`
 //!
 //! Environment: `SH`/`SS`/`ST` (hip, swing-knee, stance-knee gain scales), `OMEGA`, `ADAPT`,
 //! `RESET` with `KPHI` and `PHIBAR` (phase resetting alone), `KNEE_VIA`/`HIP_VIA` (via-point

@@ -1,7 +1,7 @@
 //! Probe: how far the 5-link robot walks with a constant θ_act, over a grid of θ_act and the
 //! initial speed, for servo-gain and push-off variants (docs/choices.md, "Learning on this plant").
 //!
-//! `cargo run --release -p footfall-sim --example explore_gait -- GAIN_SCALE`
+//! `cargo run --release -p footfall-sim --example probe_gait -- GAIN_SCALE`
 //!
 //! Environment: `BLIN` (damping scaled like the stiffness, i.e. the gains read per degree),
 //! `KNEE_VIA` (push-off phase, units of π), `OMEGA` (rad/s), `LIMIT` (torque limit, N·m),

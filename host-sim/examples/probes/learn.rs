@@ -1,7 +1,7 @@
 //! Probe: one learning run of the 5-link robot, printed trial by trial, from the `learn`
 //! defaults (`LearnConfig::section_iv_a()`, the same seed mixing as `learn --seed-base SEED`).
 //!
-//! `cargo run --release -p footfall-sim --example explore_learn -- SEED TRIALS`
+//! `cargo run --release -p footfall-sim --example probe_learn -- SEED TRIALS`
 //!
 //! Environment overrides for probing free choices (docs/choices.md, "Learning on this plant"):
 //! `ALPHA`, `BETA`, `GAMMA`, `PINIT`, `PINIT_MAP`, `LAMBDA` (value and policy), `LAMBDA_MAP`, `LAMBDA_POL`/`PINIT_POL` (the policy alone),
