@@ -25,6 +25,7 @@ pub mod check;
 pub mod cli;
 pub mod jitter;
 pub mod realtime;
-pub mod recorder;
+/// The flight recorder (the `footfall-log` crate): every tick in an MCAP log.
+pub use footfall_log as recorder;
 pub mod runner;
 pub mod tools;

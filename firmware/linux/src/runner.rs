@@ -41,7 +41,7 @@ use footfall_hal::drives::description::RobotBus;
 use footfall_hal::protocol::ErrorCode;
 use footfall_hal::protocol::segmented::BlobKind;
 use footfall_hal::robot::{Boom, JointEncoders, JointMotors, apply_servo, read_sensors};
-use footfall_hal::types::{Command, Instant, Joint, Sensors};
+use footfall_hal::types::{Command, Instant, Sensors, Topology};
 use serde::Serialize;
 
 use footfall_firmware::controller::{
@@ -57,10 +57,7 @@ use footfall_firmware::safety::{FaultCode, Recovery};
 
 use super::jitter::{JitterHistogram, JitterReport};
 use super::realtime::{monotonic_us, sleep_until_us};
-use super::recorder::{
-    BusRecord, EventRecord, LogSummary, Reading, Record, Recorder, SectionRecord as LogSection,
-    TickRecord,
-};
+use footfall_log::{BusRecord, LogSummary, Record, Recorder, RunRecord, ticks as log_ticks};
 
 /// How often the runner hands queued frames to a full socket while it waits for the next
 /// deadline, µs: a frame's time on a 1 Mbit/s wire is 50–130 µs.
@@ -604,8 +601,20 @@ impl<C: StampedReceive> Runner<C> {
         }
     }
 
-    /// Logs every tick to `recorder` (the flight recorder, [`crate::recorder`]).
+    /// Logs every tick to `recorder` (the flight recorder, [`crate::recorder`]), after a
+    /// `/run` record naming the robot's topology and the period.
     pub fn with_recorder(mut self, recorder: Recorder) -> Self {
+        let robot = match self.config.controller.topology {
+            Topology::HipsOnly => "three-link",
+            Topology::HipsAndKnees => "five-link",
+        };
+        recorder.record(Record::Run(RunRecord {
+            t_us: self.config.period_us(),
+            writer: concat!("footfall-controller ", env!("CARGO_PKG_VERSION")).into(),
+            robot: robot.into(),
+            slope_deg: 0.0,
+            period_us: self.config.period_us(),
+        }));
         self.recorder = Some(recorder);
         self
     }
@@ -889,74 +898,19 @@ impl<C: StampedReceive> Runner<C> {
             return;
         };
         let t_us = now.as_ticks();
-        let topology = self.config.controller.topology;
-        let telemetry = self.controller.telemetry();
-        let readings = Joint::ALL.map(|j| {
-            let s = sensors.filter(|_| topology.has(j))?;
-            let r = s.joints[j.index()];
-            Some(Reading {
-                angle_rad: r.value.angle_rad,
-                velocity_rad_s: r.value.velocity_rad_s,
-                stamp_us: r.stamp.as_ticks(),
-            })
-        });
-        let gate = match (self.phase, self.controller.fault()) {
-            (_, Some(f)) => format!("{:?}", f.code),
-            (Phase::Startup, None) => "startup".to_string(),
-            (_, None) => "ok".to_string(),
-        };
-        recorder.record(Record::Tick(Box::new(TickRecord {
+        let gate = log_ticks::gate(self.controller.fault(), self.phase == Phase::Startup);
+        let tick = log_ticks::tick(
+            self.cycle,
             t_us,
-            cycle: self.cycle,
-            readings,
-            contacts: [0, 1].map(|i| sensors.map(|s| s.contacts[i].value)),
-            hip_m: sensors.map(|s| [s.hip.value.x_m, s.hip.value.z_m]),
-            estimate: telemetry.joints.map(|j| [j.angle_rad, j.velocity_rad_s]),
-            phase_rad: telemetry.phase_rad,
-            omega_hat_rad_s: telemetry.omega_hat_rad_s,
-            target_rad: telemetry.desired_rad,
-            theta_act_rad: telemetry.theta_act_rad,
-            torque_nm: match command {
-                Command::Torques(t) => Some(t.0),
-                Command::TorqueOff => None,
-            },
+            sensors,
+            &self.controller.telemetry(),
+            command,
             gate,
-        })));
+            None,
+        );
+        recorder.record(Record::Tick(Box::new(tick)));
         let trial = self.report.trials_ended + 1;
-        for event in events {
-            let record = match *event {
-                Event::Section { x, decision, .. } => Record::Section(LogSection {
-                    t_us,
-                    trial,
-                    x,
-                    theta_act_rad: decision.theta_act_rad,
-                    value: decision.value,
-                    td_error: decision.td_error,
-                }),
-                Event::TrialEnded {
-                    outcome,
-                    steps,
-                    total_reward,
-                } => Record::Event(EventRecord {
-                    t_us,
-                    kind: "trial_end",
-                    detail: format!(
-                        "trial {trial}: {outcome:?} after {steps} steps, reward {total_reward}"
-                    ),
-                }),
-                Event::Fault(fault) => Record::Event(EventRecord {
-                    t_us,
-                    kind: "fault",
-                    detail: format!("{:?} from {:?}", fault.code, fault.source),
-                }),
-                Event::Touchdown { leg, steps, .. } => Record::Event(EventRecord {
-                    t_us,
-                    kind: "touchdown",
-                    detail: format!("{leg:?}, step {steps}"),
-                }),
-            };
-            recorder.record(record);
-        }
+        log_ticks::events(t_us, trial, events, |r| recorder.record(r));
         if self.cycle.is_multiple_of(100) {
             let s = self.robot.stats();
             recorder.record(Record::Bus(BusRecord {
@@ -1098,11 +1052,11 @@ impl<C: StampedReceive> Runner<C> {
         self.phase = Phase::Trial;
         self.trial_start_cycle = self.cycle;
         if let Some(recorder) = &self.recorder {
-            recorder.record(Record::Event(EventRecord {
-                t_us: (self.cycle + 1) * self.config.period_us(),
-                kind: "trial_start",
-                detail: format!("trial {trial}"),
-            }));
+            recorder.record(log_ticks::trial_start(
+                (self.cycle + 1) * self.config.period_us(),
+                trial,
+                "",
+            ));
         }
         let blobs_loaded = self
             .report
