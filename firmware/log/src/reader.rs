@@ -106,11 +106,7 @@ impl Log {
                 "/section" => log.sections.push(parse(data).map_err(bad)?),
                 "/bus" => log.bus.push(parse(data).map_err(bad)?),
                 "/event" => log.events.push(parse(data).map_err(bad)?),
-                "/run" => {
-                    if log.run.is_none() {
-                        log.run = Some(parse(data).map_err(bad)?);
-                    }
-                }
+                "/run" if log.run.is_none() => log.run = Some(parse(data).map_err(bad)?),
                 _ => {}
             }
             Ok(())
