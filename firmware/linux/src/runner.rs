@@ -903,7 +903,7 @@ impl<C: StampedReceive> Runner<C> {
             self.cycle,
             t_us,
             sensors,
-            &self.controller.telemetry(),
+            self.controller.telemetry(),
             command,
             gate,
             None,
