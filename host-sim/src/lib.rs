@@ -23,6 +23,8 @@ pub mod contact;
 pub mod dynamics;
 pub mod envelope;
 pub mod experiments;
+pub mod flight_log;
+pub mod log_plot;
 pub mod model;
 pub mod render;
 pub mod robot;

@@ -17,6 +17,7 @@ use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 
 use footfall_hal::types::Topology;
+use footfall_sim::log_plot;
 use footfall_sim::model::{RobotModel, load_robot};
 use footfall_sim::render::{self, RenderOptions};
 use footfall_sim::scenario::{ModeSpec, Scenario};
@@ -48,6 +49,9 @@ enum Command {
     Simulate(SimulateArgs),
     /// Draw a trajectory as stick figures on the slope (the paper's Figs. 3, 4, 8, 12).
     Render(RenderArgs),
+    /// Draw channels of a flight-recorder log (from footfall-controller, `simulate --log` or
+    /// `learn --log-trials`) over time.
+    Plot(PlotArgs),
     /// Learn to walk (Section IV-A): seeds in parallel, summary.json, policies, Figs. 8-11, 13.
     Learn(footfall_sim::experiments::learn::LearnArgs),
     /// Fixed against adapted walking frequency on slopes (Sections II-B, IV-B; Figs. 3-5, 12).
@@ -78,11 +82,44 @@ struct SimulateArgs {
     /// Run this long instead of the scenario's `duration_s`: seconds, "2s" or "500ms".
     #[arg(long, value_parser = parse_duration_s)]
     duration: Option<f64>,
+    /// Also log every tick to this MCAP file (the flight recorder's channels, with the
+    /// simulator's true state): `footfall-sim plot` and `render` read it, as do Foxglove and
+    /// PlotJuggler.
+    #[arg(long, value_name = "FILE.mcap")]
+    log: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+struct PlotArgs {
+    /// The log (.mcap).
+    log: PathBuf,
+    /// One panel: channels separated by commas, each a topic and a path into its message
+    /// (`/tick.phase_rad`, `/section.x.0`; without a topic, `/tick`'s: `omega_hat_rad_s`,
+    /// `torque_nm.knee_l`, `estimate.hip_r.0,truth.joints.hip_r.0`). A path to an array draws
+    /// each element. Repeat for more panels.
+    #[arg(long, short, required = true, value_name = "CHANNEL[,CHANNEL…]")]
+    channels: Vec<String>,
+    /// The image to write: .svg or .png.
+    #[arg(long, short)]
+    out: PathBuf,
+    /// First time to draw, s of the log's clock: "2", "2s" or "2000ms" [default: the start].
+    #[arg(long, value_parser = parse_duration_s)]
+    from: Option<f64>,
+    /// Last time to draw [default: the end].
+    #[arg(long, value_parser = parse_duration_s)]
+    to: Option<f64>,
+    /// Image width, px; each panel is 220 px high.
+    #[arg(long, default_value_t = 1000)]
+    width: u32,
+    /// A title above the panels [default: the log's file name and robot].
+    #[arg(long)]
+    title: Option<String>,
 }
 
 #[derive(Debug, Args)]
 struct RenderArgs {
-    /// The CSV trace written by `simulate`.
+    /// The CSV trace written by `simulate`, or a flight-recorder log (.mcap) of the simulator
+    /// or a robot.
     trace: PathBuf,
     /// The image to write: .svg or .png.
     #[arg(long, short)]
@@ -141,6 +178,7 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Simulate(args) => simulate(args),
         Command::Render(args) => render_command(args),
+        Command::Plot(args) => plot_command(args),
         Command::Learn(args) => footfall_sim::experiments::learn::run(args),
         Command::Timing(args) => footfall_sim::experiments::timing::run(args),
         Command::Stability(args) => footfall_sim::experiments::stability::run(args),
@@ -208,9 +246,31 @@ fn simulate(args: &SimulateArgs) -> Result<()> {
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let mut writer = TraceWriter::new(std::io::BufWriter::new(file), model.topology())
         .with_context(|| format!("writing {}", args.out.display()))?;
+    let recorder = args
+        .log
+        .as_ref()
+        .map(|path| {
+            footfall_log::Recorder::start_with(
+                path,
+                footfall_log::Limits::default(),
+                footfall_log::Backpressure::Wait,
+            )
+            .with_context(|| format!("--log {}", path.display()))
+        })
+        .transpose()?;
     let summary = scenario
-        .run(|row| writer.write_row(row))
+        .run_logged(|row| writer.write_row(row), recorder.as_ref())
         .with_context(|| format!("running {}", args.scenario.display()))?;
+    if let (Some(recorder), Some(path)) = (recorder, &args.log) {
+        let log = recorder
+            .finish()
+            .with_context(|| format!("--log {}", path.display()))?;
+        eprintln!(
+            "footfall-sim: {} ticks logged to {}",
+            log.messages[0],
+            path.display()
+        );
+    }
     writer
         .finish()
         .with_context(|| format!("writing {}", args.out.display()))?;
@@ -239,11 +299,69 @@ fn simulate(args: &SimulateArgs) -> Result<()> {
     Ok(())
 }
 
+/// `plot`: draws channels of a log over time.
+fn plot_command(args: &PlotArgs) -> Result<()> {
+    let panels: Vec<Vec<String>> = args
+        .channels
+        .iter()
+        .map(|p| p.split(',').map(str::to_string).collect())
+        .collect();
+    let context = || format!("plotting {}", args.log.display());
+    let (series, ends_early) =
+        log_plot::extract(&args.log, &panels, args.from, args.to).with_context(context)?;
+    if let Some(why) = &ends_early {
+        eprintln!(
+            "footfall-sim: warning: {} ends early ({why}); drawing what is complete",
+            args.log.display()
+        );
+    }
+    let title = args.title.clone().unwrap_or_else(|| {
+        args.log
+            .file_name()
+            .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
+    });
+    log_plot::draw(&series, &args.out, args.width, Some(&title)).with_context(context)?;
+    let points: usize = series.iter().flatten().map(|s| s.points().count()).sum();
+    eprintln!(
+        "footfall-sim: {} series, {points} points drawn to {}",
+        series.iter().map(Vec::len).sum::<usize>(),
+        args.out.display()
+    );
+    Ok(())
+}
+
+// A trace and its metadata from a CSV trace, or from a flight-recorder log (`.mcap`).
+fn read_trace(path: &std::path::Path) -> Result<(Trace, Option<TraceMeta>)> {
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+    {
+        let log = footfall_log::Log::read(path)
+            .with_context(|| format!("reading log {}", path.display()))?;
+        if let Some(why) = &log.ends_early {
+            eprintln!(
+                "footfall-sim: warning: {} ends early ({why}); drawing what is complete",
+                path.display()
+            );
+        }
+        let trace = log_plot::trace(&log).with_context(|| format!("{}", path.display()))?;
+        let meta = log.run.map(|run| TraceMeta {
+            format: META_FORMAT,
+            robot: run.robot,
+            mode: "ground".into(),
+            slope_deg: run.slope_deg,
+            scenario: None,
+        });
+        return Ok((trace, meta));
+    }
+    let trace =
+        Trace::read_path(path).with_context(|| format!("reading trace {}", path.display()))?;
+    Ok((trace, TraceMeta::read_next_to(path)?))
+}
+
 /// `render`: draws a trace as stick figures.
 fn render_command(args: &RenderArgs) -> Result<()> {
-    let trace = Trace::read_path(&args.trace)
-        .with_context(|| format!("reading trace {}", args.trace.display()))?;
-    let meta = TraceMeta::read_next_to(&args.trace)?;
+    let (trace, meta) = read_trace(&args.trace)?;
     let model = match (&args.robot, &meta) {
         (Some(robot), _) => load_robot(robot)?,
         (None, Some(meta)) => load_robot(&meta.robot).with_context(|| {

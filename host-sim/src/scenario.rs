@@ -61,7 +61,8 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use footfall_firmware::controller::{
-    Controller, ControllerConfig, Event, FixedPlacement, LegGeometry, Pattern, TrialStart,
+    Controller, ControllerConfig, Event, FixedPlacement, LegGeometry, Pattern, Telemetry,
+    TickOutput, TrialStart,
 };
 use footfall_firmware::learner::{
     Decision, FootPlacement, Policy, PolicyOnly, State as LearnerState, TrialEnd,
@@ -1503,9 +1504,9 @@ impl Driver {
         }
     }
 
-    fn tick(&mut self, sensors: &Sensors) -> Command {
+    fn tick(&mut self, sensors: &Sensors) -> TickOutput {
         let joints = sensors.joints.map(|s| s.value);
-        match self {
+        let command = match self {
             Driver::Zero => Command::Torques(JointTorques::ZERO),
             Driver::Pd { servo, targets_rad } => Command::Torques(
                 servo
@@ -1519,8 +1520,20 @@ impl Driver {
                     .iter()
                     .filter(|e| matches!(e, Event::Touchdown { .. }))
                     .count() as u32;
-                out.command
+                return out;
             }
+        };
+        TickOutput {
+            command,
+            events: Default::default(),
+        }
+    }
+
+    // The full controller's telemetry and fault; `None` for the open-loop drivers.
+    fn controller(&self) -> Option<(&Telemetry, Option<footfall_firmware::safety::Fault>)> {
+        match self {
+            Driver::Full(full) => Some((full.controller.telemetry(), full.controller.fault())),
+            _ => None,
         }
     }
 
@@ -1550,7 +1563,19 @@ impl Scenario {
     /// the motors applied over it. Runs `duration_s` / 1 ms ticks (rounded up).
     pub fn run(
         &self,
+        on_row: impl FnMut(&TraceRow) -> Result<(), crate::trace::TraceError>,
+    ) -> Result<RunSummary, RunError> {
+        self.run_logged(on_row, None)
+    }
+
+    /// As [`Scenario::run`], also logging every tick to `recorder` (the flight recorder's
+    /// channels, [`crate::flight_log`]): the readings, the controller's estimate, phase, ω̂,
+    /// targets and torques (the open-loop drivers log their torques and readings, the rest 0),
+    /// its events, and the simulator's true state.
+    pub fn run_logged(
+        &self,
         mut on_row: impl FnMut(&TraceRow) -> Result<(), crate::trace::TraceError>,
+        recorder: Option<&footfall_log::Recorder>,
     ) -> Result<RunSummary, RunError> {
         let config = self.sim_config()?;
         let mut driver = Driver::new(self, &config.model, &config.world)?;
@@ -1558,6 +1583,14 @@ impl Scenario {
         let period_s = config.world.control_period_s;
         let ticks = (self.duration_s / period_s - 1e-9).ceil().max(1.0) as u64;
         let mut robot = SimRobot::new(config)?;
+        if let Some(recorder) = recorder {
+            recorder.record(crate::flight_log::run_record(
+                &self.robot_reference(),
+                self.slope_deg(),
+                period_s,
+                0,
+            ));
+        }
         let mut fell_at_s = None;
         let mut row = TraceRow {
             t_s: 0.0,
@@ -1566,12 +1599,29 @@ impl Scenario {
             torque_nm: [0.0; 4],
             contact: [false; 2],
         };
-        for _ in 0..ticks {
+        let idle = Telemetry::default();
+        for cycle in 0..ticks {
             let t_s = robot.time_s();
             let state = robot.world().state();
+            let truth = recorder.map(|_| crate::flight_log::truth(&robot));
             let sensors = read_sensors(&mut robot)?;
-            let command = driver.tick(&sensors);
-            apply(&mut robot, &command)?;
+            let out = driver.tick(&sensors);
+            if let Some(recorder) = recorder {
+                let t_us = crate::flight_log::t_us(t_s);
+                let (telemetry, fault) = driver.controller().unwrap_or((&idle, None));
+                let tick = footfall_log::ticks::tick(
+                    cycle,
+                    t_us,
+                    Some(&sensors),
+                    telemetry,
+                    &out.command,
+                    footfall_log::ticks::gate(fault, false),
+                    truth,
+                );
+                recorder.record(footfall_log::Record::Tick(Box::new(tick)));
+                footfall_log::ticks::events(t_us, 1, &out.events, |r| recorder.record(r));
+            }
+            apply(&mut robot, &out.command)?;
             robot.step()?;
             if fell_at_s.is_none() && robot.world().fallen() {
                 fell_at_s = Some(robot.time_s());

@@ -5,8 +5,12 @@
 //! On a difference it fails and says how to rewrite the page:
 //! `FOOTFALL_BLESS=1 cargo test -p footfall-tests --test docs_cli`.
 
-use std::path::{Path, PathBuf};
+mod programs;
+
+use std::path::Path;
 use std::process::Command;
+
+use programs::{build_programs, workspace_root};
 
 const PAGE: &str = "docs/cli.md";
 
@@ -66,40 +70,6 @@ robot: the [README](../README.md).
   sensors) and writes a CSV of `t`, the coordinates, their rates, the applied torques and the
   foot switches, in SI units; `render` draws it. Examples are in `host-sim/scenarios/`.
 ";
-
-fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("tests/ is in the workspace")
-        .to_path_buf()
-}
-
-/// Builds both programs into this test's target directory and profile, with can-node, and
-/// gives the folder they are in.
-fn build_programs() -> PathBuf {
-    let exe = std::env::current_exe().expect("the test's path");
-    let profile_dir = exe
-        .parent()
-        .and_then(Path::parent)
-        .expect("target/<profile>/deps/<test>")
-        .to_path_buf();
-    let target_dir = profile_dir.parent().expect("target/<profile>");
-    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-    let mut build = Command::new(cargo);
-    build
-        .current_dir(workspace_root())
-        .args(["build", "--quiet", "--locked", "--bins"])
-        .args(["-p", "footfall-sim", "-p", "footfall-controller"])
-        .args(["--features", "footfall-sim/socketcan"])
-        .arg("--target-dir")
-        .arg(target_dir);
-    if profile_dir.file_name().is_some_and(|n| n == "release") {
-        build.arg("--release");
-    }
-    let status = build.status().expect("cargo build");
-    assert!(status.success(), "building the programs failed: {status}");
-    profile_dir
-}
 
 /// `program args... --help`'s output.
 fn help(dir: &Path, program: &str, args: &[&str]) -> String {
