@@ -52,6 +52,8 @@
 extern crate std;
 
 pub mod bus;
+#[cfg(feature = "dbc")]
+pub mod dbc;
 pub mod drives;
 pub mod protocol;
 pub mod robot;

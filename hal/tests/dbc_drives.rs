@@ -1,18 +1,24 @@
 //! `odrive-cansimple.dbc` and `mit.dbc` against the drive codecs (`hal/src/drives`).
 //!
-//! Both files are parsed with `can-dbc`, and their signals read with the small decoder of
-//! `common/dbc_signal.rs`, written from the DBC rules. Frames the codecs emit must decode through
+//! Both files are parsed with `can-dbc`, and their signals read with `footfall_hal::dbc`, the
+//! decoder `footfall-controller monitor` shows a live bus with, written from the DBC rules. Frames the codecs emit must decode through
 //! the DBC to the values they were made from: exactly for ODrive's integers and floats, within
 //! one quantisation step for MIT's scaled fields. Each message's identifier and length must be
 //! the codec's, so a moved, resized or rescaled signal on either side fails here.
 
-#[path = "common/dbc_signal.rs"]
-mod dbc_signal;
-
 use std::sync::LazyLock;
 
 use can_dbc::{ByteOrder, Dbc, Message, MessageId as DbcId, Signal, SignalExtendedValueType};
-use dbc_signal::{bit_positions, physical, raw};
+use footfall_hal::dbc::bit_positions;
+
+// The library's decoder, on frames the codecs wrote (always long enough).
+fn raw(s: &can_dbc::Signal, data: &[u8]) -> u64 {
+    footfall_hal::dbc::raw(s, data).expect("the signal fits the frame")
+}
+
+fn physical(s: &can_dbc::Signal, data: &[u8]) -> f64 {
+    footfall_hal::dbc::physical(s, data).expect("the signal fits the frame")
+}
 use footfall_hal::drives::mit::{self, MitCommand, MitRanges, MitReply};
 use footfall_hal::drives::odrive::{
     self, AxisState, CONTROL_MODE_TORQUE, Cmd, EncoderEstimates, Heartbeat, INPUT_MODE_PASSTHROUGH,

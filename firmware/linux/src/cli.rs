@@ -72,6 +72,9 @@ pub enum Tool {
     /// controller and drive on the bus latches it; a controller is cleared by restarting it
     /// (the board: by its reset).
     Estop(BusArgs),
+    /// Decodes the live bus through the DBCs of the robot's description: each node's latest
+    /// messages and the bus load, every second; the frames to candump's log format or MCAP.
+    Monitor(MonitorArgs),
     /// Sends a policy (.fflp) to the controller running on the bus (the runner or the board)
     /// and says whether it arrived whole or why not; the controller loads it at its next trial.
     SendPolicy(SendPolicyArgs),
@@ -86,6 +89,49 @@ pub struct BusArgs {
     /// The interface of Footfall's own robot, without --bus.
     #[arg(long, default_value = "can0", conflicts_with = "bus")]
     pub iface: String,
+}
+
+/// `footfall-controller monitor`'s arguments.
+#[derive(Debug, Clone, Args)]
+pub struct MonitorArgs {
+    /// The robot's bus description: every bus it has is watched, its drives decoded on their
+    /// identifiers [default: Footfall's robot on --iface].
+    #[arg(long, value_name = "FILE")]
+    pub bus: Option<PathBuf>,
+    /// The interface of Footfall's own robot, without --bus.
+    #[arg(long, default_value = "can0", conflicts_with = "bus")]
+    pub iface: String,
+    /// More DBC files to decode with (their messages on their own identifiers).
+    #[arg(long, value_name = "FILE.dbc")]
+    pub dbc: Vec<PathBuf>,
+    /// Write every frame in candump's log format (`candump -L`; `canplayer -I FILE` replays it).
+    #[arg(long, value_name = "FILE.log")]
+    pub candump: Option<PathBuf>,
+    /// Write every frame, decoded, to an MCAP log (`/can`; Foxglove, PlotJuggler).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub log: Option<PathBuf>,
+    /// Print the table this often: seconds, "1s" or "500ms".
+    #[arg(long, default_value = "1s", value_parser = parse_seconds)]
+    pub every: f64,
+    /// Stop after this many frames [default: at Ctrl-C].
+    #[arg(long)]
+    pub frames: Option<u64>,
+    /// Print every frame decoded, one line each, as it comes.
+    #[arg(long)]
+    pub each: bool,
+}
+
+// "1", "1s" or "500ms" as seconds.
+fn parse_seconds(text: &str) -> Result<f64, String> {
+    let (number, scale) = if let Some(ms) = text.strip_suffix("ms") {
+        (ms, 1e-3)
+    } else {
+        (text.strip_suffix('s').unwrap_or(text), 1.0)
+    };
+    match number.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v * scale),
+        _ => Err(format!("`{text}`: a positive time, as \"1s\" or \"500ms\"")),
+    }
 }
 
 /// `footfall-controller send-policy`'s arguments.
@@ -952,6 +998,75 @@ pub fn run_estop(args: &BusArgs, stop: &AtomicBool) -> Result<u64, CliError> {
     let mut can = open_tool(args)?;
     eprintln!("emergency stop sent every 100 ms; Ctrl-C to stop sending (the stop stays latched)");
     Ok(crate::tools::emergency_stop(&mut can, stop)?)
+}
+
+/// `footfall-controller monitor`: watches until Ctrl-C or `--frames`; what it saw.
+pub fn run_monitor(
+    args: &MonitorArgs,
+    stop: &AtomicBool,
+) -> Result<crate::monitor::MonitorStats, CliError> {
+    use crate::monitor::{Monitor, Sinks, Until, WatchOptions, decoder_for, watch};
+    let description = match &args.bus {
+        Some(path) => {
+            RobotBusDescription::read(path).map_err(|e| format!("{}: {e}", path.display()))?
+        }
+        None => RobotBusDescription::builtin(Topology::HipsAndKnees, &args.iface),
+    };
+    let mut extra = Vec::new();
+    for path in &args.dbc {
+        extra.push(
+            fs::read_to_string(path)
+                .map_err(|e| format!("--dbc {}: cannot read it: {e}", path.display()))?,
+        );
+    }
+    let decoder = decoder_for(&description.robot, &extra).map_err(|e| format!("--dbc: {e}"))?;
+    let mut buses = Vec::new();
+    for bus in &description.buses {
+        buses.push((
+            bus.interface.clone(),
+            open_with_filters(&bus.interface, Role::Monitor.filters())?,
+        ));
+    }
+    let bitrate = description.buses.first().map_or(1_000_000, |b| b.bitrate);
+    let mut sinks = Sinks {
+        print: args.each,
+        ..Sinks::default()
+    };
+    if let Some(path) = &args.candump {
+        let file = fs::File::create(path)
+            .map_err(|e| format!("--candump {}: cannot create it: {e}", path.display()))?;
+        sinks.candump = Some(Box::new(io::BufWriter::new(file)));
+    }
+    if let Some(path) = &args.log {
+        sinks.log = Some(
+            Recorder::start(path, recorder::Limits::default())
+                .map_err(|e| format!("--log {}: {e}", path.display()))?,
+        );
+    }
+    let names: Vec<&str> = buses.iter().map(|(i, _)| i.as_str()).collect();
+    eprintln!("watching {}; Ctrl-C to stop", names.join(" and "));
+    let mut monitor = Monitor::new(decoder);
+    let until = args.frames.map_or(Until::Stopped, Until::Frames);
+    let mut out = io::stdout();
+    watch(
+        &mut buses,
+        &mut monitor,
+        &mut sinks,
+        WatchOptions {
+            bitrate,
+            every: Duration::from_secs_f64(args.every),
+            until,
+        },
+        stop,
+        |table| {
+            let _ = writeln!(out, "{table}");
+        },
+    )
+    .map_err(|e| format!("writing the frames: {e}"))?;
+    if let Some(log) = sinks.log.take() {
+        log.finish().map_err(|e| format!("--log: {e}"))?;
+    }
+    Ok(monitor.stats().clone())
 }
 
 /// `footfall-controller send-policy`: the transfer, with progress.

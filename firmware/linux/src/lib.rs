@@ -15,6 +15,7 @@
 //! - [`recorder`]: the flight recorder, every tick in an MCAP log (Foxglove, PlotJuggler).
 //! - [`check`]: bring-up of a new robot, `footfall-controller check` and `zero`.
 //! - [`tools`]: the operator's `estop` and `send-policy` on a running robot's bus.
+//! - [`monitor`]: `footfall-controller monitor`, the live bus decoded through the DBCs.
 //! - [`cli`]: `footfall-controller`'s arguments, policy files, signals, `--out` (report.json,
 //!   policy.bin saved atomically as learning goes).
 //!
@@ -24,6 +25,7 @@
 pub mod check;
 pub mod cli;
 pub mod jitter;
+pub mod monitor;
 pub mod realtime;
 /// The flight recorder (the `footfall-log` crate): every tick in an MCAP log.
 pub use footfall_log as recorder;

@@ -49,6 +49,22 @@ fn main() -> ExitCode {
                 }
             };
         }
+        Some(Tool::Monitor(args)) => {
+            return match cli::run_monitor(args, &stop) {
+                Ok(stats) => {
+                    eprintln!(
+                        "footfall-controller monitor: {} frames, {} on identifiers no DBC has",
+                        stats.frames,
+                        stats.unknown.values().sum::<u64>()
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("footfall-controller monitor: error: {e}");
+                    ExitCode::FAILURE
+                }
+            };
+        }
         Some(Tool::SendPolicy(args)) => {
             return match cli::run_send_policy(args, &stop) {
                 Ok(outcome @ footfall_controller::tools::SendOutcome::Complete) => {

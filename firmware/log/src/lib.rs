@@ -14,7 +14,8 @@
 //! - `/section`, every Poincaré section: x = (d, ḋ), θ_act, V̂(x) and the TD error learned there;
 //! - `/bus`, at 10 Hz: the bus client's counters and the loop's lateness;
 //! - `/event`: trial starts and ends, faults, touchdowns, the log's end;
-//! - `/run`, first in every file: which program, which robot, the slope, the period.
+//! - `/run`, first in every file: which program, which robot, the slope, the period;
+//! - `/can`: CAN frames as `footfall-controller monitor` saw them, decoded.
 //!
 //! - [`records`]: the record types and their schemas.
 //! - [`writer`]: [`Recorder`], the bounded queue and its writer thread; rotation by size.
@@ -28,6 +29,7 @@ pub mod writer;
 
 pub use reader::{Log, ReadError};
 pub use records::{
-    BusRecord, EventRecord, Reading, Record, RunRecord, SectionRecord, TickRecord, Truth,
+    BusRecord, EventRecord, FrameRecord, Reading, Record, RunRecord, SectionRecord, TickRecord,
+    Truth,
 };
 pub use writer::{Backpressure, Limits, LogSummary, Recorder};

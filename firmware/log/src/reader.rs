@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 use serde::de::DeserializeOwned;
 
 use crate::records::{
-    BusRecord, CHANNELS, EventRecord, FORMAT_KEY, FORMAT_VERSION, RunRecord, SectionRecord,
-    TickRecord,
+    BusRecord, CHANNELS, EventRecord, FORMAT_KEY, FORMAT_VERSION, FrameRecord, RunRecord,
+    SectionRecord, TickRecord,
 };
 
 /// What went wrong reading a log.
@@ -86,6 +86,8 @@ pub struct Log {
     pub bus: Vec<BusRecord>,
     /// `/event`.
     pub events: Vec<EventRecord>,
+    /// `/can`: the frames a monitor saw.
+    pub frames: Vec<FrameRecord>,
     /// `Some(why)`: the file stops before its end (cut short), after what is here.
     pub ends_early: Option<String>,
 }
@@ -106,6 +108,7 @@ impl Log {
                 "/section" => log.sections.push(parse(data).map_err(bad)?),
                 "/bus" => log.bus.push(parse(data).map_err(bad)?),
                 "/event" => log.events.push(parse(data).map_err(bad)?),
+                "/can" => log.frames.push(parse(data).map_err(bad)?),
                 "/run" if log.run.is_none() => log.run = Some(parse(data).map_err(bad)?),
                 _ => {}
             }

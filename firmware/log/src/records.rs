@@ -137,6 +137,21 @@ pub struct RunRecord {
     pub period_us: u64,
 }
 
+/// One CAN frame as a monitor saw it (`/can`).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FrameRecord {
+    /// µs on the monitor's clock.
+    pub t_us: u64,
+    /// The interface it was on.
+    pub interface: String,
+    /// Its standard identifier.
+    pub id: u16,
+    /// Its data, 0–8 bytes.
+    pub data: Vec<u8>,
+    /// It decoded through the DBCs (`None`: an identifier no DBC has).
+    pub decoded: Option<String>,
+}
+
 /// A record for the writer.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Record {
@@ -150,6 +165,8 @@ pub enum Record {
     Event(EventRecord),
     /// `/run`.
     Run(RunRecord),
+    /// `/can`.
+    Frame(FrameRecord),
 }
 
 impl Record {
@@ -161,6 +178,7 @@ impl Record {
             Record::Bus(r) => r.t_us,
             Record::Event(r) => r.t_us,
             Record::Run(r) => r.t_us,
+            Record::Frame(r) => r.t_us,
         }
     }
 
@@ -172,6 +190,7 @@ impl Record {
             Record::Bus(_) => 2,
             Record::Event(_) => 3,
             Record::Run(_) => 4,
+            Record::Frame(_) => 5,
         }
     }
 
@@ -183,6 +202,7 @@ impl Record {
             Record::Bus(r) => serde_json::to_vec(r),
             Record::Event(r) => serde_json::to_vec(r),
             Record::Run(r) => serde_json::to_vec(r),
+            Record::Frame(r) => serde_json::to_vec(r),
         }
     }
 }
@@ -199,7 +219,7 @@ pub struct Channel {
 }
 
 /// The channels, in [`Record::channel`] order.
-pub const CHANNELS: [Channel; 5] = [
+pub const CHANNELS: [Channel; 6] = [
     Channel {
         topic: "/tick",
         schema_name: "footfall.Tick",
@@ -224,6 +244,11 @@ pub const CHANNELS: [Channel; 5] = [
         topic: "/run",
         schema_name: "footfall.Run",
         schema: r#"{"type":"object","properties":{"t_us":{"type":"integer"},"writer":{"type":"string"},"robot":{"type":"string"},"slope_deg":{"type":"number"},"period_us":{"type":"integer"}}}"#,
+    },
+    Channel {
+        topic: "/can",
+        schema_name: "footfall.CanFrame",
+        schema: r#"{"type":"object","properties":{"t_us":{"type":"integer"},"interface":{"type":"string"},"id":{"type":"integer"},"data":{"type":"array","items":{"type":"integer"}},"decoded":{"type":["string","null"]}}}"#,
     },
 ];
 

@@ -55,8 +55,8 @@ pub enum Backpressure {
 pub struct LogSummary {
     /// The files written, in order.
     pub files: Vec<PathBuf>,
-    /// Messages written per channel, [`CHANNELS`] order: tick, section, bus, event, run.
-    pub messages: [u64; 5],
+    /// Messages written per channel, [`CHANNELS`] order: tick, section, bus, event, run, can.
+    pub messages: [u64; 6],
     /// Records dropped because the queue was full.
     pub dropped: u64,
 }
@@ -148,7 +148,7 @@ impl Drop for Recorder {
 
 struct Open {
     writer: mcap::Writer<BufWriter<File>>,
-    channels: [u16; 5],
+    channels: [u16; 6],
     path: PathBuf,
 }
 
@@ -172,7 +172,7 @@ fn open(path: &Path, index: u32, _limits: &Limits) -> io::Result<Open> {
         .library(concat!("footfall-log ", env!("CARGO_PKG_VERSION")))
         .create(BufWriter::new(file))
         .map_err(mcap_error)?;
-    let mut channels = [0u16; 5];
+    let mut channels = [0u16; 6];
     let metadata = BTreeMap::from([(FORMAT_KEY.to_string(), FORMAT_VERSION.to_string())]);
     for (slot, c) in channels.iter_mut().zip(CHANNELS) {
         let schema_id = writer
