@@ -1000,6 +1000,9 @@ pub fn run_estop(args: &BusArgs, stop: &AtomicBool) -> Result<u64, CliError> {
     Ok(crate::tools::emergency_stop(&mut can, stop)?)
 }
 
+/// The monitor's socket receive buffer, bytes (the kernel caps it without CAP_NET_ADMIN).
+pub const MONITOR_RCVBUF_BYTES: usize = 16 << 20;
+
 /// `footfall-controller monitor`: watches until Ctrl-C or `--frames`; what it saw.
 pub fn run_monitor(
     args: &MonitorArgs,
@@ -1022,10 +1025,10 @@ pub fn run_monitor(
     let decoder = decoder_for(&description.robot, &extra).map_err(|e| format!("--dbc: {e}"))?;
     let mut buses = Vec::new();
     for bus in &description.buses {
-        buses.push((
-            bus.interface.clone(),
-            open_with_filters(&bus.interface, Role::Monitor.filters())?,
-        ));
+        let can = open_with_filters(&bus.interface, Role::Monitor.filters())?;
+        // Room for seconds of a busy bus while the terminal scrolls.
+        let _ = footfall_hal::socketcan::set_receive_buffer(can.socket(), MONITOR_RCVBUF_BYTES);
+        buses.push((bus.interface.clone(), can));
     }
     let bitrate = description.buses.first().map_or(1_000_000, |b| b.bitrate);
     let mut sinks = Sinks {
@@ -1066,6 +1069,8 @@ pub fn run_monitor(
     if let Some(log) = sinks.log.take() {
         log.finish().map_err(|e| format!("--log: {e}"))?;
     }
+    let lost: u64 = buses.iter().map(|(_, b)| u64::from(b.kernel_drops())).sum();
+    monitor.note_lost(lost);
     Ok(monitor.stats().clone())
 }
 

@@ -53,9 +53,10 @@ fn main() -> ExitCode {
             return match cli::run_monitor(args, &stop) {
                 Ok(stats) => {
                     eprintln!(
-                        "footfall-controller monitor: {} frames, {} on identifiers no DBC has",
+                        "footfall-controller monitor: {} frames, {} on identifiers no DBC has, {} lost by the kernel",
                         stats.frames,
-                        stats.unknown.values().sum::<u64>()
+                        stats.unknown.values().sum::<u64>(),
+                        stats.lost
                     );
                     ExitCode::SUCCESS
                 }

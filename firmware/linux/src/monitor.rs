@@ -145,6 +145,8 @@ pub struct MonitorStats {
     pub partial: u64,
     /// Their time on the wire, stuff bits included, bits.
     pub bits: u64,
+    /// Frames the kernel dropped because the monitor fell behind (SocketCAN's count).
+    pub lost: u64,
 }
 
 /// A live bus, decoded.
@@ -169,6 +171,11 @@ impl Monitor {
             window_bits: 0,
             window_frames: 0,
         }
+    }
+
+    /// Counts `n` frames the driver lost before the monitor saw them.
+    pub fn note_lost(&mut self, n: u64) {
+        self.stats.lost += n;
     }
 
     /// Its decoder.
