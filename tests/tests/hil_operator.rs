@@ -1,7 +1,8 @@
 //! The operator's tools as a user runs them, processes on one vcan bus beside `footfall-sim
 //! can-node --lockstep` and a running `footfall-controller`: `send-policy` replaces the policy
 //! from the next trial, `estop` takes torque off at the next tick (docs/protocol.md, the fault
-//! table: "the tick that polls it"), and `monitor` decodes every frame of the walk.
+//! table: "the tick that polls it"), and `monitor` decodes every frame of the walk. One test,
+//! in that order, so that one bus carries one walk at a time.
 //!
 //! The binaries are the ones built beside this test (`.ci/vm/hil.sh` builds them). References:
 //! the controller's report.json (the trial the policy was loaded at, the θ_act of each trial's
@@ -85,15 +86,56 @@ fn wait(child: &mut Child, limit: Duration, what: &str) -> std::process::ExitSta
     }
 }
 
+// A socket of the test's own on the bus, read as the walk goes.
+struct Watch(SocketBus);
+
+impl Watch {
+    fn open(iface: &str) -> Watch {
+        Watch(SocketBus::open_with_filters(iface, Role::Monitor.filters()).unwrap())
+    }
+
+    // Drops what has queued up: what is read next came after now.
+    fn drain(&mut self) {
+        while Can::receive(&mut self.0).is_ok() {}
+    }
+
+    // Reads frames until `done` says so, the controller still running, within `limit`.
+    fn until(
+        &mut self,
+        controller: &mut Child,
+        limit: Duration,
+        what: &str,
+        mut done: impl FnMut(&RawFrame) -> bool,
+    ) {
+        let started = Instant::now();
+        loop {
+            assert!(
+                controller.try_wait().unwrap().is_none(),
+                "the controller ended before {what}"
+            );
+            assert!(started.elapsed() < limit, "no {what} within {limit:?}");
+            match Can::receive(&mut self.0) {
+                Ok(f) => {
+                    if done(&RawFrame::from_can(&f).unwrap()) {
+                        return;
+                    }
+                }
+                Err(_) => std::thread::sleep(Duration::from_micros(200)),
+            }
+        }
+    }
+}
+
 #[test]
-fn send_policy_replaces_the_policy_from_the_next_trial_and_monitor_decodes_every_frame() {
+fn send_policy_then_estop_on_a_walking_controller_and_monitor_decodes_every_frame() {
     let vcan = Vcan::new("ffoper");
     let dir = temp_dir("hil-operator");
     let (a, b) = (dir.join("a.fflp"), dir.join("b.fflp"));
     std::fs::write(&a, policy_blob(THETA_A_RAD)).unwrap();
     std::fs::write(&b, policy_blob(THETA_B_RAD)).unwrap();
     let mut rig = Monitor::start(vcan.name());
-    // The monitor first, its socket bound before any frame.
+    let mut watch = Watch::open(vcan.name());
+    // The monitor first, its socket bound (and its signal handlers in place) before any frame.
     let monitor_err = dir.join("monitor.stderr");
     let mut monitor = Command::new(program("footfall-controller"))
         .args(["monitor", "--iface", vcan.name(), "--candump"])
@@ -110,7 +152,9 @@ fn send_policy_replaces_the_policy_from_the_next_trial_and_monitor_decodes_every
         std::thread::sleep(Duration::from_millis(20));
     }
     let mut node = node(vcan.name());
-    let mut controller = controller(vcan.name(), &a, &dir, 12);
+    let mut controller = controller(vcan.name(), &a, &dir, 1_000);
+
+    // send-policy, while the controller walks its first policy.
     let sent = Command::new(program("footfall-controller"))
         .args(["send-policy"])
         .arg(&b)
@@ -119,9 +163,48 @@ fn send_policy_replaces_the_policy_from_the_next_trial_and_monitor_decodes_every
         .expect("footfall-controller send-policy");
     let said = String::from_utf8_lossy(&sent.stderr);
     assert!(sent.status.success() && said.contains("taken"), "{said}");
-    let status = wait(
+    // Two trial starts after it (torque off, then torques): the one it is loaded at, walked
+    // whole, and the next.
+    watch.drain();
+    let (mut off, mut starts) = (false, 0);
+    watch.until(
         &mut controller,
         Duration::from_secs(600),
+        "two trials",
+        |f| {
+            if let Some(c) = command_of(f) {
+                if c.is_torque_off() {
+                    off = true;
+                } else if off {
+                    off = false;
+                    starts += 1;
+                }
+            }
+            starts == 2
+        },
+    );
+
+    // estop, held 300 ms from its first frame on the bus.
+    let mut estop = Command::new(program("footfall-controller"))
+        .args(["estop", "--iface", vcan.name()])
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("footfall-controller estop");
+    watch.until(
+        &mut controller,
+        Duration::from_secs(60),
+        "an e-stop frame",
+        |f| f.raw_id() == EMERGENCY_STOP,
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    interrupt(&estop);
+    assert!(wait(&mut estop, Duration::from_secs(30), "estop").success());
+    drop(watch);
+    std::thread::sleep(Duration::from_millis(300));
+    interrupt(&controller);
+    let status = wait(
+        &mut controller,
+        Duration::from_secs(120),
         "footfall-controller",
     );
     let stderr = std::fs::read_to_string(dir.join("controller.stderr")).unwrap_or_default();
@@ -130,11 +213,11 @@ fn send_policy_replaces_the_policy_from_the_next_trial_and_monitor_decodes_every
     interrupt(&node);
     node.wait().unwrap();
     interrupt(&monitor);
-    let monitor_status = wait(&mut monitor, Duration::from_secs(30), "monitor");
+    let monitor_status = wait(&mut monitor, Duration::from_secs(60), "monitor");
     let frames = rig.finish();
     assert!(monitor_status.success());
 
-    // The policy sent was taken whole and walked from the trial it was loaded at; the trial
+    // The policy sent was taken whole and walked from the trial it was loaded at; the trials
     // before walked the first one.
     let report = report(&dir);
     let blob = &report["blobs"][0];
@@ -144,6 +227,7 @@ fn send_policy_replaces_the_policy_from_the_next_trial_and_monitor_decodes_every
         loaded >= 2,
         "loaded at trial {loaded}: the first walked the start policy"
     );
+    let mut walked_sent = false;
     for section in report["sections"].as_array().unwrap() {
         let trial = section["trial"].as_u64().unwrap() as u32;
         let theta = section["theta_act_rad"].as_f64().unwrap() as f32;
@@ -152,90 +236,17 @@ fn send_policy_replaces_the_policy_from_the_next_trial_and_monitor_decodes_every
         } else {
             THETA_A_RAD
         };
+        walked_sent |= trial == loaded;
         assert!(
             (theta - want).abs() <= POLICY_TOLERANCE_RAD,
             "trial {trial}: θ_act {theta}, the policy in force says {want}"
         );
     }
+    assert!(walked_sent, "no section in trial {loaded}");
 
-    // The monitor saw every frame the rig saw (or says the kernel dropped it), each decoded.
-    let said = std::fs::read_to_string(&monitor_err).unwrap();
-    let line = said
-        .lines()
-        .find(|l| l.contains(" frames, "))
-        .unwrap_or_else(|| panic!("no summary from the monitor:\n{said}"));
-    let numbers: Vec<u64> = line
-        .split(|c: char| !c.is_ascii_digit())
-        .filter_map(|w| w.parse().ok())
-        .collect();
-    let [seen, unknown, lost] = numbers[..] else {
-        panic!("{line}")
-    };
-    assert_eq!(unknown, 0, "{line}");
-    assert_eq!(seen + lost, frames.len() as u64, "{line}");
-    let candump = std::fs::read_to_string(dir.join("frames.log")).unwrap();
-    assert_eq!(candump.lines().count() as u64, seen);
-    let _ = std::fs::remove_dir_all(&dir);
-}
-
-#[test]
-fn estop_takes_torque_off_at_the_next_tick_and_latches() {
-    let vcan = Vcan::new("ffestop");
-    let dir = temp_dir("hil-estop");
-    let a = dir.join("a.fflp");
-    std::fs::write(&a, policy_blob(THETA_A_RAD)).unwrap();
-    let mut rig = Monitor::start(vcan.name());
-    let mut node = node(vcan.name());
-    // Until the robot walks: a COMMAND with torques on the bus, seen from a socket of the test.
-    let mut watch = SocketBus::open_with_filters(vcan.name(), Role::Monitor.filters()).unwrap();
-    let mut controller = controller(vcan.name(), &a, &dir, 1_000);
-    let started = Instant::now();
-    loop {
-        assert!(
-            controller.try_wait().unwrap().is_none(),
-            "the controller ended"
-        );
-        assert!(
-            started.elapsed() < Duration::from_secs(300),
-            "no torque COMMAND"
-        );
-        match Can::receive(&mut watch) {
-            Ok(f) => {
-                let raw = RawFrame::from_can(&f).unwrap();
-                if command_of(&raw).is_some_and(|c| !c.is_torque_off()) {
-                    break;
-                }
-            }
-            Err(_) => std::thread::sleep(Duration::from_micros(200)),
-        }
-    }
-    drop(watch);
-    let estop = Command::new(program("footfall-controller"))
-        .args(["estop", "--iface", vcan.name()])
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("footfall-controller estop");
-    std::thread::sleep(Duration::from_millis(300));
-    interrupt(&estop);
-    let mut estop = estop;
-    assert!(wait(&mut estop, Duration::from_secs(10), "estop").success());
-    std::thread::sleep(Duration::from_millis(300));
-    interrupt(&controller);
-    let status = wait(
-        &mut controller,
-        Duration::from_secs(60),
-        "footfall-controller",
-    );
-    assert!(status.success(), "footfall-controller: {status}");
-    rig.sync();
-    interrupt(&node);
-    node.wait().unwrap();
-    let frames = rig.finish();
-
-    let report = report(&dir);
+    // The e-stop latched; on the bus, torques before its first frame, at most the one COMMAND
+    // already on its way after it, then torque off only.
     assert_eq!(report["emergency_stop"], true, "{report}");
-    // On the bus: torques before the first e-stop frame, at most the one COMMAND already on
-    // its way after it, then torque off only.
     let first = frames
         .iter()
         .position(|f| f.raw_id() == EMERGENCY_STOP)
@@ -255,5 +266,23 @@ fn estop_takes_torque_off_at_the_next_tick_and_latches() {
     );
     assert!(after.iter().skip(torques_after).all(|c| c.is_torque_off()));
     assert!(after.len() > 10, "the controller went on with torque off");
+
+    // The monitor saw every frame the rig saw (or says the kernel dropped it), each decoded.
+    let said = std::fs::read_to_string(&monitor_err).unwrap();
+    let line = said
+        .lines()
+        .find(|l| l.contains(" frames, "))
+        .unwrap_or_else(|| panic!("no summary from the monitor:\n{said}"));
+    let numbers: Vec<u64> = line
+        .split(|c: char| !c.is_ascii_digit())
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    let [seen, unknown, lost] = numbers[..] else {
+        panic!("{line}")
+    };
+    assert_eq!(unknown, 0, "{line}");
+    assert_eq!(seen + lost, frames.len() as u64, "{line}");
+    let candump = std::fs::read_to_string(dir.join("frames.log")).unwrap();
+    assert_eq!(candump.lines().count() as u64, seen);
     let _ = std::fs::remove_dir_all(&dir);
 }
