@@ -26,6 +26,7 @@
 //! the map or the value function, for boards too small for them.
 
 use core::borrow::{Borrow, BorrowMut};
+use core::marker::PhantomData;
 
 use bytemuck::Zeroable;
 use nalgebra::{SVector, Vector1, Vector2, Vector3};
@@ -33,15 +34,26 @@ use rand_core::{Rng as _, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 use rand_xoshiro::{SplitMix64, Xoshiro128PlusPlus};
 
-use crate::rfwr::{ConfigError, FieldSlice, GridAxis, Rfwr, RfwrConfig, UpdateStats};
+use crate::rfwr::{
+    ConfigError, DenseFields, FieldSlice, FieldStorage, GridAxis, PoolUsage, Rfwr, RfwrConfig,
+    RfwrWith, SparseFields, UpdateStats,
+};
 
 /// Fields of the value function and of the policy (20 × 20).
 pub const STATE_FIELDS: usize = 400;
 /// Fields of the Poincaré map (20 × 20 × 20).
 pub const MAP_FIELDS: usize = 8000;
 
-/// The learned Poincaré map f̂(d, ḋ, θ_act) → (d', ḋ'), eq. (7).
+/// The learned Poincaré map f̂(d, ḋ, θ_act) → (d', ḋ'), eq. (7), every field stored.
 pub type PoincareMap = Rfwr<3, 4, 2, MAP_FIELDS>;
+/// Where [`PoincareMap`] keeps its fields: all 8,000 (800,000 bytes).
+pub type DenseMapFields = DenseFields<4, 2, MAP_FIELDS>;
+/// Where [`SparsePoincareMap`] keeps its fields: at most `P` of the 8,000, from a pool
+/// (`16,000 + 102·P` bytes; [`crate::rfwr::SparseFields`]).
+pub type SparseMapFields<const P: usize> = SparseFields<4, 2, MAP_FIELDS, P>;
+/// The Poincaré map with at most `P` fields stored: the same predictions and updates as
+/// [`PoincareMap`] bit for bit while its pool lasts.
+pub type SparsePoincareMap<const P: usize> = RfwrWith<3, 4, 2, SparseMapFields<P>>;
 /// The learned value function V̂(d, ḋ), eq. (10).
 pub type ValueFunction = Rfwr<2, 3, 1, STATE_FIELDS>;
 /// The learned policy mean A(d, ḋ), eq. (13).
@@ -140,19 +152,27 @@ impl LearnerConfig {
     }
 }
 
-/// The three learned models. All zeros is a valid, never-configured value, so a host builds it
-/// with `bytemuck::zeroed_box()` and a board in a zeroed static, then calls [`Models::reset`].
+/// The three learned models, the map's fields kept in `S` ([`DenseMapFields`] by default,
+/// [`SparseMapFields`] for [`SparseModels`]). All zeros is a valid, never-configured value, so a
+/// host builds it with `bytemuck::zeroed_box()` and a board in a zeroed static, then calls
+/// [`Models::reset`].
 #[derive(Clone, Zeroable)]
-pub struct Models {
+pub struct Models<S = DenseMapFields> {
     /// The Poincaré map.
-    pub map: PoincareMap,
+    pub map: RfwrWith<3, 4, 2, S>,
     /// The value function.
     pub value: ValueFunction,
     /// The policy mean.
     pub policy: Policy,
 }
 
-impl Models {
+/// The models with a sparse map of at most `P` fields ([`SparsePoincareMap`]).
+pub type SparseModels<const P: usize> = Models<SparseMapFields<P>>;
+
+impl<S: FieldStorage<4, 2>> Models<S> {
+    /// The bytes of these models (with the map's storage).
+    pub const BYTES: usize = core::mem::size_of::<Self>();
+
     /// Configures the grids and forgets everything learned.
     pub fn reset(&mut self, config: &LearnerConfig) -> Result<(), ConfigError> {
         self.map.reset(config.map_grid)?;
@@ -160,12 +180,24 @@ impl Models {
         self.policy.reset(config.state_grid)
     }
 
-    /// Freshly configured models on the heap, never on the stack.
+    /// Freshly configured models with the map's fields in `S`, on the heap, never on the stack
+    /// (`SparseModels::<P>::boxed`).
     #[cfg(any(feature = "alloc", test))]
-    pub fn new_boxed(config: &LearnerConfig) -> Result<alloc::boxed::Box<Models>, ConfigError> {
-        let mut models: alloc::boxed::Box<Models> = bytemuck::zeroed_box();
+    pub fn boxed(config: &LearnerConfig) -> Result<alloc::boxed::Box<Self>, ConfigError>
+    where
+        S: Zeroable,
+    {
+        let mut models: alloc::boxed::Box<Self> = bytemuck::zeroed_box();
         models.reset(config)?;
         Ok(models)
+    }
+}
+
+impl Models {
+    /// Freshly configured models with the dense map, on the heap, never on the stack.
+    #[cfg(any(feature = "alloc", test))]
+    pub fn new_boxed(config: &LearnerConfig) -> Result<alloc::boxed::Box<Models>, ConfigError> {
+        Self::boxed(config)
     }
 }
 
@@ -309,10 +341,12 @@ pub fn mix_seed(run_seed: u64) -> u64 {
     SplitMix64::seed_from_u64(run_seed).next_u64()
 }
 
-/// The learner of Section III, over models stored in `S` (`Box<Models>`, `&mut Models`).
-pub struct Learner<S> {
+/// The learner of Section III, over models stored in `S` (`Box<Models>`, `&mut Models`), the
+/// map's fields kept in `F` ([`DenseMapFields`] by default, [`SparseMapFields`]).
+pub struct Learner<S, F = DenseMapFields> {
     config: LearnerConfig,
     models: S,
+    fields: PhantomData<fn() -> F>,
     rng: Xoshiro128PlusPlus,
     // Trials started so far; the current trial's number N_trial.
     trial: u32,
@@ -321,7 +355,7 @@ pub struct Learner<S> {
     job: Option<Job>,
 }
 
-impl<S: BorrowMut<Models>> Learner<S> {
+impl<S: BorrowMut<Models<F>>, F: FieldStorage<4, 2>> Learner<S, F> {
     /// A learner over `models`, which are reset to the configured grids (all learning lost).
     pub fn new(config: LearnerConfig, mut models: S) -> Result<Self, ConfigError> {
         models.borrow_mut().reset(&config)?;
@@ -337,6 +371,7 @@ impl<S: BorrowMut<Models>> Learner<S> {
             trial: trials_done,
             pending: None,
             job: None,
+            fields: PhantomData,
         }
     }
 
@@ -346,12 +381,19 @@ impl<S: BorrowMut<Models>> Learner<S> {
     }
 
     /// The models.
-    pub fn models(&self) -> &Models {
+    pub fn models(&self) -> &Models<F> {
         self.models.borrow()
     }
 
+    /// How full the map's storage is: fields stored of its capacity, and the field updates
+    /// skipped since the last reset because a sparse map's pool was full (for the heartbeat and
+    /// the log; always 0 for the dense map).
+    pub fn map_usage(&self) -> PoolUsage {
+        self.models.borrow().map.usage()
+    }
+
     /// The models, mutably (loading parameters): the updates under way are finished first.
-    pub fn models_mut(&mut self) -> &mut Models {
+    pub fn models_mut(&mut self) -> &mut Models<F> {
         self.finish_work();
         self.models.borrow_mut()
     }
@@ -469,7 +511,7 @@ impl<S: BorrowMut<Models>> Learner<S> {
     }
 }
 
-impl<S: BorrowMut<Models>> FootPlacement for Learner<S> {
+impl<S: BorrowMut<Models<F>>, F: FieldStorage<4, 2>> FootPlacement for Learner<S, F> {
     fn start_trial(&mut self) {
         self.trial = self.trial.saturating_add(1);
         self.pending = None;
