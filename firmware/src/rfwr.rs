@@ -920,4 +920,6 @@ fn rls_update<const N: usize, const NA: usize, const M: usize>(
 }
 
 #[cfg(test)]
+mod sparse_tests;
+#[cfg(test)]
 mod tests;

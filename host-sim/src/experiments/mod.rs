@@ -3,6 +3,7 @@
 //!
 //! - [`walk`]: one closed-loop trial of the firmware controller against the simulated robot.
 //! - [`learn`]: `footfall-sim learn`, learning foot placement over trials, several seeds at once.
+//! - [`map_storage`]: a seed's learning with the Poincaré map dense or sparse.
 //! - [`timing`]: `footfall-sim timing`, fixed against adapted walking frequency on slopes.
 //! - [`stability`]: `footfall-sim stability`, the learned cycle's fixed point and eq. (21).
 //! - [`robustness`]: `footfall-sim robustness`, learned policies on a grid of
@@ -12,6 +13,7 @@
 
 pub mod estimation;
 pub mod learn;
+pub mod map_storage;
 pub mod plots;
 pub mod robustness;
 pub mod stability;
