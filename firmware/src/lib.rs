@@ -22,6 +22,7 @@
 //! - [`safety`]: the gate that latches torque-off on bad or stale readings, joint limits, falls.
 //! - [`controller`]: the tick that joins them for the 3-link and the 5-link robot.
 //! - [`params`]: the learned state as a versioned, checksummed postcard blob.
+//! - [`store`]: the learned state in NOR flash, a ring of slots that a power cut cannot break.
 //! - [`profile`]: the one named configuration (servo, exploration, priors) a policy is learned
 //!   and run with, everywhere.
 //!
@@ -45,4 +46,5 @@ pub mod rfwr;
 pub mod safety;
 pub mod servo;
 pub mod stability;
+pub mod store;
 pub mod trajectory;

@@ -18,7 +18,7 @@ use footfall_sim::experiments::learn::{ACQUISITION_RUN, LearnConfig};
 use footfall_sim::experiments::map_storage::{MapRun, MapTrial};
 
 /// The pools this probe can run, fields.
-const POOLS: [usize; 6] = [1500, 2000, 2250, 2500, 2750, 3000];
+const POOLS: [usize; 7] = [2500, 3000, 3250, 3500, 3750, 4000, 4500];
 
 // What one run leaves to compare: the trials as bits, the models as bits, the usage.
 struct Run {
@@ -92,7 +92,7 @@ fn run_pool(config: &LearnConfig, seed: u64, trials: u32, pool: usize) -> Run {
             }
         };
     }
-    pools!(1500, 2000, 2250, 2500, 2750, 3000)
+    pools!(2500, 3000, 3250, 3500, 3750, 4000, 4500)
 }
 
 fn sparse_bytes(pool: usize) -> usize {
@@ -105,7 +105,7 @@ fn sparse_bytes(pool: usize) -> usize {
             }
         };
     }
-    pools!(1500, 2000, 2250, 2500, 2750, 3000)
+    pools!(2500, 3000, 3250, 3500, 3750, 4000, 4500)
 }
 
 fn main() {
