@@ -161,11 +161,11 @@ impl<F: NorFlash> FlashStore<F> {
             || layout.sectors_per_slot == 0
             || !fits
             || F::ERASE_SIZE == 0
-            || layout.base as usize % F::ERASE_SIZE != 0
+            || !(layout.base as usize).is_multiple_of(F::ERASE_SIZE)
             || F::WRITE_SIZE == 0
             || F::WRITE_SIZE > MAX_WRITE_SIZE
-            || CHUNK % F::READ_SIZE.max(1) != 0
-            || header_area::<F>() % F::READ_SIZE.max(1) != 0
+            || !CHUNK.is_multiple_of(F::READ_SIZE.max(1))
+            || !header_area::<F>().is_multiple_of(F::READ_SIZE.max(1))
         {
             return Err(StoreError::BadLayout);
         }
@@ -327,8 +327,8 @@ impl<F: NorFlash> FlashStore<F> {
             }
             let reborrow = match &mut target {
                 Target::None => Target::None,
-                Target::Policy(p) => Target::Policy(&mut **p),
-                Target::Models(m) => Target::Models(&mut **m),
+                Target::Policy(p) => Target::Policy(p),
+                Target::Models(m) => Target::Models(m),
             };
             let loaded = params::decode(blob, fingerprint, reborrow).map_err(StoreError::Blob)?;
             return Ok(Some((*record, loaded)));

@@ -272,7 +272,7 @@ fn a_zeroed_sparse_map_is_unconfigured_and_its_bytes_are_stated() {
     // The doc's figure: 2·K + P·(2 + 100) bytes and a few words.
     assert_eq!(core::mem::size_of::<Field<4, 2>>(), 100);
     let bytes = SparseFields::<4, 2, 8000, 2500>::BYTES;
-    assert!(bytes >= 16_000 + 102 * 2500 && bytes <= 16_000 + 102 * 2500 + 16);
+    assert!((16_000 + 102 * 2500..=16_000 + 102 * 2500 + 16).contains(&bytes));
     sparse.reset(RfwrConfig::paper_poincare_map()).unwrap();
     assert_eq!(
         sparse.update(&x, &Vector2::new(1.0, 0.0)).status,

@@ -128,7 +128,7 @@ impl<const WRITE: usize, const ERASE: usize> NorFlash for SimFlash<WRITE, ERASE>
 
     fn write(&mut self, offset: u32, bytes: &[u8]) -> Result<(), SimError> {
         let at = offset as usize;
-        if at % WRITE != 0 || bytes.len() % WRITE != 0 {
+        if !at.is_multiple_of(WRITE) || !bytes.len().is_multiple_of(WRITE) {
             return Err(SimError::NotAligned);
         }
         if at + bytes.len() > self.data.len() {
