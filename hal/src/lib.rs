@@ -52,6 +52,7 @@
 extern crate std;
 
 pub mod bus;
+pub mod can;
 pub mod drives;
 pub mod protocol;
 pub mod robot;

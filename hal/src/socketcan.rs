@@ -46,7 +46,7 @@ use ::socketcan::{
     CanError, CanFilter, CanFrame, CanSocket, NonBlockingCan, Socket, SocketOptions,
 };
 
-use crate::bus::StampedReceive;
+use crate::can::StampedReceive;
 use crate::protocol::ids::{self, Filter, Role};
 use crate::types::Instant;
 

@@ -20,7 +20,8 @@ use crate::types::Instant;
 use embedded_can::Frame;
 use embedded_can::nb::Can;
 
-use crate::bus::StampedReceive;
+use crate::can::StampedReceive;
+pub use crate::can::TxStats;
 
 /// Consecutive control cycles whose frames did not all go out before the next cycle began, at
 /// which the bus client latches `RobotError` (`BusError::TransmitLate`). One or two such
@@ -32,22 +33,6 @@ pub const LATE_CYCLES_FAULT: u32 = 3;
 /// drives with their bring-up frames, a COMMAND, an e-stop for each drive kind, a heartbeat, a
 /// blob status) with room to spare.
 pub const QUEUE_FRAMES: usize = 24;
-
-/// What a queue has done since it started.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct TxStats {
-    /// Frames that had to wait in the queue (the hardware was full when they were sent).
-    pub queued: u32,
-    /// Frames still queued when their cycle ended ([`TxQueue::expire`]): they never went out.
-    pub expired: u32,
-    /// Frames refused because the queue was full (the least urgent of the queue and the new
-    /// frame is the one refused).
-    pub refused: u32,
-    /// Frames the hardware took back for a more urgent one (bxCAN's mailbox swap), re-queued.
-    pub displaced: u32,
-    /// The most frames the queue held at once.
-    pub high_water: u32,
-}
 
 /// A fixed-capacity transmit queue in priority order (no heap).
 #[derive(Debug, Clone)]
@@ -337,7 +322,7 @@ mod tests {
     use proptest::prelude::*;
 
     use super::*;
-    use crate::bus::MemoryFrame;
+    use crate::can::MemoryFrame;
 
     #[derive(Debug, PartialEq)]
     struct Never;

@@ -1521,8 +1521,8 @@ mod tests {
     use footfall_hal::protocol::FaultCode;
     use footfall_hal::protocol::signals::Torque;
 
-    use crate::experiments::walk::{InitialStep, ground_sim};
     use crate::model::RobotModel;
+    use crate::setup::{InitialStep, ground_sim};
 
     fn five_link_sim() -> SimRobot {
         let model = RobotModel::five_link();

@@ -14,6 +14,8 @@
 //!   torques held over each 1 ms tick), stand mode, swing-foot clearance, energy and momentum.
 //! - [`robot`]: the simulated robot behind the HAL traits: torque limits, encoders, foot switches, boom.
 //! - [`scenario`]: scenario files (robot, mode, slope, initial state, controller, sensors).
+//! - [`setup`]: the robot a trial starts with (the manual initial step, on the ground or behind
+//!   Footfall's drives) and how the controller reads it.
 //! - [`trace`]: the CSV trajectory log.
 //! - [`experiments`]: closed-loop trials of the firmware controller, learning, timing, stability.
 //! - [`render`]: stick figures on the slope (the paper's Figs. 3, 4, 8, 12).
@@ -27,5 +29,6 @@ pub mod model;
 pub mod render;
 pub mod robot;
 pub mod scenario;
+pub mod setup;
 pub mod trace;
 pub mod world;

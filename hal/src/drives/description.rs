@@ -24,11 +24,29 @@
 
 use core::fmt;
 
-use super::load::DriveKind;
 use super::mit::MitRanges;
 use super::odrive::MAX_NODE_ID;
 use crate::protocol::ids::{Filter, MessageId, Role};
 use crate::types::{Joint, JointState, Leg, Topology};
+
+/// The protocol a joint's drive speaks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum DriveKind {
+    /// Footfall's own ([`crate::protocol`]).
+    Footfall,
+    /// ODrive's CANSimple, in torque control.
+    ODrive,
+    /// The MIT mini-cheetah protocol ([`super::mit`]).
+    Mit,
+}
+
+/// The drive a leg's foot switch is wired to: its most distal joint's.
+pub const fn switch_drive(topology: Topology, leg: Leg) -> Joint {
+    match topology {
+        Topology::HipsAndKnees => Joint::knee(leg),
+        Topology::HipsOnly => Joint::hip(leg),
+    }
+}
 
 /// How many CAN interfaces a robot may use (one per leg; the NUCLEO-F446RE has CAN1 and CAN2).
 pub const MAX_BUSES: usize = 2;
@@ -269,7 +287,7 @@ impl RobotBus {
         }
         if self.foot_switches == FootSwitches::Drives {
             for leg in [Leg::Left, Leg::Right] {
-                let joint = crate::bus::switch_drive(self.topology, leg);
+                let joint = switch_drive(self.topology, leg);
                 if self.joint(joint).drive != Drive::Footfall {
                     return Err(DescriptionError::SwitchesOnForeignDrive { joint });
                 }

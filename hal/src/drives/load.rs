@@ -15,6 +15,7 @@
 //! its own clock: a robot with no Footfall drive has no `COMMAND`).
 //! A stop is sent while it is latched, at most every 100 ms, whatever the kind.
 
+pub use super::description::DriveKind;
 use super::description::{FootSwitches, MAX_BUSES, RobotBus};
 use super::mit::{COMMAND_LEN, REPLY_LEN};
 use super::odrive::Cmd;
@@ -22,17 +23,6 @@ use crate::protocol::schedule::{
     BIT_RATE_BPS, BOOM_PERIOD_US, CYCLE_PERIOD_US, EMERGENCY_STOP_REPEAT_US, HEARTBEAT_PERIOD_US,
     nominal_frame_bits, worst_case_frame_bits,
 };
-
-/// The protocol a joint's drive speaks.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum DriveKind {
-    /// Footfall's own ([`crate::protocol`]).
-    Footfall,
-    /// ODrive's CANSimple, in torque control.
-    ODrive,
-    /// The MIT mini-cheetah protocol ([`super::mit`]).
-    Mit,
-}
 
 /// A periodic frame: data bytes, how many, period µs.
 #[derive(Debug, Clone, Copy)]

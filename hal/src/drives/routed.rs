@@ -20,7 +20,7 @@ use embedded_can::nb::Can;
 use embedded_can::{Frame, Id};
 
 use super::description::{Drive, RobotBus};
-use crate::bus::StampedReceive;
+use crate::can::StampedReceive;
 use crate::protocol::ids::{EMERGENCY_STOP, HEARTBEAT_BASE, Node, Role};
 use crate::types::Instant;
 
@@ -189,11 +189,11 @@ impl<C: StampedReceive> StampedReceive for Routed<C> {
     }
 
     /// Every bus's queue's, summed (`high_water`: the highest).
-    fn transmit_stats(&self) -> Option<crate::tx::TxStats> {
+    fn transmit_stats(&self) -> Option<crate::can::TxStats> {
         self.buses
             .iter()
             .filter_map(StampedReceive::transmit_stats)
-            .reduce(|a, b| crate::tx::TxStats {
+            .reduce(|a, b| crate::can::TxStats {
                 queued: a.queued.saturating_add(b.queued),
                 expired: a.expired.saturating_add(b.expired),
                 refused: a.refused.saturating_add(b.refused),
@@ -228,7 +228,7 @@ mod tests {
     #[derive(Debug, Default)]
     struct Null;
     impl Can for Null {
-        type Frame = crate::bus::MemoryFrame;
+        type Frame = crate::can::MemoryFrame;
         type Error = core::convert::Infallible;
         fn transmit(&mut self, _: &Self::Frame) -> nb::Result<Option<Self::Frame>, Self::Error> {
             Ok(None)

@@ -33,12 +33,12 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 
 use crate::envelope::Variation;
-use crate::experiments::walk::{
+use crate::model::RobotModel;
+use crate::robot::{SimRobot, VelocityEstimate};
+use crate::setup::{
     InitialStep, NOISY_COUNTS_PER_REV, NOISY_DELAY_PERIODS, NOISY_VELOCITY_NOISE_RAD_S, Sensing,
     drive_sim_varied,
 };
-use crate::model::RobotModel;
-use crate::robot::{SimRobot, VelocityEstimate};
 use crate::world::State;
 
 /// Encoder resolutions the node plays, bits per revolution.
@@ -387,7 +387,7 @@ mod tests {
     use footfall_hal::robot::{Boom, FootContacts, JointEncoders, JointMotors};
     use footfall_hal::types::{HipPosition, Joint, JointState, JointTorques, Leg};
 
-    use crate::experiments::walk::drive_sim;
+    use crate::setup::drive_sim;
 
     #[derive(Parser)]
     struct Cli {
