@@ -14,7 +14,9 @@ use footfall_firmware::estimator::{Estimation, EstimatorConfig};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
-use super::learn::{self, LearnConfig};
+use super::files::write_atomic;
+use super::policy::walk_policy_observed;
+use super::records::{LearnConfig, LearnError};
 use crate::envelope::Variation;
 
 /// `footfall-sim estimation`.
@@ -124,12 +126,12 @@ pub fn measure(
     policy: &footfall_firmware::learner::Policy,
     variation: &Variation,
     estimator: EstimatorConfig,
-) -> Result<Errors, learn::LearnError> {
+) -> Result<Errors, LearnError> {
     let mut controller = config.controller;
     controller.estimator = estimator;
     let topology = controller.topology;
     let (mut sq_angle, mut sq_velocity, mut n) = (0.0f64, 0.0f64, 0usize);
-    let (record, c) = learn::walk_policy_observed(
+    let (record, c) = walk_policy_observed(
         config,
         controller,
         policy,
@@ -243,8 +245,7 @@ pub fn main(args: &EstimationArgs) -> anyhow::Result<()> {
     print!("{}", table(&rows, policies));
     let path = args.from.join("estimation.json");
     let json = serde_json::to_string_pretty(&rows)? + "\n";
-    learn::write_atomic(&path, json.as_bytes())
-        .with_context(|| format!("writing {}", path.display()))?;
+    write_atomic(&path, json.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
     println!("wrote {}", path.display());
     Ok(())
 }

@@ -11,8 +11,11 @@
 //! - [`plots`]: the paper's figures as SVG and PNG.
 
 pub mod estimation;
+pub mod files;
 pub mod learn;
 pub mod plots;
+pub mod policy;
+pub mod records;
 pub mod robustness;
 pub mod stability;
 pub mod timing;

@@ -23,9 +23,9 @@ use plotters::prelude::*;
 use plotters::style::colors::colormaps::ViridisRGB;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::learn::{
-    FIGURE_TRIALS, FIGURE_WINDOW_S, FrameSample, LearnConfig, LearnError, POLICY_WALK_S,
-    SeedResult, load_policy, walk_policy,
+use super::policy::{load_policy, walk_policy};
+use super::records::{
+    FIGURE_TRIALS, FIGURE_WINDOW_S, FrameSample, LearnConfig, LearnError, POLICY_WALK_S, SeedResult,
 };
 use super::stability::{EvaluatedAt, MIN_SUPPORT, trained_share};
 use crate::model::RobotModel;

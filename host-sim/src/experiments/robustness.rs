@@ -22,8 +22,10 @@ use footfall_firmware::learner::Policy;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
-use super::learn::{self, CHECK_NOISE_SEED, LearnConfig, PolicyCheck, Summary};
+use super::files::{self, board_policy_path};
 use super::plots::{self, CountGrid};
+use super::policy::load_policy;
+use super::records::{CHECK_NOISE_SEED, LearnConfig, PolicyCheck, Summary};
 use super::walk::{NOISY_COUNTS_PER_REV, NOISY_DELAY_PERIODS, NOISY_VELOCITY_NOISE_RAD_S, Sensing};
 use crate::envelope::Variation;
 use crate::robot::SensorConfig;
@@ -407,10 +409,10 @@ pub fn load(dir: &Path) -> anyhow::Result<(LearnConfig, Policies)> {
     }
     let mut policies = Vec::new();
     for seed in summary.seeds.iter().map(|s| s.seed) {
-        let file = learn::board_policy_path(dir, seed);
+        let file = board_policy_path(dir, seed);
         let blob = std::fs::read(&file).with_context(|| format!("reading {}", file.display()))?;
-        let policy = learn::load_policy(&config, &blob)
-            .with_context(|| format!("loading {}", file.display()))?;
+        let policy =
+            load_policy(&config, &blob).with_context(|| format!("loading {}", file.display()))?;
         policies.push((seed, policy));
     }
     if policies.is_empty() {
@@ -545,7 +547,7 @@ pub fn heat_map(r: &Robustness) -> CountGrid {
 pub fn write(r: &Robustness, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let path = dir.join("robustness.json");
     let json = serde_json::to_string_pretty(r)? + "\n";
-    learn::write_atomic(&path, json.as_bytes())
+    files::write_atomic(&path, json.as_bytes())
         .with_context(|| format!("writing {}", path.display()))?;
     let mut written = vec![path];
     written.extend(plots::save_count_grid(
@@ -599,10 +601,7 @@ mod tests {
         let blob = include_bytes!("../../../firmware/boards/nucleo-f446re/policy/default.fflp");
         let untrained = Policy::new(config.learner.state_grid).expect("the learner's grid");
         vec![
-            (
-                1,
-                learn::load_policy(config, blob).expect("the board's policy"),
-            ),
+            (1, load_policy(config, blob).expect("the board's policy")),
             (2, Box::new(untrained)),
         ]
     }

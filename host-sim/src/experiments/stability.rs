@@ -32,37 +32,9 @@ use footfall_firmware::stability::{
     search_fixed_point,
 };
 use nalgebra::{SVector, Vector2};
-use serde::{Deserialize, Serialize};
 
-use crate::model::RobotModel;
-
-/// Where J was evaluated.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum EvaluatedAt {
-    /// At the fixed point x* of the learned closed-loop map.
-    FixedPoint,
-    /// No fixed point near the walking states: at the mean of the trial's section states.
-    MeanSectionState,
-}
-
-/// |λ| of eq. (21) at one state.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct StabilityEstimate {
-    /// Where J was taken.
-    pub at: EvaluatedAt,
-    /// The state (d in m, ḋ in m/s).
-    pub state: [f32; 2],
-    /// The executed action clamp(A(x)) there, rad.
-    pub action_rad: f32,
-    /// |λ₁| ≥ |λ₂|.
-    pub moduli: [f32; 2],
-    /// λ₁, λ₂ as (re, im), in the order of `moduli`.
-    pub eigenvalues: [[f32; 2]; 2],
-    /// The share of the map's activation at (x, u) that comes from trained fields, in (0, 1]:
-    /// untrained fields predict 0 and pull f̂ and J towards 0.
-    pub map_support: f32,
-}
+/// The estimates' records: [`super::records`]' own, named here too.
+pub use super::records::{EvaluatedAt, StabilityEstimate, five_link_controller};
 
 impl StabilityEstimate {
     // `None` for a non-finite J or one taken where the models are mostly untrained.
@@ -86,11 +58,6 @@ impl StabilityEstimate {
             && estimate.eigenvalues.iter().flatten().all(|v| v.is_finite());
         let supported = map_support >= MIN_SUPPORT && policy_support >= MIN_SUPPORT;
         (finite && supported).then_some(estimate)
-    }
-
-    /// max |λ_i|.
-    pub fn spectral_radius(&self) -> f32 {
-        self.moduli[0].max(self.moduli[1])
     }
 }
 
@@ -274,21 +241,6 @@ pub fn walking_fixed_point(models: &Models, learner: &LearnerConfig) -> Option<F
 
 pub use crate::model::load_robot;
 
-/// The 5-link learning controller for `model`: [`ControllerConfig::five_link`] with the link
-/// lengths of the model (they enter d and ḋ, and the blob's fingerprint).
-pub fn five_link_controller(model: &RobotModel) -> Result<ControllerConfig> {
-    let Some(shin) = model.legs.shin else {
-        anyhow::bail!(
-            "robot `{}` has no knees: foot placement is learned on a robot with knees (5-link)",
-            model.name
-        );
-    };
-    let mut config = ControllerConfig::five_link();
-    config.geometry.thigh_m = model.legs.thigh.length_m as f32;
-    config.geometry.shin_m = shin.length_m as f32;
-    Ok(config)
-}
-
 /// Reads a parameter blob and loads every model in it into fresh models for `controller` and
 /// `learner`. A missing, truncated, corrupt or foreign file is a one-line error naming it.
 pub fn load_models(
@@ -360,7 +312,7 @@ pub fn run(args: &StabilityArgs) -> Result<()> {
     let profile = ProfileName::parse(&args.profile)
         .ok_or_else(|| anyhow::anyhow!("--profile {}: {UnknownProfile}", args.profile))?;
     let mut config =
-        super::learn::LearnConfig::of_profile(Profile::named(profile)).on(model, 0.0)?;
+        super::records::LearnConfig::of_profile(Profile::named(profile)).on(model, 0.0)?;
     if let Some(scale) = args.servo_gain_scale {
         config = config.with_servo_gain_scale(scale)?;
     }

@@ -36,8 +36,10 @@ use footfall_firmware::oscillator::OscillatorConfig;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
-use super::learn::{FRAME_INTERVAL_TICKS, FrameSample, LearnConfig, SeedRun, write_atomic};
+use super::files::write_atomic;
+use super::learn::SeedRun;
 use super::plots::{self, TimePlot};
+use super::records::{FRAME_INTERVAL_TICKS, FrameSample, LearnConfig};
 use super::walk::{InitialStep, Sensing, Touchdown, TrialError, ground_sim, run_trial};
 use crate::contact::ContactParams;
 use crate::model::RobotModel;
