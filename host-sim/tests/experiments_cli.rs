@@ -91,7 +91,7 @@ fn learn_writes_the_summary_policies_and_figures_and_resumes_bit_identically() {
 
     // The blobs hold every model after 5 trials and load for the paper's configuration.
     for seed in [1, 2] {
-        let blob = std::fs::read(straight.join(format!("policy-{seed}.bin"))).unwrap();
+        let blob = std::fs::read(straight.join(format!("learner-{seed}.bin"))).unwrap();
         let loaded = params::decode(
             &blob,
             LearnConfig::section_iv_a().fingerprint(),
@@ -101,7 +101,7 @@ fn learn_writes_the_summary_policies_and_figures_and_resumes_bit_identically() {
         assert_eq!((loaded.trials, loaded.contents), (5, Contents::ALL));
         assert_eq!(
             blob,
-            std::fs::read(resumed.join(format!("policy-{seed}.bin"))).unwrap()
+            std::fs::read(resumed.join(format!("learner-{seed}.bin"))).unwrap()
         );
     }
     let names = files(&straight);
@@ -142,7 +142,7 @@ fn learn_refuses_bad_options_in_one_line_and_keeps_what_is_there() {
         "{}",
         String::from_utf8_lossy(&ok.stderr)
     );
-    let before = std::fs::read(out_dir.join("policy-1.bin")).unwrap();
+    let before = std::fs::read(out_dir.join("learner-1.bin")).unwrap();
     let robot_file = dir.path().join("broken.toml");
     std::fs::write(&robot_file, "name = 3").unwrap();
     let robot = robot_file.to_string_lossy().into_owned();
@@ -190,7 +190,7 @@ fn learn_refuses_bad_options_in_one_line_and_keeps_what_is_there() {
             assert!(stderr.contains("use another --out"), "{stderr}");
         }
     }
-    assert_eq!(std::fs::read(out_dir.join("policy-1.bin")).unwrap(), before);
+    assert_eq!(std::fs::read(out_dir.join("learner-1.bin")).unwrap(), before);
 }
 
 #[test]
@@ -207,7 +207,7 @@ fn timing_runs_the_six_walks_of_figs_3_4_and_12_and_two_more() {
     let out = sim()
         .arg("timing")
         .arg("--policy")
-        .arg(policy_dir.join("policy-1.bin"))
+        .arg(policy_dir.join("learner-1.bin"))
         .args(["--duration", "3", "--out"])
         .arg(&out_dir)
         .output()
@@ -294,7 +294,7 @@ fn timing_runs_the_six_walks_of_figs_3_4_and_12_and_two_more() {
     );
 
     // A missing or corrupt policy: one line, naming it.
-    let mut corrupt = std::fs::read(policy_dir.join("policy-1.bin")).unwrap();
+    let mut corrupt = std::fs::read(policy_dir.join("learner-1.bin")).unwrap();
     let mid = corrupt.len() / 2;
     corrupt[mid] ^= 0x10;
     std::fs::write(dir.path().join("corrupt.bin"), &corrupt).unwrap();
@@ -341,7 +341,7 @@ fn a_killed_learn_leaves_whole_files_and_resumes_to_the_same_summary() {
         .unwrap();
     // Kill it once the first checkpoint is there (or let it finish, if it is that fast).
     let started = std::time::Instant::now();
-    while !killed.join("policy-1.bin").exists() && started.elapsed().as_secs() < 60 {
+    while !killed.join("learner-1.bin").exists() && started.elapsed().as_secs() < 60 {
         std::thread::sleep(std::time::Duration::from_millis(2));
     }
     // A few more trials, so that the kill lands in the middle of the run.
@@ -349,7 +349,7 @@ fn a_killed_learn_leaves_whole_files_and_resumes_to_the_same_summary() {
     let _ = child.kill();
     child.wait().unwrap();
     // What is there is whole: the blob decodes, the records parse, nothing temporary counts.
-    let blob = std::fs::read(killed.join("policy-1.bin")).unwrap();
+    let blob = std::fs::read(killed.join("learner-1.bin")).unwrap();
     let loaded = params::decode(
         &blob,
         LearnConfig::section_iv_a().fingerprint(),
@@ -375,8 +375,8 @@ fn a_killed_learn_leaves_whole_files_and_resumes_to_the_same_summary() {
     );
     assert_eq!(deterministic_part(&killed), deterministic_part(&straight));
     assert_eq!(
-        std::fs::read(killed.join("policy-1.bin")).unwrap(),
-        std::fs::read(straight.join("policy-1.bin")).unwrap()
+        std::fs::read(killed.join("learner-1.bin")).unwrap(),
+        std::fs::read(straight.join("learner-1.bin")).unwrap()
     );
 }
 

@@ -9,7 +9,7 @@ use footfall_firmware::controller::Outcome;
 use footfall_firmware::params::{self, Contents, Target};
 use footfall_sim::experiments::learn::{
     CheckpointWriter, LearnConfig, LearnError, SeedRun, TrialOutcome, TrialSummary, learn_seed,
-    policy_path, records_path, walk_saved_policy,
+    learner_path, records_path, walk_saved_policy,
 };
 
 fn records(run: &SeedRun) -> Vec<TrialSummary> {
@@ -73,7 +73,7 @@ fn a_checkpoint_holds_the_blob_with_every_model_and_the_records() {
     let dir = tempfile::tempdir().unwrap();
     let run = straight(&config, 5, 3);
     run.save_checkpoint(dir.path()).unwrap();
-    let blob = std::fs::read(policy_path(dir.path(), 5)).unwrap();
+    let blob = std::fs::read(learner_path(dir.path(), 5)).unwrap();
     let loaded = params::decode(&blob, config.fingerprint(), Target::None).unwrap();
     assert_eq!(loaded.trials, 3);
     assert_eq!(loaded.contents, Contents::ALL);
@@ -128,7 +128,7 @@ fn a_checkpoint_of_other_settings_or_a_corrupt_blob_is_refused() {
     // Another seed's checkpoint is absent, not wrong.
     assert!(SeedRun::resume(&config, 9, dir.path()).unwrap().is_none());
 
-    let path = policy_path(dir.path(), 1);
+    let path = learner_path(dir.path(), 1);
     let mut blob = std::fs::read(&path).unwrap();
     let mid = blob.len() / 2;
     blob[mid] ^= 0x40;

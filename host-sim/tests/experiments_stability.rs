@@ -289,3 +289,26 @@ fn a_bad_policy_file_is_one_line_naming_it_and_what_is_wrong() {
         .unwrap();
     assert!(String::from_utf8_lossy(&out.stderr).contains("no knees"));
 }
+
+#[test]
+fn a_learner_state_by_its_old_name_is_read_with_a_warning() {
+    let learner = LearnerConfig::default();
+    let blob = blob_of(&linear_models(&learner), Contents::ALL);
+    let dir = tempfile::tempdir().unwrap();
+    let new = write(&dir, "learner-1.bin", &blob);
+    let old = write(&dir, "policy-1.bin", &blob);
+    let by_new = sim().arg("stability").arg(&new).output().unwrap();
+    let by_old = sim().arg("stability").arg(&old).output().unwrap();
+    assert!(by_old.status.success(), "{}", String::from_utf8_lossy(&by_old.stderr));
+    let stderr = String::from_utf8_lossy(&by_old.stderr);
+    assert!(
+        stderr.contains("old name of the learner's state") && stderr.contains("learner-<seed>.bin"),
+        "{stderr}"
+    );
+    assert!(!String::from_utf8_lossy(&by_new.stderr).contains("old name"));
+    // The same analysis, whatever the file's name.
+    let stdout = |o: &std::process::Output| {
+        String::from_utf8_lossy(&o.stdout).replace(&*old.to_string_lossy(), &new.to_string_lossy())
+    };
+    assert_eq!(stdout(&by_old), stdout(&by_new));
+}

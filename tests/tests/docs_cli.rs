@@ -39,8 +39,8 @@ robot: the [README](../README.md).
   state), resumes from the
   checkpoints in `--out`, and writes `summary.json` (per seed and trial: reward, steps, distance, |λ| of eq. 21;
   first success; acquisition trial; whether the policy after each trial, run once more without
-  exploration, walks 50 steps; the settings), `policy-<seed>.bin` (the learned state as a
-  checksummed blob), `policy-<seed>.fflp` (the policy alone, for a board: the newest one that
+  exploration, walks 50 steps; the settings), `learner-<seed>.bin` (the learner's whole state as a
+  checksummed blob; `policy-<seed>.bin`, its old name, is still read, with a warning), `policy-<seed>.fflp` (the policy alone, for a board: the newest one that
   walked without exploration, which is the final one unless learning lost the walk; `learn`
   says which trial's it is, and warns when none walked) and
   the paper's figures as SVG and PNG: Fig. 8 (stick figures before, after 30 trials, after

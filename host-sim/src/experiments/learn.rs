@@ -13,11 +13,11 @@
 //!                  │ walk::run_trial (≤ 50 steps or a fall)
 //!                  │ TrialSummary: reward, steps, outcome, |λ(J)| of eq. (21)
 //!                  │ PolicyCheck: A(x) walked without noise; kept if it walks (BoardPolicy)
-//!                  └ save_checkpoint: trials-<seed>.json, then policy-<seed>.bin (atomic)
+//!                  └ save_checkpoint: trials-<seed>.json, then learner-<seed>.bin (atomic)
 //! ```
 //!
 //! One run per seed; [`run`] runs the seeds in parallel and writes to the output directory:
-//! `summary.json` ([`Summary`]), `policy-<seed>.bin` (the parameter blob with every model, so
+//! `summary.json` ([`Summary`]), `learner-<seed>.bin` (the learner's whole state: the parameter blob with every model, so
 //! learning can go on), `policy-<seed>.fflp` (the policy alone, for a board: the newest that
 //! walked without noise, [`BoardPolicy`]), `trials-<seed>.json` (the checkpoint's trial
 //! records, with the newest kept policies) and the figures of [`super::plots`]. Run again with the same directory, a run goes on from the last finished
@@ -37,7 +37,12 @@ use crate::experiments::walk::Testbed;
 use footfall_firmware::controller::Controller;
 use footfall_firmware::learner::{Learner, Models};
 
-pub use super::files::{board_policy_path, policy_path, records_path, write_atomic};
+#[allow(deprecated)]
+pub use super::files::policy_path;
+pub use super::files::{
+    board_policy_path, existing_learner_path, is_old_learner_name, learner_path, old_learner_path,
+    records_path, warn_if_old_learner_name, write_atomic,
+};
 pub use super::policy::{
     PolicyWalk, load_policy, varied_sim, walk_policy, walk_policy_observed, walk_policy_on,
     walk_saved_policy,

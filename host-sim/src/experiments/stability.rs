@@ -263,7 +263,7 @@ pub fn load_models(
 /// `footfall-sim stability`: the fixed point of a learned policy's Poincaré map and eq. (21).
 #[derive(Debug, clap::Args)]
 pub struct StabilityArgs {
-    /// The parameter blob written by `learn` (policy-SEED.bin; it must hold the map).
+    /// The parameter blob written by `learn` (learner-SEED.bin, the learner's whole state; it must hold the map).
     pub policy: PathBuf,
     /// The robot it was learned on: "five-link" or a robot file.
     #[arg(long, default_value = "five-link")]
@@ -308,6 +308,7 @@ fn contents_name(contents: Contents) -> &'static str {
 
 /// Runs `footfall-sim stability`.
 pub fn run(args: &StabilityArgs) -> Result<()> {
+    super::files::warn_if_old_learner_name(&args.policy);
     let model = load_robot(&args.robot)?;
     let profile = ProfileName::parse(&args.profile)
         .ok_or_else(|| anyhow::anyhow!("--profile {}: {UnknownProfile}", args.profile))?;

@@ -36,7 +36,7 @@ use footfall_firmware::oscillator::OscillatorConfig;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
-use super::files::write_atomic;
+use super::files::{existing_learner_path, warn_if_old_learner_name, write_atomic};
 use super::learn::SeedRun;
 use super::plots::{self, TimePlot};
 use super::records::{FRAME_INTERVAL_TICKS, FrameSample, LearnConfig};
@@ -492,7 +492,7 @@ pub fn table(results: &[TimingResult]) -> String {
 /// `footfall-sim timing`: Sections II-B and IV-B.
 #[derive(Debug, clap::Args)]
 pub struct TimingArgs {
-    /// The learned 5-link policy (a blob written by `learn`) [default: DIR/policy-1.bin,
+    /// The learned 5-link policy (a blob written by `learn`) [default: DIR/learner-1.bin,
     /// learned first with seed 1 and 150 trials if absent].
     #[arg(long, value_name = "FILE")]
     pub policy: Option<PathBuf>,
@@ -590,9 +590,12 @@ pub fn run(args: &TimingArgs) -> anyhow::Result<()> {
         ..learned.clone()
     };
     let policy_path = match &args.policy {
-        Some(path) => path.clone(),
+        Some(path) => {
+            warn_if_old_learner_name(path);
+            path.clone()
+        }
         None => {
-            let path = args.out.join(format!("policy-{DEFAULT_SEED}.bin"));
+            let path = existing_learner_path(&args.out, DEFAULT_SEED);
             if !path.exists() {
                 learn_default_policy(&path, &learned)?;
             }

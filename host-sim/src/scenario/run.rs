@@ -167,6 +167,7 @@ impl FullDriver {
             Some(file) => {
                 let path = scenario.base_dir.join(file);
                 let field = "controller.policy";
+                crate::experiments::files::warn_if_old_learner_name(&path);
                 let blob = std::fs::read(&path).map_err(|e| {
                     scenario.invalid(field, format!("cannot read {}: {e}", path.display()))
                 })?;

@@ -15,17 +15,17 @@ pub struct CheckpointData {
     pub trials: u32,
     /// `trials-<seed>.json`.
     pub records: Vec<u8>,
-    /// `policy-<seed>.bin`.
+    /// `learner-<seed>.bin`: the learner's whole state.
     pub blob: Vec<u8>,
 }
 
 impl CheckpointData {
-    /// Writes the trial records (`trials-<seed>.json`), then the blob (`policy-<seed>.bin`),
+    /// Writes the trial records (`trials-<seed>.json`), then the blob (`learner-<seed>.bin`),
     /// each to a temporary file renamed into place. A run killed between the two leaves records
     /// one trial ahead of the blob, which [`SeedRun::resume`] drops.
     pub fn write(&self, dir: &Path) -> Result<(), LearnError> {
         write_atomic(&records_path(dir, self.seed), &self.records)?;
-        write_atomic(&policy_path(dir, self.seed), &self.blob)
+        write_atomic(&learner_path(dir, self.seed), &self.blob)
     }
 }
 

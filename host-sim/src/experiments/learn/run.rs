@@ -160,7 +160,7 @@ pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
         );
     }
     eprintln!(
-        "footfall-sim: {} seeds × {} trials in {:.1} s; wrote summary.json, envelope.toml, policy-<seed>.bin, policy-<seed>.fflp (policy only, for a board), trials-<seed>.json and {} figure files to {}",
+        "footfall-sim: {} seeds × {} trials in {:.1} s; wrote summary.json, envelope.toml, learner-<seed>.bin (the learner's whole state), policy-<seed>.fflp (the policy alone, for a board), trials-<seed>.json and {} figure files to {}",
         seeds.len(),
         args.trials,
         summary.wall_time.total_s,

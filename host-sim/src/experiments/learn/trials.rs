@@ -200,7 +200,7 @@ impl SeedRun {
         // Serialising plain numbers and strings into JSON cannot fail.
         let records = serde_json::to_vec(&records).unwrap_or_default();
         let blob = self.encode().map_err(|source| LearnError::Params {
-            path: PathBuf::from(format!("policy-{}.bin", self.seed)),
+            path: PathBuf::from(format!("learner-{}.bin", self.seed)),
             source,
         })?;
         Ok(CheckpointData {
@@ -221,7 +221,7 @@ impl SeedRun {
     /// that name the file; nothing is changed.
     pub fn resume(config: &LearnConfig, seed: u64, dir: &Path) -> Result<Option<Self>, LearnError> {
         let records_path = records_path(dir, seed);
-        let blob_path = policy_path(dir, seed);
+        let blob_path = existing_learner_path(dir, seed);
         // A write a kill interrupted was never renamed into place, so is never read here.
         let records = match std::fs::read(&records_path) {
             Ok(bytes) => bytes,
