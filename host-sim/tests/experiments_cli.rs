@@ -190,7 +190,10 @@ fn learn_refuses_bad_options_in_one_line_and_keeps_what_is_there() {
             assert!(stderr.contains("use another --out"), "{stderr}");
         }
     }
-    assert_eq!(std::fs::read(out_dir.join("learner-1.bin")).unwrap(), before);
+    assert_eq!(
+        std::fs::read(out_dir.join("learner-1.bin")).unwrap(),
+        before
+    );
 }
 
 #[test]

@@ -299,7 +299,11 @@ fn a_learner_state_by_its_old_name_is_read_with_a_warning() {
     let old = write(&dir, "policy-1.bin", &blob);
     let by_new = sim().arg("stability").arg(&new).output().unwrap();
     let by_old = sim().arg("stability").arg(&old).output().unwrap();
-    assert!(by_old.status.success(), "{}", String::from_utf8_lossy(&by_old.stderr));
+    assert!(
+        by_old.status.success(),
+        "{}",
+        String::from_utf8_lossy(&by_old.stderr)
+    );
     let stderr = String::from_utf8_lossy(&by_old.stderr);
     assert!(
         stderr.contains("old name of the learner's state") && stderr.contains("learner-<seed>.bin"),

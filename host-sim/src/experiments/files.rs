@@ -22,7 +22,9 @@ pub fn learner_path(dir: &Path, seed: u64) -> PathBuf {
 
 /// [`learner_path`], by the name this function had: the learner's state is not the policy
 /// ([`board_policy_path`] is).
-#[deprecated(note = "the learner's whole state is `learner_path`; the policy alone is `board_policy_path`")]
+#[deprecated(
+    note = "the learner's whole state is `learner_path`; the policy alone is `board_policy_path`"
+)]
 pub fn policy_path(dir: &Path, seed: u64) -> PathBuf {
     learner_path(dir, seed)
 }
