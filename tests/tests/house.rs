@@ -241,10 +241,10 @@ fn use_tree(
                 }
                 if path.last().map(String::as_str) == Some("self") {
                     path.pop();
-                    if let Some(last) = path.last() {
-                        if bound == "self" {
-                            bound = last.clone();
-                        }
+                    if let Some(last) = path.last()
+                        && bound == "self"
+                    {
+                        bound = last.clone();
                     }
                 }
                 out.push((path, bound));
@@ -394,13 +394,13 @@ fn file_dependencies(sources: &Sources) -> BTreeMap<(Vec<String>, Vec<String>), 
     for (file, paths) in &named {
         let module = module_of(file);
         for n in paths {
-            if let (Some(bound), Some(abs)) = (&n.binds, absolute(&modules, &n.from, &n.segments)) {
-                if bound != "*" {
-                    bindings
-                        .entry(module.clone())
-                        .or_default()
-                        .insert(bound.clone(), abs);
-                }
+            if let (Some(bound), Some(abs)) = (&n.binds, absolute(&modules, &n.from, &n.segments))
+                && bound != "*"
+            {
+                bindings
+                    .entry(module.clone())
+                    .or_default()
+                    .insert(bound.clone(), abs);
             }
         }
     }
@@ -468,16 +468,15 @@ fn defining_module(
         len -= 1;
     }
     let module = abs[..len].to_vec();
-    if hops < 8 {
-        if let Some(target) = abs
+    if hops < 8
+        && let Some(target) = abs
             .get(len)
             .and_then(|name| bindings.get(&module).and_then(|b| b.get(name)))
-        {
-            let mut next = target.clone();
-            next.extend(abs[len + 1..].iter().cloned());
-            if next != abs {
-                return defining_module(modules, bindings, &next, hops + 1);
-            }
+    {
+        let mut next = target.clone();
+        next.extend(abs[len + 1..].iter().cloned());
+        if next != abs {
+            return defining_module(modules, bindings, &next, hops + 1);
         }
     }
     module
