@@ -115,7 +115,7 @@ pub fn drive_sim_varied(
 pub enum Sensing {
     /// The simulator's exact state, with no delay (docs/choices.md, "Sensing").
     Ideal,
-    /// Through the bus, as on the robot ([`BusPlant`](crate::can_node::BusPlant)) from Footfall's drives
+    /// Through the bus, as on the robot ([`BusPlant`]) from Footfall's drives
     /// ([`SensorConfig::footfall_drive`]: 16 384 counts per revolution, the velocity from a
     /// 200 rad/s tracking loop on them); the codec's resolution (angles 0.1 mrad, velocities
     /// 0.01 rad/s, hip x 10 µm, z 0.1 mm), the drives' readings one period old, the boom's at
