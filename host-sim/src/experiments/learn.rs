@@ -17,12 +17,20 @@
 //! ```
 //!
 //! One run per seed; [`run`] runs the seeds in parallel and writes to the output directory:
-//! `summary.json` ([`Summary`]), `learner-<seed>.bin` (the learner's whole state: the parameter blob with every model, so
-//! learning can go on), `policy-<seed>.fflp` (the policy alone, for a board: the newest that
-//! walked without noise, [`BoardPolicy`]), `trials-<seed>.json` (the checkpoint's trial
-//! records, with the newest kept policies) and the figures of [`super::plots`]. Run again with the same directory, a run goes on from the last finished
+//! `summary.json` ([`Summary`]), `learner-<seed>.bin` (the learner's whole state: the parameter
+//! blob with every model, so learning can go on), `policy-<seed>.fflp` (the policy alone, for a
+//! board: the newest that walked without noise, [`BoardPolicy`]), `trials-<seed>.json` (the
+//! checkpoint's trial records, with the newest kept policies) and the figures of
+//! [`super::plots`]. Run again with the same directory, a run goes on from the last finished
 //! trial of each seed; because the exploration noise of trial N is seeded from (seed, N), a
 //! resumed run is bit-identical to one that was never interrupted.
+//!
+//! Where each part lives: what learning is configured with and records,
+//! [`super::records`]; a policy loaded and walked, [`super::policy`]; the files' names and
+//! the atomic writer, [`super::files`]; here, in `learn/`, the trial loop (`trials.rs`), the
+//! checkpoint (`checkpoint.rs`), the summary and its table (`summary.rs`), the command line
+//! (`args.rs`), the run (`run.rs`) and its progress bars (`progress.rs`). Every public name of
+//! those is named here too.
 
 mod args;
 mod checkpoint;

@@ -1,4 +1,5 @@
 //! `footfall-sim learn`'s command line ([`LearnArgs`]) and the configuration it asks for.
+
 use std::path::PathBuf;
 
 use anyhow::Context as _;

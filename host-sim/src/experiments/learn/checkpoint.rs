@@ -1,5 +1,6 @@
 //! A seed's checkpoint: its trial records and the learner's state, written after every trial
 //! ([`CheckpointData`], [`CheckpointWriter`]).
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Condvar, Mutex};

@@ -1,5 +1,6 @@
 //! `footfall-sim learn` run: the seeds in parallel, each with its progress bar, then the
 //! summary, the figures and the short robustness grid.
+
 use std::path::PathBuf;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};

@@ -1,4 +1,5 @@
 //! `summary.json` made of the seeds' results ([`summarize`]), and its table.
+
 use std::fmt::Write as _;
 
 use super::*;

@@ -1,5 +1,6 @@
 //! One seed's learning, trial by trial ([`SeedRun`]): the trial loop, the policy check after
 //! each trial, resuming from a checkpoint.
+
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
