@@ -52,6 +52,7 @@
 extern crate std;
 
 pub mod bus;
+pub mod can;
 #[cfg(feature = "dbc")]
 pub mod dbc;
 pub mod drives;

@@ -12,9 +12,12 @@
 //! - [`plots`]: the paper's figures as SVG and PNG.
 
 pub mod estimation;
+pub mod files;
 pub mod learn;
 pub mod map_storage;
 pub mod plots;
+pub mod policy;
+pub mod records;
 pub mod robustness;
 pub mod stability;
 pub mod timing;
