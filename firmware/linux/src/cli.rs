@@ -28,7 +28,7 @@ use footfall_hal::drives::description::{Drive, JointDemand, joint_key};
 use footfall_hal::drives::file::RobotBusDescription;
 use footfall_hal::drives::load::loads;
 use footfall_hal::drives::routed::Routed;
-use footfall_hal::protocol::ids::{Filter, Role};
+use footfall_hal::protocol::ids::{BLOB_STATUS, EMERGENCY_STOP, Filter, Role};
 use footfall_hal::protocol::schedule::LOAD_BUDGET;
 use footfall_hal::socketcan::{SocketBus, SocketError};
 use footfall_hal::tx::Queued;
@@ -976,8 +976,9 @@ pub fn run_zero(args: &ZeroArgs, stop: &AtomicBool) -> Result<(), CliError> {
 }
 
 // A tool's socket on the boom's bus (where the controller is): the description's, or
-// Footfall's robot on `--iface`; a monitor's filters (every frame).
-fn open_tool(args: &BusArgs) -> Result<SocketBus, CliError> {
+// Footfall's robot on `--iface`, hearing only what passes `filters`: a socket that hears the
+// walk and is not read while the tool sends fills, and the kernel drops what comes next.
+fn open_tool(args: &BusArgs, filters: &[Filter]) -> Result<SocketBus, CliError> {
     let iface = match &args.bus {
         Some(path) => {
             let bus =
@@ -990,12 +991,13 @@ fn open_tool(args: &BusArgs) -> Result<SocketBus, CliError> {
         }
         None => args.iface.clone(),
     };
-    open_with_filters(&iface, Role::Monitor.filters())
+    open_with_filters(&iface, filters)
 }
 
 /// `footfall-controller estop`: the emergency stop until `stop`.
 pub fn run_estop(args: &BusArgs, stop: &AtomicBool) -> Result<u64, CliError> {
-    let mut can = open_tool(args)?;
+    // It hears nothing: the stop is all it does.
+    let mut can = open_tool(args, &[Filter::exact(EMERGENCY_STOP)])?;
     eprintln!("emergency stop sent every 100 ms; Ctrl-C to stop sending (the stop stays latched)");
     Ok(crate::tools::emergency_stop(&mut can, stop)?)
 }
@@ -1081,7 +1083,8 @@ pub fn run_send_policy(
 ) -> Result<crate::tools::SendOutcome, CliError> {
     let blob = fs::read(&args.policy)
         .map_err(|e| format!("cannot read {}: {e}", args.policy.display()))?;
-    let mut can = open_tool(&args.bus)?;
+    // The controller's answers only.
+    let mut can = open_tool(&args.bus, &[Filter::exact(BLOB_STATUS)])?;
     let period = crate::tools::segment_period();
     eprintln!(
         "sending {} ({} bytes, {} segments, {:.0} s)",

@@ -88,7 +88,7 @@ fn transmit<C: Can>(can: &mut C, raw: RawFrame) -> Result<(), String> {
 // The next transfer status on the bus within `timeout`, or None.
 fn status<C: Can>(can: &mut C, timeout: Duration, stop: &AtomicBool) -> Option<TransferStatus> {
     let started = Instant::now();
-    while started.elapsed() < timeout && !stop.load(Ordering::Relaxed) {
+    loop {
         match can.receive() {
             Ok(frame) => {
                 let Ok(raw) = RawFrame::from_can(&frame) else {
@@ -98,10 +98,13 @@ fn status<C: Can>(can: &mut C, timeout: Duration, stop: &AtomicBool) -> Option<T
                     return Some(s.status);
                 }
             }
+            // Nothing queued: wait, until `timeout` (0: look once).
+            Err(_) if started.elapsed() >= timeout || stop.load(Ordering::Relaxed) => {
+                return None;
+            }
             Err(_) => std::thread::sleep(Duration::from_micros(200)),
         }
     }
-    None
 }
 
 /// Sends `blob` (a `.fflp`) to the controller on `can`: the START, its `Ready`, then every
@@ -144,6 +147,13 @@ pub fn send_policy<C: Can>(
         sent += 1;
         progress(sent, total);
         std::thread::sleep(period);
+        // Read as it goes: a controller that gave up on the transfer says so at once, and the
+        // receive queue never fills with what came before the answer.
+        match status(can, Duration::ZERO, stop) {
+            Some(TransferStatus::Failed(e)) => return Ok(SendOutcome::Refused(e)),
+            Some(TransferStatus::Complete) => return Ok(SendOutcome::Complete),
+            _ => {}
+        }
     }
     Ok(match status(can, ANSWER_TIMEOUT, stop) {
         Some(TransferStatus::Complete) => SendOutcome::Complete,
