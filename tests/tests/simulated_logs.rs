@@ -179,3 +179,60 @@ fn a_simulated_log_holds_every_tick_with_the_true_state_of_the_trace() {
     );
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+#[test]
+fn learn_logs_the_trials_asked_for_with_what_its_summary_says_of_them() {
+    let d = dir("learnlog");
+    let out = sim()
+        .args([
+            "learn",
+            "--seeds",
+            "1",
+            "--trials",
+            "2",
+            "--log-trials",
+            "2",
+        ])
+        .args(["--no-plots", "--no-robustness", "--out"])
+        .arg(&d)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        !d.join("trial-1-1.mcap").exists(),
+        "trial 1 was not asked for"
+    );
+    let log = Log::read(&d.join("trial-1-2.mcap")).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("summary.json")).unwrap()).unwrap();
+    let trial = &summary["seeds"][0]["trials"][1];
+    assert_eq!(trial["trial"], 2, "{trial}");
+    // A tick per ms of the trial (the tick that ends it is not stepped), and its sections.
+    let ms = (trial["duration_s"].as_f64().unwrap() * 1000.0).round() as i64;
+    assert!(
+        (log.ticks.len() as i64 - ms).abs() <= 1,
+        "{} ticks for {ms} ms",
+        log.ticks.len()
+    );
+    assert_eq!(
+        log.sections.len() as u64,
+        trial["sections"].as_u64().unwrap()
+    );
+    assert!(log.sections.iter().all(|s| s.trial == 2));
+    assert!(log.ticks.iter().all(|t| t.truth.is_some()));
+    let kinds: Vec<&str> = log.events.iter().map(|e| e.kind.as_ref()).collect();
+    assert_eq!(kinds.first(), Some(&"trial_start"));
+    assert!(
+        kinds.contains(&"trial_end") && kinds.contains(&"touchdown"),
+        "{kinds:?}"
+    );
+    assert!(
+        log.ticks.windows(2).all(|w| w[1].t_us == w[0].t_us + 1_000),
+        "one tick a millisecond"
+    );
+    std::fs::remove_dir_all(&d).unwrap();
+}

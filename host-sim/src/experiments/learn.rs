@@ -81,6 +81,8 @@ pub struct SeedRun {
     kept: Vec<KeptPolicy>,
     // The last trial's sections: x = (d, ḋ) and θ_act.
     last_sections: Vec<([f32; 2], f32)>,
+    // Which trials to log, and where ([`SeedRun::log_trials`]).
+    trial_logs: Option<(std::path::PathBuf, Vec<u32>)>,
 }
 
 /// How many of the newest walking policies a checkpoint holds: two, because its records may be

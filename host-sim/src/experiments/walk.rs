@@ -4,7 +4,7 @@
 //! The same loop serves the learning runs, the timing comparisons and the tests.
 
 use footfall_firmware::controller::{
-    Controller, ControllerConfig, Event, Mode, Outcome, StartError, TrialStart,
+    Controller, ControllerConfig, Event, Mode, Outcome, StartError, Telemetry, TrialStart,
 };
 use footfall_firmware::learner::FootPlacement;
 use footfall_hal::robot::{apply, read_sensors};
@@ -86,6 +86,35 @@ pub struct TickView<'a> {
     pub truth_at_tick: [JointState; 4],
     /// The controller's estimate of the joints at the tick's time.
     pub estimate_at_tick: [JointState; 4],
+    /// The hip's true state at the tick's time: x, z (m), ẋ, ż (m/s).
+    pub hip_at_tick: [f32; 4],
+    /// The readings the tick used.
+    pub sensors: &'a Sensors,
+    /// What happened in the tick.
+    pub events: &'a [Event],
+    /// The controller's telemetry after the tick.
+    pub telemetry: &'a Telemetry,
+}
+
+impl TickView<'_> {
+    /// The tick as the flight recorder's `/tick` (tick `cycle` of the trial, at `t_us`), with
+    /// the simulator's true state.
+    pub fn log_record(&self, cycle: u64, t_us: u64) -> footfall_log::TickRecord {
+        let truth = footfall_log::Truth {
+            joints: self.truth_at_tick.map(|j| [j.angle_rad, j.velocity_rad_s]),
+            hip_m: [self.hip_at_tick[0], self.hip_at_tick[1]],
+            hip_velocity_m_s: [self.hip_at_tick[2], self.hip_at_tick[3]],
+        };
+        footfall_log::ticks::tick(
+            cycle,
+            t_us,
+            Some(self.sensors),
+            self.telemetry,
+            self.command,
+            footfall_log::ticks::gate(None, false),
+            Some(truth),
+        )
+    }
 }
 
 /// What a trial runs on: the simulated robot read directly (ideal sensing), or through the bus
@@ -258,6 +287,8 @@ pub fn run_trial<P: FootPlacement, R: Plant + ?Sized>(
         let omega_hat_rad_s = controller.telemetry().omega_hat_rad_s;
         let estimate_at_tick = controller.telemetry().joints;
         let truth_at_tick = robot.sim().true_joints();
+        let state = robot.sim().world().state();
+        let hip_at_tick = [state.q[0], state.q[1], state.qd[0], state.qd[1]].map(|v| v as f32);
         robot.step()?;
         observe(TickView {
             robot: robot.sim(),
@@ -266,6 +297,10 @@ pub fn run_trial<P: FootPlacement, R: Plant + ?Sized>(
             omega_hat_rad_s,
             truth_at_tick,
             estimate_at_tick,
+            hip_at_tick,
+            sensors: &sensors,
+            events: &out.events,
+            telemetry: controller.telemetry(),
         });
     }
     if controller.mode() == Mode::Walking {

@@ -45,6 +45,11 @@ pub struct LearnArgs {
     /// Write summary.json and the policies but no figures.
     #[arg(long)]
     pub no_plots: bool,
+    /// Log these trials of every seed, every tick, to `<out>/trial-<seed>-<trial>.mcap` (the
+    /// flight recorder's channels, with the simulator's true state): `footfall-sim plot` and
+    /// `render` read them, as do Foxglove and PlotJuggler. Comma-separated: `1,150`.
+    #[arg(long, value_name = "TRIAL,…", value_delimiter = ',', value_parser = clap::value_parser!(u32).range(1..))]
+    pub log_trials: Vec<u32>,
     /// Skip the short robustness grid printed at the end (the board policies walked under
     /// worse sensing, heavier and lighter links and a slope; `footfall-sim robustness` walks
     /// the full grid).

@@ -49,6 +49,7 @@ pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
         })
         .collect();
 
+    const SEED_STACK_BYTES: usize = 64 << 20;
     let next = AtomicUsize::new(0);
     type Outcome = anyhow::Result<(SeedResult, Vec<PathBuf>)>;
     let results: Mutex<Vec<Option<Outcome>>> = Mutex::new((0..seeds.len()).map(|_| None).collect());
@@ -57,20 +58,25 @@ pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
         scope.spawn(|| writer.run());
         let workers: Vec<_> = (0..threads)
             .map(|_| {
-                scope.spawn(|| {
-                    loop {
-                        let i = next.fetch_add(1, Ordering::Relaxed);
-                        if i >= seeds.len() {
-                            break;
+                // A seed's run keeps its controller and robot on its stack; an unoptimised
+                // build's frames need more than a thread's default 2 MiB.
+                std::thread::Builder::new()
+                    .stack_size(SEED_STACK_BYTES)
+                    .spawn_scoped(scope, || {
+                        loop {
+                            let i = next.fetch_add(1, Ordering::Relaxed);
+                            if i >= seeds.len() {
+                                break;
+                            }
+                            let outcome = learn_one(&config, seeds[i], args, &bars[i], &writer);
+                            if let Err(e) = &outcome {
+                                bars[i].abandon_with_message(format!("error: {e:#}"));
+                            }
+                            results.lock().expect("no worker panics holding the lock")[i] =
+                                Some(outcome);
                         }
-                        let outcome = learn_one(&config, seeds[i], args, &bars[i], &writer);
-                        if let Err(e) = &outcome {
-                            bars[i].abandon_with_message(format!("error: {e:#}"));
-                        }
-                        results.lock().expect("no worker panics holding the lock")[i] =
-                            Some(outcome);
-                    }
-                })
+                    })
+                    .expect("a seed's thread starts")
             })
             .collect();
         let joined: Vec<_> = workers.into_iter().map(|w| w.join()).collect();
@@ -183,6 +189,7 @@ pub(super) fn learn_one(
         Some(run) => run,
         None => SeedRun::new(config, seed)?,
     };
+    run.log_trials(&args.out, &args.log_trials);
     if run.trials_done() > args.trials {
         anyhow::bail!(
             "{} holds {} trials of seed {seed}, more than --trials {}; ask for at least that many or use another --out",

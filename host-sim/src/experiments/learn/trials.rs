@@ -9,10 +9,13 @@ use footfall_firmware::learner::{Learner, Models};
 use footfall_firmware::params::{self, Contents, ParamsError, Target};
 
 use super::*;
+use footfall_log::{Backpressure, Limits, Record, Recorder};
+
 use crate::envelope::Resample;
 use crate::experiments::records::{TrialOutcome, encode_models};
 use crate::experiments::stability;
 use crate::experiments::walk::{self, Testbed, TrialError};
+use crate::flight_log;
 use crate::robot::SimRobot;
 use crate::setup::ground_sim;
 
@@ -63,7 +66,21 @@ impl SeedRun {
             wall_s,
             kept,
             last_sections: Vec::new(),
+            trial_logs: None,
         })
+    }
+
+    /// Logs `trials` (numbered from 1) every tick, each to `<dir>/trial-<seed>-<trial>.mcap`.
+    pub fn log_trials(&mut self, dir: &Path, trials: &[u32]) {
+        self.trial_logs = (!trials.is_empty()).then(|| (dir.to_path_buf(), trials.to_vec()));
+    }
+
+    /// Where trial `trial` of this seed is logged, if it is.
+    pub fn trial_log_path(&self, trial: u32) -> Option<PathBuf> {
+        let (dir, trials) = self.trial_logs.as_ref()?;
+        trials
+            .contains(&trial)
+            .then(|| dir.join(format!("trial-{}-{trial}.mcap", self.seed)))
     }
 
     /// The seed.
@@ -129,6 +146,33 @@ impl SeedRun {
         }
         let window_ticks = (FIGURE_WINDOW_S * 1000.0) as u32;
         let mut tick = 0u32;
+        let log_path = self.trial_log_path(trial);
+        let log = match &log_path {
+            Some(path) => Some(
+                Recorder::start_with(path, Limits::default(), Backpressure::Wait).map_err(
+                    |source| LearnError::Io {
+                        path: path.clone(),
+                        source,
+                    },
+                )?,
+            ),
+            None => None,
+        };
+        let period_s = self.robot.sim().world().config().control_period_s;
+        let t0_s = self.robot.sim().time_s();
+        if let Some(log) = &log {
+            log.record(flight_log::run_record(
+                &c.model.name,
+                c.slope_rad.to_degrees(),
+                period_s,
+                flight_log::t_us(t0_s),
+            ));
+            log.record(footfall_log::ticks::trial_start(
+                flight_log::t_us(t0_s),
+                trial,
+                format!("seed {}", self.seed),
+            ));
+        }
         let record = walk::run_trial(
             self.robot.plant(),
             &mut self.controller,
@@ -139,9 +183,31 @@ impl SeedRun {
                 if keep && tick <= window_ticks && tick.is_multiple_of(FRAME_INTERVAL_TICKS) {
                     frames.push(sample(view.robot, tick));
                 }
+                if let Some(log) = &log {
+                    // The tick's time: the step's start.
+                    let t_us = flight_log::t_us(view.robot.time_s() - period_s);
+                    log.record(Record::Tick(Box::new(
+                        view.log_record(u64::from(tick - 1), t_us),
+                    )));
+                    footfall_log::ticks::events(t_us, trial, view.events, |r| log.record(r));
+                }
             },
         )
         .map_err(fail)?;
+        if let (Some(log), Some(path)) = (log, &log_path) {
+            log.record(Record::Event(footfall_log::EventRecord {
+                t_us: flight_log::t_us(self.robot.sim().time_s()),
+                kind: "trial_end".into(),
+                detail: format!(
+                    "trial {trial}: {:?} after {} steps, reward {}",
+                    record.outcome, record.steps, record.total_reward
+                ),
+            }));
+            log.finish().map_err(|source| LearnError::Io {
+                path: path.clone(),
+                source,
+            })?;
+        }
 
         let learner = self.controller.placement();
         let policy = PolicyCheck::of(c, &learner.models().policy)?;
