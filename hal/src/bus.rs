@@ -43,8 +43,8 @@ use crate::protocol::ids::Node;
 use crate::protocol::schedule::{EMERGENCY_STOP_REPEAT_US, HEARTBEAT_PERIOD_US};
 use crate::protocol::segmented::{BlobKind, Reassembler, STATUS_MIN_INTERVAL_US};
 use crate::protocol::{
-    self, CommandRepr, EmergencyStopRepr, ErrorCode, FaultCode, HeartbeatRepr, Message, NodeState,
-    RawFrame, SegmentRepr, TransferStatusRepr,
+    self, ClearRepr, CommandRepr, EmergencyStopRepr, ErrorCode, FaultCode, HeartbeatRepr, Message,
+    NodeState, RawFrame, SegmentRepr, TransferStatusRepr,
 };
 use crate::robot::{
     Boom, Error, ErrorKind, ErrorType, FootContacts, JointEncoders, JointMotors, Robot,
@@ -194,6 +194,8 @@ pub struct BusStats {
     pub transmit_late: u32,
     /// Cycles whose frames did not all go out before the next cycle began.
     pub late_cycles: u32,
+    /// `CLEAR` frames from a node other than the tool: ignored.
+    pub clears_ignored: u32,
 }
 
 /// An error of the bus client.
@@ -320,6 +322,8 @@ pub struct BusRobot<C: StampedReceive, B = [u8; 0], D: DriveSet = Drives> {
     heartbeats: [Option<Sample<HeartbeatRepr>>; 7],
     emergency_stop: Option<EmergencyStopRepr>,
     last_emergency_stop: Option<Instant>,
+    // The tool's last CLEAR, until the controller takes it.
+    clear_request: Option<ClearRepr>,
     torque_on: bool,
     fault: ErrorCode,
     heartbeat_sequence: u8,
@@ -385,6 +389,7 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
             heartbeats: [None; 7],
             emergency_stop: None,
             last_emergency_stop: None,
+            clear_request: None,
             torque_on: false,
             fault: ErrorCode::None,
             heartbeat_sequence: 0,
@@ -534,6 +539,7 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
             }
             Message::Heartbeat { node, heartbeat } => self.on_heartbeat(node, heartbeat, stamp),
             Message::EmergencyStop(stop) => self.on_emergency_stop(stop),
+            Message::Clear(clear) => self.on_clear(clear),
             Message::BlobSegment(segment) => self.on_segment(&segment),
             // Feedback of a joint this robot lacks, another node's COMMAND (a second
             // controller?) or a status meant for the tool: valid, not ours.
@@ -624,6 +630,17 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
         // The drives stop on the e-stop frame themselves; this makes sure that the next
         // COMMAND they see says the same. A failure shows at the next command.
         let _ = self.send_torque_off();
+    }
+
+    // An operator's clear is the tool's alone: from anyone else it is counted and ignored.
+    #[cold]
+    #[inline(never)]
+    fn on_clear(&mut self, clear: ClearRepr) {
+        if clear.source == Node::Tool {
+            self.clear_request = Some(clear);
+        } else {
+            self.stats.clears_ignored = self.stats.clears_ignored.saturating_add(1);
+        }
     }
 
     #[inline(never)]
@@ -844,6 +861,13 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
                 }
             }
         }
+    }
+
+    /// The tool's `CLEAR` received since the last call, if any (the last one, if several came):
+    /// the controller decides what it clears ([`BusRobot::clear_emergency_stop`] for the
+    /// e-stop). A `CLEAR` from any other node never shows here ([`BusStats::clears_ignored`]).
+    pub fn take_clear_request(&mut self) -> Option<ClearRepr> {
+        self.clear_request.take()
     }
 
     /// The ODrive and MIT drives' state as the client knows it (their heartbeats, for a
@@ -2066,6 +2090,49 @@ mod tests {
         assert_eq!(robot.own_heartbeat().state, NodeState::EmergencyStop);
         robot.clear_emergency_stop();
         assert!(robot.set_torques(&JointTorques::ZERO).is_ok());
+    }
+
+    #[test]
+    fn a_clear_from_the_tool_is_handed_to_the_controller_once_and_from_anyone_else_ignored() {
+        let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
+        let stop = EmergencyStopRepr {
+            source: Some(Node::Tool),
+            reason: ErrorCode::Gate(FaultCode::EmergencyStop),
+        };
+        robot.can_mut().push(Message::EmergencyStop(stop).emit());
+        robot.poll(at_ms(1)).unwrap();
+        // A drive, the controller itself and the boom board may not clear: counted, ignored,
+        // and the stop stays latched.
+        for source in [Node::Drive(Joint::HipL), Node::Controller, Node::Boom] {
+            let clear = ClearRepr {
+                source,
+                ..ClearRepr::TOOL_ALL
+            };
+            robot.can_mut().push(Message::Clear(clear).emit());
+        }
+        robot.poll(at_ms(2)).unwrap();
+        assert_eq!(robot.stats().clears_ignored, 3);
+        assert_eq!(robot.stats().malformed, 0);
+        assert_eq!(robot.take_clear_request(), None);
+        assert_eq!(robot.emergency_stop(), Some(stop));
+        // The tool's: handed over once; receiving it clears nothing by itself.
+        let clear = ClearRepr {
+            faults: false,
+            ..ClearRepr::TOOL_ALL
+        };
+        robot.can_mut().push(Message::Clear(clear).emit());
+        robot.poll(at_ms(3)).unwrap();
+        assert_eq!(robot.take_clear_request(), Some(clear));
+        assert_eq!(robot.take_clear_request(), None);
+        assert_eq!(robot.emergency_stop(), Some(stop));
+        assert_eq!(robot.stats().clears_ignored, 3);
+        // The wire's bytes of a clear of nothing are malformed, not a clear.
+        robot
+            .can_mut()
+            .push(RawFrame::from_parts(crate::protocol::ids::CLEAR, &[7, 0]).unwrap());
+        robot.poll(at_ms(4)).unwrap();
+        assert_eq!(robot.stats().malformed, 1);
+        assert_eq!(robot.take_clear_request(), None);
     }
 
     #[test]

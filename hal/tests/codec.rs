@@ -6,8 +6,8 @@ use footfall_hal::protocol::ids::{MessageId, Node};
 use footfall_hal::protocol::segmented::{BlobKind, DataSegment, TransferStatus};
 use footfall_hal::protocol::signals::{Angle, HipX, HipZ, Torque, Velocity};
 use footfall_hal::protocol::{
-    BoomFeedbackRepr, CommandRepr, DriveFeedbackRepr, EmergencyStopRepr, Error, ErrorCode,
-    FaultCode, HeartbeatRepr, JointCommand, Message, NodeState, RawFrame, SegmentRepr,
+    BoomFeedbackRepr, ClearRepr, CommandRepr, DriveFeedbackRepr, EmergencyStopRepr, Error,
+    ErrorCode, FaultCode, HeartbeatRepr, JointCommand, Message, NodeState, RawFrame, SegmentRepr,
     TransferStatusRepr,
 };
 use footfall_hal::types::Joint;
@@ -80,6 +80,15 @@ fn message() -> impl Strategy<Value = Message> {
                 reason,
             })
         });
+    let clear = (node(), any::<bool>(), any::<bool>())
+        .prop_filter("a clear clears something", |(_, e, f)| *e || *f)
+        .prop_map(|(source, emergency_stop, faults)| {
+            Message::Clear(ClearRepr {
+                source,
+                emergency_stop,
+                faults,
+            })
+        });
     let segment =
         prop_oneof![
             (kind(), 1u32..=0xFF_FFFF, any::<u32>())
@@ -97,7 +106,9 @@ fn message() -> impl Strategy<Value = Message> {
                 received,
             })
         });
-    prop_oneof![command, feedback, boom, heartbeat, stop, segment, status]
+    prop_oneof![
+        command, feedback, boom, heartbeat, stop, clear, segment, status
+    ]
 }
 
 /// Identifiers: mostly the protocol's, sometimes any.

@@ -16,8 +16,8 @@ use footfall_hal::protocol::schedule::{self, Traffic};
 use footfall_hal::protocol::segmented::{BlobKind, DataSegment, TransferStatus};
 use footfall_hal::protocol::signals::{Angle, HipX, HipZ, Torque, Velocity};
 use footfall_hal::protocol::{
-    BoomFeedbackRepr, CommandRepr, DriveFeedbackRepr, ErrorCode, HeartbeatRepr, JointCommand,
-    Message, NodeState, RawFrame, SegmentRepr, TransferStatusRepr,
+    BoomFeedbackRepr, ClearRepr, CommandRepr, DriveFeedbackRepr, ErrorCode, HeartbeatRepr,
+    JointCommand, Message, NodeState, RawFrame, SegmentRepr, TransferStatusRepr,
 };
 use footfall_hal::types::{Joint, Topology};
 use proptest::prelude::*;
@@ -267,6 +267,13 @@ fn value_tables_match_the_codec_enumerations() {
         .map(|n| (i64::from(n.id()), n.name().to_owned()))
         .collect();
     assert_eq!(table(MessageId::EmergencyStop, "Source"), sources);
+    assert_eq!(table(MessageId::Clear, "Source"), sources);
+    for flag in ["ClearEmergencyStop", "ClearFaults"] {
+        assert_eq!(
+            table(MessageId::Clear, flag),
+            [(0, "Keep".to_owned()), (1, "Clear".to_owned())]
+        );
+    }
     for joint in Joint::ALL {
         assert_eq!(
             table(MessageId::Command, &format!("Torque{joint:?}")),
@@ -436,6 +443,26 @@ proptest! {
             return Err(TestCaseError::fail(format!("{parsed:?}")));
         };
         prop_assert_eq!((stop.source, stop.reason), (Some(source), reason));
+    }
+
+    #[test]
+    fn clears_agree(source in node(), emergency_stop in any::<bool>(), faults in any::<bool>()) {
+        prop_assume!(emergency_stop || faults);
+        let dbc = dbc();
+        let id = MessageId::Clear;
+        let s = |n| signal(dbc, id, n);
+        let repr = ClearRepr { source, emergency_stop, faults };
+        let frame = Message::Clear(repr).emit();
+        prop_assert_eq!(frame.raw_id(), id.raw());
+        prop_assert_eq!(raw_value(s("Source"), frame.data()), i128::from(source.id()));
+        prop_assert_eq!(raw_value(s("ClearEmergencyStop"), frame.data()), i128::from(emergency_stop));
+        prop_assert_eq!(raw_value(s("ClearFaults"), frame.data()), i128::from(faults));
+        let mut built = [0u8; 2];
+        put_raw(s("Source"), &mut built, i128::from(source.id()));
+        put_raw(s("ClearEmergencyStop"), &mut built, i128::from(emergency_stop));
+        put_raw(s("ClearFaults"), &mut built, i128::from(faults));
+        let parsed = Message::parse(&RawFrame::from_parts(id.raw(), &built).unwrap());
+        prop_assert_eq!(parsed, Ok(Message::Clear(repr)));
     }
 
     #[test]

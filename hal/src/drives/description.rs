@@ -799,7 +799,7 @@ impl fmt::Display for DescriptionError {
                 f,
                 "joints.{}: its drive uses identifier {id:#05x}, which is Footfall's {} on that \
                  bus (the e-stop and the controller's heartbeat are on every bus): choose another id (ODrive node ids 2..=55, except 0x3C; MIT ids away \
-                 from 0x000, 0x010, 0x020..0x028, 0x700..0x707, 0x780, 0x781)",
+                 from 0x000, 0x001, 0x010, 0x020..0x028, 0x700..0x707, 0x780, 0x781)",
                 joint_key(joint),
                 MessageId::from_raw(id).map_or("identifier", message_name)
             ),
@@ -844,6 +844,7 @@ impl fmt::Display for DescriptionError {
 fn message_name(id: MessageId) -> &'static str {
     match id {
         MessageId::EmergencyStop => "EMERGENCY_STOP",
+        MessageId::Clear => "CLEAR",
         MessageId::Command => "COMMAND",
         MessageId::DriveFeedback(_) => "DRIVE_FEEDBACK",
         MessageId::BoomFeedback => "BOOM_FEEDBACK",

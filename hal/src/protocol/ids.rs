@@ -3,6 +3,7 @@
 //! | id            | message          | sender     | priority                         |
 //! | ------------- | ---------------- | ---------- | -------------------------------- |
 //! | 0x000         | `EMERGENCY_STOP` | any node   | highest: wins every arbitration  |
+//! | 0x001         | `CLEAR`          | tool       | before every cycle frame         |
 //! | 0x010         | `COMMAND`        | controller | starts the cycle                 |
 //! | 0x020 + joint | `DRIVE_FEEDBACK` | drive      | joints in [`Joint::ALL`] order   |
 //! | 0x028         | `BOOM_FEEDBACK`  | boom board |                                  |
@@ -10,7 +11,7 @@
 //! | 0x780         | `BLOB_SEGMENT`   | tool       | lowest: uses what is left        |
 //! | 0x781         | `BLOB_STATUS`    | controller |                                  |
 //!
-//! The gaps (0x001–0x00F, 0x011–0x01F, 0x024–0x027, 0x029–0x6FF) are free for later messages
+//! The gaps (0x002–0x00F, 0x011–0x01F, 0x024–0x027, 0x029–0x6FF) are free for later messages
 //! at the right priority; a node never sends an identifier this table does not list.
 
 use embedded_can::StandardId;
@@ -26,7 +27,7 @@ pub enum Node {
     Drive(Joint),
     /// The boom board: hip x and z (id 6).
     Boom,
-    /// A PC tool: sends policies and e-stops (id 7).
+    /// A PC tool: sends policies, e-stops and the operator's clear (id 7).
     Tool,
 }
 
@@ -79,6 +80,8 @@ impl Node {
 
 /// The identifier of `EMERGENCY_STOP`.
 pub const EMERGENCY_STOP: u16 = 0x000;
+/// The identifier of `CLEAR`.
+pub const CLEAR: u16 = 0x001;
 /// The identifier of `COMMAND`.
 pub const COMMAND: u16 = 0x010;
 /// The identifier of the first `DRIVE_FEEDBACK`; joint `j` sends `DRIVE_FEEDBACK_BASE + j`.
@@ -97,6 +100,8 @@ pub const BLOB_STATUS: u16 = 0x781;
 pub enum MessageId {
     /// `EMERGENCY_STOP`, 0x000.
     EmergencyStop,
+    /// `CLEAR`, 0x001.
+    Clear,
     /// `COMMAND`, 0x010.
     Command,
     /// `DRIVE_FEEDBACK`, 0x020 + joint index.
@@ -113,8 +118,9 @@ pub enum MessageId {
 
 impl MessageId {
     /// Every message, in identifier order.
-    pub const ALL: [MessageId; 16] = [
+    pub const ALL: [MessageId; 17] = [
         MessageId::EmergencyStop,
+        MessageId::Clear,
         MessageId::Command,
         MessageId::DriveFeedback(Joint::HipL),
         MessageId::DriveFeedback(Joint::KneeL),
@@ -136,6 +142,7 @@ impl MessageId {
     pub const fn raw(self) -> u16 {
         match self {
             MessageId::EmergencyStop => EMERGENCY_STOP,
+            MessageId::Clear => CLEAR,
             MessageId::Command => COMMAND,
             MessageId::DriveFeedback(joint) => DRIVE_FEEDBACK_BASE + joint.index() as u16,
             MessageId::BoomFeedback => BOOM_FEEDBACK,
@@ -158,6 +165,7 @@ impl MessageId {
     pub const fn from_raw(raw: u16) -> Option<MessageId> {
         Some(match raw {
             EMERGENCY_STOP => MessageId::EmergencyStop,
+            CLEAR => MessageId::Clear,
             COMMAND => MessageId::Command,
             0x020..=0x023 => {
                 MessageId::DriveFeedback(Joint::ALL[(raw - DRIVE_FEEDBACK_BASE) as usize])
@@ -177,6 +185,7 @@ impl MessageId {
     pub const fn len_range(self) -> (u8, u8) {
         match self {
             MessageId::EmergencyStop => (2, 2),
+            MessageId::Clear => (2, 2),
             MessageId::Command => (8, 8),
             MessageId::DriveFeedback(_) => (4, 4),
             // 7 with the foot switches.
@@ -196,7 +205,7 @@ impl MessageId {
             MessageId::DriveFeedback(joint) => Some(Node::Drive(joint)),
             MessageId::BoomFeedback => Some(Node::Boom),
             MessageId::Heartbeat(node) => Some(node),
-            MessageId::BlobSegment => Some(Node::Tool),
+            MessageId::Clear | MessageId::BlobSegment => Some(Node::Tool),
         }
     }
 
@@ -204,6 +213,7 @@ impl MessageId {
     pub const fn name(self) -> &'static str {
         match self {
             MessageId::EmergencyStop => "EmergencyStop",
+            MessageId::Clear => "Clear",
             MessageId::Command => "Command",
             MessageId::DriveFeedback(Joint::HipL) => "DriveFeedbackHipL",
             MessageId::DriveFeedback(Joint::KneeL) => "DriveFeedbackKneeL",
@@ -248,9 +258,9 @@ impl Filter {
 /// What a node listens to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Role {
-    /// The controller: e-stops, all feedback, heartbeats, blob segments.
+    /// The controller: e-stops, clears, all feedback, heartbeats, blob segments.
     Controller,
-    /// A drive or the boom board: e-stops, commands, the controller's heartbeat.
+    /// A drive or the boom board: e-stops, clears, commands, the controller's heartbeat.
     Node,
     /// A logger or monitor: everything, unknown identifiers included (to count them).
     Monitor,
@@ -259,8 +269,11 @@ pub enum Role {
 impl Role {
     /// The receive filters of the role; a frame passes if any filter matches.
     pub const fn filters(self) -> &'static [Filter] {
-        const CONTROLLER: [Filter; 4] = [
+        // The e-stop's filter is the first of each role, and the clear's the next: a board
+        // that puts them in one bank of its own takes them so (id 0x000, mask 0x7FE).
+        const CONTROLLER: [Filter; 5] = [
             Filter::exact(EMERGENCY_STOP),
+            Filter::exact(CLEAR),
             // 0x020 ..= 0x02F: the four drives and the boom board.
             Filter {
                 id: DRIVE_FEEDBACK_BASE,
@@ -273,8 +286,9 @@ impl Role {
             },
             Filter::exact(BLOB_SEGMENT),
         ];
-        const NODE: [Filter; 3] = [
+        const NODE: [Filter; 4] = [
             Filter::exact(EMERGENCY_STOP),
+            Filter::exact(CLEAR),
             Filter::exact(COMMAND),
             Filter::exact(HEARTBEAT_BASE + 1),
         ];
@@ -312,7 +326,8 @@ mod tests {
     fn identifiers_order_priorities_as_designed() {
         use MessageId::*;
         let worst_feedback = DriveFeedback(Joint::KneeR).raw().max(BoomFeedback.raw());
-        assert!(EmergencyStop.raw() < Command.raw());
+        assert!(EmergencyStop.raw() < Clear.raw());
+        assert!(Clear.raw() < Command.raw());
         assert!(Command.raw() < DriveFeedback(Joint::HipL).raw());
         assert!(worst_feedback < Heartbeat(Node::Controller).raw());
         assert!(Heartbeat(Node::Tool).raw() < BlobSegment.raw());
@@ -330,11 +345,12 @@ mod tests {
 
     #[test]
     fn the_controller_filters_pass_exactly_what_it_parses() {
-        // What the controller consumes: e-stop, feedback, heartbeats, blob segments.
+        // What the controller consumes: e-stop, clear, feedback, heartbeats, blob segments.
         for id in MessageId::ALL {
             let wanted = matches!(
                 id,
                 MessageId::EmergencyStop
+                    | MessageId::Clear
                     | MessageId::DriveFeedback(_)
                     | MessageId::BoomFeedback
                     | MessageId::Heartbeat(_)
@@ -343,6 +359,7 @@ mod tests {
             assert_eq!(Role::Controller.accepts(id.raw()), wanted, "{id:?}");
         }
         assert!(Role::Node.accepts(COMMAND));
+        assert!(Role::Node.accepts(CLEAR) && Role::Node.accepts(EMERGENCY_STOP));
         assert!(!Role::Node.accepts(DRIVE_FEEDBACK_BASE));
         assert!((0..=0x7FF).all(|r| Role::Monitor.accepts(r)));
     }

@@ -1,4 +1,4 @@
-//! The cycle, heartbeat and e-stop messages: a `Packet` view over each data field, and a
+//! The cycle, heartbeat, e-stop and clear messages: a `Packet` view over each data field, and a
 //! validated `Repr`.
 //!
 //! A `XPacket::new_checked(bytes)` checks the length once; after it, no accessor can panic.
@@ -7,6 +7,8 @@
 //!
 //! ```text
 //! EMERGENCY_STOP  0x000  2 B  [0] source node id  [1] reason (ErrorCode, ≠ 0)
+//! CLEAR           0x001  2 B  [0] source node id  [1] what: bit 0 the e-stop, bit 1 the
+//!                             controller's latched faults (≠ 0; bits 2–7 reserved, 0)
 //! COMMAND         0x010  8 B  [0..2] HipL  [2..4] KneeL  [4..6] HipR  [6..8] KneeR: i16 torque,
 //!                             1 mN·m; −32768 (0x8000) = torque off for that joint
 //! DRIVE_FEEDBACK  0x02j  4 B  [0..2] angle i16, 0.1 mrad, |raw| ≤ 31416
@@ -432,6 +434,143 @@ impl EmergencyStopRepr {
         // No source is 0, which no node has: the frame reads back as a malformed stop, a stop.
         packet.set_source(self.source.map_or(0, Node::id));
         packet.set_reason(self.reason.code());
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// CLEAR
+
+/// The flag bit of a `CLEAR` that clears the e-stop latch.
+pub const CLEAR_EMERGENCY_STOP: u8 = 1 << 0;
+/// The flag bit of a `CLEAR` that clears the controller's faults that wait for an operator.
+pub const CLEAR_FAULTS: u8 = 1 << 1;
+
+/// A view over the data of a `CLEAR` frame.
+#[derive(Debug, Clone)]
+pub struct ClearPacket<T: AsRef<[u8]>> {
+    buffer: T,
+}
+
+impl<T: AsRef<[u8]>> ClearPacket<T> {
+    /// The data length, bytes.
+    pub const LEN: usize = 2;
+
+    /// A view without a length check; accessors may panic on a short buffer.
+    pub const fn new_unchecked(buffer: T) -> Self {
+        ClearPacket { buffer }
+    }
+
+    /// A view whose accessors never panic: the length is checked here.
+    pub fn new_checked(buffer: T) -> Result<Self, Error> {
+        let packet = Self::new_unchecked(buffer);
+        packet.check_len()?;
+        Ok(packet)
+    }
+
+    /// Checks the length.
+    pub fn check_len(&self) -> Result<(), Error> {
+        check_len("Clear", self.buffer.as_ref().len(), 2, 2)
+    }
+
+    /// The buffer.
+    pub fn into_inner(self) -> T {
+        self.buffer
+    }
+
+    /// The raw source node id.
+    pub fn source(&self) -> u8 {
+        self.buffer.as_ref()[0]
+    }
+
+    /// The raw flag byte: what to clear.
+    pub fn flags(&self) -> u8 {
+        self.buffer.as_ref()[1]
+    }
+}
+
+impl<T: AsRef<[u8]> + AsMut<[u8]>> ClearPacket<T> {
+    /// Sets the raw source node id.
+    pub fn set_source(&mut self, v: u8) {
+        self.buffer.as_mut()[0] = v;
+    }
+
+    /// Sets the raw flag byte.
+    pub fn set_flags(&mut self, v: u8) {
+        self.buffer.as_mut()[1] = v;
+    }
+}
+
+/// An operator's clear, from the tool: the latches it names are cleared, torque stays off. The
+/// controller goes back to its rest between trials and starts the next trial after it, as
+/// after a fall; a drive that latched an e-stop takes torque again only after a torque-off
+/// `COMMAND`. Obeyed from the tool ([`Node::Tool`]) only: a `CLEAR` from any other node is
+/// ignored and counted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ClearRepr {
+    /// Who sent it.
+    pub source: Node,
+    /// Clear a latched emergency stop: the controller's and every drive's.
+    pub emergency_stop: bool,
+    /// Clear the controller's latched faults that wait for an operator (stale, non-finite or
+    /// out-of-range readings, a robot or bus error).
+    pub faults: bool,
+}
+
+impl ClearRepr {
+    /// The tool's clear of everything an operator may clear.
+    pub const TOOL_ALL: ClearRepr = ClearRepr {
+        source: Node::Tool,
+        emergency_stop: true,
+        faults: true,
+    };
+
+    /// Decodes and validates: a node id, and a flag byte with at least one of bits 0–1 set and
+    /// the reserved bits 2–7 clear.
+    pub fn parse<T: AsRef<[u8]>>(packet: &ClearPacket<T>) -> Result<Self, Error> {
+        let source = Node::from_id(packet.source()).ok_or(Error::OutOfRange {
+            signal: "Source",
+            raw: packet.source() as i64,
+        })?;
+        let flags = packet.flags();
+        if flags == 0 || flags & !(CLEAR_EMERGENCY_STOP | CLEAR_FAULTS) != 0 {
+            return Err(Error::OutOfRange {
+                signal: "ClearFlags",
+                raw: flags as i64,
+            });
+        }
+        Ok(ClearRepr {
+            source,
+            emergency_stop: flags & CLEAR_EMERGENCY_STOP != 0,
+            faults: flags & CLEAR_FAULTS != 0,
+        })
+    }
+
+    /// Whether this clear covers a latched gate fault `code`: an e-stop by its flag, any
+    /// other by the faults' flag.
+    pub const fn covers(&self, code: FaultCode) -> bool {
+        match code {
+            FaultCode::EmergencyStop => self.emergency_stop,
+            _ => self.faults,
+        }
+    }
+
+    /// The data length, bytes.
+    pub const fn buffer_len(&self) -> usize {
+        2
+    }
+
+    /// Encodes into `packet`. A clear of nothing is never sent: such a repr encodes with the
+    /// flag byte 0, which every receiver refuses.
+    pub fn emit<T: AsRef<[u8]> + AsMut<[u8]>>(&self, packet: &mut ClearPacket<T>) {
+        packet.set_source(self.source.id());
+        let mut flags = 0;
+        if self.emergency_stop {
+            flags |= CLEAR_EMERGENCY_STOP;
+        }
+        if self.faults {
+            flags |= CLEAR_FAULTS;
+        }
+        packet.set_flags(flags);
     }
 }
 
@@ -1137,6 +1276,79 @@ mod tests {
         // No reason, or no such node: refused.
         assert!(Message::parse(&frame(0x000, &[7, 0])).is_err());
         assert!(Message::parse(&frame(0x000, &[0, 7])).is_err());
+    }
+
+    #[test]
+    fn clear_fixture() {
+        // From the tool (7): the e-stop (bit 0) and the faults (bit 1).
+        let msg = Message::Clear(ClearRepr::TOOL_ALL);
+        assert_eq!(Message::parse(&frame(0x001, &[7, 0x03])), Ok(msg));
+        assert_eq!(msg.emit(), frame(0x001, &[7, 0x03]));
+        // The e-stop alone, from the controller (1): valid on the wire (the receiver decides
+        // whom it obeys).
+        let estop_only = ClearRepr {
+            source: Node::Controller,
+            emergency_stop: true,
+            faults: false,
+        };
+        assert_eq!(
+            Message::parse(&frame(0x001, &[1, 0x01])),
+            Ok(Message::Clear(estop_only))
+        );
+        assert_eq!(Message::Clear(estop_only).emit(), frame(0x001, &[1, 0x01]));
+        let faults_only = ClearRepr {
+            faults: true,
+            emergency_stop: false,
+            ..ClearRepr::TOOL_ALL
+        };
+        assert_eq!(Message::Clear(faults_only).emit(), frame(0x001, &[7, 0x02]));
+    }
+
+    #[test]
+    fn a_clear_of_nothing_of_a_reserved_bit_or_from_no_node_is_refused() {
+        let flags = |raw| Error::OutOfRange {
+            signal: "ClearFlags",
+            raw,
+        };
+        assert_eq!(Message::parse(&frame(0x001, &[7, 0])), Err(flags(0)));
+        assert_eq!(Message::parse(&frame(0x001, &[7, 0x07])), Err(flags(7)));
+        assert_eq!(Message::parse(&frame(0x001, &[7, 0x80])), Err(flags(0x80)));
+        assert_eq!(
+            Message::parse(&frame(0x001, &[0, 0x03])),
+            Err(Error::OutOfRange {
+                signal: "Source",
+                raw: 0
+            })
+        );
+        assert!(matches!(
+            Message::parse(&frame(0x001, &[7])),
+            Err(Error::Length {
+                message: "Clear",
+                ..
+            })
+        ));
+        assert!(matches!(
+            Message::parse(&frame(0x001, &[7, 3, 0])),
+            Err(Error::Length { .. })
+        ));
+    }
+
+    #[test]
+    fn a_clear_covers_the_e_stop_by_one_flag_and_every_other_fault_by_the_other() {
+        let estop_only = ClearRepr {
+            faults: false,
+            ..ClearRepr::TOOL_ALL
+        };
+        let faults_only = ClearRepr {
+            emergency_stop: false,
+            ..ClearRepr::TOOL_ALL
+        };
+        for code in FaultCode::ALL {
+            let is_stop = code == FaultCode::EmergencyStop;
+            assert!(ClearRepr::TOOL_ALL.covers(code), "{code:?}");
+            assert_eq!(estop_only.covers(code), is_stop, "{code:?}");
+            assert_eq!(faults_only.covers(code), !is_stop, "{code:?}");
+        }
     }
 
     #[test]

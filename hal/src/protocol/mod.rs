@@ -10,7 +10,7 @@
 //!
 //! The nodes ([`ids::Node`]): the controller; one drive per joint (four on the 5-link robot,
 //! two on the 3-link one); the boom board, which measures the hip position; and an optional
-//! tool (a PC) that sends policies and e-stops.
+//! tool (a PC) that sends policies, e-stops and the operator's clear.
 //!
 //! # One 1 ms cycle
 //!
@@ -23,6 +23,7 @@
 //!
 //!  every 100 ms, each node: HEARTBEAT 0x700+node (state, error code, sequence, frames lost)
 //!  any time, any node:      EMERGENCY_STOP 0x000 (source, reason), repeated every 100 ms while active
+//!  on demand, tool:         CLEAR 0x001 (source, what): an operator's clear of the latches
 //!  on demand, tool:         BLOB_SEGMENT 0x780 (≤ 1 per 10 ms) ◄─► BLOB_STATUS 0x781 controller
 //! ```
 //!
@@ -37,8 +38,8 @@
 //! - [`ids`]: the nodes, the identifiers, receive filters per role.
 //! - [`signals`]: the scaled integers on the wire (angle, velocity, torque, hip position) as
 //!   validated newtypes with SI conversions.
-//! - [`messages`]: the `Packet` view and validated `Repr` of every cycle, heartbeat and e-stop
-//!   message, in the style of smoltcp's `wire` module.
+//! - [`messages`]: the `Packet` view and validated `Repr` of every cycle, heartbeat, e-stop and
+//!   clear message, in the style of smoltcp's `wire` module.
 //! - [`segmented`]: blobs (a learned policy, parameters) in 7-byte segments with a CRC-32C, the
 //!   sender and a fixed-capacity reassembler.
 //! - [`schedule`]: the worst-case bit-stuffed frame length, the bus schedule of one robot, and
@@ -61,13 +62,14 @@ use embedded_can::{Id, StandardId};
 
 pub use ids::{MessageId, Node};
 pub use messages::{
-    BoomFeedbackRepr, CommandRepr, DriveFeedbackRepr, EmergencyStopRepr, ErrorCode, FaultCode,
-    HeartbeatRepr, JointCommand, NodeState,
+    BoomFeedbackRepr, ClearRepr, CommandRepr, DriveFeedbackRepr, EmergencyStopRepr, ErrorCode,
+    FaultCode, HeartbeatRepr, JointCommand, NodeState,
 };
 pub use segmented::{SegmentRepr, TransferStatusRepr};
 
 use messages::{
-    BoomFeedbackPacket, CommandPacket, DriveFeedbackPacket, EmergencyStopPacket, HeartbeatPacket,
+    BoomFeedbackPacket, ClearPacket, CommandPacket, DriveFeedbackPacket, EmergencyStopPacket,
+    HeartbeatPacket,
 };
 use segmented::{SegmentPacket, TransferStatusPacket};
 
@@ -263,6 +265,8 @@ impl fmt::Debug for RawFrame {
 pub enum Message {
     /// `EMERGENCY_STOP` (0x000): every drive removes torque and latches.
     EmergencyStop(EmergencyStopRepr),
+    /// `CLEAR` (0x001): an operator's clear of latched e-stops and faults, from the tool.
+    Clear(ClearRepr),
     /// `COMMAND` (0x010): the torques of one cycle, and the cycle's sync.
     Command(CommandRepr),
     /// `DRIVE_FEEDBACK` (0x020 + joint): one drive's reading.
@@ -345,6 +349,7 @@ impl Message {
             MessageId::EmergencyStop => Message::EmergencyStop(EmergencyStopRepr::parse(
                 &EmergencyStopPacket::new_checked(data)?,
             )?),
+            MessageId::Clear => Message::Clear(ClearRepr::parse(&ClearPacket::new_checked(data)?)?),
             MessageId::Command => {
                 Message::Command(CommandRepr::parse(&CommandPacket::new_checked(data)?)?)
             }
@@ -372,6 +377,7 @@ impl Message {
     pub const fn id(&self) -> MessageId {
         match *self {
             Message::EmergencyStop(_) => MessageId::EmergencyStop,
+            Message::Clear(_) => MessageId::Clear,
             Message::Command(_) => MessageId::Command,
             Message::DriveFeedback { joint, .. } => MessageId::DriveFeedback(joint),
             Message::BoomFeedback(_) => MessageId::BoomFeedback,
@@ -385,6 +391,7 @@ impl Message {
     pub fn buffer_len(&self) -> usize {
         match self {
             Message::EmergencyStop(r) => r.buffer_len(),
+            Message::Clear(r) => r.buffer_len(),
             Message::Command(r) => r.buffer_len(),
             Message::DriveFeedback { feedback, .. } => feedback.buffer_len(),
             Message::BoomFeedback(r) => r.buffer_len(),
@@ -400,6 +407,7 @@ impl Message {
         let data = frame.data_mut();
         match self {
             Message::EmergencyStop(r) => r.emit(&mut EmergencyStopPacket::new_unchecked(data)),
+            Message::Clear(r) => r.emit(&mut ClearPacket::new_unchecked(data)),
             Message::Command(r) => r.emit(&mut CommandPacket::new_unchecked(data)),
             Message::DriveFeedback { feedback, .. } => {
                 feedback.emit(&mut DriveFeedbackPacket::new_unchecked(data))
