@@ -173,6 +173,9 @@ pub struct CanNode<C: Can> {
     timed_out: bool,
     torque_on: bool,
     emergency_stop: Option<EmergencyStopRepr>,
+    // The tool's CLEAR took the e-stop off: limp until a torque-off COMMAND, as after the
+    // watchdog.
+    cleared: bool,
     silent_drives: [bool; 4],
     silent_boom: bool,
     heartbeat_sequence: u8,
@@ -213,6 +216,7 @@ impl<C: Can> CanNode<C> {
             timed_out: false,
             torque_on: false,
             emergency_stop: None,
+            cleared: false,
             silent_drives: [false; 4],
             silent_boom: false,
             heartbeat_sequence: 0,
@@ -410,6 +414,15 @@ impl<C: Can> CanNode<C> {
                     self.emergency_stop.get_or_insert(stop);
                     self.remove_torque();
                 }
+                // The operator's clear, from the tool only (docs/protocol.md, "CLEAR").
+                Ok(Message::Clear(clear))
+                    if clear.source == Node::Tool
+                        && clear.emergency_stop
+                        && self.emergency_stop.is_some() =>
+                {
+                    self.emergency_stop = None;
+                    self.cleared = true;
+                }
                 // Feedback and heartbeats of other nodes, blob traffic: not for the drives.
                 Ok(_) => {}
                 Err(_) => {
@@ -551,10 +564,12 @@ impl<C: Can> CanNode<C> {
         // After its watchdog removed torque a drive applies torque again only once a COMMAND
         // has said torque-off: the torques a controller queued before a jammed bus cleared
         // are old, and must not reach the joints (docs/protocol.md, "Drive watchdog").
+        // The same after an operator's clear of an e-stop.
         if command.is_torque_off() {
             self.timed_out = false;
+            self.cleared = false;
         }
-        let limp = self.emergency_stop.is_some() || self.timed_out;
+        let limp = self.emergency_stop.is_some() || self.timed_out || self.cleared;
         for &joint in self.topology.joints() {
             if self.silent_drives[joint.index()] || self.robot.joint(joint).drive != Drive::Footfall
             {
@@ -1685,6 +1700,61 @@ mod tests {
             .collect();
         assert_eq!(faults.len(), 8);
         assert!(faults[4..].iter().all(|&f| f));
+    }
+
+    #[test]
+    fn the_tools_clear_lifts_the_e_stop_and_torque_returns_only_after_a_torque_off_command() {
+        use footfall_hal::protocol::ClearRepr;
+        let (bus, mut node, mut controller) = rig();
+        let stop = EmergencyStopRepr {
+            source: Some(Node::Tool),
+            reason: ErrorCode::Gate(FaultCode::EmergencyStop),
+        };
+        bus.inject(Message::EmergencyStop(stop).emit().to_can().unwrap());
+        node.poll().unwrap();
+        assert_eq!(node.emergency_stop(), Some(stop));
+        // From a drive or the controller: ignored, the stop stays.
+        for source in [Node::Drive(Joint::KneeR), Node::Controller] {
+            let clear = ClearRepr {
+                source,
+                ..ClearRepr::TOOL_ALL
+            };
+            bus.inject(Message::Clear(clear).emit().to_can().unwrap());
+        }
+        node.poll().unwrap();
+        assert_eq!(node.emergency_stop(), Some(stop));
+        // The tool's: the stop is off, but a torque COMMAND is not obeyed yet.
+        bus.inject(Message::Clear(ClearRepr::TOOL_ALL).emit().to_can().unwrap());
+        node.poll().unwrap();
+        assert_eq!(node.emergency_stop(), None);
+        let _ = drain(&mut controller);
+        controller.transmit(&command([1.0; 4])).unwrap();
+        node.poll().unwrap();
+        assert!(!node.is_torque_on());
+        let limp = |controller: &mut MemoryPort| {
+            drain(controller)
+                .into_iter()
+                .filter_map(|m| match m {
+                    Message::DriveFeedback { feedback, .. } => Some(feedback.fault),
+                    _ => None,
+                })
+                .collect::<Vec<bool>>()
+        };
+        assert_eq!(limp(&mut controller), [true; 4]);
+        // A torque-off COMMAND, then torque again.
+        controller
+            .transmit(
+                &Message::Command(CommandRepr::TORQUE_OFF)
+                    .emit()
+                    .to_can()
+                    .unwrap(),
+            )
+            .unwrap();
+        node.poll().unwrap();
+        assert_eq!(limp(&mut controller), [false; 4]);
+        controller.transmit(&command([1.0; 4])).unwrap();
+        node.poll().unwrap();
+        assert!(node.is_torque_on());
     }
 
     #[test]
