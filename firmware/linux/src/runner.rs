@@ -24,8 +24,9 @@
 //! node puts the robot back on its initial step during that rest, as the operator of the real
 //! robot would (docs/protocol.md, "Trials"). A latched Fall or JointLimit fault — the robot lying
 //! on the ground at the end of a trial — is cleared when the next trial starts; any other fault
-//! (stale or bad readings, a bus error, an e-stop) halts the trials with torque off until the
-//! runner is restarted.
+//! (stale or bad readings, a bus error, an e-stop) halts the trials with torque off until an
+//! operator clears it: the tool's `CLEAR` (`footfall-controller clear`), after which the runner
+//! rests and starts the next trial, or a restart.
 //!
 //! Nothing in the loop allocates: the bus client's blob storage, the jitter histogram and the
 //! record buffers are sized at start; a record that does not fit is counted, not stored.
@@ -38,8 +39,8 @@ use std::time::Duration as StdDuration;
 
 use footfall_hal::bus::{BusConfig, BusRobot, BusStats, StampedReceive};
 use footfall_hal::drives::description::RobotBus;
-use footfall_hal::protocol::ErrorCode;
 use footfall_hal::protocol::segmented::BlobKind;
+use footfall_hal::protocol::{ClearRepr, ErrorCode};
 use footfall_hal::robot::{Boom, JointEncoders, JointMotors, apply_servo, read_sensors};
 use footfall_hal::types::{Command, Instant, Sensors, Topology};
 use serde::Serialize;
@@ -57,11 +58,17 @@ use footfall_firmware::safety::{FaultCode, Recovery};
 
 use super::jitter::{JitterHistogram, JitterReport};
 use super::realtime::{monotonic_us, sleep_until_us};
-use footfall_log::{BusRecord, LogSummary, Record, Recorder, RunRecord, ticks as log_ticks};
+use footfall_log::{
+    BusRecord, EventRecord, LogSummary, Record, Recorder, RunRecord, ticks as log_ticks,
+};
 
 /// How often the runner hands queued frames to a full socket while it waits for the next
 /// deadline, µs: a frame's time on a 1 Mbit/s wire is 50–130 µs.
 const PUMP_SLICE_US: u64 = 100;
+
+/// How long an operator's clear waits for readings with no e-stop and no drive fault, µs: a
+/// drive's feedback computed before it heard the `CLEAR` may still carry its fault bit.
+const CLEAR_SETTLE_US: u64 = 20_000;
 
 /// How the loop keeps time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -442,6 +449,8 @@ pub struct BusReport {
     pub late_cycles: u32,
     /// The most frames the transmit queue held at once.
     pub transmit_queue_high_water: u32,
+    /// `CLEAR` frames from a node other than the tool: ignored.
+    pub clears_ignored: u32,
 }
 
 impl From<&BusStats> for BusReport {
@@ -458,6 +467,7 @@ impl From<&BusStats> for BusReport {
             transmit_late: s.transmit_late,
             late_cycles: s.late_cycles,
             transmit_queue_high_water: 0,
+            clears_ignored: s.clears_ignored,
         }
     }
 }
@@ -495,6 +505,9 @@ pub struct RunReport {
     pub sections_total: u64,
     /// Blobs received over the bus.
     pub blobs: Vec<BlobRecord>,
+    /// `CLEAR` frames from the tool (an operator's clear), whether they found anything
+    /// latched or not.
+    pub clears: u32,
     /// The flight recorder's records dropped because its queue was full (`None`: no log).
     pub log_dropped: Option<u64>,
     /// The fault latched at the end (`FaultCode` number).
@@ -537,6 +550,8 @@ pub struct Runner<C: StampedReceive> {
     // The flight recorder, if logging; the last tick's lateness, µs.
     recorder: Option<Recorder>,
     last_late_us: u64,
+    // An operator's clear waiting for clean readings: until this cycle, and what it clears.
+    clearing: Option<(u64, ClearRepr)>,
 }
 
 impl<C: StampedReceive> Runner<C> {
@@ -577,6 +592,7 @@ impl<C: StampedReceive> Runner<C> {
             sections: Vec::with_capacity(config.max_section_records),
             sections_total: 0,
             blobs: Vec::with_capacity(64),
+            clears: 0,
             log_dropped: None,
             fault: None,
             halted: false,
@@ -598,6 +614,7 @@ impl<C: StampedReceive> Runner<C> {
             report,
             recorder: None,
             last_late_us: 0,
+            clearing: None,
         }
     }
 
@@ -822,6 +839,9 @@ impl<C: StampedReceive> Runner<C> {
         on_trial_end: &mut impl FnMut(&TrialRecord, &Controller<Placement>),
     ) {
         self.check_blob();
+        if let Some(clear) = self.robot.take_clear_request() {
+            self.on_clear(now, clear);
+        }
         if self.phase == Phase::Startup {
             if self.every_node_answered() {
                 self.phase = Phase::Rest {
@@ -855,12 +875,19 @@ impl<C: StampedReceive> Runner<C> {
         }
         let (command, events, sensors) = match read_sensors(&mut self.robot) {
             Ok(sensors) => {
+                if self.clearing.is_some() {
+                    self.finish_clear(now);
+                }
                 let out = self.controller.tick(now, &sensors);
                 (out.command, out.events, Some(sensors))
             }
             // No readings to tick with: an e-stop on the bus, or a drive's fault bit. The
             // controller latches it and ends the trial, as at any fault.
-            Err(_) => {
+            Err(e) => {
+                if self.clearing.is_some_and(|(until, _)| self.cycle >= until) {
+                    self.clearing = None;
+                    self.log_clear(now, format!("not cleared: {e} (still, after 20 ms)"));
+                }
                 let events = if self.robot.emergency_stop().is_some() {
                     self.controller.emergency_stop(now)
                 } else {
@@ -883,6 +910,66 @@ impl<C: StampedReceive> Runner<C> {
             // bus error: latched, as the board latches it (docs/choices.md, "Bus faults").
             let events = self.controller.robot_error(now);
             self.on_events(&events, on_trial_end);
+        }
+    }
+
+    // The tool's CLEAR: the bus client's e-stop at once; the controller's fault once the
+    // readings come clean (`finish_clear`), the next trial after a rest. Counted whatever it
+    // finds; what it does is in the flight recorder.
+    fn on_clear(&mut self, now: Instant, clear: ClearRepr) {
+        self.report.clears += 1;
+        let stop = clear.emergency_stop && self.robot.emergency_stop().is_some();
+        if stop {
+            self.robot.clear_emergency_stop();
+        }
+        let fault = self
+            .controller
+            .fault()
+            .filter(|f| Recovery::of(f.code) == Recovery::Operator && clear.covers(f.code));
+        if fault.is_some() {
+            let settle = CLEAR_SETTLE_US.div_ceil(self.config.period_us());
+            self.clearing = Some((self.cycle + settle, clear));
+        } else if stop {
+            self.log_clear(now, "cleared the emergency stop".into());
+        } else {
+            let what = match self.controller.fault() {
+                Some(f) if Recovery::of(f.code) == Recovery::AfterRest => {
+                    format!("nothing to clear: {} clears after the rest", f.code)
+                }
+                Some(f) => format!("nothing cleared: this clear does not name {}", f.code),
+                None => "nothing to clear: nothing latched".into(),
+            };
+            self.log_clear(now, what);
+        }
+    }
+
+    // The readings are clean after a clear: the fault goes, the rest begins.
+    fn finish_clear(&mut self, now: Instant) {
+        self.clearing = None;
+        let Some(fault) = self.controller.fault() else {
+            return;
+        };
+        self.controller.reset_fault();
+        self.phase = Phase::Rest {
+            until: self.cycle + u64::from(self.config.rest_cycles),
+        };
+        self.log_clear(
+            now,
+            format!(
+                "cleared {}: rest, then trial {}",
+                fault.code,
+                self.report.trials_ended + 1
+            ),
+        );
+    }
+
+    fn log_clear(&self, now: Instant, detail: String) {
+        if let Some(recorder) = &self.recorder {
+            recorder.record(Record::Event(EventRecord {
+                t_us: now.as_ticks(),
+                kind: "clear".into(),
+                detail,
+            }));
         }
     }
 

@@ -116,7 +116,8 @@ pub struct BusRecord {
 pub struct EventRecord {
     /// µs.
     pub t_us: u64,
-    /// "trial_start", "trial_end", "fault", "touchdown", "log_end".
+    /// "trial_start", "trial_end", "fault", "touchdown", "clear" (an operator's clear: what
+    /// it cleared), "log_end".
     pub kind: Cow<'static, str>,
     /// What it says, in words.
     pub detail: String,
