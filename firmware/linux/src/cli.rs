@@ -69,9 +69,13 @@ pub enum Tool {
     /// Sets a joint's zero where its drive can (MIT), or prints the zero_offset_rad to write.
     Zero(ZeroArgs),
     /// Sends the emergency stop as the tool node, at once and every 100 ms, until Ctrl-C. Every
-    /// controller and drive on the bus latches it; a controller is cleared by restarting it
-    /// (the board: by its reset).
+    /// controller and drive on the bus latches it until `footfall-controller clear` (or a
+    /// restart of the controller, a reset of the board).
     Estop(BusArgs),
+    /// Clears a latched e-stop or fault on the controller running on the bus (the runner or the
+    /// board), as the tool node, and says from its heartbeat whether it went back to rest. Torque
+    /// stays off: the controller rests, then starts its next trial.
+    Clear(BusArgs),
     /// Sends a policy (.fflp) to the controller running on the bus (the runner or the board)
     /// and says whether it arrived whole or why not; the controller loads it at its next trial.
     SendPolicy(SendPolicyArgs),
@@ -952,6 +956,19 @@ pub fn run_estop(args: &BusArgs, stop: &AtomicBool) -> Result<u64, CliError> {
     let mut can = open_tool(args)?;
     eprintln!("emergency stop sent every 100 ms; Ctrl-C to stop sending (the stop stays latched)");
     Ok(crate::tools::emergency_stop(&mut can, stop)?)
+}
+
+/// `footfall-controller clear`: the operator's clear, and what the controller reports after it.
+pub fn run_clear(
+    args: &BusArgs,
+    stop: &AtomicBool,
+) -> Result<crate::tools::ClearOutcome, CliError> {
+    let mut can = open_tool(args)?;
+    let on = match &args.bus {
+        Some(path) => format!("the boom's bus of {}", path.display()),
+        None => args.iface.clone(),
+    };
+    Ok(crate::tools::clear(&mut can, &on, stop)?)
 }
 
 /// `footfall-controller send-policy`: the transfer, with progress.

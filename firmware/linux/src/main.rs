@@ -49,6 +49,22 @@ fn main() -> ExitCode {
                 }
             };
         }
+        Some(Tool::Clear(args)) => {
+            return match cli::run_clear(args, &stop) {
+                Ok(outcome) => {
+                    eprintln!("footfall-controller clear: {outcome}");
+                    if outcome.is_cleared() {
+                        ExitCode::SUCCESS
+                    } else {
+                        ExitCode::FAILURE
+                    }
+                }
+                Err(e) => {
+                    eprintln!("footfall-controller clear: error: {e}");
+                    ExitCode::FAILURE
+                }
+            };
+        }
         Some(Tool::SendPolicy(args)) => {
             return match cli::run_send_policy(args, &stop) {
                 Ok(outcome @ footfall_controller::tools::SendOutcome::Complete) => {

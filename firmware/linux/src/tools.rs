@@ -1,6 +1,7 @@
 //! The operator's tools on a running robot's bus, as the PC tool node (id 7): `estop` sends
-//! the emergency stop as the protocol says (at once, then every 100 ms while it is held), and
-//! `send-policy` transfers a `.fflp` to a running controller (the runner or the board) in
+//! the emergency stop as the protocol says (at once, then every 100 ms while it is held),
+//! `clear` sends the operator's `CLEAR` and reads back from the controller's heartbeat whether
+//! it went back to rest, and `send-policy` transfers a `.fflp` to a running controller (the runner or the board) in
 //! `BLOB_SEGMENT` frames and says whether it arrived whole or why not.
 //!
 //! Generic over embedded-can's `Can`, so tests run them on the in-memory bus against a running
@@ -16,7 +17,10 @@ use footfall_hal::protocol::schedule::EMERGENCY_STOP_REPEAT_US;
 use footfall_hal::protocol::segmented::{
     BlobKind, SEGMENT_PERIOD_US, Sender, TransferError, TransferStatus,
 };
-use footfall_hal::protocol::{EmergencyStopRepr, ErrorCode, Message, RawFrame};
+use footfall_hal::protocol::{
+    self as protocol, ClearRepr, EmergencyStopRepr, ErrorCode, HeartbeatRepr, Message, NodeState,
+    RawFrame,
+};
 
 /// How long `send-policy` waits for the controller's answer to a START or to the last
 /// segment before it gives up.
@@ -177,6 +181,193 @@ pub fn emergency_stop<C: Can>(can: &mut C, stop: &AtomicBool) -> Result<u64, Str
             std::thread::sleep(Duration::from_millis(1));
         }
     }
+}
+
+/// How long `clear` watches the controller's heartbeat (sent every 100 ms) for its rest.
+pub const CLEAR_WAIT: Duration = Duration::from_secs(1);
+/// How often `clear` sends the `CLEAR` again while the controller's heartbeat still reports a
+/// latch (a frame a full receive queue dropped).
+pub const CLEAR_REPEAT: Duration = Duration::from_millis(300);
+
+/// What `clear` read back from the controller's heartbeat.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum ClearOutcome {
+    /// The controller reports no latch: `Ready` (at rest, torque off; its next trial follows
+    /// the rest) or `Operational` (its next trial has started).
+    Cleared(NodeState),
+    /// An e-stop came after the clear (a stop button held, a `footfall-controller estop`
+    /// still running): the controller latched it again.
+    StopStillSent {
+        /// Who sends it, by name.
+        by: &'static str,
+    },
+    /// The controller still reports a latch within [`CLEAR_WAIT`].
+    Latched {
+        /// Its last heartbeat.
+        controller: HeartbeatRepr,
+        /// The other nodes whose last heartbeat reports a latch (`Fault`, `EmergencyStop`).
+        nodes: Vec<(Node, HeartbeatRepr)>,
+    },
+    /// No heartbeat of the controller within [`CLEAR_WAIT`].
+    NoHeartbeat {
+        /// The bus, for the message.
+        on: String,
+    },
+    /// Stopped by the operator before the controller answered.
+    Stopped,
+}
+
+impl ClearOutcome {
+    /// Whether the controller went back to rest (or on to its next trial).
+    pub fn is_cleared(&self) -> bool {
+        matches!(self, ClearOutcome::Cleared(_))
+    }
+}
+
+// What to check for a latch the clear did not lift.
+fn latch_hint(code: ErrorCode) -> &'static str {
+    match code.fault() {
+        Some(FaultCode::EmergencyStop) => {
+            "an e-stop is still being sent (stop `footfall-controller estop`, release the stop \
+             button) or a drive still holds its stop; clear again once it is released"
+        }
+        Some(FaultCode::Fall | FaultCode::JointLimit) => {
+            "the robot fell; this clears by itself after the rest between trials"
+        }
+        Some(FaultCode::Stale) => {
+            "a node stopped answering: find it with `footfall-controller check`, check its \
+             power and wiring, then clear again"
+        }
+        Some(FaultCode::RobotError) => {
+            "a drive reports a fault or the bus failed: see each node with `footfall-controller \
+             check`, fix it, then clear again"
+        }
+        Some(FaultCode::NonFinite | FaultCode::OutOfRange) => {
+            "a reading is bad: check the sensors with `footfall-controller check`, then clear \
+             again"
+        }
+        None if code == ErrorCode::BusError => {
+            "the board lost frames on receive: check the bus's load, wiring and termination, \
+             then clear again"
+        }
+        None => "see the node's state with `footfall-controller check`, then clear again",
+    }
+}
+
+impl core::fmt::Display for ClearOutcome {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            ClearOutcome::Cleared(NodeState::Operational) => {
+                f.write_str("cleared: the controller is walking its next trial")
+            }
+            ClearOutcome::Cleared(_) => f.write_str(
+                "cleared: the controller is at rest (torque off) and starts its next trial \
+                 after the rest",
+            ),
+            ClearOutcome::StopStillSent { by } => write!(
+                f,
+                "an e-stop from {by} is still being sent (a `footfall-controller estop` running, \
+                 a stop button held): release it, then clear again"
+            ),
+            ClearOutcome::Latched { controller, nodes } => {
+                write!(
+                    f,
+                    "the controller still reports {:?} ({}, {}): {}",
+                    controller.state,
+                    controller.code.name(),
+                    controller.code,
+                    latch_hint(controller.code)
+                )?;
+                for (node, hb) in nodes {
+                    write!(
+                        f,
+                        "; {} reports {:?} ({})",
+                        node.name(),
+                        hb.state,
+                        hb.code.name()
+                    )?;
+                }
+                Ok(())
+            }
+            ClearOutcome::NoHeartbeat { on } => write!(
+                f,
+                "no controller heartbeat on {on} within {} s: is the controller running on \
+                 this bus, and is the interface up?",
+                CLEAR_WAIT.as_secs()
+            ),
+            ClearOutcome::Stopped => f.write_str("stopped before the controller answered"),
+        }
+    }
+}
+
+fn latched(state: NodeState) -> bool {
+    matches!(state, NodeState::Fault | NodeState::EmergencyStop)
+}
+
+/// An e-stop frame sooner than this after the clear may have been queued before it.
+const STOP_IN_FLIGHT: Duration = Duration::from_millis(20);
+
+/// The operator's clear from the tool node: a `CLEAR` of the e-stop and the faults that wait
+/// for an operator, sent at once and again every [`CLEAR_REPEAT`] while the controller's
+/// heartbeat reports a latch; then what the controller's heartbeat says within
+/// [`CLEAR_WAIT`]. The controller counts as cleared once its heartbeat reports no latch and no
+/// e-stop has come for one e-stop repeat period (100 ms) and a half after the clear; an e-stop
+/// after it is a stop still held. `on` names the bus in the outcome. The clear never turns
+/// torque on: the controller rests, then starts its next trial.
+pub fn clear<C: Can>(can: &mut C, on: &str, stop: &AtomicBool) -> Result<ClearOutcome, String> {
+    let frame = Message::Clear(ClearRepr::TOOL_ALL).emit();
+    let started = Instant::now();
+    let quiet = Duration::from_micros(u64::from(EMERGENCY_STOP_REPEAT_US) * 3 / 2);
+    let mut last_sent = started;
+    transmit(can, frame)?;
+    let mut heartbeats: [Option<HeartbeatRepr>; 7] = [None; 7];
+    while started.elapsed() < CLEAR_WAIT {
+        if stop.load(Ordering::Relaxed) {
+            return Ok(ClearOutcome::Stopped);
+        }
+        match can.receive() {
+            Ok(f) => {
+                if let Some(e) = protocol::emergency_stop_of(&f)
+                    && started.elapsed() >= STOP_IN_FLIGHT
+                {
+                    return Ok(ClearOutcome::StopStillSent {
+                        by: e.source_name(),
+                    });
+                }
+                let Ok(raw) = RawFrame::from_can(&f) else {
+                    continue;
+                };
+                if let Ok(Message::Heartbeat { node, heartbeat }) = Message::parse(&raw) {
+                    heartbeats[usize::from(node.id() - 1)] = Some(heartbeat);
+                }
+            }
+            Err(_) => std::thread::sleep(Duration::from_micros(200)),
+        }
+        if let Some(hb) = heartbeats[0]
+            && !latched(hb.state)
+            && started.elapsed() >= quiet
+        {
+            return Ok(ClearOutcome::Cleared(hb.state));
+        }
+        if last_sent.elapsed() >= CLEAR_REPEAT {
+            transmit(can, frame)?;
+            last_sent = Instant::now();
+        }
+    }
+    Ok(match heartbeats[0] {
+        None => ClearOutcome::NoHeartbeat { on: on.to_owned() },
+        Some(controller) => ClearOutcome::Latched {
+            controller,
+            nodes: Node::ALL[1..]
+                .iter()
+                .filter_map(|&n| {
+                    heartbeats[usize::from(n.id() - 1)]
+                        .filter(|hb| latched(hb.state))
+                        .map(|hb| (n, hb))
+                })
+                .collect(),
+        },
+    })
 }
 
 /// The segment period of the protocol.
