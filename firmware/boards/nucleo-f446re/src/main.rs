@@ -19,6 +19,8 @@
 //!   command  apply: one COMMAND frame (packed torques, or torque-off)
 //!   trials   after REST_MS torque-off (the operator re-seats the robot), the next trial starts
 //!            if the fault policy re-arms (`Controller::rearm`: after a fall or a joint limit)
+//!   clear    the tool's CLEAR: the e-stop latch at once, a fault that waits for an operator
+//!            once the readings are clean; then the rest, then the next trial
 //!   IWDG     fed here and nowhere else: a tick that stops coming resets the board
 //! ```
 //!
@@ -51,6 +53,7 @@ use footfall_firmware::controller::{Controller, Event, Mode, TickOutput, TrialSt
 use footfall_firmware::learner::{Decision, FootPlacement, Policy, PolicyOnly, State, TrialEnd};
 use footfall_firmware::params::{self, Contents, Target};
 use footfall_firmware::profile::Profile;
+use footfall_firmware::safety::Recovery;
 use footfall_hal::bus::{BusConfig, BusRobot, StampedReceive};
 #[cfg(footfall_drives)]
 use footfall_hal::drives::client::Drives;
@@ -59,10 +62,10 @@ use footfall_hal::drives::client::FootfallOnly;
 use footfall_hal::drives::description::RobotBus;
 #[cfg(footfall_two_buses)]
 use footfall_hal::drives::routed::Routed;
-use footfall_hal::protocol::ErrorCode;
 use footfall_hal::protocol::ids;
 use footfall_hal::protocol::ids::Role;
 use footfall_hal::protocol::segmented::BlobKind;
+use footfall_hal::protocol::{ClearRepr, ErrorCode};
 use footfall_hal::robot::{apply, read_sensors_into};
 use footfall_hal::rx::{self, RxCounts, RxDrain, RxLosses, RxProducer};
 use footfall_hal::tx::{QUEUE_FRAMES, TxQueue, TxStats};
@@ -93,6 +96,9 @@ const BLOB_CAPACITY: usize = 20 * 1024;
 const REST_MS: u64 = 2_000;
 /// IWDG timeout, ms: 20 ticks; long enough for loading a blob between trials (~2 ms).
 const WATCHDOG_MS: u32 = 20;
+/// How long an operator's clear waits for readings with no e-stop and no drive fault, µs: a
+/// drive's feedback computed before it heard the `CLEAR` may still carry its fault bit.
+const CLEAR_SETTLE_US: u64 = 20_000;
 
 /// The robot's bus, built in (build.rs, `FOOTFALL_ROBOT_BUS`).
 mod robot_bus {
@@ -475,6 +481,10 @@ struct App {
     // The receive path's losses at the first tick (what was lost while the board started,
     // before its interrupts ran, does not count) and the count last reported.
     rx_losses: Option<(RxLosses, u32)>,
+    // Whether the latched fault came from a frame lost on receive (the heartbeat says BusError).
+    rx_fault: bool,
+    // An operator's clear waiting for clean readings, until then.
+    clearing: Option<Instant>,
     // The tick's snapshot and output, kept and filled in place: moving them on each return
     // cost ~800 instructions a tick (firmware/qemu/count.sh).
     sensors: Sensors,
@@ -495,6 +505,9 @@ impl App {
             }
         }
         self.load_blob();
+        if let Some(clear) = self.bus.take_clear_request() {
+            self.on_clear(now, clear);
+        }
         let losses = losses(self.bus.can_mut());
         let (start, reported) = self.rx_losses.get_or_insert((losses, losses.lost()));
         if losses.lost() > *reported {
@@ -506,7 +519,7 @@ impl App {
             );
             if losses.lost() - start.lost() > RX_LOSS_LIMIT {
                 // Readings were lost: the bus is not fit to walk on. The heartbeat says why.
-                self.bus.set_fault(ErrorCode::BusError);
+                self.rx_fault = true;
                 for event in &self.controller.robot_error(now) {
                     log_event(event);
                 }
@@ -515,6 +528,9 @@ impl App {
 
         let command = match read_sensors_into(&mut self.bus, &mut self.sensors) {
             Ok(()) => {
+                if self.clearing.is_some() {
+                    self.finish_clear();
+                }
                 self.controller.tick_into(now, &self.sensors, &mut self.out);
                 for event in &self.out.events {
                     log_event(event);
@@ -522,6 +538,10 @@ impl App {
                 self.out.command
             }
             Err(_) => {
+                if self.clearing.is_some_and(|until| now >= until) {
+                    self.clearing = None;
+                    defmt::warn!("clear: the readings did not come clean within 20 ms; latched");
+                }
                 // An emergency stop or a drive's fault: latched by the controller, which ends
                 // the trial as at any fault.
                 let events = if self.bus.emergency_stop().is_some() {
@@ -540,8 +560,47 @@ impl App {
                 log_event(event);
             }
         }
+        // The heartbeat says what is latched: a frame lost on receive as BusError, else the
+        // gate's fault (what the tool's `clear` reads back).
+        let code = match self.controller.fault() {
+            None => ErrorCode::None,
+            Some(_) if self.rx_fault => ErrorCode::BusError,
+            Some(f) => ErrorCode::from(f.code),
+        };
+        self.bus.set_fault(code);
         self.next_trial(now, &command);
         self.watchdog.feed();
+    }
+
+    // The tool's CLEAR: the bus client's e-stop at once; a fault that waits for an operator, if
+    // the clear names it, once the readings are clean (`finish_clear`).
+    fn on_clear(&mut self, now: Instant, clear: ClearRepr) {
+        if clear.emergency_stop && self.bus.emergency_stop().is_some() {
+            self.bus.clear_emergency_stop();
+            defmt::info!("clear: emergency stop cleared");
+        }
+        let named = self
+            .controller
+            .fault()
+            .is_some_and(|f| Recovery::of(f.code) == Recovery::Operator && clear.covers(f.code));
+        if named {
+            self.clearing = Some(now + Duration::from_ticks(CLEAR_SETTLE_US));
+        }
+    }
+
+    // The readings are clean after a clear: the fault goes, the rest before the next trial
+    // begins.
+    fn finish_clear(&mut self) {
+        self.clearing = None;
+        if let Some(fault) = self.controller.fault() {
+            self.controller.reset_fault();
+            self.rx_fault = false;
+            self.off_since = None;
+            defmt::info!(
+                "clear: {} cleared; rest, then a trial",
+                fault.code.description()
+            );
+        }
     }
 
     // A complete blob from the bus: loaded only between trials, checked before it is written.
@@ -576,7 +635,8 @@ impl App {
 
     // Torque off for REST_MS between trials; then the fault policy (`Recovery`) decides: a fall
     // or a joint limit clears, anything else (stale or non-finite readings, a drive or bus
-    // error, an emergency stop) holds torque off until the board is reset.
+    // error, an emergency stop) holds torque off until an operator clears it (the tool's
+    // CLEAR) or resets the board.
     fn next_trial(&mut self, now: Instant, command: &Command) {
         if self.controller.mode() == Mode::Walking || !matches!(command, Command::TorqueOff) {
             self.off_since = None;
@@ -675,10 +735,11 @@ fn main() -> ! {
     let mut can = bxcan::Can::builder(can).set_bit_timing(CAN_BTR).enable();
     let std = |id: u16| StandardId::new(id).unwrap_or(StandardId::ZERO);
     can.modify_filters()
+        // 0x000 and 0x001: the e-stop and the operator's clear, in one bank.
         .enable_bank(
             0,
             Fifo::Fifo1,
-            Mask32::frames_with_std_id(std(ids::EMERGENCY_STOP), std(0x7FF)),
+            Mask32::frames_with_std_id(std(ids::EMERGENCY_STOP), std(0x7FE)),
         )
         .enable_bank(
             1,
@@ -696,13 +757,14 @@ fn main() -> ! {
             Mask32::frames_with_std_id(std(ids::DRIVE_FEEDBACK_BASE), std(0x7F0)),
         );
     // The ODrive and MIT drives on CAN1 (their estimates, heartbeats, replies) into FIFO 0, as
-    // feedback; the protocol's own four filters come first in `RobotBus::filters`.
+    // feedback; the protocol's own filters, in the banks above, come first in
+    // `RobotBus::filters`.
     {
         let mut filters = can.modify_filters();
         for (k, f) in ROBOT
             .filters(Role::Controller, 0)
             .iter()
-            .skip(4)
+            .skip(Role::Controller.filters().len())
             .enumerate()
         {
             filters.enable_bank(
@@ -723,7 +785,7 @@ fn main() -> ! {
         slave.enable_bank(
             14,
             Fifo::Fifo1,
-            Mask32::frames_with_std_id(std(ids::EMERGENCY_STOP), std(0x7FF)),
+            Mask32::frames_with_std_id(std(ids::EMERGENCY_STOP), std(0x7FE)),
         );
         slave.enable_bank(
             15,
@@ -733,7 +795,7 @@ fn main() -> ! {
         for (k, f) in ROBOT
             .filters(Role::Controller, 1)
             .iter()
-            .skip(4)
+            .skip(Role::Controller.filters().len())
             .enumerate()
         {
             slave.enable_bank(
@@ -860,6 +922,8 @@ fn main() -> ! {
         off_since: None,
         bus_errors: 0,
         rx_losses: None,
+        rx_fault: false,
+        clearing: None,
         sensors: Sensors {
             now: Instant::from_ticks(0),
             topology: controller_config.topology,
