@@ -617,6 +617,85 @@ fn an_emergency_stop_frame_stops_torque_within_one_cycle() {
     );
 }
 
+#[test]
+fn the_tools_clear_lifts_an_emergency_stop_over_vcan_and_the_next_trial_walks() {
+    use footfall_controller::tools::clear;
+    use footfall_hal::embedded_can::nb::Can as _;
+    use footfall_hal::protocol::ids::Role;
+    let _one_at_a_time = one_at_a_time();
+    let vcan = Vcan::new("ffclear");
+    let monitor = Monitor::start(vcan.name());
+    let node = NodeThread::spawn(node(node_cli::open(vcan.name()).unwrap()), |_| {});
+    // Two trials: the one the stop ends, and one after the clear.
+    let config = runner_config(Limits::trials(2), PATIENT);
+    let runner = spawn_runner(
+        vcan.name(),
+        config,
+        THETA_A_RAD,
+        Arc::new(AtomicBool::new(false)),
+        |_| false,
+    );
+    // The tool's socket sees every frame, as `footfall-controller clear` opens it.
+    let mut tool = SocketBus::open_with_filters(vcan.name(), Role::Monitor.filters()).unwrap();
+    let mut walking = 0;
+    while walking < WALK_BEFORE_FAULT {
+        match tool.receive() {
+            Ok(f) => {
+                let raw = RawFrame::from_can(&f).unwrap();
+                if command_of(&raw).is_some_and(|c| !c.is_torque_off()) {
+                    walking += 1;
+                }
+            }
+            Err(_) => std::thread::sleep(Duration::from_micros(100)),
+        }
+    }
+    let stop = EmergencyStopRepr {
+        source: Some(Node::Tool),
+        reason: ErrorCode::Gate(FaultCode::EmergencyStop),
+    };
+    tool.transmit(&Message::EmergencyStop(stop).emit().to_can().unwrap())
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(200));
+    let outcome = clear(&mut tool, vcan.name(), &AtomicBool::new(false)).unwrap();
+    assert!(outcome.is_cleared(), "{outcome}");
+    drop(tool);
+    let report = runner.join().unwrap();
+    node.finish();
+    let log = monitor.finish();
+    assert_eq!(report.trials.len(), 2, "{:?}", report.trials);
+    assert_eq!(report.trials[0].outcome, TrialOutcome::Fault(7));
+    assert_eq!(report.trials[1].outcome, TrialOutcome::Success);
+    assert!(report.clears >= 1);
+    assert!(!report.emergency_stop && !report.halted);
+    // On the wire: torque-off from the stop to the clear, torque again after it.
+    let stop_at = log
+        .iter()
+        .position(|f| matches!(Message::parse(f), Ok(Message::EmergencyStop(_))))
+        .unwrap();
+    let clear_at = log
+        .iter()
+        .position(|f| matches!(Message::parse(f), Ok(Message::Clear(_))))
+        .unwrap();
+    assert!(stop_at < clear_at);
+    let between: Vec<_> = log[stop_at..clear_at]
+        .iter()
+        .filter_map(command_of)
+        .collect();
+    let in_flight = between.iter().take_while(|c| !c.is_torque_off()).count();
+    assert!(
+        in_flight <= 1,
+        "{in_flight} torque COMMANDs after the e-stop"
+    );
+    assert!(between[in_flight..].iter().all(|c| c.is_torque_off()));
+    assert!(
+        log[clear_at..]
+            .iter()
+            .filter_map(command_of)
+            .any(|c| !c.is_torque_off()),
+        "no torque after the clear"
+    );
+}
+
 // One trial of the walk the fault tests run, on the in-memory bus with nothing wrong: what the
 // walk under a fault that must change nothing is held to.
 fn clean_walk() -> RunReport {
