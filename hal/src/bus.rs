@@ -863,6 +863,13 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
         }
     }
 
+    /// When each joint's newest reading and the hip's arrived, whatever is latched: for a
+    /// host that paces itself by the nodes' answers (lockstep with a simulator), which the
+    /// reads do not give while an e-stop or a fault is latched. A joint never heard is at 0.
+    pub fn answer_stamps(&self) -> ([Instant; 4], Instant) {
+        (self.joints.map(|s| s.stamp), self.hip.stamp)
+    }
+
     /// The tool's `CLEAR` received since the last call, if any (the last one, if several came):
     /// the controller decides what it clears ([`BusRobot::clear_emergency_stop`] for the
     /// e-stop). A `CLEAR` from any other node never shows here ([`BusStats::clears_ignored`]).

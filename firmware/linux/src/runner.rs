@@ -789,7 +789,7 @@ impl<C: StampedReceive> Runner<C> {
             }
             std::thread::sleep(StdDuration::from_micros(10));
         }
-        let boom = self.robot.read_hip().is_ok_and(|s| s.stamp == sent);
+        let boom = self.robot.answer_stamps().1 == sent;
         self.boom_fresh_last_cycle = match self.boom_fresh_last_cycle {
             // Until the boom has answered once, its phase is unknown.
             None if !boom => None,
@@ -797,19 +797,25 @@ impl<C: StampedReceive> Runner<C> {
         };
     }
 
-    // Whether every answer to the COMMAND `sent` is in.
+    // Whether every answer to the COMMAND `sent` is in. By the readings' stamps, not the
+    // reads: the nodes answer while an e-stop or a fault is latched too (limp), and a runner
+    // that did not wait for them then would run ahead of the simulator, which after an
+    // operator's clear would walk on answers to long-gone COMMANDs.
     fn answers_in(&mut self, sent: Instant) -> bool {
-        for &joint in self.config.controller.topology.joints() {
-            match self.robot.read_joint(joint) {
-                Ok(s) if s.stamp == sent => {}
-                // A fault or an e-stop: nothing more will come; the tick handles it.
-                Err(_) => return true,
-                Ok(_) => return false,
-            }
+        let (joints, hip) = self.robot.answer_stamps();
+        if !self
+            .config
+            .controller
+            .topology
+            .joints()
+            .iter()
+            .all(|j| joints[j.index()] == sent)
+        {
+            return false;
         }
         // The boom answers every second COMMAND: expected if it did not answer last cycle.
         match self.boom_fresh_last_cycle {
-            Some(false) => self.robot.read_hip().is_ok_and(|s| s.stamp == sent),
+            Some(false) => hip == sent,
             Some(true) | None => true,
         }
     }
