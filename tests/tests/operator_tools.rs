@@ -9,8 +9,8 @@
 
 mod runner_rig;
 
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use footfall_controller::runner::{Limits, Runner};
@@ -20,7 +20,7 @@ use footfall_hal::embedded_can::nb::Can;
 use footfall_hal::protocol::ids::Node;
 use footfall_hal::protocol::{ClearRepr, FaultCode, Message, NodeState, RawFrame};
 use footfall_sim::can_node::MemoryBus;
-use footfall_sim::can_node::MemoryPort;
+use footfall_sim::can_node::{CanNode, MemoryPort};
 
 use runner_rig::*;
 
@@ -134,19 +134,37 @@ fn the_tools_emergency_stop_halts_the_running_controller() {
     assert!(report.trials.iter().all(|t| t.end_cycle.is_some()));
 }
 
-/// A runner and the simulated robot on one in-memory bus, and a port that sees every frame.
+/// A runner and the simulated robot on one in-memory bus, and every frame on it, in order.
 struct Rig {
     bus: MemoryBus,
     node: NodeThread<MemoryPort>,
     stop: Arc<AtomicBool>,
     runner: std::thread::JoinHandle<RunReport>,
-    watch: MemoryPort,
+    log: Arc<Mutex<Vec<RawFrame>>>,
+    logging: Arc<AtomicBool>,
+    logger: std::thread::JoinHandle<()>,
 }
 
 impl Rig {
     fn start() -> Rig {
         let bus = MemoryBus::new();
-        let watch = bus.port();
+        let log = Arc::new(Mutex::new(Vec::new()));
+        let logging = Arc::new(AtomicBool::new(true));
+        let logger = {
+            let mut watch = bus.port();
+            let (log, logging) = (Arc::clone(&log), Arc::clone(&logging));
+            std::thread::spawn(move || {
+                while logging.load(Ordering::Relaxed) {
+                    match watch.receive() {
+                        Ok(f) => log.lock().unwrap().push(RawFrame::from_can(&f).unwrap()),
+                        Err(_) => std::thread::sleep(Duration::from_micros(50)),
+                    }
+                }
+                while let Ok(f) = watch.receive() {
+                    log.lock().unwrap().push(RawFrame::from_can(&f).unwrap());
+                }
+            })
+        };
         let node = NodeThread::spawn(node(bus.port()), |_| {});
         let config = runner_config(Limits::trials(1_000), TIMEOUT);
         let stop = Arc::new(AtomicBool::new(false));
@@ -163,74 +181,84 @@ impl Rig {
             node,
             stop,
             runner,
-            watch,
+            log,
+            logging,
+            logger,
         }
     }
 
-    /// Reads the bus until a COMMAND with torque; false if none came within `TIMEOUT`.
-    fn until_torque(&mut self) -> bool {
+    /// Waits until the bus has carried a COMMAND with torque after the first frame `after`
+    /// says; false if none within `TIMEOUT`.
+    fn torque_after(&self, after: impl Fn(&RawFrame) -> bool) -> bool {
         let started = std::time::Instant::now();
         while started.elapsed() < TIMEOUT {
-            match self.watch.receive() {
-                Ok(f) => {
-                    let raw = RawFrame::from_can(&f).unwrap();
-                    if command_of(&raw).is_some_and(|c| !c.is_torque_off()) {
-                        return true;
-                    }
-                }
-                Err(_) => std::thread::sleep(Duration::from_micros(100)),
+            let log = self.log.lock().unwrap();
+            if let Some(at) = log.iter().position(&after)
+                && log[at..]
+                    .iter()
+                    .filter_map(command_of)
+                    .any(|c| !c.is_torque_off())
+            {
+                return true;
             }
+            drop(log);
+            std::thread::sleep(Duration::from_millis(1));
         }
         false
     }
 
-    /// The COMMANDs on the bus over `period` of wall time (what was queued before, too).
-    fn commands_for(&mut self, period: Duration) -> Vec<footfall_hal::protocol::CommandRepr> {
-        let started = std::time::Instant::now();
-        let mut out = Vec::new();
-        while started.elapsed() < period {
-            match self.watch.receive() {
-                Ok(f) => out.extend(command_of(&RawFrame::from_can(&f).unwrap())),
-                Err(_) => std::thread::sleep(Duration::from_micros(100)),
-            }
-        }
-        out
-    }
-
-    /// The tool's e-stop, held for 300 ms.
-    fn emergency_stop(&self) {
-        let tool_stop = Arc::new(AtomicBool::new(false));
-        let tool = {
-            let mut port = self.bus.port();
-            let tool_stop = Arc::clone(&tool_stop);
-            std::thread::spawn(move || emergency_stop(&mut port, &tool_stop).unwrap())
-        };
-        std::thread::sleep(Duration::from_millis(300));
-        tool_stop.store(true, Ordering::Relaxed);
-        tool.join().unwrap();
-    }
-
-    fn finish(self) -> (RunReport, footfall_sim::can_node::CanNode<MemoryPort>) {
+    fn finish(self) -> (RunReport, CanNode<MemoryPort>, Vec<RawFrame>) {
         self.stop.store(true, Ordering::Relaxed);
         let report = self.runner.join().unwrap();
-        (report, self.node.finish())
+        let node = self.node.finish();
+        self.logging.store(false, Ordering::Relaxed);
+        self.logger.join().unwrap();
+        let log = std::mem::take(&mut *self.log.lock().unwrap());
+        (report, node, log)
     }
+}
+
+fn is_stop(f: &RawFrame) -> bool {
+    matches!(Message::parse(f), Ok(Message::EmergencyStop(_)))
+}
+
+fn is_clear(f: &RawFrame) -> bool {
+    matches!(Message::parse(f), Ok(Message::Clear(c)) if c.source == Node::Tool)
+}
+
+/// The COMMANDs of `frames`: at most one with torque first (sent before the stop reached the
+/// runner: in lockstep it sends the next COMMAND only once the answers, and with them what came
+/// before, are in), then torque-off only. Panics otherwise; returns how many.
+fn assert_torque_off_after_a_stop(frames: &[RawFrame]) -> usize {
+    let commands: Vec<_> = frames.iter().filter_map(command_of).collect();
+    let in_flight = commands.iter().take_while(|c| !c.is_torque_off()).count();
+    assert!(in_flight <= 1, "{in_flight} torque COMMANDs after the stop");
+    assert!(
+        commands[in_flight..].iter().all(|c| c.is_torque_off()),
+        "torque while halted"
+    );
+    commands.len()
+}
+
+/// The tool's e-stop, held for 300 ms.
+fn hold_emergency_stop(bus: &MemoryBus) {
+    let tool_stop = Arc::new(AtomicBool::new(false));
+    let tool = {
+        let mut port = bus.port();
+        let tool_stop = Arc::clone(&tool_stop);
+        std::thread::spawn(move || emergency_stop(&mut port, &tool_stop).unwrap())
+    };
+    std::thread::sleep(Duration::from_millis(300));
+    tool_stop.store(true, Ordering::Relaxed);
+    tool.join().unwrap();
 }
 
 #[test]
 fn the_tools_clear_lifts_an_emergency_stop_and_the_trials_go_on_after_a_rest() {
-    let mut rig = Rig::start();
-    assert!(rig.until_torque(), "the robot never walked");
-    rig.emergency_stop();
-    // Halted: torque-off only (after the COMMANDs queued before the stop reached the runner).
+    let rig = Rig::start();
+    assert!(rig.torque_after(|_| true), "the robot never walked");
+    hold_emergency_stop(&rig.bus);
     std::thread::sleep(Duration::from_millis(100));
-    let _ = rig.commands_for(Duration::ZERO);
-    let halted = rig.commands_for(Duration::from_millis(200));
-    assert!(!halted.is_empty(), "the cycle goes on while halted");
-    assert!(
-        halted.iter().all(|c| c.is_torque_off()),
-        "torque while halted"
-    );
     // The clear, read back from the controller's heartbeat.
     let mut tool = rig.bus.port();
     let outcome = clear(&mut tool, "the memory bus", &AtomicBool::new(false)).unwrap();
@@ -243,13 +271,22 @@ fn the_tools_clear_lifts_an_emergency_stop_and_the_trials_go_on_after_a_rest() {
     );
     assert!(outcome.to_string().starts_with("cleared: "), "{outcome}");
     // Torque again: a trial started after the rest.
-    assert!(rig.until_torque(), "no torque after the clear");
-    let (report, node) = rig.finish();
+    assert!(rig.torque_after(is_clear), "no torque after the clear");
+    let (report, node, log) = rig.finish();
+    // On the wire: from the first stop to the clear, torque-off (the cycle going on).
+    let stop_at = log.iter().position(is_stop).expect("the stop on the wire");
+    let clear_at = log
+        .iter()
+        .position(is_clear)
+        .expect("the clear on the wire");
+    assert!(stop_at < clear_at);
+    assert!(assert_torque_off_after_a_stop(&log[stop_at..clear_at]) > 1);
     assert!(!report.emergency_stop, "{report:?}");
-    assert!(!report.halted);
+    // Nothing latched at the end (the last trial was walking when the runner was stopped).
+    assert_eq!(report.fault, None, "{:?}", report.trials);
     assert!(report.clears >= 1, "{}", report.clears);
     assert_eq!(report.bus.clears_ignored, 0);
-    // The trial the stop ended, then at least one after it, started after the rest.
+    // The trial the stop ended, then one after it, started after the rest.
     let stopped = report
         .trials
         .iter()
@@ -265,14 +302,19 @@ fn the_tools_clear_lifts_an_emergency_stop_and_the_trials_go_on_after_a_rest() {
         "{:?}",
         report.trials
     );
+    assert!(
+        matches!(after.outcome, TrialOutcome::Stopped | TrialOutcome::Success),
+        "{:?}",
+        report.trials
+    );
     // The drives' latch went with it.
     assert_eq!(node.emergency_stop(), None);
 }
 
 #[test]
 fn a_clear_from_another_node_is_ignored_and_the_tool_reports_a_stop_still_sent() {
-    let mut rig = Rig::start();
-    assert!(rig.until_torque(), "the robot never walked");
+    let rig = Rig::start();
+    assert!(rig.torque_after(|_| true), "the robot never walked");
     // The e-stop held on while the clears come.
     let tool_stop = Arc::new(AtomicBool::new(false));
     let estop = {
@@ -281,7 +323,7 @@ fn a_clear_from_another_node_is_ignored_and_the_tool_reports_a_stop_still_sent()
         std::thread::spawn(move || emergency_stop(&mut port, &tool_stop).unwrap())
     };
     std::thread::sleep(Duration::from_millis(150));
-    // A drive and the controller's id: ignored, counted.
+    // From a drive and from the controller's id: ignored, counted.
     let mut other = rig.bus.port();
     for source in [
         Node::Drive(footfall_hal::types::Joint::HipL),
@@ -294,6 +336,7 @@ fn a_clear_from_another_node_is_ignored_and_the_tool_reports_a_stop_still_sent()
         .emit();
         other.transmit(&frame.to_can().unwrap()).unwrap();
     }
+    std::thread::sleep(Duration::from_millis(50));
     // The tool's clear while the stop is still being sent: the next stop latches again, and
     // the tool says who sends it.
     let mut tool = rig.bus.port();
@@ -305,13 +348,20 @@ fn a_clear_from_another_node_is_ignored_and_the_tool_reports_a_stop_still_sent()
     );
     tool_stop.store(true, Ordering::Relaxed);
     estop.join().unwrap();
-    let after = rig.commands_for(Duration::from_millis(100));
-    let (report, _) = rig.finish();
+    std::thread::sleep(Duration::from_millis(100));
+    let (report, _, log) = rig.finish();
     assert!(report.emergency_stop, "{report:?}");
     assert!(report.halted);
     assert_eq!(report.bus.clears_ignored, 2);
     assert!(report.clears >= 1, "the tool's clears are counted");
-    assert!(after.iter().all(|c| c.is_torque_off()));
+    // Up to the tool's clear, the other nodes' clears changed nothing: torque-off only since
+    // the first stop; after the last stop, torque-off only again.
+    let stop_at = log.iter().position(is_stop).unwrap();
+    let clear_at = log.iter().position(is_clear).unwrap();
+    assert_torque_off_after_a_stop(&log[stop_at..clear_at]);
+    let last_stop = log.iter().rposition(is_stop).unwrap();
+    assert!(last_stop > clear_at);
+    assert_torque_off_after_a_stop(&log[last_stop..]);
 }
 
 #[test]
