@@ -40,8 +40,8 @@ use crate::protocol::ids::Node;
 use crate::protocol::schedule::{EMERGENCY_STOP_REPEAT_US, HEARTBEAT_PERIOD_US};
 use crate::protocol::segmented::{BlobKind, Reassembler, STATUS_MIN_INTERVAL_US};
 use crate::protocol::{
-    self, CommandRepr, EmergencyStopRepr, ErrorCode, FaultCode, HeartbeatRepr, Message, NodeState,
-    RawFrame, SegmentRepr, TransferStatusRepr,
+    self, ClearRepr, CommandRepr, EmergencyStopRepr, ErrorCode, FaultCode, HeartbeatRepr, Message,
+    NodeState, RawFrame, SegmentRepr, TransferStatusRepr,
 };
 use crate::robot::{
     Boom, Error, ErrorKind, ErrorType, FootContacts, JointEncoders, JointMotors, Robot,
@@ -81,6 +81,8 @@ pub struct BusRobot<C: StampedReceive, B = [u8; 0], D: DriveSet = Drives> {
     heartbeats: [Option<Sample<HeartbeatRepr>>; 7],
     emergency_stop: Option<EmergencyStopRepr>,
     last_emergency_stop: Option<Instant>,
+    // The tool's last CLEAR, until the controller takes it.
+    clear_request: Option<ClearRepr>,
     torque_on: bool,
     fault: ErrorCode,
     heartbeat_sequence: u8,
@@ -146,6 +148,7 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
             heartbeats: [None; 7],
             emergency_stop: None,
             last_emergency_stop: None,
+            clear_request: None,
             torque_on: false,
             fault: ErrorCode::None,
             heartbeat_sequence: 0,
@@ -179,6 +182,20 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
 }
 
 impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B, D> {
+    /// When each joint's newest reading and the hip's arrived, whatever is latched: for a
+    /// host that paces itself by the nodes' answers (lockstep with a simulator), which the
+    /// reads do not give while an e-stop or a fault is latched. A joint never heard is at 0.
+    pub fn answer_stamps(&self) -> ([Instant; 4], Instant) {
+        (self.joints.map(|s| s.stamp), self.hip.stamp)
+    }
+
+    /// The tool's `CLEAR` received since the last call, if any (the last one, if several came):
+    /// the controller decides what it clears ([`BusRobot::clear_emergency_stop`] for the
+    /// e-stop). A `CLEAR` from any other node never shows here ([`BusStats::clears_ignored`]).
+    pub fn take_clear_request(&mut self) -> Option<ClearRepr> {
+        self.clear_request.take()
+    }
+
     /// The ODrive and MIT drives' state as the client knows it (their heartbeats, for a
     /// bring-up tool).
     pub fn drives(&self) -> Option<&Drives> {

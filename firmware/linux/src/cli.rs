@@ -69,9 +69,13 @@ pub enum Tool {
     /// Sets a joint's zero where its drive can (MIT), or prints the zero_offset_rad to write.
     Zero(ZeroArgs),
     /// Sends the emergency stop as the tool node, at once and every 100 ms, until Ctrl-C. Every
-    /// controller and drive on the bus latches it; a controller is cleared by restarting it
-    /// (the board: by its reset).
+    /// controller and drive on the bus latches it until `footfall-controller clear` (or a
+    /// restart of the controller, a reset of the board).
     Estop(BusArgs),
+    /// Clears a latched e-stop or fault on the controller running on the bus (the runner or the
+    /// board), as the tool node, and says from its heartbeat whether it went back to rest. Torque
+    /// stays off: the controller rests, then starts its next trial.
+    Clear(BusArgs),
     /// Decodes the live bus through the DBCs of the robot's description: each node's latest
     /// messages and the bus load, every second; the frames to candump's log format or MCAP.
     Monitor(MonitorArgs),
@@ -1074,6 +1078,27 @@ pub fn run_monitor(
     let lost: u64 = buses.iter().map(|(_, b)| u64::from(b.kernel_drops())).sum();
     monitor.note_lost(lost);
     Ok(monitor.stats().clone())
+}
+
+/// `footfall-controller clear`: the operator's clear, and what the controller reports after it.
+pub fn run_clear(
+    args: &BusArgs,
+    stop: &AtomicBool,
+) -> Result<crate::tools::ClearOutcome, CliError> {
+    // The controller's heartbeat and any stop still being sent.
+    let heard = [
+        Filter {
+            id: footfall_hal::protocol::ids::HEARTBEAT_BASE,
+            mask: 0x780,
+        },
+        Filter::exact(EMERGENCY_STOP),
+    ];
+    let mut can = open_tool(args, &heard)?;
+    let on = match &args.bus {
+        Some(path) => format!("the boom's bus of {}", path.display()),
+        None => args.iface.clone(),
+    };
+    Ok(crate::tools::clear(&mut can, &on, stop)?)
 }
 
 /// `footfall-controller send-policy`: the transfer, with progress.

@@ -27,6 +27,8 @@ pub struct BusStats {
     pub transmit_late: u32,
     /// Cycles whose frames did not all go out before the next cycle began.
     pub late_cycles: u32,
+    /// `CLEAR` frames from a node other than the tool: ignored.
+    pub clears_ignored: u32,
 }
 
 /// An error of the bus client.

@@ -122,6 +122,7 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
             }
             Message::Heartbeat { node, heartbeat } => self.on_heartbeat(node, heartbeat, stamp),
             Message::EmergencyStop(stop) => self.on_emergency_stop(stop),
+            Message::Clear(clear) => self.on_clear(clear),
             Message::BlobSegment(segment) => self.on_segment(&segment),
             // Feedback of a joint this robot lacks, another node's COMMAND (a second
             // controller?) or a status meant for the tool: valid, not ours.
@@ -212,6 +213,17 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
         // The drives stop on the e-stop frame themselves; this makes sure that the next
         // COMMAND they see says the same. A failure shows at the next command.
         let _ = self.send_torque_off();
+    }
+
+    // An operator's clear is the tool's alone: from anyone else it is counted and ignored.
+    #[cold]
+    #[inline(never)]
+    pub(super) fn on_clear(&mut self, clear: ClearRepr) {
+        if clear.source == Node::Tool {
+            self.clear_request = Some(clear);
+        } else {
+            self.stats.clears_ignored = self.stats.clears_ignored.saturating_add(1);
+        }
     }
 
     #[inline(never)]

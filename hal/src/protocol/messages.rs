@@ -1,4 +1,4 @@
-//! The cycle, heartbeat and e-stop messages: a `Packet` view over each data field, and a
+//! The cycle, heartbeat, e-stop and clear messages: a `Packet` view over each data field, and a
 //! validated `Repr`.
 //!
 //! A `XPacket::new_checked(bytes)` checks the length once; after it, no accessor can panic.
@@ -7,6 +7,8 @@
 //!
 //! ```text
 //! EMERGENCY_STOP  0x000  2 B  [0] source node id  [1] reason (ErrorCode, ≠ 0)
+//! CLEAR           0x001  2 B  [0] source node id  [1] what: bit 0 the e-stop, bit 1 the
+//!                             controller's latched faults (≠ 0; bits 2–7 reserved, 0)
 //! COMMAND         0x010  8 B  [0..2] HipL  [2..4] KneeL  [4..6] HipR  [6..8] KneeR: i16 torque,
 //!                             1 mN·m; −32768 (0x8000) = torque off for that joint
 //! DRIVE_FEEDBACK  0x02j  4 B  [0..2] angle i16, 0.1 mrad, |raw| ≤ 31416
@@ -434,6 +436,12 @@ impl EmergencyStopRepr {
         packet.set_reason(self.reason.code());
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// CLEAR (its own file)
+
+mod clear;
+pub use clear::{CLEAR_EMERGENCY_STOP, CLEAR_FAULTS, ClearPacket, ClearRepr};
 
 // ---------------------------------------------------------------------------------------------
 // COMMAND

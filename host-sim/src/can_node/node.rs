@@ -33,6 +33,9 @@ pub struct CanNode<C: Can> {
     timed_out: bool,
     torque_on: bool,
     emergency_stop: Option<EmergencyStopRepr>,
+    // The tool's CLEAR took the e-stop off: limp until a torque-off COMMAND, as after the
+    // watchdog.
+    cleared: bool,
     silent_drives: [bool; 4],
     silent_boom: bool,
     heartbeat_sequence: u8,
@@ -73,6 +76,7 @@ impl<C: Can> CanNode<C> {
             timed_out: false,
             torque_on: false,
             emergency_stop: None,
+            cleared: false,
             silent_drives: [false; 4],
             silent_boom: false,
             heartbeat_sequence: 0,
@@ -270,6 +274,15 @@ impl<C: Can> CanNode<C> {
                     self.emergency_stop.get_or_insert(stop);
                     self.remove_torque();
                 }
+                // The operator's clear, from the tool only (docs/protocol.md, "CLEAR").
+                Ok(Message::Clear(clear))
+                    if clear.source == Node::Tool
+                        && clear.emergency_stop
+                        && self.emergency_stop.is_some() =>
+                {
+                    self.emergency_stop = None;
+                    self.cleared = true;
+                }
                 // Feedback and heartbeats of other nodes, blob traffic: not for the drives.
                 Ok(_) => {}
                 Err(_) => {
@@ -411,10 +424,12 @@ impl<C: Can> CanNode<C> {
         // After its watchdog removed torque a drive applies torque again only once a COMMAND
         // has said torque-off: the torques a controller queued before a jammed bus cleared
         // are old, and must not reach the joints (docs/protocol.md, "Drive watchdog").
+        // The same after an operator's clear of an e-stop.
         if command.is_torque_off() {
             self.timed_out = false;
+            self.cleared = false;
         }
-        let limp = self.emergency_stop.is_some() || self.timed_out;
+        let limp = self.emergency_stop.is_some() || self.timed_out || self.cleared;
         for &joint in self.topology.joints() {
             if self.silent_drives[joint.index()] || self.robot.joint(joint).drive != Drive::Footfall
             {

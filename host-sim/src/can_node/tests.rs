@@ -391,3 +391,58 @@ fn a_bus_plant_reads_every_joint_one_period_old_at_the_codecs_resolution() {
     assert_eq!(hip_stamps.len(), 20, "{hip_stamps:?}");
     assert!(hip_stamps.windows(2).all(|w| w[1] - w[0] == 2));
 }
+
+#[test]
+fn the_tools_clear_lifts_the_e_stop_and_torque_returns_only_after_a_torque_off_command() {
+    use footfall_hal::protocol::ClearRepr;
+    let (bus, mut node, mut controller) = rig();
+    let stop = EmergencyStopRepr {
+        source: Some(Node::Tool),
+        reason: ErrorCode::Gate(FaultCode::EmergencyStop),
+    };
+    bus.inject(Message::EmergencyStop(stop).emit().to_can().unwrap());
+    node.poll().unwrap();
+    assert_eq!(node.emergency_stop(), Some(stop));
+    // From a drive or the controller: ignored, the stop stays.
+    for source in [Node::Drive(Joint::KneeR), Node::Controller] {
+        let clear = ClearRepr {
+            source,
+            ..ClearRepr::TOOL_ALL
+        };
+        bus.inject(Message::Clear(clear).emit().to_can().unwrap());
+    }
+    node.poll().unwrap();
+    assert_eq!(node.emergency_stop(), Some(stop));
+    // The tool's: the stop is off, but a torque COMMAND is not obeyed yet.
+    bus.inject(Message::Clear(ClearRepr::TOOL_ALL).emit().to_can().unwrap());
+    node.poll().unwrap();
+    assert_eq!(node.emergency_stop(), None);
+    let _ = drain(&mut controller);
+    controller.transmit(&command([1.0; 4])).unwrap();
+    node.poll().unwrap();
+    assert!(!node.is_torque_on());
+    let limp = |controller: &mut MemoryPort| {
+        drain(controller)
+            .into_iter()
+            .filter_map(|m| match m {
+                Message::DriveFeedback { feedback, .. } => Some(feedback.fault),
+                _ => None,
+            })
+            .collect::<Vec<bool>>()
+    };
+    assert_eq!(limp(&mut controller), [true; 4]);
+    // A torque-off COMMAND, then torque again.
+    controller
+        .transmit(
+            &Message::Command(CommandRepr::TORQUE_OFF)
+                .emit()
+                .to_can()
+                .unwrap(),
+        )
+        .unwrap();
+    node.poll().unwrap();
+    assert_eq!(limp(&mut controller), [false; 4]);
+    controller.transmit(&command([1.0; 4])).unwrap();
+    node.poll().unwrap();
+    assert!(node.is_torque_on());
+}

@@ -293,3 +293,46 @@ fn a_drive_whose_heartbeat_sequence_starts_again_is_refused_as_restarted() {
     robot.poll(at_ms(2)).unwrap();
     assert_eq!(robot.stats().node_restarts, 1);
 }
+
+#[test]
+fn a_clear_from_the_tool_is_handed_to_the_controller_once_and_from_anyone_else_ignored() {
+    let mut robot = BusRobot::new(Loopback::new(), BusConfig::default());
+    let stop = EmergencyStopRepr {
+        source: Some(Node::Tool),
+        reason: ErrorCode::Gate(FaultCode::EmergencyStop),
+    };
+    robot.can_mut().push(Message::EmergencyStop(stop).emit());
+    robot.poll(at_ms(1)).unwrap();
+    // A drive, the controller itself and the boom board may not clear: counted, ignored,
+    // and the stop stays latched.
+    for source in [Node::Drive(Joint::HipL), Node::Controller, Node::Boom] {
+        let clear = ClearRepr {
+            source,
+            ..ClearRepr::TOOL_ALL
+        };
+        robot.can_mut().push(Message::Clear(clear).emit());
+    }
+    robot.poll(at_ms(2)).unwrap();
+    assert_eq!(robot.stats().clears_ignored, 3);
+    assert_eq!(robot.stats().malformed, 0);
+    assert_eq!(robot.take_clear_request(), None);
+    assert_eq!(robot.emergency_stop(), Some(stop));
+    // The tool's: handed over once; receiving it clears nothing by itself.
+    let clear = ClearRepr {
+        faults: false,
+        ..ClearRepr::TOOL_ALL
+    };
+    robot.can_mut().push(Message::Clear(clear).emit());
+    robot.poll(at_ms(3)).unwrap();
+    assert_eq!(robot.take_clear_request(), Some(clear));
+    assert_eq!(robot.take_clear_request(), None);
+    assert_eq!(robot.emergency_stop(), Some(stop));
+    assert_eq!(robot.stats().clears_ignored, 3);
+    // The wire's bytes of a clear of nothing are malformed, not a clear.
+    robot
+        .can_mut()
+        .push(RawFrame::from_parts(crate::protocol::ids::CLEAR, &[7, 0]).unwrap());
+    robot.poll(at_ms(4)).unwrap();
+    assert_eq!(robot.stats().malformed, 1);
+    assert_eq!(robot.take_clear_request(), None);
+}

@@ -202,3 +202,76 @@ fn error_codes_are_stable_and_round_trip() {
         ErrorCode::ALL.len()
     );
 }
+
+#[test]
+fn clear_fixture() {
+    // From the tool (7): the e-stop (bit 0) and the faults (bit 1).
+    let msg = Message::Clear(ClearRepr::TOOL_ALL);
+    assert_eq!(Message::parse(&frame(0x001, &[7, 0x03])), Ok(msg));
+    assert_eq!(msg.emit(), frame(0x001, &[7, 0x03]));
+    // The e-stop alone, from the controller (1): valid on the wire (the receiver decides
+    // whom it obeys).
+    let estop_only = ClearRepr {
+        source: Node::Controller,
+        emergency_stop: true,
+        faults: false,
+    };
+    assert_eq!(
+        Message::parse(&frame(0x001, &[1, 0x01])),
+        Ok(Message::Clear(estop_only))
+    );
+    assert_eq!(Message::Clear(estop_only).emit(), frame(0x001, &[1, 0x01]));
+    let faults_only = ClearRepr {
+        faults: true,
+        emergency_stop: false,
+        ..ClearRepr::TOOL_ALL
+    };
+    assert_eq!(Message::Clear(faults_only).emit(), frame(0x001, &[7, 0x02]));
+}
+
+#[test]
+fn a_clear_of_nothing_of_a_reserved_bit_or_from_no_node_is_refused() {
+    let flags = |raw| Error::OutOfRange {
+        signal: "ClearFlags",
+        raw,
+    };
+    assert_eq!(Message::parse(&frame(0x001, &[7, 0])), Err(flags(0)));
+    assert_eq!(Message::parse(&frame(0x001, &[7, 0x07])), Err(flags(7)));
+    assert_eq!(Message::parse(&frame(0x001, &[7, 0x80])), Err(flags(0x80)));
+    assert_eq!(
+        Message::parse(&frame(0x001, &[0, 0x03])),
+        Err(Error::OutOfRange {
+            signal: "Source",
+            raw: 0
+        })
+    );
+    assert!(matches!(
+        Message::parse(&frame(0x001, &[7])),
+        Err(Error::Length {
+            message: "Clear",
+            ..
+        })
+    ));
+    assert!(matches!(
+        Message::parse(&frame(0x001, &[7, 3, 0])),
+        Err(Error::Length { .. })
+    ));
+}
+
+#[test]
+fn a_clear_covers_the_e_stop_by_one_flag_and_every_other_fault_by_the_other() {
+    let estop_only = ClearRepr {
+        faults: false,
+        ..ClearRepr::TOOL_ALL
+    };
+    let faults_only = ClearRepr {
+        emergency_stop: false,
+        ..ClearRepr::TOOL_ALL
+    };
+    for code in FaultCode::ALL {
+        let is_stop = code == FaultCode::EmergencyStop;
+        assert!(ClearRepr::TOOL_ALL.covers(code), "{code:?}");
+        assert_eq!(estop_only.covers(code), is_stop, "{code:?}");
+        assert_eq!(faults_only.covers(code), !is_stop, "{code:?}");
+    }
+}
