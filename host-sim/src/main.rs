@@ -54,6 +54,9 @@ enum Command {
     Plot(PlotArgs),
     /// Learn to walk (Section IV-A): seeds in parallel, summary.json, policies, Figs. 8-11, 13.
     Learn(footfall_sim::experiments::learn::LearnArgs),
+    /// Join the parts of a sweep learned by `learn --shard K/N` into the directory one `learn`
+    /// of every seed writes: summary.json and each seed's files (docs/cluster/).
+    Merge(footfall_sim::experiments::learn::MergeArgs),
     /// Fixed against adapted walking frequency on slopes (Sections II-B, IV-B; Figs. 3-5, 12).
     Timing(footfall_sim::experiments::timing::TimingArgs),
     /// The learned cycle's fixed point, its Jacobian (eq. 21) and eigenvalues (Section IV-C).
@@ -180,6 +183,7 @@ fn main() -> ExitCode {
         Command::Render(args) => render_command(args),
         Command::Plot(args) => plot_command(args),
         Command::Learn(args) => footfall_sim::experiments::learn::run(args),
+        Command::Merge(args) => footfall_sim::experiments::learn::merge(args),
         Command::Timing(args) => footfall_sim::experiments::timing::run(args),
         Command::Stability(args) => footfall_sim::experiments::stability::run(args),
         Command::Robustness(args) => footfall_sim::experiments::robustness::main(args),

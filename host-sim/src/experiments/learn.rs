@@ -29,11 +29,12 @@
 //! [`super::records`]; a policy loaded and walked, [`super::policy`]; the files' names and
 //! the atomic writer, [`super::files`]; here, in `learn/`, the trial loop (`trials.rs`), the
 //! checkpoint (`checkpoint.rs`), the summary and its table (`summary.rs`), the command line
-//! (`args.rs`), the run (`run.rs`) and its progress bars (`progress.rs`). Every public name of
+//! (`args.rs`), the run (`run.rs`), `footfall-sim merge` of a sweep's parts (`merge.rs`) and its progress bars (`progress.rs`). Every public name of
 //! those is named here too.
 
 mod args;
 mod checkpoint;
+mod merge;
 mod progress;
 mod run;
 mod summary;
@@ -59,13 +60,14 @@ pub use super::records::{
     ACQUISITION_RUN, Aggregate, BoardPolicy, CHECK_NOISE_SEED, CHECKPOINT_FORMAT, EXPLORATION,
     FIGURE_TRIALS, FIGURE_WINDOW_S, FRAME_INTERVAL_TICKS, FrameSample, LearnConfig, LearnError,
     POLICY_WALK_S, PolicyCheck, SERVO_GAIN_SCALE, SUMMARY_FORMAT, SeedResult, SeedSummary,
-    SeedWall, Settings, Summary, TrialFrames, TrialOutcome, TrialSummary, VALUE_POLICY_P_INIT,
-    WallTime, acquisition_trial, first_success,
+    SeedWall, Settings, Shard, Summary, TrialFrames, TrialOutcome, TrialSummary,
+    VALUE_POLICY_P_INIT, WallTime, acquisition_trial, first_success,
 };
-pub use args::{EstimatorArg, LearnArgs};
+pub use args::{EstimatorArg, LearnArgs, ShardArg};
 pub use checkpoint::{CheckpointData, CheckpointWriter};
+pub use merge::{MergeArgs, merge, merge_summaries};
 pub use run::run;
-pub use summary::{summarize, table};
+pub use summary::{aggregate, summarize, table};
 pub use trials::learn_seed;
 
 /// One seed's learning, trial by trial.

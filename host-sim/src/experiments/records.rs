@@ -558,6 +558,34 @@ pub struct Summary {
     pub aggregate: Aggregate,
     /// Wall times: the only field that differs between identical runs.
     pub wall_time: WallTime,
+    /// The part of a sweep this run learned (`learn --shard K/N`); absent for a whole sweep,
+    /// and so for one joined by `footfall-sim merge`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<Shard>,
+}
+
+/// Which part of a sweep of seeds a `learn --shard K/N` run learned: the seeds
+/// `sweep_seed_base + i` for `0 <= i < sweep_seeds` with `i % count == index - 1`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    /// K, from 1.
+    pub index: u32,
+    /// N, the number of parts.
+    pub count: u32,
+    /// The sweep's first seed (`--seed-base`).
+    pub sweep_seed_base: u64,
+    /// The sweep's seeds (`--seeds`), over every part.
+    pub sweep_seeds: u32,
+}
+
+impl Shard {
+    /// The seeds of this part, in increasing order.
+    pub fn seeds(&self) -> Vec<u64> {
+        (0..self.sweep_seeds)
+            .filter(|i| i % self.count == self.index - 1)
+            .map(|i| self.sweep_seed_base + u64::from(i))
+            .collect()
+    }
 }
 
 /// The settings of a learning run.

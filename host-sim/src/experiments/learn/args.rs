@@ -36,6 +36,11 @@ pub struct LearnArgs {
     /// The first seed.
     #[arg(long, default_value_t = 1)]
     pub seed_base: u64,
+    /// Learn only part K of N of the sweep (K from 1): the seeds seed-base + i, for i from 0
+    /// to --seeds − 1, with i mod N = K − 1. Run every K with the same options, each into its
+    /// own --out, then join them with `footfall-sim merge` (docs/cluster/).
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<ShardArg>,
     /// Seeds run at once [default: every seed, each on its own thread, up to 64]. Seeds differ in length
     /// (a policy that walks makes long trials), so a queue of seeds on as many threads as cores
     /// leaves the last seed alone on one core; a thread per seed lets the OS share the cores to
@@ -178,4 +183,59 @@ pub enum EstimatorArg {
     Kalman,
     /// [`EstimatorConfig::extrapolate`].
     Extrapolate,
+}
+
+/// `learn --shard K/N`: part K (from 1) of N.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ShardArg {
+    /// K, from 1.
+    pub index: u32,
+    /// N.
+    pub count: u32,
+}
+
+impl std::str::FromStr for ShardArg {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        let wrong = || format!("`{s}`: a shard is K/N with 1 <= K <= N, such as 2/8");
+        let (k, n) = s.split_once('/').ok_or_else(wrong)?;
+        let index: u32 = k.trim().parse().map_err(|_| wrong())?;
+        let count: u32 = n.trim().parse().map_err(|_| wrong())?;
+        if index == 0 || index > count {
+            return Err(wrong());
+        }
+        Ok(ShardArg { index, count })
+    }
+}
+
+impl LearnArgs {
+    /// The seeds this run learns, in increasing order, and the part of the sweep they are
+    /// (`None` without `--shard`).
+    pub fn seed_list(&self) -> anyhow::Result<(Vec<u64>, Option<Shard>)> {
+        self.seed_base
+            .checked_add(u64::from(self.seeds) - 1)
+            .context("--seed-base + --seeds overflows a u64")?;
+        let Some(arg) = self.shard else {
+            let seeds = (0..u64::from(self.seeds)).map(|i| self.seed_base + i);
+            return Ok((seeds.collect(), None));
+        };
+        if arg.count > self.seeds {
+            anyhow::bail!(
+                "--shard {}/{}: {} seeds make at most {} shards; ask for --shard K/{} or fewer",
+                arg.index,
+                arg.count,
+                self.seeds,
+                self.seeds,
+                self.seeds
+            );
+        }
+        let shard = Shard {
+            index: arg.index,
+            count: arg.count,
+            sweep_seed_base: self.seed_base,
+            sweep_seeds: self.seeds,
+        };
+        Ok((shard.seeds(), Some(shard)))
+    }
 }

@@ -21,10 +21,7 @@ const DEFAULT_MAX_THREADS: usize = 64;
 pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     let config = args.config()?;
-    let seeds: Vec<u64> = (0..u64::from(args.seeds))
-        .map(|i| args.seed_base.checked_add(i))
-        .collect::<Option<_>>()
-        .context("--seed-base + --seeds overflows a u64")?;
+    let (seeds, shard) = args.seed_list()?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let threads = args
@@ -121,7 +118,8 @@ pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
     if !args.no_plots {
         written.extend(plots::run_figures(&args.out, &done)?);
     }
-    let summary = summarize(&config, args.trials, &done, started.elapsed().as_secs_f64());
+    let mut summary = summarize(&config, args.trials, &done, started.elapsed().as_secs_f64());
+    summary.shard = shard;
     let json = serde_json::to_vec_pretty(&summary).context("summary.json")?;
     write_atomic(&args.out.join("summary.json"), &json)?;
     write_atomic(
