@@ -118,8 +118,8 @@ pub fn merge_summaries(parts: &[(PathBuf, Summary)]) -> anyhow::Result<Summary> 
                 "{} and {} are not parts of one sweep: their shards are {} and {}; learn every part with the same --seeds, --seed-base and N of --shard K/N",
                 first_dir.display(),
                 dir.display(),
-                describe(part_shard(first)),
-                describe(part_shard(part))
+                describe(first.shard),
+                describe(part.shard)
             );
         }
     }
@@ -309,10 +309,6 @@ fn fix_for(field: &str) -> String {
     }
 }
 
-fn part_shard(summary: &Summary) -> Option<Shard> {
-    summary.shard
-}
-
 fn describe(shard: Option<Shard>) -> String {
     match shard {
         Some(s) => format!(
@@ -357,6 +353,15 @@ mod tests {
             "envelope.toml",
         ] {
             assert!(!is_seed_file(name, 1), "{name}");
+        }
+    }
+
+    #[test]
+    fn a_shard_is_k_of_n() {
+        let parsed: ShardArg = "2/8".parse().unwrap();
+        assert_eq!((parsed.index, parsed.count), (2, 8));
+        for wrong in ["0/2", "3/2", "2", "a/2", "1/0", ""] {
+            assert!(wrong.parse::<ShardArg>().is_err(), "{wrong}");
         }
     }
 
