@@ -46,11 +46,7 @@ const GENERATED: [(&str, &str); 0] = [];
 
 /// Files over [`MAX_LINES`] that are to be split along their jobs, by whoever is editing them.
 /// Each must exist, so that a moved file is noticed; remove an entry once its file is split.
-const PENDING_SPLIT: [&str; 3] = [
-    "firmware/boards/nucleo-f446re/src/main.rs",
-    "firmware/linux/src/cli.rs",
-    "firmware/linux/src/runner.rs",
-];
+const PENDING_SPLIT: [&str; 0] = [];
 
 // ---------------------------------------------------------------------------------------------
 // Tokens: Rust source without comments and literals.

@@ -50,7 +50,7 @@ use defmt_rtt as _;
 use panic_probe as _;
 
 use footfall_firmware::controller::{Controller, Event, Mode, TickOutput, TrialStart};
-use footfall_firmware::learner::{Decision, FootPlacement, Policy, PolicyOnly, State, TrialEnd};
+use footfall_firmware::learner::Policy;
 use footfall_firmware::params::{self, Contents, Target};
 use footfall_firmware::profile::Profile;
 use footfall_firmware::safety::Recovery;
@@ -422,32 +422,8 @@ fn losses(can: &mut CanBus) -> RxLosses {
     )
 }
 
-/// The policy run as is, over storage a blob from the bus can overwrite between trials.
-struct ReplaceablePolicy {
-    policy: &'static mut Policy,
-    action_range_rad: (f32, f32),
-}
-
-impl ReplaceablePolicy {
-    fn run(&self) -> PolicyOnly<&Policy> {
-        PolicyOnly::new(&*self.policy, self.action_range_rad)
-    }
-}
-
-impl FootPlacement for ReplaceablePolicy {
-    fn start_trial(&mut self) {}
-
-    fn section(&mut self, x: State, reward: Option<f32>) -> Decision {
-        self.run().section(x, reward)
-    }
-
-    fn end_trial(&mut self, _end: TrialEnd) {}
-
-    fn policy_mean(&self, x: State) -> f32 {
-        self.run().policy_mean(x)
-    }
-    fn work(&mut self) {}
-}
+mod placement;
+use placement::ReplaceablePolicy;
 
 /// Microseconds since boot from the DWT cycle counter, which wraps every 25.6 s at 168 MHz;
 /// read every millisecond, so at most one wrap lies between two reads.
