@@ -530,13 +530,8 @@ const DEFAULT_TRIALS: u32 = 150;
 pub fn load_policy(path: &Path, learn: &LearnConfig) -> anyhow::Result<Box<Policy>> {
     let blob =
         std::fs::read(path).with_context(|| format!("cannot read policy {}", path.display()))?;
-    let mut policy: Box<Policy> = bytemuck::zeroed_box();
-    learn
-        .as_profile()
-        .load_policy(&blob, &mut policy)
-        .map_err(|e| anyhow::anyhow!("{e}"))
-        .with_context(|| format!("policy {}", path.display()))?;
-    Ok(policy)
+    crate::experiments::policy::load_policy(learn, &blob)
+        .with_context(|| format!("policy {}", path.display()))
 }
 
 // Learns the default policy into `path` with a progress bar.
