@@ -132,7 +132,7 @@ impl Rig {
     }
 }
 
-fn walk_and_stop(file: &str) {
+fn walk_and_stop(file: &str) -> Rig {
     let mut rig = Rig::new(file);
     // The axes' bring-up: eight frames a cycle on a wire that walking already fills to 99 %
     // of its worst case (the description asks for two buses), so a frame or two may miss its
@@ -182,6 +182,57 @@ fn walk_and_stop(file: &str) {
         assert_eq!(state, AxisState::Idle, "{file}");
         assert_ne!(error & ESTOP_REQUESTED, 0, "{file}: {error:#x}");
     }
+    rig
+}
+
+#[test]
+fn after_an_operators_clear_odrive_axes_come_up_again_through_three_mailboxes_and_walk() {
+    clear_and_walk_again("odrive.toml");
+}
+
+#[test]
+fn after_an_operators_clear_two_buses_of_odrive_axes_on_one_wire_walk_again() {
+    clear_and_walk_again("odrive-two-buses.toml");
+}
+
+fn clear_and_walk_again(file: &str) {
+    let mut rig = walk_and_stop(file);
+    // The operator's clear, the robot put back on its initial step, the next trial.
+    let learn = LearnConfig::section_iv_a();
+    let initial = learn.initial_step.state(&learn.model, learn.slope_rad);
+    rig.plant.robot().clear_emergency_stop();
+    rig.plant.reset(initial).unwrap();
+    for _ in 0..50 {
+        rig.tick();
+    }
+    rig.controller.reset_fault();
+    rig.controller
+        .start_trial(learn.initial_step.trial_start())
+        .unwrap();
+    let late_before = rig.plant.robot().stats().transmit_late;
+    for _ in 0..3_000 {
+        rig.tick();
+    }
+    let stats = *rig.plant.robot().stats();
+    assert_eq!(rig.faults, 0, "{file}: {stats:?}");
+    // Every axis cleared (Clear_Errors before its closed loop) and in closed loop again.
+    let drives = rig.plant.node().drives().unwrap();
+    for j in Joint::ALL {
+        let (state, error) = drives.axis_state(j);
+        assert_eq!(
+            state,
+            AxisState::ClosedLoopControl,
+            "{file} {j:?}: {error:#x}"
+        );
+        assert_eq!(error & ESTOP_REQUESTED, 0, "{file} {j:?}: {error:#x}");
+    }
+    assert_eq!(rig.controller.mode(), Mode::Walking, "{file}");
+    assert!(
+        rig.controller.steps() >= 6,
+        "{file}: {} steps",
+        rig.controller.steps()
+    );
+    assert!(stats.transmit_late - late_before <= 3, "{file}: {stats:?}");
 }
 
 #[test]
