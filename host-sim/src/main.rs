@@ -55,7 +55,8 @@ enum Command {
     /// Learn to walk (Section IV-A): seeds in parallel, summary.json, policies, Figs. 8-11, 13.
     Learn(footfall_sim::experiments::learn::LearnArgs),
     /// Join the parts of a sweep learned by `learn --shard K/N` into the directory one `learn`
-    /// of every seed writes: summary.json and each seed's files (docs/cluster/).
+    /// of every seed writes: summary.json and each seed's files; with --robustness, the parts
+    /// of `robustness --shard K/N` into one robustness.json and heat map (docs/cluster/).
     Merge(footfall_sim::experiments::learn::MergeArgs),
     /// Fixed against adapted walking frequency on slopes (Sections II-B, IV-B; Figs. 3-5, 12).
     Timing(footfall_sim::experiments::timing::TimingArgs),
@@ -64,7 +65,8 @@ enum Command {
     /// The policies `learn` wrote, walked on a grid of robots other than the one they learned
     /// on: sensing (coarser encoders, velocity noise, older readings) × plant (link masses
     /// ±20 %, ground stiffness and damping ±50 %, friction −50 %) × slope (0°, 1°, 3°); a table,
-    /// robustness.json and a heat map (robustness.svg, .png) in the directory.
+    /// robustness.json and a heat map (robustness.svg, .png) in the directory; `--shard K/N`
+    /// walks part K of N of the cells, for `merge --robustness`.
     Robustness(footfall_sim::experiments::robustness::RobustnessArgs),
     /// The controller's state estimate against the simulator's true state, per sensing and
     /// estimator, for the policies `learn` wrote.

@@ -6,6 +6,10 @@
 //! seed's wall time, which differ between any two runs). Each seed's learner-<seed>.bin and
 //! policy-<seed>.fflp are byte for byte the whole run's; its trials-<seed>.json is byte for
 //! byte its part's and equals the whole run's but for `wall_s`.
+//!
+//! The robustness grid of the same policies walked as parts (`robustness --shard K/N`) and
+//! joined with `footfall-sim merge --robustness` is the robustness.json of one run of the whole
+//! grid, equal in every field (it has no field of the run).
 
 mod programs;
 
@@ -158,6 +162,100 @@ fn shards_merged_are_one_run_of_every_seed() {
     assert!(!refused.status.success());
     assert!(
         stderr.contains("settings.trials is 3") && stderr.contains("--trials"),
+        "{stderr}"
+    );
+
+    robustness_parts_merged_are_one_run_of_the_grid(&whole, &one);
+}
+
+// `robustness --short` of `from`'s policies, the whole grid into `from` or part `shard` into
+// `out`.
+fn robustness(from: &Path, shard: Option<&str>, out: Option<&Path>) {
+    let mut cmd = sim();
+    cmd.args(["robustness", "--short", "--threads", "2", "--from"])
+        .arg(from);
+    if let Some(shard) = shard {
+        cmd.args(["--shard", shard]);
+    }
+    if let Some(out) = out {
+        cmd.arg("--out").arg(out);
+    }
+    run(&mut cmd);
+}
+
+fn merge_robustness(parts: &[&Path], out: &Path) -> Output {
+    sim()
+        .args(["merge", "--robustness"])
+        .args(parts)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap()
+}
+
+// `whole`: a learn directory of seeds 1 to 3; `other`: of seeds 1 and 3.
+fn robustness_parts_merged_are_one_run_of_the_grid(whole: &Path, other: &Path) {
+    let parts = dir("robustness-parts");
+    robustness(whole, None, None);
+    robustness(whole, Some("2/2"), Some(&parts));
+    robustness(whole, Some("1/2"), Some(&parts));
+    assert!(
+        !parts.join("robustness.json").exists(),
+        "a part writes robustness-K-of-N.json only"
+    );
+    let part = json(&parts.join("robustness-1-of-2.json"));
+    assert_eq!(part["shard"], serde_json::json!({"index": 1, "count": 2}));
+    assert_eq!(
+        part["cells"].as_array().unwrap().len(),
+        12,
+        "24 cells, every other"
+    );
+
+    let merged = dir("robustness-merged");
+    let out = merge_robustness(&[&parts], &merged);
+    assert!(
+        out.status.success(),
+        "merge --robustness failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let merged_json = json(&merged.join("robustness.json"));
+    assert!(merged_json.get("shard").is_none());
+    assert_eq!(
+        merged_json,
+        json(&whole.join("robustness.json")),
+        "the merged robustness.json is the whole run's"
+    );
+    for file in ["robustness.svg", "robustness.png"] {
+        assert!(merged.join(file).exists(), "{file}");
+    }
+    let out = merge_robustness(&[&parts], &merged);
+    assert!(
+        !out.status.success(),
+        "a robustness.json is not overwritten"
+    );
+
+    // A part missing, a part twice: refused, named.
+    let one_part = parts.join("robustness-1-of-2.json");
+    let refused = merge_robustness(&[&one_part], &dir("robustness-missing"));
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success());
+    assert!(
+        stderr.contains("parts 2/2 of the grid are missing") && stderr.contains("--shard 2/2"),
+        "{stderr}"
+    );
+    let refused = merge_robustness(&[&parts, &one_part], &dir("robustness-twice"));
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success());
+    assert!(stderr.contains("part 1/2 is both"), "{stderr}");
+
+    // A part of other policies: refused, the field and the fix named.
+    let elsewhere = dir("robustness-elsewhere");
+    robustness(other, Some("2/2"), Some(&elsewhere));
+    let refused = merge_robustness(&[&one_part, &elsewhere], &dir("robustness-refused"));
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success());
+    assert!(
+        stderr.contains("seeds is [1,2,3]") && stderr.contains("the same learn directory"),
         "{stderr}"
     );
 }

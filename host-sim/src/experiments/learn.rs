@@ -65,6 +65,7 @@ pub use super::records::{
 };
 pub use args::{EstimatorArg, LearnArgs, ShardArg};
 pub use checkpoint::{CheckpointData, CheckpointWriter};
+pub(crate) use merge::first_difference;
 pub use merge::{MergeArgs, merge, merge_summaries};
 pub use run::run;
 pub use summary::{aggregate, summarize, table};

@@ -12,6 +12,13 @@
 //!
 //! [`Grid::full`] is the default; [`Grid::short`] (`--short`, and [`short_form`], which `learn`
 //! prints at its end) a few cells of it.
+//!
+//! `--shard K/N` walks part K (from 1) of N of the grid: the cells of index `c` (in
+//! [`Grid::cells`]' order, from 0) with `c mod N = K − 1`, every policy on each, into
+//! `robustness-K-of-N.json`; `footfall-sim merge --robustness` joins the parts
+//! ([`shard::merge_parts`]) into the `robustness.json` one run of the whole grid writes.
+
+mod shard;
 
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -22,7 +29,10 @@ use footfall_firmware::learner::Policy;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
+pub use shard::{merge_main, merge_parts, part_file_name};
+
 use super::files::{self, board_policy_path};
+use super::learn::ShardArg;
 use super::plots::{self, CountGrid};
 use super::policy::load_policy;
 use super::records::{CHECK_NOISE_SEED, LearnConfig, PolicyCheck, Summary};
@@ -43,6 +53,16 @@ pub struct RobustnessArgs {
     /// the nominal, 20 % heavier and 20 % lighter robot, on 0° and 3° (24 cells, not 144).
     #[arg(long)]
     pub short: bool,
+    /// Walk part K (from 1) of N of the grid, for a cluster: the cells of index c (sensing-major,
+    /// then plant, then slope, from 0) with c mod N = K − 1, every policy on each. Written to
+    /// robustness-K-of-N.json, without table or heat map; `footfall-sim merge --robustness`
+    /// joins the N parts into the robustness.json and heat map of one run, bit for bit.
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<ShardArg>,
+    /// The directory to write robustness.json and the heat map (or a part's
+    /// robustness-K-of-N.json) to [default: --from].
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
 }
 
 /// The learning directory's policies, by seed.
@@ -274,8 +294,35 @@ pub struct Robustness {
     pub plants: Vec<String>,
     /// The slopes, degrees.
     pub slopes_deg: Vec<f64>,
-    /// Every cell, sensing-major, then plant, then slope.
+    /// Every cell, sensing-major, then plant, then slope; of a part, its cells only.
     pub cells: Vec<Cell>,
+    /// Which part of the grid this is (`robustness --shard K/N`); absent for the whole grid.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shard: Option<RobustnessShard>,
+}
+
+/// `robustness --shard K/N`: the part of a grid's cells a `robustness-K-of-N.json` holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RobustnessShard {
+    /// K, from 1: the cells of index c with c mod N = K − 1.
+    pub index: u32,
+    /// N, the number of parts.
+    pub count: u32,
+}
+
+impl RobustnessShard {
+    /// Whether the cell of index `c` (in [`Grid::cells`]' order) is of this part.
+    pub fn has(&self, c: usize) -> bool {
+        c % self.count as usize == self.index as usize - 1
+    }
+}
+
+/// A cell's policies walking and mean steps, from its walks.
+pub fn tally(walks: &[(u64, PolicyCheck)]) -> (u32, f64) {
+    let walking = walks.iter().filter(|(_, c)| c.walks).count() as u32;
+    let mean_steps =
+        walks.iter().map(|(_, c)| f64::from(c.steps)).sum::<f64>() / walks.len().max(1) as f64;
+    (walking, mean_steps)
 }
 
 impl Robustness {
@@ -304,7 +351,22 @@ pub fn run(args: &RobustnessArgs) -> anyhow::Result<Robustness> {
     } else {
         Grid::full()
     };
-    walk_grid(&config, &policies, &grid, args.threads)
+    let Some(arg) = args.shard else {
+        return walk_grid(&config, &policies, &grid, args.threads);
+    };
+    let cells = grid.cells().len();
+    if arg.count as usize > cells {
+        bail!(
+            "--shard {}/{}: the grid has {cells} cells, so at most {cells} parts; ask for --shard K/{cells} or fewer",
+            arg.index,
+            arg.count
+        );
+    }
+    let shard = RobustnessShard {
+        index: arg.index,
+        count: arg.count,
+    };
+    walk_cells(&config, &policies, &grid, Some(shard), args.threads)
 }
 
 /// Walks each of `policies` (learned with `config`) on every cell of `grid`, `threads` walks at
@@ -315,7 +377,24 @@ pub fn walk_grid(
     grid: &Grid,
     threads: Option<usize>,
 ) -> anyhow::Result<Robustness> {
-    let cells = grid.cells();
+    walk_cells(config, policies, grid, None, threads)
+}
+
+/// [`walk_grid`] of the cells of `shard` only (every cell without one).
+pub fn walk_cells(
+    config: &LearnConfig,
+    policies: &[(u64, Box<Policy>)],
+    grid: &Grid,
+    shard: Option<RobustnessShard>,
+    threads: Option<usize>,
+) -> anyhow::Result<Robustness> {
+    let cells: Vec<_> = grid
+        .cells()
+        .into_iter()
+        .enumerate()
+        .filter(|(c, _)| shard.is_none_or(|s| s.has(*c)))
+        .map(|(_, cell)| cell)
+        .collect();
     let jobs: Vec<(usize, usize)> = (0..cells.len())
         .flat_map(|c| (0..policies.len()).map(move |p| (c, p)))
         .collect();
@@ -358,9 +437,7 @@ pub fn walk_grid(
             let check = checks.next().flatten().expect("every job ran")?;
             walks.push((*seed, check));
         }
-        let walking = walks.iter().filter(|(_, c)| c.walks).count() as u32;
-        let mean_steps =
-            walks.iter().map(|(_, c)| f64::from(c.steps)).sum::<f64>() / walks.len().max(1) as f64;
+        let (walking, mean_steps) = tally(&walks);
         out.push(Cell {
             sensing,
             plant,
@@ -381,6 +458,7 @@ pub fn walk_grid(
         plants: grid.plants.iter().map(|(n, _)| n.clone()).collect(),
         slopes_deg: grid.slopes_deg.clone(),
         cells: out,
+        shard,
     })
 }
 
@@ -579,11 +657,29 @@ pub fn short_form_of(
 }
 
 /// `footfall-sim robustness`: runs, prints the table, writes `robustness.json` and the heat
-/// map in `--from`.
+/// map in `--out` (default `--from`); with `--shard K/N`, writes `robustness-K-of-N.json` only.
 pub fn main(args: &RobustnessArgs) -> anyhow::Result<()> {
     let r = run(args)?;
+    let out = args.out.as_deref().unwrap_or(&args.from);
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    if let Some(shard) = r.shard {
+        let path = out.join(part_file_name(shard));
+        let json = serde_json::to_string_pretty(&r)? + "\n";
+        files::write_atomic(&path, json.as_bytes())
+            .with_context(|| format!("writing {}", path.display()))?;
+        println!(
+            "part {}/{}: {} cells of {}, {} policies on each",
+            shard.index,
+            shard.count,
+            r.cells.len(),
+            r.sensing.len() * r.plants.len() * r.slopes_deg.len(),
+            r.seeds.len()
+        );
+        println!("wrote {}", path.display());
+        return Ok(());
+    }
     print!("{}", table(&r));
-    for path in write(&r, &args.from)? {
+    for path in write(&r, out)? {
         println!("wrote {}", path.display());
     }
     Ok(())

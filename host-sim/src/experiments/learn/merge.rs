@@ -19,20 +19,31 @@ use serde_json::Value;
 
 use super::*;
 
-/// `footfall-sim merge`: the parts of a sweep (`learn --shard K/N`) joined into one directory.
+/// `footfall-sim merge`: the parts of a sweep (`learn --shard K/N`) joined into one directory;
+/// with `--robustness`, the parts of a robustness grid (`robustness --shard K/N`).
 #[derive(Debug, clap::Args)]
 pub struct MergeArgs {
-    /// The parts' output directories (each `learn --shard K/N --out DIR`), in any order.
+    /// The parts' output directories (each `learn --shard K/N --out DIR`), in any order; with
+    /// --robustness, the parts' robustness-K-of-N.json files or directories holding them.
     #[arg(required = true, value_name = "DIR")]
     pub dirs: Vec<PathBuf>,
-    /// The directory to write the joined summary.json and the seeds' files to; it must not
-    /// hold a summary.json already.
+    /// The directory to write the joined summary.json and the seeds' files to (with
+    /// --robustness, robustness.json and the heat map); it must not hold that JSON already.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+    /// Join the parts of `robustness --shard K/N` instead: into the robustness.json and heat
+    /// map (robustness.svg, .png) one `robustness` of the whole grid writes, each cell's counts
+    /// recounted from its walks. Parts of different grids or policies are refused, the field
+    /// named; a part twice or missing is named.
+    #[arg(long)]
+    pub robustness: bool,
 }
 
 /// Runs `footfall-sim merge`.
 pub fn merge(args: &MergeArgs) -> anyhow::Result<()> {
+    if args.robustness {
+        return crate::experiments::robustness::merge_main(&args.dirs, &args.out);
+    }
     let mut parts = Vec::new();
     for dir in &args.dirs {
         let path = dir.join("summary.json");
@@ -259,7 +270,7 @@ fn is_seed_file(name: &str, seed: u64) -> bool {
 }
 
 // The first leaf where `a` and `b` differ: its path from `at`, and both values.
-fn first_difference(at: &str, a: &Value, b: &Value) -> Option<(String, String, String)> {
+pub(crate) fn first_difference(at: &str, a: &Value, b: &Value) -> Option<(String, String, String)> {
     match (a, b) {
         (Value::Object(x), Value::Object(y)) => {
             for (key, va) in x {
