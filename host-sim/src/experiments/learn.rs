@@ -63,9 +63,9 @@ pub use super::records::{
     SeedWall, Settings, Shard, Summary, TrialFrames, TrialOutcome, TrialSummary,
     VALUE_POLICY_P_INIT, WallTime, acquisition_trial, first_success,
 };
-pub use args::{EstimatorArg, LearnArgs, ShardArg};
+pub use super::shards::ShardArg;
+pub use args::{EstimatorArg, LearnArgs};
 pub use checkpoint::{CheckpointData, CheckpointWriter};
-pub(crate) use merge::first_difference;
 pub use merge::{MergeArgs, merge, merge_summaries};
 pub use run::run;
 pub use summary::{aggregate, summarize, table};

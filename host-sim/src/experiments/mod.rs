@@ -19,6 +19,7 @@ pub mod plots;
 pub mod policy;
 pub mod records;
 pub mod robustness;
+pub mod shards;
 pub mod stability;
 pub mod timing;
 pub mod walk;

@@ -32,10 +32,10 @@ use serde::{Deserialize, Serialize};
 pub use shard::{merge_main, merge_parts, part_file_name};
 
 use super::files::{self, board_policy_path};
-use super::learn::ShardArg;
 use super::plots::{self, CountGrid};
 use super::policy::load_policy;
 use super::records::{CHECK_NOISE_SEED, LearnConfig, PolicyCheck, Summary};
+use super::shards::ShardArg;
 use super::walk::{NOISY_COUNTS_PER_REV, NOISY_DELAY_PERIODS, NOISY_VELOCITY_NOISE_RAD_S, Sensing};
 use crate::envelope::Variation;
 use crate::robot::SensorConfig;

@@ -185,30 +185,6 @@ pub enum EstimatorArg {
     Extrapolate,
 }
 
-/// `learn --shard K/N`: part K (from 1) of N.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct ShardArg {
-    /// K, from 1.
-    pub index: u32,
-    /// N.
-    pub count: u32,
-}
-
-impl std::str::FromStr for ShardArg {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<Self, String> {
-        let wrong = || format!("`{s}`: a shard is K/N with 1 <= K <= N, such as 2/8");
-        let (k, n) = s.split_once('/').ok_or_else(wrong)?;
-        let index: u32 = k.trim().parse().map_err(|_| wrong())?;
-        let count: u32 = n.trim().parse().map_err(|_| wrong())?;
-        if index == 0 || index > count {
-            return Err(wrong());
-        }
-        Ok(ShardArg { index, count })
-    }
-}
-
 impl LearnArgs {
     /// The seeds this run learns, in increasing order, and the part of the sweep they are
     /// (`None` without `--shard`).

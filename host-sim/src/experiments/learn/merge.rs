@@ -14,8 +14,8 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use crate::experiments::shards::first_difference;
 use anyhow::Context as _;
-use serde_json::Value;
 
 use super::*;
 
@@ -266,30 +266,6 @@ fn is_seed_file(name: &str, seed: u64) -> bool {
             .is_some_and(|t| !t.is_empty() && t.bytes().all(|b| b.is_ascii_digit())),
         "svg" | "png" => stem.ends_with(&format!("-seed{seed}")),
         _ => false,
-    }
-}
-
-// The first leaf where `a` and `b` differ: its path from `at`, and both values.
-pub(crate) fn first_difference(at: &str, a: &Value, b: &Value) -> Option<(String, String, String)> {
-    match (a, b) {
-        (Value::Object(x), Value::Object(y)) => {
-            for (key, va) in x {
-                let path = format!("{at}.{key}");
-                match y.get(key) {
-                    Some(vb) => {
-                        if let Some(d) = first_difference(&path, va, vb) {
-                            return Some(d);
-                        }
-                    }
-                    None => return Some((path, va.to_string(), "absent".into())),
-                }
-            }
-            y.keys()
-                .find(|k| !x.contains_key(*k))
-                .map(|k| (format!("{at}.{k}"), "absent".into(), y[k].to_string()))
-        }
-        _ if a == b => None,
-        _ => Some((at.to_string(), a.to_string(), b.to_string())),
     }
 }
 

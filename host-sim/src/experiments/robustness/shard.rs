@@ -14,7 +14,7 @@ use anyhow::{Context as _, bail};
 use serde_json::Value;
 
 use super::{Cell, Robustness, RobustnessShard, table, tally, write};
-use crate::experiments::learn::first_difference;
+use crate::experiments::shards::first_difference;
 
 /// The file a part writes: `robustness-K-of-N.json`.
 pub fn part_file_name(shard: RobustnessShard) -> String {
