@@ -13,9 +13,8 @@ use footfall_firmware::controller::{Controller, Outcome};
 use footfall_firmware::learner::{Learner, Models};
 use footfall_firmware::rfwr::{FieldStorage, PoolUsage};
 
-use super::learn::{LearnConfig, LearnError, varied_sim};
+use super::learn::{LearnConfig, LearnError};
 use super::walk::{self, Testbed, TrialError, ground_sim};
-use crate::envelope::Resample;
 use crate::robot::SimRobot;
 
 /// One trial of a [`MapRun`], as it reached the learner.
@@ -90,21 +89,8 @@ impl<F: FieldStorage<4, 2>> MapRun<F> {
         let trial = self.trials.len() as u32 + 1;
         let c = &self.config;
         let fail = |source| LearnError::Trial { trial, source };
-        if c.envelope.is_none() {
-            self.robot
-                .reset(c.initial_step.state(&c.model, c.slope_rad))
-                .map_err(fail)?;
-        } else {
-            let index = match c.envelope.resample {
-                Resample::Trial => u64::from(trial - 1),
-                Resample::Seed => 0,
-            };
-            let variation = c.envelope.sample(self.seed, index);
-            let (sim, sensors) = varied_sim(c, &variation, c.sensing.sensors(self.seed ^ index))
-                .map_err(|e| fail(TrialError::World(e)))?;
-            self.robot =
-                Testbed::with_sensors(sim, c.sensing.over_the_bus(), sensors).map_err(fail)?;
-        }
+        crate::experiments::policy::robot_for_trial(c, self.seed, trial, &mut self.robot)
+            .map_err(fail)?;
         self.controller.reset_fault();
         self.controller.placement_mut().set_trials(trial - 1);
         let record = walk::run_trial(

@@ -199,6 +199,30 @@ pub fn varied_sim(
     Ok((SimRobot::new(sim_config)?, sensors))
 }
 
+/// Puts trial `trial` (from 1) of `seed` on its robot, standing on its initial step: `robot`
+/// itself put back without an envelope, else a robot drawn from `config.envelope` (per trial,
+/// or the seed's one robot), which replaces `robot`. Returns the variation drawn.
+pub fn robot_for_trial(
+    config: &LearnConfig,
+    seed: u64,
+    trial: u32,
+    robot: &mut Testbed,
+) -> Result<Option<Variation>, TrialError> {
+    if config.envelope.is_none() {
+        robot.reset(config.initial_step.state(&config.model, config.slope_rad))?;
+        return Ok(None);
+    }
+    let index = match config.envelope.resample {
+        crate::envelope::Resample::Trial => u64::from(trial - 1),
+        crate::envelope::Resample::Seed => 0,
+    };
+    let variation = config.envelope.sample(seed, index);
+    let (sim, sensors) = varied_sim(config, &variation, config.sensing.sensors(seed ^ index))
+        .map_err(TrialError::World)?;
+    *robot = Testbed::with_sensors(sim, config.sensing.over_the_bus(), sensors)?;
+    Ok(Some(variation))
+}
+
 // `walk_policy_trial` with the robot read with `sensors`.
 fn walk_policy_read(
     config: &LearnConfig,

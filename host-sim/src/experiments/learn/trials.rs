@@ -11,7 +11,6 @@ use footfall_firmware::params::{self, Contents, ParamsError, Target};
 use super::*;
 use footfall_log::{Backpressure, Limits, Record, Recorder};
 
-use crate::envelope::Resample;
 use crate::experiments::records::{TrialOutcome, encode_models};
 use crate::experiments::stability;
 use crate::experiments::walk::{self, Testbed, TrialError};
@@ -115,25 +114,9 @@ impl SeedRun {
         let trial = self.trials_done() + 1;
         let c = &self.config;
         let fail = |source| LearnError::Trial { trial, source };
-        let mut drawn = None;
-        if c.envelope.is_none() {
-            self.robot
-                .reset(c.initial_step.state(&c.model, c.slope_rad))
+        let drawn =
+            crate::experiments::policy::robot_for_trial(c, self.seed, trial, &mut self.robot)
                 .map_err(fail)?;
-        } else {
-            // A robot drawn from the envelope, standing on its initial step: per trial, or the
-            // seed's one robot.
-            let index = match c.envelope.resample {
-                Resample::Trial => u64::from(trial - 1),
-                Resample::Seed => 0,
-            };
-            let variation = c.envelope.sample(self.seed, index);
-            let (sim, sensors) = varied_sim(c, &variation, c.sensing.sensors(self.seed ^ index))
-                .map_err(|e| fail(TrialError::World(e)))?;
-            self.robot =
-                Testbed::with_sensors(sim, c.sensing.over_the_bus(), sensors).map_err(fail)?;
-            drawn = Some(variation);
-        }
         self.controller.reset_fault();
         // The learner's trial count is the run's (it draws trial N's noise from (seed, N − 1)).
         self.controller.placement_mut().set_trials(trial - 1);
