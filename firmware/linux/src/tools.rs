@@ -202,8 +202,9 @@ pub const CLEAR_REPEAT: Duration = Duration::from_millis(300);
 /// What `clear` read back from the controller's heartbeat.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum ClearOutcome {
-    /// The controller reports no latch: `Ready` (at rest, torque off; its next trial follows
-    /// the rest) or `Operational` (its next trial has started).
+    /// The controller reports no latch an operator must lift: `Ready` (at rest, torque off; its
+    /// next trial follows the rest), `Operational` (its next trial has started), or `Fault` of
+    /// the robot's fall, which the rest before the next trial clears.
     Cleared(NodeState),
     /// An e-stop came after the clear (a stop button held, a `footfall-controller estop`
     /// still running): the controller latched it again.
@@ -270,6 +271,10 @@ impl core::fmt::Display for ClearOutcome {
             ClearOutcome::Cleared(NodeState::Operational) => {
                 f.write_str("cleared: the controller is walking its next trial")
             }
+            ClearOutcome::Cleared(NodeState::Fault) => f.write_str(
+                "cleared: the controller reports the robot's fall (torque went off with the \
+                 stop), which it clears at the rest before its next trial: put the robot back",
+            ),
             ClearOutcome::Cleared(_) => f.write_str(
                 "cleared: the controller is at rest (torque off) and starts its next trial \
                  after the rest",
@@ -314,6 +319,16 @@ fn latched(state: NodeState) -> bool {
     matches!(state, NodeState::Fault | NodeState::EmergencyStop)
 }
 
+// A latch only an operator lifts: not the fall of a robot whose torque the stop took off, which
+// the controller clears itself at the rest before its next trial.
+fn awaits_operator(hb: &HeartbeatRepr) -> bool {
+    latched(hb.state)
+        && !matches!(
+            hb.code.fault(),
+            Some(FaultCode::Fall | FaultCode::JointLimit)
+        )
+}
+
 /// An e-stop frame sooner than this after the clear may have been queued before it.
 const STOP_IN_FLIGHT: Duration = Duration::from_millis(20);
 
@@ -354,7 +369,7 @@ pub fn clear<C: Can>(can: &mut C, on: &str, stop: &AtomicBool) -> Result<ClearOu
             Err(_) => std::thread::sleep(Duration::from_micros(200)),
         }
         if let Some(hb) = heartbeats[0]
-            && !latched(hb.state)
+            && !awaits_operator(&hb)
             && started.elapsed() >= quiet
         {
             return Ok(ClearOutcome::Cleared(hb.state));
