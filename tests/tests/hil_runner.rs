@@ -742,7 +742,7 @@ fn malformed_frames_on_the_bus_are_counted_and_ignored_while_the_robot_walks_on(
 }
 
 #[test]
-// A node babbling on 0x001, below COMMAND. On a real bus it wins every arbitration and jams
+// A node babbling on 0x002, a free identifier below COMMAND. On a real bus it wins every arbitration and jams
 // the bus (tests/tests/bus_faults.rs, on the timed in-memory bus). vcan has no arbitration: the
 // frames only reach the sockets, and the controller's and the drives' kernel filters drop them
 // before any queue, so the walk is the clean one. The babbler here sends at the rate one could
@@ -751,7 +751,7 @@ fn a_babbler_below_command_on_vcan_is_filtered_in_the_kernel_and_the_walk_is_unc
     let _one_at_a_time = one_at_a_time();
     let vcan = Vcan::new("ffbabble");
     let clean = clean_walk();
-    let babble = RawFrame::from_parts(0x001, &[0xFF; 8]).unwrap();
+    let babble = RawFrame::from_parts(0x002, &[0xFF; 8]).unwrap();
     let sent = Arc::new(Mutex::new(0u32));
     let count = Arc::clone(&sent);
     let tool = CanSocket::open(vcan.name()).unwrap();
