@@ -109,9 +109,9 @@ impl Rig {
 }
 
 fn babbler() -> MemoryFrame {
-    // Identifier 0x001: below every identifier of the protocol but the e-stop's 0x000, so it
-    // wins every arbitration against COMMAND (0x010) and the feedback.
-    MemoryFrame::new(StandardId::new(0x001).unwrap(), &[0xFF; 8]).unwrap()
+    // Identifier 0x002: free, below every identifier of the protocol but the e-stop's 0x000 and
+    // CLEAR's 0x001, so it wins every arbitration against COMMAND (0x010) and the feedback.
+    MemoryFrame::new(StandardId::new(0x002).unwrap(), &[0xFF; 8]).unwrap()
 }
 
 #[test]
