@@ -71,9 +71,10 @@ pub const MAX_EXTRA_PERIODS: u8 = 5;
 
 // Lags the age estimate correlates over.
 const LAGS: usize = MAX_EXTRA_PERIODS as usize + 1;
-// Commanded torques kept: the oldest lag beyond the longest stamp age the estimate looks at,
-// and one more for the change.
-const HISTORY: usize = 10;
+// Changes of the commanded torque kept, newest first: the change of period k is the torque of k
+// periods ago less that of k + 1, for k below this (the oldest lag beyond the longest stamp age
+// the estimate looks at).
+const CHANGES: usize = 9;
 // Ticks between re-decisions of the age.
 const AGE_DECISION_TICKS: u32 = 32;
 // A lag replaces the current one when it explains this much more.
@@ -245,9 +246,12 @@ pub struct Estimator {
     hip_gains: HipGains,
     joints: [JointFilter; 4],
     hip: HipFilter,
-    // Commanded torques of past ticks, a ring: `torques[head]` the last tick's, the one before
-    // it at `head + 1`, …
-    torques: [[f32; 4]; HISTORY],
+    // The last tick's commanded torques.
+    last_torques_nm: [f32; 4],
+    // Per joint, the changes of its commanded torque, a ring written twice (at `k` and
+    // `k + CHANGES`) so that the newest `CHANGES` from `head` on are one slice:
+    // `changes[i][head]` the last tick's change, the one before it at `head + 1`, …
+    changes: [[f32; 2 * CHANGES]; 4],
     head: usize,
     // Per joint and lag: the forgetting sums of innovation × torque change and of torque
     // change², and of innovation².
@@ -271,7 +275,8 @@ impl Estimator {
             hip_gains: hip_gains(&config, period_s),
             joints: [JointFilter::default(); 4],
             hip: HipFilter::default(),
-            torques: [[0.0; 4]; HISTORY],
+            last_torques_nm: [0.0; 4],
+            changes: [[0.0; 2 * CHANGES]; 4],
             head: 0,
             s_eu: [[0.0; LAGS]; 4],
             s_uu: [[0.0; LAGS]; 4],
@@ -308,7 +313,8 @@ impl Estimator {
     pub fn restart(&mut self) {
         self.joints = [JointFilter::default(); 4];
         self.hip = HipFilter::default();
-        self.torques = [[0.0; 4]; HISTORY];
+        self.last_torques_nm = [0.0; 4];
+        self.changes = [[0.0; 2 * CHANGES]; 4];
         self.head = 0;
         self.s_eu = [[0.0; LAGS]; 4];
         self.s_uu = [[0.0; LAGS]; 4];
@@ -318,8 +324,23 @@ impl Estimator {
 
     /// The torques this tick commanded (zero when it commanded none), [`Joint::ALL`] order.
     pub fn commanded(&mut self, torques_nm: [f32; 4]) {
-        self.head = (self.head + HISTORY - 1) % HISTORY;
-        self.torques[self.head] = torques_nm;
+        self.head = if self.head == 0 {
+            CHANGES - 1
+        } else {
+            self.head - 1
+        };
+        let h = self.head;
+        for ((ring, &now), last) in self
+            .changes
+            .iter_mut()
+            .zip(&torques_nm)
+            .zip(&mut self.last_torques_nm)
+        {
+            let change = now - *last;
+            ring[h] = change;
+            ring[h + CHANGES] = change;
+            *last = now;
+        }
     }
 
     /// The state at `now` from `sensors` (module doc).
@@ -431,15 +452,18 @@ impl Estimator {
                 if n == 1 && self.config.max_extra_periods > 0 {
                     let base =
                         (base_age_us.saturating_add(self.period_us / 2) / self.period_us) as usize;
-                    for lag in 0..LAGS {
-                        let j = base + lag;
-                        if j + 1 >= HISTORY {
-                            break;
+                    if base < CHANGES {
+                        let start = self.head + base;
+                        let lags = LAGS.min(CHANGES - base);
+                        let forget = self.forget;
+                        for ((eu, uu), &u) in self.s_eu[i]
+                            .iter_mut()
+                            .zip(self.s_uu[i].iter_mut())
+                            .zip(&self.changes[i][start..start + lags])
+                        {
+                            *eu = forget * *eu + e_w * u;
+                            *uu = forget * *uu + u * u;
                         }
-                        let u = self.torques[(self.head + j) % HISTORY][i]
-                            - self.torques[(self.head + j + 1) % HISTORY][i];
-                        self.s_eu[i][lag] = self.forget * self.s_eu[i][lag] + e_w * u;
-                        self.s_uu[i][lag] = self.forget * self.s_uu[i][lag] + u * u;
                     }
                 }
             }
