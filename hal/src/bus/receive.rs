@@ -2,6 +2,9 @@
 //! its arrival and keeps the newest of each node; heartbeats, e-stops and blob segments.
 
 use super::*;
+use crate::protocol::ids::{BOOM_FEEDBACK, DRIVE_FEEDBACK_BASE};
+use crate::protocol::messages::{BoomFeedbackPacket, DriveFeedbackPacket};
+use crate::protocol::{BoomFeedbackRepr, DriveFeedbackRepr};
 
 impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B, D> {
     /// Drains received frames (at most [`BusConfig::max_frames_per_poll`]), stamping every
@@ -76,6 +79,28 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
     #[inline(never)]
     pub(super) fn handle(&mut self, frame: &C::Frame, stamp: Instant) {
         self.stats.frames_received = self.stats.frames_received.saturating_add(1);
+        // The frames of every cycle, the drives' and the boom's feedback, are decoded straight
+        // into their slots; anything else, or one of them that does not decode, takes the
+        // general path below, which decides as it would have.
+        if let Ok((id, data)) = protocol::classic_data(frame) {
+            let raw = id.as_raw();
+            let i = usize::from(raw.wrapping_sub(DRIVE_FEEDBACK_BASE));
+            if i < 4 {
+                if self.reads_feedback[i]
+                    && let Ok(packet) = DriveFeedbackPacket::new_checked(data)
+                    && let Ok(feedback) = DriveFeedbackRepr::parse(&packet)
+                {
+                    self.store_feedback(i, &feedback, stamp);
+                    return;
+                }
+            } else if raw == BOOM_FEEDBACK
+                && let Ok(packet) = BoomFeedbackPacket::new_checked(data)
+                && let Ok(boom) = BoomFeedbackRepr::parse(&packet)
+            {
+                self.store_boom(&boom, stamp);
+                return;
+            }
+        }
         let message = match Message::from_can(frame) {
             Ok(m) => m,
             Err(e) => {
@@ -97,29 +122,9 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
         };
         match message {
             Message::DriveFeedback { joint, feedback } if self.reads_feedback[joint.index()] => {
-                self.joints[joint.index()] = Sample {
-                    value: feedback.state(),
-                    stamp,
-                };
-                self.drive_fault[joint.index()] = feedback.fault;
-                if self.switch_in_feedback[joint.index()] {
-                    self.contacts[joint.leg().index()] = Sample {
-                        value: feedback.foot_switch,
-                        stamp,
-                    };
-                }
+                self.store_feedback(joint.index(), &feedback, stamp);
             }
-            Message::BoomFeedback(boom) => {
-                self.hip = Sample {
-                    value: boom.hip(),
-                    stamp,
-                };
-                if self.switches_from_boom
-                    && let Some(switches) = boom.foot_switches
-                {
-                    self.contacts = switches.map(|value| Sample { value, stamp });
-                }
-            }
+            Message::BoomFeedback(boom) => self.store_boom(&boom, stamp),
             Message::Heartbeat { node, heartbeat } => self.on_heartbeat(node, heartbeat, stamp),
             Message::EmergencyStop(stop) => self.on_emergency_stop(stop),
             Message::Clear(clear) => self.on_clear(clear),
@@ -127,6 +132,36 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
             // Feedback of a joint this robot lacks, another node's COMMAND (a second
             // controller?) or a status meant for the tool: valid, not ours.
             Message::DriveFeedback { .. } | Message::Command(_) | Message::BlobStatus(_) => {}
+        }
+    }
+
+    // Joint `i`'s feedback, as of `stamp`.
+    #[inline(always)]
+    fn store_feedback(&mut self, i: usize, feedback: &DriveFeedbackRepr, stamp: Instant) {
+        self.joints[i] = Sample {
+            value: feedback.state(),
+            stamp,
+        };
+        self.drive_fault[i] = feedback.fault;
+        if self.switch_in_feedback[i] {
+            self.contacts[Joint::ALL[i].leg().index()] = Sample {
+                value: feedback.foot_switch,
+                stamp,
+            };
+        }
+    }
+
+    // The boom's feedback, as of `stamp`.
+    #[inline(always)]
+    fn store_boom(&mut self, boom: &BoomFeedbackRepr, stamp: Instant) {
+        self.hip = Sample {
+            value: boom.hip(),
+            stamp,
+        };
+        if self.switches_from_boom
+            && let Some(switches) = boom.foot_switches
+        {
+            self.contacts = switches.map(|value| Sample { value, stamp });
         }
     }
 
