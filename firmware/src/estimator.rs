@@ -425,6 +425,8 @@ impl Estimator {
         let filter = &mut self.joints[i];
         let steps = match filter.stamp_us {
             None => None,
+            // The reading of every tick, a period after the last: no division.
+            Some(prev_us) if stamp_us.wrapping_sub(prev_us) == u64::from(self.period_us) => Some(1),
             Some(prev_us) if stamp_us > prev_us => {
                 Some(micros(stamp_us - prev_us).saturating_add(self.period_us / 2) / self.period_us)
             }
@@ -434,9 +436,16 @@ impl Estimator {
             Some(0) => {}
             Some(n) if n <= MAX_GAP_PERIODS as u32 => {
                 let [mut th, mut w, a] = filter.x;
-                for _ in 0..n {
-                    th += dt * (w + 0.5 * dt * a);
+                let half_dt = 0.5 * dt;
+                if n == 1 {
+                    // As one turn of the loop below, without its unrolling.
+                    th += dt * (w + half_dt * a);
                     w += dt * a;
+                } else {
+                    for _ in 0..n {
+                        th += dt * (w + half_dt * a);
+                        w += dt * a;
+                    }
                 }
                 let e_th = reading.value.angle_rad - th;
                 let e_w = reading.value.velocity_rad_s - w;
