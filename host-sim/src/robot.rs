@@ -273,12 +273,35 @@ impl Tracker {
 
 /// The cubic through (0, `a0`) and (`period`, `a1`) with slopes `v0` and `v1` there, at
 /// `s`·`period` (0 ≤ s ≤ 1): a joint's angle within a control period.
+// The cubic through (0, `a0`) and (`period`, `a1`) with slopes `v0` and `v1` there, at
+// `s`·`period`, in one call.
+#[cfg(test)]
 fn hermite(a0: f64, v0: f64, a1: f64, v1: f64, period: f64, s: f64) -> f64 {
-    let (s2, s3) = (s * s, s * s * s);
-    (2.0 * s3 - 3.0 * s2 + 1.0) * a0
-        + (s3 - 2.0 * s2 + s) * period * v0
-        + (-2.0 * s3 + 3.0 * s2) * a1
-        + (s3 - s2) * period * v1
+    HermiteBasis::at(period, s).of(a0, v0, a1, v1)
+}
+
+/// The cubic Hermite basis at one `s` within a period: the weights of the angles `a0`, `a1`
+/// and the slopes `v0`, `v1` at the period's ends in the cubic through them, the slopes'
+/// already times the period. The same at every
+/// period, so a period's samples compute them once for every joint.
+#[derive(Debug, Clone, Copy, Default)]
+struct HermiteBasis([f64; 4]);
+
+impl HermiteBasis {
+    fn at(period: f64, s: f64) -> Self {
+        let (s2, s3) = (s * s, s * s * s);
+        HermiteBasis([
+            2.0 * s3 - 3.0 * s2 + 1.0,
+            (s3 - 2.0 * s2 + s) * period,
+            -2.0 * s3 + 3.0 * s2,
+            (s3 - s2) * period,
+        ])
+    }
+
+    fn of(&self, a0: f64, v0: f64, a1: f64, v1: f64) -> f64 {
+        let [h00, h10, h01, h11] = self.0;
+        h00 * a0 + h10 * v0 + h01 * a1 + h11 * v1
+    }
 }
 
 // The encoder's reading of `angle`: the nearest count, or `angle` without an encoder model.
@@ -286,9 +309,27 @@ fn counts(angle_rad: f64, counts_per_rev: Option<u32>) -> f64 {
     match counts_per_rev {
         Some(counts) => {
             let count_rad = core::f64::consts::TAU / f64::from(counts);
-            (angle_rad / count_rad).round() * count_rad
+            round_half_away(angle_rad / count_rad) * count_rad
         }
         None => angle_rad,
+    }
+}
+
+// `x.round()` (half away from zero), without the library call `f64::round` is on x86-64's
+// baseline instructions: below 2⁵² the integer part is exact through an i64, and so is the
+// fraction `x − t`; larger, NaN and infinite values are whole already and go to `round`.
+#[inline]
+fn round_half_away(x: f64) -> f64 {
+    const WHOLE: f64 = 4_503_599_627_370_496.0; // 2⁵²
+    if x.abs() < WHOLE {
+        let t = x as i64 as f64;
+        let f = x - t;
+        // Without branches: the fraction's side of a half is a coin toss for a moving joint.
+        let r = t + f64::from(u8::from(f >= 0.5)) - f64::from(u8::from(f <= -0.5));
+        // `round` keeps the sign, also of a zero (−0.4 → −0.0).
+        r.copysign(x)
+    } else {
+        x.round()
     }
 }
 
@@ -300,6 +341,9 @@ pub struct SimRobot {
     rng: Xoshiro256PlusPlus,
     /// [`VelocityEstimate::Pll`]'s state, per joint in [`Joint::ALL`] order.
     trackers: [Tracker; 4],
+    /// The PLL's sample points within a period as Hermite weights, and the (samples, period
+    /// bits) they are for.
+    pll_basis: (Vec<HermiteBasis>, (u32, u64)),
     /// The true state at the last sample: where the encoder's motion within the next period
     /// starts.
     last_true: State,
@@ -323,6 +367,7 @@ impl SimRobot {
             sensors: config.sensors,
             rng: Xoshiro256PlusPlus::seed_from_u64(config.sensors.seed),
             trackers: [Tracker::default(); 4],
+            pll_basis: (Vec::new(), (0, 0)),
             last_true: State::default(),
             history: VecDeque::new(),
             commanded: None,
@@ -503,6 +548,22 @@ impl SimRobot {
         let state = self.world.state();
         let model = self.world.model();
         let mut joints = [JointState::default(); 4];
+        // The encoder's positions within the period just simulated, as weights of its ends.
+        if let VelocityEstimate::Pll {
+            samples_per_period, ..
+        } = self.sensors.velocity_estimate
+        {
+            let key = (samples_per_period, period_s.to_bits());
+            if self.pll_basis.1 != key {
+                let n = f64::from(samples_per_period);
+                self.pll_basis = (
+                    (1..=samples_per_period)
+                        .map(|k| HermiteBasis::at(period_s, f64::from(k) / n))
+                        .collect(),
+                    key,
+                );
+            }
+        }
         for joint in Joint::ALL {
             let Some(i) = model.coordinate_index(joint) else {
                 continue;
@@ -530,8 +591,13 @@ impl SimRobot {
                 let h = period_s / n;
                 let tracker = &mut self.trackers[joint.index()];
                 let mut estimate = tracker.velocity_rad_s;
-                for k in (1..=samples_per_period).filter(|_| period_passed) {
-                    let at = hermite(a0, v0, a1, v1, period_s, f64::from(k) / n);
+                let samples = if period_passed {
+                    &self.pll_basis.0[..]
+                } else {
+                    &[]
+                };
+                for b in samples {
+                    let at = b.of(a0, v0, a1, v1);
                     estimate = tracker.update(counts(at, encoder), h, bandwidth_rad_s);
                 }
                 velocity = estimate + velocity_noise;
@@ -642,6 +708,43 @@ impl footfall_hal::robot::Robot for SimRobot {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    // Against the library's rounding: halves, near-halves, signed zeros, the 2⁵² edge, and a
+    // spread of random magnitudes.
+    #[test]
+    fn rounding_half_away_from_zero_is_the_librarys() {
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.5,
+            -1.5,
+            2.5,
+            -2.5,
+            0.49999999999999994,
+            -0.49999999999999994,
+            4_503_599_627_370_495.5,
+            4_503_599_627_370_496.0,
+            -4_503_599_627_370_497.0,
+            1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MIN_POSITIVE,
+            -1e-310,
+        ];
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
+        for _ in 0..200_000 {
+            let m: f64 = StandardNormal.sample(&mut rng);
+            let n: f64 = StandardNormal.sample(&mut rng);
+            let x = n * (20.0 * m).exp2();
+            xs.extend([x, x.trunc() + 0.5, x.trunc() - 0.5]);
+        }
+        for x in xs {
+            assert_eq!(round_half_away(x).to_bits(), x.round().to_bits(), "{x:e}");
+        }
+        assert!(round_half_away(f64::NAN).is_nan());
+    }
 
     // Footfall's drive: 1000 rad/s, 8 samples per 1 ms.
     const T: f64 = 0.001 / FOOTFALL_DRIVE_SAMPLES_PER_PERIOD as f64;
