@@ -1,5 +1,5 @@
-//! A seed's checkpoint: its trial records and the learner's state, written after every trial
-//! ([`CheckpointData`], [`CheckpointWriter`]).
+//! A seed's checkpoint: its trial records and the learner's state, written after a trial at most
+//! once a second and after the last ([`CheckpointData`], [`CheckpointWriter`]).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -33,8 +33,8 @@ impl CheckpointData {
 /// Writes checkpoints off the learning threads. Measured on this machine: a checkpoint takes
 /// ~6 ms of CPU to encode (mostly the blob's CRC over 790 KB) and 10–20 ms of disk (two
 /// renames), longer than a falling trial (~2 ms). So a seed hands over a checkpoint after a
-/// trial only while none of its own is being written or waiting; on disk it trails the last
-/// finished trial by at most one write.
+/// trial at most once a second, and only while none of its own is being written or waiting;
+/// on disk it trails the last finished trial by about a second.
 pub struct CheckpointWriter {
     dir: PathBuf,
     state: Mutex<WriterState>,

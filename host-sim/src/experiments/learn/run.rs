@@ -175,7 +175,10 @@ pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-// One seed: resume or start, trials with a checkpoint after each, per-seed figures.
+// The least wall time between two checkpoints of one seed.
+const CHECKPOINT_INTERVAL: std::time::Duration = std::time::Duration::from_secs(1);
+
+// One seed: resume or start, trials with checkpoints between them, per-seed figures.
 pub(super) fn learn_one(
     config: &LearnConfig,
     seed: u64,
@@ -199,11 +202,16 @@ pub(super) fn learn_one(
     bar.set_position(u64::from(run.trials_done()));
     bar.reset_elapsed();
     bar.set_message(progress_message(run.trials()));
+    let mut last_checkpoint: Option<std::time::Instant> = None;
     while run.trials_done() < args.trials {
         run.run_trial()?;
-        // While the disk is busy with this seed, the next trial's checkpoint will do.
-        if !writer.is_busy(seed) {
+        // The first trial's at once, then one a CHECKPOINT_INTERVAL at most (encoding one
+        // takes as long as several falling trials); while the disk is busy with this seed,
+        // the next trial's will do. A run killed loses at most that much of its work.
+        let due = last_checkpoint.is_none_or(|at| at.elapsed() >= CHECKPOINT_INTERVAL);
+        if due && !writer.is_busy(seed) {
             writer.submit(run.checkpoint()?)?;
+            last_checkpoint = Some(std::time::Instant::now());
         }
         bar.inc(1);
         bar.set_message(progress_message(run.trials()));
