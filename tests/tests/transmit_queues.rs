@@ -1,21 +1,32 @@
 //! The transmit queue on the hardware's numbers: the simulator's timed in-memory bus
-//! (1 Mbit/s, arbitration by identifier, three transmit mailboxes a node as bxCAN has), with the
-//! controller's port behind `footfall_hal::tx::Queued` refilled as the wire frees its mailboxes
-//! (the board's transmit-mailbox-empty interrupt).
+//! (1 Mbit/s, arbitration by identifier, three transmit mailboxes a node as bxCAN has), a wire
+//! for each bus of a description, with the controller's port on each behind
+//! `footfall_hal::tx::Queued` refilled as the wire frees its mailboxes (the board's
+//! transmit-mailbox-empty interrupt).
+//!
+//! Every example of `docs/robot-bus/` goes from torque-off through torque-on, walks 50 steps,
+//! takes an e-stop and an operator's clear, and walks a second trial, with no fault and no
+//! frame of a cycle lost: none late, displaced, refused or dropped on either side. A
+//! description whose own load check says one wire cannot carry it (`drives::load`: over
+//! 100 % of the wire in the worst case) is asserted to be so, and what the wire then does.
 //!
 //! References: the bxCAN mailbox count and the bit time of each frame (the timed bus); the
 //! ODrive axis's state machine in the simulated drive (an e-stop latched until Clear_Errors,
-//! closed loop on request); the policy walking on the untimed bus (`drives_walk.rs`).
+//! closed loop on request), the MIT actuator's motor mode; the policy walking on the untimed
+//! bus (`drives_walk.rs`).
 
-use footfall_firmware::controller::{Controller, Mode};
+use footfall_firmware::controller::{Controller, Mode, Outcome};
 use footfall_firmware::learner::{Policy, PolicyOnly};
-use footfall_hal::bus::{BusConfig, BusError, BusRobot};
-use footfall_hal::drives::description::RobotBus;
+use footfall_hal::bus::{BusConfig, BusError, BusRobot, StampedReceive};
+use footfall_hal::can::TxStats;
+use footfall_hal::drives::description::{Drive, RobotBus};
 use footfall_hal::drives::file::RobotBusDescription;
+use footfall_hal::drives::load::loads;
 use footfall_hal::drives::odrive::AxisState;
-use footfall_hal::protocol::ErrorCode;
+use footfall_hal::protocol::schedule::LOAD_BUDGET;
+use footfall_hal::protocol::{ErrorCode, FaultCode};
 use footfall_hal::robot::{JointMotors, Robot as _, apply, read_sensors};
-use footfall_hal::tx::{LATE_CYCLES_FAULT, Queued};
+use footfall_hal::tx::Queued;
 use footfall_hal::types::{Command, Instant, Joint, JointTorques};
 use footfall_sim::can_node::drives::ESTOP_REQUESTED;
 use footfall_sim::can_node::{BusPlant, MemoryBus};
@@ -76,14 +87,21 @@ fn four_odrive_axes_coming_up_overflow_three_mailboxes_but_not_the_queue() {
 }
 
 struct Rig {
+    file: &'static str,
     plant: BusPlant,
     controller: Controller<PolicyOnly<Box<Policy>>>,
+    // Commands that failed, reads that failed.
     faults: u32,
+    read_errors: u32,
+}
+
+fn learn() -> LearnConfig {
+    LearnConfig::section_iv_a()
 }
 
 impl Rig {
-    fn new(file: &str) -> Rig {
-        let learn = LearnConfig::section_iv_a();
+    fn new(file: &'static str) -> Rig {
+        let learn = learn();
         let blob = include_bytes!("../../firmware/boards/nucleo-f446re/policy/default.fflp");
         let policy = load_policy(&learn, blob).unwrap();
         let initial = learn.initial_step.state(&learn.model, learn.slope_rad);
@@ -92,18 +110,21 @@ impl Rig {
             .with_sensors(Sensing::Bus.sensors(1))
             .unwrap();
         let mut plant = BusPlant::timed_with_robot_bus(sim, description(file), BITS_PER_S).unwrap();
+        assert_eq!(plant.buses().len(), usize::from(description(file).buses));
         plant.reset(initial).unwrap();
-        let mut controller = Controller::new(
-            learn.controller,
+        // Walking on past the trial's 50 steps, for the e-stop to find the robot walking.
+        let mut config = learn.controller;
+        config.gait.steps_per_trial = None;
+        let controller = Controller::new(
+            config,
             PolicyOnly::new(policy, learn.learner.action_range_rad()),
         );
-        controller
-            .start_trial(learn.initial_step.trial_start())
-            .unwrap();
         Rig {
+            file,
             plant,
             controller,
             faults: 0,
+            read_errors: 0,
         }
     }
 
@@ -113,6 +134,7 @@ impl Rig {
         let command = match read_sensors(&mut *robot) {
             Ok(sensors) => self.controller.tick(sensors.now, &sensors).command,
             Err(_) => {
+                self.read_errors += 1;
                 let now = robot.now();
                 if robot.emergency_stop().is_some() {
                     let _ = self.controller.emergency_stop(now);
@@ -130,120 +152,295 @@ impl Rig {
         }
         self.plant.step().unwrap();
     }
-}
 
-fn walk_and_stop(file: &str) -> Rig {
-    let mut rig = Rig::new(file);
-    // The axes' bring-up: eight frames a cycle on a wire that walking already fills to 99 %
-    // of its worst case (the description asks for two buses), so a frame or two may miss its
-    // cycle there, counted, and never three cycles in a row.
-    for _ in 0..10 {
-        rig.tick();
+    // The rest before a trial: torque-off commands, the controller not running (the runner's
+    // start-up and rest); the readings must be there, fresh, at its end.
+    fn rest(&mut self, ticks: u32) {
+        for _ in 0..ticks {
+            let robot = self.plant.robot();
+            if robot.torque_off().is_err() {
+                self.faults += 1;
+            }
+            self.plant.step().unwrap();
+        }
+        let robot = self.plant.robot();
+        let now = robot.now();
+        let sensors = read_sensors(&mut *robot)
+            .unwrap_or_else(|e| panic!("{}: after the rest: {e:?}", self.file));
+        for j in Joint::ALL {
+            let age = now.checked_duration_since(sensors.joints[j.index()].stamp);
+            assert!(
+                age.is_some_and(|a| a.as_ticks() <= 2_000),
+                "{}: {j:?} read {age:?} old after the rest",
+                self.file
+            );
+        }
     }
-    let brought_up = *rig.plant.robot().stats();
-    assert!(
-        brought_up.late_cycles < LATE_CYCLES_FAULT,
-        "{file}: {brought_up:?}"
-    );
-    for _ in 10..3_000 {
-        rig.tick();
-    }
-    let stats = *rig.plant.robot().stats();
-    assert_eq!(rig.faults, 0, "{file}: {stats:?}");
-    assert_eq!(rig.controller.mode(), Mode::Walking, "{file}");
-    assert!(
-        rig.controller.steps() >= 6,
-        "{file}: {} steps in 3 s",
-        rig.controller.steps()
-    );
-    // Walking at 99 % of the wire's worst case: now and then a frame misses its cycle (the
-    // controller's heartbeat on top of a full cycle), counted, never a fault (above: none).
-    let walking_late = stats.transmit_late - brought_up.transmit_late;
-    assert!(
-        walking_late <= 3,
-        "{file}: {walking_late} frames late in 3 s of walking: {stats:?}"
-    );
-    assert!(!rig.plant.sim().is_torque_off(), "{file}");
-    // An e-stop: the drives stop (they do not hear Footfall's e-stop frame: theirs is sent).
-    rig.plant
-        .robot()
-        .send_emergency_stop(ErrorCode::None)
-        .unwrap();
-    for _ in 0..20 {
-        rig.tick();
-    }
-    assert_ne!(rig.controller.mode(), Mode::Walking, "{file}");
-    let axes = |rig: &Rig| {
-        let drives = rig.plant.node().drives().unwrap();
-        Joint::ALL.map(|j| drives.axis_state(j))
-    };
-    // Each axis latched ODrive's e-stop as an ODrive does: idle, ESTOP_REQUESTED.
-    for (state, error) in axes(&rig) {
-        assert_eq!(state, AxisState::Idle, "{file}");
-        assert_ne!(error & ESTOP_REQUESTED, 0, "{file}: {error:#x}");
-    }
-    rig
-}
 
-#[test]
-fn after_an_operators_clear_odrive_axes_come_up_again_through_three_mailboxes_and_walk() {
-    clear_and_walk_again("odrive.toml");
-}
-
-#[test]
-fn after_an_operators_clear_two_buses_of_odrive_axes_on_one_wire_walk_again() {
-    clear_and_walk_again("odrive-two-buses.toml");
-}
-
-fn clear_and_walk_again(file: &str) {
-    let mut rig = walk_and_stop(file);
-    // The operator's clear, the robot put back on its initial step, the next trial.
-    let learn = LearnConfig::section_iv_a();
-    let initial = learn.initial_step.state(&learn.model, learn.slope_rad);
-    rig.plant.robot().clear_emergency_stop();
-    rig.plant.reset(initial).unwrap();
-    for _ in 0..50 {
-        rig.tick();
-    }
-    rig.controller.reset_fault();
-    rig.controller
-        .start_trial(learn.initial_step.trial_start())
-        .unwrap();
-    let late_before = rig.plant.robot().stats().transmit_late;
-    for _ in 0..3_000 {
-        rig.tick();
-    }
-    let stats = *rig.plant.robot().stats();
-    assert_eq!(rig.faults, 0, "{file}: {stats:?}");
-    // Every axis cleared (Clear_Errors before its closed loop) and in closed loop again.
-    let drives = rig.plant.node().drives().unwrap();
-    for j in Joint::ALL {
-        let (state, error) = drives.axis_state(j);
+    // A trial from the initial step: walks until `steps` steps or `max_ticks`.
+    fn trial(&mut self, steps: u32, max_ticks: u32) {
+        self.controller
+            .start_trial(learn().initial_step.trial_start())
+            .unwrap();
+        for _ in 0..max_ticks {
+            self.tick();
+            if self.controller.steps() >= steps || self.controller.mode() != Mode::Walking {
+                break;
+            }
+        }
+        let stats = *self.plant.robot().stats();
         assert_eq!(
-            state,
-            AxisState::ClosedLoopControl,
-            "{file} {j:?}: {error:#x}"
+            (self.faults, self.read_errors),
+            (0, 0),
+            "{}: {stats:?}",
+            self.file
         );
-        assert_eq!(error & ESTOP_REQUESTED, 0, "{file} {j:?}: {error:#x}");
+        assert_eq!(
+            self.controller.mode(),
+            Mode::Walking,
+            "{}: after {} steps, {:?}",
+            self.file,
+            self.controller.steps(),
+            self.losses()
+        );
+        assert!(
+            self.controller.steps() >= steps,
+            "{}: {} steps",
+            self.file,
+            self.controller.steps()
+        );
+        assert!(!self.plant.sim().is_torque_off(), "{}", self.file);
     }
-    assert_eq!(rig.controller.mode(), Mode::Walking, "{file}");
-    assert!(
-        rig.controller.steps() >= 6,
-        "{file}: {} steps",
-        rig.controller.steps()
+
+    // What went missing on the way, on both sides: a frame late (dropped from the controller's
+    // queue at the end of its cycle), displaced, refused, dropped; a frame a node could not send
+    // (its mailboxes full); a frame lost on receive.
+    fn losses(&self) -> Losses {
+        let stats = *self.plant_stats();
+        let queues = self.plant_queue_stats();
+        let node = self.plant.node();
+        Losses {
+            late: stats.transmit_late,
+            late_cycles: stats.late_cycles,
+            dropped: stats.transmit_dropped,
+            controller_lost: stats.receive_lost,
+            queue_refused: queues.refused,
+            queue_displaced: queues.displaced,
+            node_refused: node.stats().transmit_busy,
+            node_lost: node.can().frames_lost(),
+        }
+    }
+
+    fn plant_stats(&self) -> &footfall_hal::bus::BusStats {
+        // The client's counts, read without a poll.
+        self.plant.client().stats()
+    }
+
+    fn plant_queue_stats(&self) -> TxStats {
+        self.plant.client().can().transmit_stats().unwrap()
+    }
+
+    // An e-stop from the controller: every drive stops in its own protocol.
+    fn e_stop(&mut self) {
+        self.plant
+            .robot()
+            .send_emergency_stop(ErrorCode::None)
+            .unwrap();
+        for _ in 0..20 {
+            self.tick();
+        }
+        assert_ne!(self.controller.mode(), Mode::Walking, "{}", self.file);
+        assert!(self.plant.sim().is_torque_off(), "{}", self.file);
+        let robot = description(self.file);
+        let drives = self.plant.node().drives().unwrap();
+        for (j, d) in robot.present() {
+            match d.drive {
+                // Idle, ESTOP_REQUESTED latched, as an ODrive does.
+                Drive::ODrive { .. } => {
+                    let (state, error) = drives.axis_state(j);
+                    assert_eq!(state, AxisState::Idle, "{} {j:?}", self.file);
+                    assert_ne!(
+                        error & ESTOP_REQUESTED,
+                        0,
+                        "{} {j:?}: {error:#x}",
+                        self.file
+                    );
+                }
+                Drive::Mit { .. } => {
+                    assert!(!drives.in_motor_mode(j), "{} {j:?}", self.file);
+                }
+                Drive::Footfall => {}
+            }
+        }
+        // The e-stop's frames were read as e-stops, not as faults of the walk.
+        self.read_errors = 0;
+    }
+
+    // The operator's clear on the same bus, nodes and client (the drives still latched), the
+    // rest, the robot put back on its initial step.
+    fn clear(&mut self) {
+        self.plant.robot().clear_emergency_stop();
+        self.controller.reset_fault();
+        self.rest(100);
+        self.put_back();
+    }
+
+    // The robot put back on its initial step at the end of a rest, and read there.
+    fn put_back(&mut self) {
+        let learn = learn();
+        let initial = learn.initial_step.state(&learn.model, learn.slope_rad);
+        self.plant.put_back(initial).unwrap();
+        // Two periods: the boom board answers every second.
+        self.rest(2);
+    }
+}
+
+// Frames a cycle needed that went missing, on either side.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+struct Losses {
+    late: u32,
+    late_cycles: u32,
+    dropped: u32,
+    controller_lost: u32,
+    queue_refused: u32,
+    queue_displaced: u32,
+    node_refused: u64,
+    node_lost: u32,
+}
+
+// Torque-off, torque-on and the axes' bring-up, 50 steps, an e-stop, the clear, a second trial
+// of 10 steps; what went missing.
+fn walk_stop_clear_walk(file: &'static str) -> (Rig, Losses) {
+    let mut rig = Rig::new(file);
+    rig.rest(100);
+    rig.put_back();
+    rig.trial(50, 30_000);
+    let walked = rig.losses();
+    rig.e_stop();
+    rig.clear();
+    rig.trial(10, 10_000);
+    // Every drive came back from its own stop through the clear: each ODrive axis cleared
+    // (Clear_Errors before its closed loop), each MIT actuator in motor mode again.
+    let robot = description(file);
+    let drives = rig.plant.node().drives().unwrap();
+    for (j, d) in robot.present() {
+        match d.drive {
+            Drive::ODrive { .. } => {
+                let (state, error) = drives.axis_state(j);
+                assert_eq!(
+                    state,
+                    AxisState::ClosedLoopControl,
+                    "{file} {j:?}: {error:#x}"
+                );
+                assert_eq!(error & ESTOP_REQUESTED, 0, "{file} {j:?}: {error:#x}");
+            }
+            Drive::Mit { .. } => assert!(drives.in_motor_mode(j), "{file} {j:?}"),
+            Drive::Footfall => {}
+        }
+    }
+    let losses = rig.losses();
+    eprintln!(
+        "{file}: 50 steps: {walked:?}; to the end: {losses:?}, {:?}",
+        rig.plant_queue_stats()
     );
-    assert!(stats.transmit_late - late_before <= 3, "{file}: {stats:?}");
+    (rig, losses)
+}
+
+// What the description's own load check says (`footfall-controller` warns over the budget):
+// each bus's worst case at 1 kHz.
+fn worst_cases(file: &str) -> Vec<f32> {
+    loads(&description(file))
+        .iter()
+        .map(|l| l.worst_case)
+        .collect()
+}
+
+fn assert_near(got: &[f32], want: &[f32], file: &str) {
+    assert_eq!(got.len(), want.len(), "{file}");
+    for (g, w) in got.iter().zip(want) {
+        assert!(
+            (g - w).abs() < 0.001,
+            "{file}: worst case {got:?}, expected {want:?}"
+        );
+    }
 }
 
 #[test]
-fn odrive_axes_walk_and_stop_through_three_mailboxes() {
-    walk_and_stop("odrive.toml");
+fn odrive_axes_on_a_wire_per_leg_walk_stop_and_walk_again_with_no_frame_lost() {
+    let file = "odrive-two-buses.toml";
+    let loads = worst_cases(file);
+    assert_near(&loads, &[0.529, 0.465], file);
+    assert!(loads.iter().all(|&l| l <= LOAD_BUDGET), "{file}: {loads:?}");
+    let (_, losses) = walk_stop_clear_walk(file);
+    assert_eq!(losses, Losses::default(), "{file}");
 }
 
 #[test]
-fn two_buses_of_odrive_axes_on_one_wire_walk_and_stop() {
-    walk_and_stop("odrive-two-buses.toml");
+fn mit_actuators_on_a_wire_per_leg_walk_stop_and_walk_again_with_no_frame_lost() {
+    let file = "mit-two-buses.toml";
+    let loads = worst_cases(file);
+    assert_near(&loads, &[0.568, 0.504], file);
+    assert!(loads.iter().all(|&l| l <= LOAD_BUDGET), "{file}: {loads:?}");
+    let (_, losses) = walk_stop_clear_walk(file);
+    assert_eq!(losses, Losses::default(), "{file}");
 }
 
-// The MIT examples are not walked here: four MIT actuators at 1 kHz are 107 % of one wire
-// (`drives::load`), and the timed bus is one wire; they walk on two vcans (`hil_drives.rs`).
+#[test]
+fn odrive_axes_on_one_wire_at_99_percent_walk_stop_and_walk_again_losing_a_few_late_torques() {
+    // The load check warns: 99.3 % of the wire at worst, over the 60 % budget (82.0 % nominal).
+    // The wire carries it without a fault, but now and then a cycle's last torque (knee_r's,
+    // the highest identifier) is still queued when the next cycle begins, and is dropped:
+    // counted, never three cycles in a row.
+    let file = "odrive.toml";
+    let loads = worst_cases(file);
+    assert_near(&loads, &[0.993], file);
+    assert!(loads[0] > LOAD_BUDGET && loads[0] < 1.0);
+    let (_, losses) = walk_stop_clear_walk(file);
+    assert!(losses.late <= 12, "{file}: {losses:?}");
+    assert_eq!(
+        Losses {
+            late: 0,
+            late_cycles: 0,
+            ..losses
+        },
+        Losses::default(),
+        "{file}: only late torques"
+    );
+}
+
+#[test]
+fn mit_actuators_on_one_wire_are_over_its_bit_rate_and_go_stale() {
+    // The load check: 107.1 % of the wire at worst (88.2 % nominal), over the budget and over
+    // the wire. On the timed wire the drives' replies lose every arbitration to the commands
+    // (0x002..0x005 before 0x0F2..0x0F5): torque on (enter motor mode, then a command a cycle)
+    // leaves them behind, they never catch up, and within a few cycles a reading is older than
+    // the 5 ms stale timeout. The description asks for a bus per leg (mit-two-buses.toml).
+    let file = "mit.toml";
+    let loads = worst_cases(file);
+    assert_near(&loads, &[1.071], file);
+    assert!(loads[0] > 1.0);
+    let mut rig = Rig::new(file);
+    rig.rest(100);
+    rig.put_back();
+    rig.controller
+        .start_trial(learn().initial_step.trial_start())
+        .unwrap();
+    let mut ticks = 0;
+    while rig.controller.mode() == Mode::Walking && ticks < 3_000 {
+        rig.tick();
+        ticks += 1;
+    }
+    eprintln!(
+        "{file}: {:?} after {ticks} ticks, {:?}",
+        rig.controller.mode(),
+        rig.losses()
+    );
+    assert_eq!(
+        rig.controller.mode(),
+        Mode::Ended(Outcome::Fault(FaultCode::Stale)),
+        "{file}: after {ticks} ticks"
+    );
+    assert!(ticks < 100, "{file}: {ticks} ticks");
+    // Nothing the controller sent was late: its commands win the wire.
+    assert_eq!(rig.losses().late, 0, "{file}");
+}

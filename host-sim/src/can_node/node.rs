@@ -654,7 +654,12 @@ impl<C: Can> CanNode<C> {
         &self.stats
     }
 
-    /// The driver.
+    /// The driver (what it counts: frames lost on receive).
+    pub fn can(&self) -> &C {
+        &self.can
+    }
+
+    /// The driver, mutably.
     pub fn can_mut(&mut self) -> &mut C {
         &mut self.can
     }

@@ -3,7 +3,9 @@
 
 pub use footfall_hal::bus::MemoryFrame;
 use footfall_hal::bus::{BusConfig, BusRobot, switch_drive};
+use footfall_hal::drives::routed::Routed;
 use footfall_hal::embedded_can::nb::Can;
+use footfall_hal::protocol::ids::Role;
 use footfall_hal::protocol::{BoomFeedbackRepr, DriveFeedbackRepr, Message};
 use footfall_hal::robot::{Boom, FootContacts, JointEncoders};
 use footfall_hal::tx::Queued;
@@ -22,12 +24,19 @@ use super::*;
 /// the controller reads every joint one period old, quantised by the codec (0.1 mrad, 0.01
 /// rad/s), and the hip (10 µm, 0.1 mm) from the boom board every second period (500 Hz): the
 /// sensing `footfall-controller` gets from `can-node`, without threads or sockets.
+///
+/// Each bus of the description is a [`MemoryBus`] of its own (a wire, on a timed plant), and
+/// both sides join them through [`Routed`] as the runner and `can-node` join their interfaces:
+/// the controller with a port per bus behind its own transmit queue, the nodes with a port per
+/// bus holding the mailboxes of the nodes on it ([`TX_MAILBOXES`] each: its drives, and the
+/// boom board on the boom's bus).
 pub struct BusPlant {
     robot_bus: RobotBus,
-    bus: MemoryBus,
-    node: CanNode<MemoryPort>,
-    // The controller's port behind a transmit queue, as on the board and the runner.
-    robot: BusRobot<Queued<MemoryPort>>,
+    // Bus `i` of the description at `[i]`.
+    buses: Vec<MemoryBus>,
+    node: CanNode<Routed<MemoryPort>>,
+    // The controller's port on each bus behind a transmit queue, as on the board and the runner.
+    robot: BusRobot<Routed<Queued<MemoryPort>>>,
     pub(super) period_us: u64,
     now_us: u64,
     // A timed bus at this bit rate ([`BusPlant::timed`]), or none.
@@ -60,8 +69,8 @@ impl BusPlant {
         BusPlant::build(sim, Some(bits_per_s), robot)
     }
 
-    /// [`BusPlant::timed`] behind the drives of `robot` ([`BusPlant::with_robot_bus`]): one
-    /// wire carries every bus of the description.
+    /// [`BusPlant::timed`] behind the drives of `robot` ([`BusPlant::with_robot_bus`]): a wire
+    /// at `bits_per_s` for each bus of the description.
     pub fn timed_with_robot_bus(
         sim: SimRobot,
         robot: RobotBus,
@@ -75,29 +84,39 @@ impl BusPlant {
     }
 
     fn build(sim: SimRobot, bits_per_s: Option<u32>, robot_bus: RobotBus) -> BusPlant {
-        let bus = match bits_per_s {
-            None => MemoryBus::new(),
-            Some(rate) => MemoryBus::timed(rate, 0),
-        };
+        let buses: Vec<MemoryBus> = (0..robot_bus.buses)
+            .map(|_| match bits_per_s {
+                None => MemoryBus::new(),
+                Some(rate) => MemoryBus::timed(rate, 0),
+            })
+            .collect();
         let topology = sim.topology();
-        // The drives and the boom board, each a node with its own mailboxes.
-        let nodes = topology.joints().len() + 1;
-        let node = CanNode::new(
-            bus.port_with_mailboxes(TX_MAILBOXES * nodes),
-            sim,
-            NodeConfig::default(),
-        );
+        // On each bus its drives and, on the boom's, the boom board: each a node with its own
+        // mailboxes.
+        let node_ports = buses.iter().enumerate().map(|(i, bus)| {
+            let drives = robot_bus.present().filter(|(_, d)| usize::from(d.bus) == i);
+            let nodes = drives.count() + usize::from(usize::from(robot_bus.boom_bus) == i);
+            bus.port_with_mailboxes(TX_MAILBOXES * nodes)
+        });
+        let Some(node_can) = Routed::new(node_ports, robot_bus, Role::Node) else {
+            unreachable!("a port for each bus of a validated description")
+        };
+        let node = CanNode::new(node_can, sim, NodeConfig::default());
         // A description `with_robot_bus` checked against this robot.
         let node = match node.with_robot_bus(robot_bus) {
             Ok(node) => node,
             Err(_) => unreachable!("the description was validated for this robot"),
         };
         let period_us = node.control_period_us().max(1);
-        let robot = BusRobot::new(Queued::new(bus.port()), BusConfig::with_robot(robot_bus));
+        let controller_ports = buses.iter().map(|bus| Queued::new(bus.port()));
+        let Some(can) = Routed::new(controller_ports, robot_bus, Role::Controller) else {
+            unreachable!("a port for each bus of a validated description")
+        };
+        let robot = BusRobot::new(can, BusConfig::with_robot(robot_bus));
         debug_assert_eq!(robot.config().topology(), topology);
         BusPlant {
             robot_bus,
-            bus,
+            buses,
             node,
             robot,
             period_us,
@@ -108,19 +127,48 @@ impl BusPlant {
         }
     }
 
-    /// The bus (a timed one's babbler and bus-off, the wire's log).
+    /// Bus 0 of the description (a timed one's babbler and bus-off, the wire's log).
     pub fn bus(&self) -> &MemoryBus {
-        &self.bus
+        &self.buses[0]
+    }
+
+    /// Every bus of the description, bus `i` at `[i]`.
+    pub fn buses(&self) -> &[MemoryBus] {
+        &self.buses
     }
 
     /// The simulator's nodes.
-    pub fn node(&self) -> &CanNode<MemoryPort> {
+    pub fn node(&self) -> &CanNode<Routed<MemoryPort>> {
         &self.node
     }
 
-    /// Takes the controller's port bus-off for `us` µs ([`MemoryBus::set_bus_off`]).
+    /// Takes the controller's port on every bus bus-off for `us` µs
+    /// ([`MemoryBus::set_bus_off`]).
     pub fn controller_bus_off(&self, us: u64) {
-        self.bus.set_bus_off(self.robot.can().inner(), us);
+        for (bus, port) in self.buses.iter().zip(self.robot.can().buses()) {
+            bus.set_bus_off(port.inner(), us);
+        }
+    }
+
+    // Every wire's clock on by `us` µs, together.
+    fn run_for(&self, us: u64) {
+        for bus in &self.buses {
+            bus.run_for(us);
+        }
+    }
+
+    fn clear_logs(&self) {
+        for bus in &self.buses {
+            bus.clear_log();
+        }
+    }
+
+    // Whether the controller has frames not yet arrived: in a queue, a mailbox or on a wire.
+    fn controller_pending(&self) -> bool {
+        self.buses
+            .iter()
+            .zip(self.robot.can().buses())
+            .any(|(bus, port)| bus.pending(port.inner()) > 0 || !port.queue().is_empty())
     }
 
     /// Puts the robot in `state` behind a fresh bus, nodes and client (as a robot powered up
@@ -134,8 +182,9 @@ impl BusPlant {
         *self = BusPlant::build(sim, self.bits_per_s, self.robot_bus);
         self.now_us = now_us;
         // A timed bus: the first answers go out over the period before the trial.
-        self.bus
-            .set_clock_us(self.now_us.saturating_sub(self.period_us));
+        for bus in &self.buses {
+            bus.set_clock_us(self.now_us.saturating_sub(self.period_us));
+        }
         if self.node.drives().is_some() {
             self.node.announce()?;
         } else {
@@ -154,18 +203,26 @@ impl BusPlant {
         if self.bits_per_s.is_some() {
             let sent_us = self.now_us.saturating_sub(self.period_us);
             let elapsed_us = self.bus_clock_us().saturating_sub(sent_us);
-            self.bus.run_for(self.period_us.saturating_sub(elapsed_us));
+            self.run_for(self.period_us.saturating_sub(elapsed_us));
             let _ = self.robot.poll(now);
         } else {
             let sent = Instant::from_ticks(self.now_us.saturating_sub(self.period_us));
             let _ = self.robot.poll_arrived(now, sent);
         }
-        self.bus.clear_log();
+        self.clear_logs();
         Ok(())
     }
 
+    // The wires' clock (they run together).
+    /// Puts the robot in `state` on the same bus, nodes and client (what the operator does
+    /// between trials, the drives keeping what they latched): the controller reads it from the
+    /// answers to its next command.
+    pub fn put_back(&mut self, state: State) -> Result<(), NodeError<MemoryBusError>> {
+        self.node.sim_mut().set_state(state).map_err(NodeError::Sim)
+    }
+
     fn bus_clock_us(&self) -> u64 {
-        self.bus
+        self.buses[0]
             .wire
             .lock()
             .ok()
@@ -183,7 +240,7 @@ impl BusPlant {
             match self.node.can_mut().transmit(&frame) {
                 Ok(_) => return Ok(()),
                 Err(nb::Error::Other(e)) => return Err(NodeError::Can(e)),
-                Err(nb::Error::WouldBlock) => self.bus.run_for(10),
+                Err(nb::Error::WouldBlock) => self.run_for(10),
             }
         }
         Err(NodeError::Can(MemoryBusError::Jammed))
@@ -194,8 +251,13 @@ impl BusPlant {
     }
 
     /// The controller's client (the HAL robot the controller reads and commands).
-    pub fn robot(&mut self) -> &mut BusRobot<Queued<MemoryPort>> {
+    pub fn robot(&mut self) -> &mut BusRobot<Routed<Queued<MemoryPort>>> {
         &mut self.robot
+    }
+
+    /// The controller's client, to read what it counts.
+    pub fn client(&self) -> &BusRobot<Routed<Queued<MemoryPort>>> {
+        &self.robot
     }
 
     /// The simulated robot.
@@ -220,25 +282,22 @@ impl BusPlant {
         self.now_us += self.period_us;
         let now = self.now();
         let _ = self.robot.poll_arrived(now, sent);
-        self.bus.clear_log();
+        self.clear_logs();
         Ok(())
     }
 }
 
 impl BusPlant {
-    // One period on a timed bus: the wire runs until the controller's mailboxes and its queue
-    // are empty (its cycle is out: 10 µs steps, the queue refilling the mailboxes after each as
-    // the board's transmit interrupt does) or the period is over, the nodes answer what reached them,
-    // and the wire runs the rest of the period; the client then reads what arrived, stamped by
-    // the wire. A COMMAND that did not get through is a period without one for the drives.
+    // One period on a timed bus: the wires run until the controller's mailboxes and its queues
+    // are empty (its cycle is out: 10 µs steps, each queue refilling its mailboxes after each as
+    // the board's transmit interrupt does) or the period is over, the nodes answer what reached
+    // them, and the wires run the rest of the period; the client then reads what arrived, stamped
+    // by the wires. A COMMAND that did not get through is a period without one for the drives.
     fn step_timed(&mut self) -> Result<(), NodeError<MemoryBusError>> {
         let start_us = self.now_us;
         let end_us = start_us + self.period_us;
-        while (self.bus.pending(self.robot.can().inner()) > 0
-            || !self.robot.can().queue().is_empty())
-            && self.bus_clock_us() < end_us
-        {
-            self.bus.run_for(10);
+        while self.controller_pending() && self.bus_clock_us() < end_us {
+            self.run_for(10);
             self.robot.pump_transmits();
         }
         let commands = self.node.poll()?;
@@ -246,11 +305,11 @@ impl BusPlant {
             self.node.advance()?;
         }
         let left_us = end_us.saturating_sub(self.bus_clock_us());
-        self.bus.run_for(left_us);
+        self.run_for(left_us);
         self.now_us = end_us;
         let now = self.now();
         let _ = self.robot.poll(now);
-        self.bus.clear_log();
+        self.clear_logs();
         Ok(())
     }
 }
