@@ -33,7 +33,7 @@
 use core::fmt;
 
 use crate::drives::client::{
-    AxisCondition, DriveError, DriveSet, Drives, FootfallOnly, Frames, Received,
+    AxisCondition, DriveError, DriveFrame, DriveSet, Drives, FootfallOnly, Frames, Received,
 };
 use crate::drives::description::{FootSwitches, RobotBus};
 use crate::protocol::ids::Node;

@@ -57,6 +57,24 @@ pub trait StampedReceive: Can {
     fn transmit_stats(&self) -> Option<TxStats> {
         None
     }
+
+    /// The bus (of a robot's description) the frame last received came from: a drive is known
+    /// by its bus and identifier together. 0 for a driver of one bus;
+    /// [`crate::drives::routed::Routed`] tells which of its buses.
+    fn received_bus(&self) -> u8 {
+        0
+    }
+
+    /// Sends `frame` on bus `bus` only: a drive's frame, which goes on its bus whatever other
+    /// bus has a drive of the same identifier. A driver of one bus sends it there (`transmit`).
+    fn transmit_on(
+        &mut self,
+        bus: u8,
+        frame: &Self::Frame,
+    ) -> nb::Result<Option<Self::Frame>, Self::Error> {
+        let _ = bus;
+        self.transmit(frame)
+    }
 }
 
 /// A CAN driver that cannot tell when frames arrived (a peripheral polled in the tick, an

@@ -33,8 +33,10 @@ fuzz_target!(|input: &[u8]| {
     let mut drives = Drives::new(d.robot);
     for chunk in input.chunks(10) {
         if let Some((id, data)) = chunk.split_first_chunk::<2>() {
-            let id = u16::from_le_bytes(*id) & 0x7FF;
-            let _ = drives.receive(id, &data[..data.len().min(8)], Instant::from_ticks(1));
+            let raw = u16::from_le_bytes(*id);
+            // The top bit names the bus.
+            let (bus, id) = ((raw >> 15) as u8, raw & 0x7FF);
+            let _ = drives.receive(bus, id, &data[..data.len().min(8)], Instant::from_ticks(1));
         }
     }
 });

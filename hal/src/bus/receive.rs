@@ -137,10 +137,12 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
         let Ok((id, data)) = protocol::classic_data(frame) else {
             return false;
         };
+        // A drive is known by its bus and identifier together.
+        let bus = self.can.received_bus();
         let Some(drives) = self.drives.drives_mut() else {
             return false;
         };
-        match drives.receive(id.as_raw(), data, stamp) {
+        match drives.receive(bus, id.as_raw(), data, stamp) {
             Received::NotOurs => return false,
             Received::State(joint, state) => {
                 self.joints[joint.index()] = Sample {

@@ -97,7 +97,24 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
 
     pub(super) fn transmit(&mut self, raw: RawFrame) -> Result<(), BusError<C::Error>> {
         let frame: C::Frame = raw.to_can().ok_or(BusError::FrameType)?;
-        match self.can.transmit(&frame) {
+        let result = self.can.transmit(&frame);
+        self.transmitted(result)
+    }
+
+    // A drive's frame, on its drive's bus: another bus may have a drive of the same identifier.
+    pub(super) fn transmit_drive(&mut self, drive: &DriveFrame) -> Result<(), BusError<C::Error>> {
+        let frame: C::Frame = drive.frame.to_can().ok_or(BusError::FrameType)?;
+        let result = self.can.transmit_on(drive.bus, &frame);
+        self.transmitted(result)
+    }
+
+    // What the driver said to a frame handed to it.
+    #[inline(always)]
+    fn transmitted(
+        &mut self,
+        result: nb::Result<Option<C::Frame>, C::Error>,
+    ) -> Result<(), BusError<C::Error>> {
+        match result {
             Ok(None) => {}
             Ok(Some(displaced)) => {
                 // The driver made room by taking back a lower-priority frame: send it later.
@@ -161,7 +178,7 @@ impl<C: StampedReceive, B: AsRef<[u8]> + AsMut<[u8]>, D: DriveSet> BusRobot<C, B
     pub(super) fn transmit_all(&mut self, frames: &Frames) -> Result<(), BusError<C::Error>> {
         let mut first = Ok(());
         for frame in frames {
-            if let Err(e) = self.transmit(*frame) {
+            if let Err(e) = self.transmit_drive(frame) {
                 first = first.and(Err(e));
             }
         }

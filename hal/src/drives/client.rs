@@ -62,8 +62,25 @@ pub const IDLE_REPEAT_US: u64 = 100_000;
 /// closed loop).
 pub const MAX_FRAMES: usize = 16;
 
-/// The frames of one call, in order.
-pub type Frames = heapless::Vec<RawFrame, MAX_FRAMES>;
+/// A frame for a drive, and the bus its drive is on (a drive is known by its bus and its
+/// identifier together: two buses may each have a drive of one identifier).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DriveFrame {
+    /// The bus of the drive it is for.
+    pub bus: u8,
+    /// The frame.
+    pub frame: RawFrame,
+}
+
+impl core::ops::Deref for DriveFrame {
+    type Target = RawFrame;
+    fn deref(&self) -> &RawFrame {
+        &self.frame
+    }
+}
+
+/// The frames of one call, in order, each with its drive's bus.
+pub type Frames = heapless::Vec<DriveFrame, MAX_FRAMES>;
 
 /// What a received frame was.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -352,7 +369,7 @@ impl Drives {
                     // drive, which a simulated one in lockstep answers.
                     match self.up_step[i] {
                         UpStep::Clear => {
-                            push(&mut out, odrive_id(node_id, Cmd::ClearErrors), &[0]);
+                            push(&mut out, d.bus, odrive_id(node_id, Cmd::ClearErrors), &[0]);
                             self.needs_clear[i] = false;
                             self.held[i] = None;
                             self.up_step[i] = UpStep::Mode;
@@ -360,6 +377,7 @@ impl Drives {
                         UpStep::Mode => {
                             push(
                                 &mut out,
+                                d.bus,
                                 odrive_id(node_id, Cmd::SetControllerMode),
                                 &odrive::torque_control_mode(),
                             );
@@ -369,6 +387,7 @@ impl Drives {
                             // The torque goes after it by identifier.
                             push(
                                 &mut out,
+                                d.bus,
                                 odrive_id(node_id, Cmd::SetAxisState),
                                 &odrive::axis_state_request(AxisState::ClosedLoopControl),
                             );
@@ -378,16 +397,17 @@ impl Drives {
                     }
                     push(
                         &mut out,
+                        d.bus,
                         odrive_id(node_id, Cmd::SetInputTorque),
                         &encoded[i][..4],
                     );
                 }
                 Drive::Mit { drive_id, .. } => {
                     if !self.motor_mode[i] {
-                        push(&mut out, drive_id, &mit::ENTER_MOTOR_MODE);
+                        push(&mut out, d.bus, drive_id, &mit::ENTER_MOTOR_MODE);
                         self.motor_mode[i] = true;
                     }
-                    push(&mut out, drive_id, &encoded[i]);
+                    push(&mut out, d.bus, drive_id, &encoded[i]);
                 }
             }
         }
@@ -418,6 +438,7 @@ impl Drives {
                     if going_off || due {
                         push(
                             &mut out,
+                            d.bus,
                             odrive_id(node_id, Cmd::SetAxisState),
                             &odrive::axis_state_request(AxisState::Idle),
                         );
@@ -425,13 +446,14 @@ impl Drives {
                     }
                     push(
                         &mut out,
+                        d.bus,
                         odrive_id(node_id, Cmd::SetInputTorque),
                         &0f32.to_le_bytes(),
                     );
                 }
                 Drive::Mit { drive_id, .. } => {
                     self.motor_mode[i] = false;
-                    push(&mut out, drive_id, &mit::EXIT_MOTOR_MODE);
+                    push(&mut out, d.bus, drive_id, &mit::EXIT_MOTOR_MODE);
                 }
             }
         }
@@ -453,11 +475,11 @@ impl Drives {
                     // it go.
                     self.estop_latched[i] = true;
                     self.needs_clear[i] = false;
-                    push(&mut out, odrive_id(node_id, Cmd::Estop), &[]);
+                    push(&mut out, d.bus, odrive_id(node_id, Cmd::Estop), &[]);
                 }
                 Drive::Mit { drive_id, .. } => {
                     self.motor_mode[i] = false;
-                    push(&mut out, drive_id, &mit::EXIT_MOTOR_MODE);
+                    push(&mut out, d.bus, drive_id, &mit::EXIT_MOTOR_MODE);
                 }
             }
         }
@@ -466,16 +488,22 @@ impl Drives {
 
     /// The frame to set the present position of `joint`'s drive as its zero, if the drive can
     /// (MIT: the zero command, in rest mode; ODrive 0.6 has no CANSimple command for it).
-    pub fn zero_frame(&self, joint: Joint) -> Option<RawFrame> {
-        match self.robot.joint(joint).drive {
-            Drive::Mit { drive_id, .. } => RawFrame::from_parts(drive_id, &mit::SET_ZERO),
+    pub fn zero_frame(&self, joint: Joint) -> Option<DriveFrame> {
+        let d = self.robot.joint(joint);
+        match d.drive {
+            Drive::Mit { drive_id, .. } => RawFrame::from_parts(drive_id, &mit::SET_ZERO)
+                .map(|frame| DriveFrame { bus: d.bus, frame }),
             Drive::Footfall | Drive::ODrive { .. } => None,
         }
     }
 
-    /// What a received frame (`id`, `data`) arriving at `stamp` says.
-    pub fn receive(&mut self, id: u16, data: &[u8], stamp: Instant) -> Received {
+    /// What a frame (`id`, `data`) received on bus `bus` at `stamp` says: a drive's frame is
+    /// that of the joint whose drive is on that bus with that identifier.
+    pub fn receive(&mut self, bus: u8, id: u16, data: &[u8], stamp: Instant) -> Received {
         for (joint, d) in self.foreign() {
+            if d.bus != bus {
+                continue;
+            }
             match d.drive {
                 Drive::Footfall => {}
                 Drive::ODrive { node_id } => {
@@ -618,11 +646,11 @@ fn odrive_id(node_id: u8, cmd: Cmd) -> u16 {
     odrive::frame_id(node_id, cmd).unwrap_or(0x7FF)
 }
 
-fn push(out: &mut Frames, id: u16, data: &[u8]) {
+fn push(out: &mut Frames, bus: u8, id: u16, data: &[u8]) {
     // At most four frames a joint, four joints: the vector cannot fill; a validated
     // description's identifiers are 11-bit.
     if let Some(frame) = RawFrame::from_parts(id, data) {
-        let _ = out.push(frame);
+        let _ = out.push(DriveFrame { bus, frame });
     }
 }
 
@@ -701,7 +729,7 @@ mod tests {
         let stamp = Instant::from_ticks(5_000);
         // Drive 2 (reply id 0x0F2): p 0x8000, v 0x800, t 0x7FF; 40 °C; sign −1, gear 2.
         let six = [0x02, 0x80, 0x00, 0x80, 0x07, 0xFF];
-        let state = |data: &[u8], drives: &mut Drives| match drives.receive(0x0F2, data, stamp) {
+        let state = |data: &[u8], drives: &mut Drives| match drives.receive(0, 0x0F2, data, stamp) {
             Received::MitState {
                 joint: Joint::HipL,
                 state,
@@ -724,7 +752,7 @@ mod tests {
         assert_eq!(drives.temperature_c(Joint::HipL), Some(-30));
         // 7 bytes: malformed.
         assert!(matches!(
-            drives.receive(0x0F2, &[0x02, 0, 0, 0, 0, 0, 0], stamp),
+            drives.receive(0, 0x0F2, &[0x02, 0, 0, 0, 0, 0, 0], stamp),
             Received::Malformed(DriveError::Mit(Joint::HipL, MitError::Length { actual: 7 }))
         ));
     }

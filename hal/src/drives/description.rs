@@ -17,6 +17,9 @@
 //! f32 N·m; MIT's 12 bits over ±T_MAX): Footfall's i16 COMMAND slot (±32.767 N·m) carries only
 //! Footfall drives' torques.
 //!
+//! A drive is known by its bus and its identifier together: two buses may each have an ODrive
+//! axis of one node id (or a MIT drive of one id), two joints to the controller.
+//!
 //! [`RobotBus::validate`] refuses what cannot work, each with the fix named: identifiers that
 //! collide with each other or with Footfall's own on the same bus, a MIT drive that answers on
 //! the e-stop's identifier 0x000, encoding ranges that cannot carry the joint's limits, a
@@ -293,13 +296,12 @@ impl RobotBus {
                 }
             }
         }
-        // Every identifier each joint's drive uses, against every other's, on any bus: the
-        // client and the routing tell drives apart by identifier alone (one identifier on two
-        // buses would be one joint to them).
+        // Every identifier each joint's drive uses, against every other's on the same bus: the
+        // client and the routing tell drives apart by bus and identifier.
         let present: heapless::Vec<(Joint, JointDrive), 4> =
             self.present().map(|(j, d)| (j, *d)).collect();
         for (i, &(a, da)) in present.iter().enumerate() {
-            for &(b, db) in &present[i + 1..] {
+            for &(b, db) in present[i + 1..].iter().filter(|(_, db)| db.bus == da.bus) {
                 for (lo, hi, reply) in id_ranges(&da.drive) {
                     for (lo2, hi2, reply2) in id_ranges(&db.drive) {
                         // MIT drives may share a reply id (CubeMars' master id): the first
@@ -310,6 +312,7 @@ impl RobotBus {
                             return Err(DescriptionError::Collision {
                                 first: a,
                                 second: b,
+                                bus: da.bus,
                                 id: lo.max(lo2),
                             });
                         }
@@ -518,7 +521,11 @@ impl RobotBus {
         ];
         for (lo, hi, _) in id_ranges(&d.drive) {
             if let Some(&id) = everywhere.iter().find(|&&id| (lo..=hi).contains(&id)) {
-                return Err(DescriptionError::FootfallCollision { joint, id });
+                return Err(DescriptionError::FootfallCollision {
+                    joint,
+                    bus: d.bus,
+                    id,
+                });
             }
         }
         if self.footfall_on(d.bus) {
@@ -528,7 +535,11 @@ impl RobotBus {
                     .map(|m| m.raw())
                     .find(|&id| (lo..=hi).contains(&id))
                 {
-                    return Err(DescriptionError::FootfallCollision { joint, id });
+                    return Err(DescriptionError::FootfallCollision {
+                        joint,
+                        bus: d.bus,
+                        id,
+                    });
                 }
             }
         }
@@ -656,21 +667,25 @@ pub enum DescriptionError {
         /// The drive's KP_MAX or KD_MAX.
         range: f32,
     },
-    /// Two drives share an identifier (on one bus or on two: drives are told apart by
-    /// identifier alone).
+    /// Two drives on one bus share an identifier (drives are told apart by bus and
+    /// identifier: on two buses they may).
     Collision {
         /// One joint.
         first: Joint,
         /// The other.
         second: Joint,
+        /// Their bus.
+        bus: u8,
         /// The first shared identifier.
         id: u16,
     },
-    /// A drive uses one of Footfall's identifiers: the controller's e-stop or heartbeat (sent on
-    /// every bus), or any of Footfall's on a bus where Footfall nodes are.
+    /// A drive uses one of Footfall's identifiers on its bus: the controller's e-stop or
+    /// heartbeat (sent on every bus), or any of Footfall's on a bus where Footfall nodes are.
     FootfallCollision {
         /// The joint.
         joint: Joint,
+        /// Its bus.
+        bus: u8,
         /// The identifier.
         id: u16,
     },
@@ -805,22 +820,44 @@ impl fmt::Display for DescriptionError {
                     joint_key(joint)
                 )
             }
-            DescriptionError::Collision { first, second, id } => write!(
+            DescriptionError::Collision {
+                first,
+                second,
+                bus,
+                id,
+            } => write!(
                 f,
-                "joints.{} and joints.{} both use identifier {id:#05x}: give them other ids, \
-                 also when they are on different buses, which the controller tells apart by \
-                 identifier alone (an ODrive axis uses node_id·32 .. node_id·32+31)",
-                joint_key(first),
-                joint_key(second)
+                "joints.{a} and joints.{b} are both on bus {bus} and both use identifier \
+                 {id:#05x}: give one of them another id on its drive and in the file \
+                 (joints.{b}.node_id for an ODrive axis, which uses node_id·32 .. \
+                 node_id·32+31; drive_id or reply_id for a MIT drive), or put it on the other \
+                 bus (joints.{b}.bus)",
+                a = joint_key(first),
+                b = joint_key(second)
             ),
-            DescriptionError::FootfallCollision { joint, id } => write!(
-                f,
-                "joints.{}: its drive uses identifier {id:#05x}, which is Footfall's {} on that \
-                 bus (the e-stop and the controller's heartbeat are on every bus): choose another id (ODrive node ids 2..=55, except 0x3C; MIT ids away \
-                 from 0x000, 0x001, 0x010, 0x020..0x028, 0x700..0x707, 0x780, 0x781)",
-                joint_key(joint),
-                MessageId::from_raw(id).map_or("identifier", message_name)
-            ),
+            DescriptionError::FootfallCollision { joint, bus, id } => {
+                write!(
+                    f,
+                    "joints.{}: its drive on bus {bus} uses identifier {id:#05x}, which is \
+                     Footfall's {} on that bus (the e-stop and the controller's heartbeat are \
+                     on every bus, the rest of Footfall's frames on the boom's): give it \
+                     another id on the drive and in the file (ODrive node ids 2..=55, except \
+                     0x3C; MIT ids away from 0x000, 0x001, 0x010, 0x020..0x028, 0x700..0x707, \
+                     0x780, 0x781)",
+                    joint_key(joint),
+                    MessageId::from_raw(id).map_or("identifier", message_name)
+                )?;
+                let everywhere = id == crate::protocol::ids::EMERGENCY_STOP
+                    || id
+                        == crate::protocol::ids::HEARTBEAT_BASE
+                            + u16::from(crate::protocol::ids::Node::Controller.id());
+                if everywhere {
+                    Ok(())
+                } else {
+                    f.write_str(", or put it on a bus without the boom (joints.")?;
+                    write!(f, "{}.bus)", joint_key(joint))
+                }
+            }
             DescriptionError::FootfallOffBoomBus { joint } => write!(
                 f,
                 "joints.{}: a Footfall drive takes its torque from the COMMAND frame, sent on \

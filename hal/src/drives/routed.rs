@@ -13,6 +13,13 @@
 //! | `EMERGENCY_STOP`, the controller's heartbeat | every bus | the boom's bus |
 //! | any other Footfall frame | the boom's bus | the boom's bus |
 //!
+//! A drive is known by its bus and its identifier together: two buses may each have an ODrive
+//! axis of one node id, or a MIT drive of one id. So a drive's frames are sent with their bus
+//! ([`StampedReceive::transmit_on`], as the bus client and the simulator's drives do), and a
+//! received frame says which bus it came from ([`StampedReceive::received_bus`]). `transmit`
+//! routes by identifier alone, for Footfall's frames and for a drive's identifier that one
+//! bus has; an identifier that drives on both buses take goes to the first joint's bus.
+//!
 //! Received frames are taken from the buses in turn, so a flood on one cannot starve the
 //! other.
 
@@ -31,6 +38,8 @@ pub struct Routed<C> {
     robot: RobotBus,
     role: Role,
     next: usize,
+    // The bus of the frame received last.
+    last: u8,
 }
 
 impl<C: Can> Routed<C> {
@@ -47,6 +56,7 @@ impl<C: Can> Routed<C> {
             robot,
             role,
             next: 0,
+            last: 0,
         })
     }
 
@@ -131,6 +141,7 @@ impl<C: Can> Can for Routed<C> {
                 Err(nb::Error::WouldBlock) => continue,
                 other => {
                     self.next = (i + 1) % n;
+                    self.last = i as u8;
                     return other;
                 }
             }
@@ -151,11 +162,25 @@ impl<C: StampedReceive> StampedReceive for Routed<C> {
                 Err(nb::Error::WouldBlock) => continue,
                 other => {
                     self.next = (i + 1) % n;
+                    self.last = i as u8;
                     return other;
                 }
             }
         }
         Err(nb::Error::WouldBlock)
+    }
+
+    /// The bus the last frame came from.
+    fn received_bus(&self) -> u8 {
+        self.last
+    }
+
+    /// On that bus alone (a bus not described: by identifier, as `transmit`).
+    fn transmit_on(&mut self, bus: u8, frame: &C::Frame) -> nb::Result<Option<C::Frame>, C::Error> {
+        match self.buses.get_mut(usize::from(bus)) {
+            Some(can) => can.transmit(frame),
+            None => self.transmit(frame),
+        }
     }
 
     fn frames_lost(&self) -> u32 {
@@ -257,5 +282,56 @@ mod tests {
         assert_eq!(n.route(EMERGENCY_STOP), 0b01);
         assert_eq!(n.route(HEARTBEAT_BASE + 6), 0b01);
         assert!(Routed::new([Null], robot, Role::Node).is_none());
+    }
+
+    // A bus that keeps what it is sent and gives back what a test puts in.
+    #[derive(Debug, Default)]
+    struct Kept {
+        sent: heapless::Vec<u16, 8>,
+        inbox: heapless::Vec<crate::can::MemoryFrame, 8>,
+    }
+    impl Can for Kept {
+        type Frame = crate::can::MemoryFrame;
+        type Error = core::convert::Infallible;
+        fn transmit(&mut self, f: &Self::Frame) -> nb::Result<Option<Self::Frame>, Self::Error> {
+            let _ = self.sent.push(route_id(f));
+            Ok(None)
+        }
+        fn receive(&mut self) -> nb::Result<Self::Frame, Self::Error> {
+            self.inbox.pop().ok_or(nb::Error::WouldBlock)
+        }
+    }
+    impl StampedReceive for Kept {
+        fn receive_stamped(
+            &mut self,
+            _: Instant,
+        ) -> nb::Result<(Self::Frame, Option<Instant>), Self::Error> {
+            self.receive().map(|f| (f, None))
+        }
+    }
+
+    #[test]
+    fn a_drives_frame_goes_on_its_bus_and_a_frame_received_says_its_bus() {
+        // Node ids 2 and 3 on each bus: the same identifiers, four axes.
+        let mut robot = per_leg();
+        robot.joints[2].drive = Drive::ODrive { node_id: 2 };
+        robot.joints[3].drive = Drive::ODrive { node_id: 3 };
+        assert_eq!(robot.validate(), Ok(()));
+        let mut c =
+            Routed::new([Kept::default(), Kept::default()], robot, Role::Controller).unwrap();
+        let torque = crate::protocol::RawFrame::from_parts(2 << 5 | 0x0E, &[0; 4])
+            .and_then(|f| f.to_can::<crate::can::MemoryFrame>())
+            .unwrap();
+        c.transmit_on(1, &torque).unwrap();
+        c.transmit_on(0, &torque).unwrap();
+        c.transmit_on(1, &torque).unwrap();
+        assert_eq!(c.buses()[0].sent.len(), 1);
+        assert_eq!(c.buses()[1].sent.len(), 2);
+        let _ = c.buses_mut()[1].inbox.push(torque);
+        c.receive_stamped(Instant::from_ticks(0)).unwrap();
+        assert_eq!(c.received_bus(), 1);
+        let _ = c.buses_mut()[0].inbox.push(torque);
+        c.receive_stamped(Instant::from_ticks(0)).unwrap();
+        assert_eq!(c.received_bus(), 0);
     }
 }

@@ -210,9 +210,13 @@ pub fn run_zero(args: &ZeroArgs, stop: &AtomicBool) -> Result<(), CliError> {
         // 0.2 s of rest mode, then the drive's zero, then 0.3 s to read it back.
         if t_us >= 200_000 && !sent_zero {
             sent_zero = true;
-            if let Some(frame) = zero_frame.and_then(|f| f.to_can()) {
-                let _ =
-                    footfall_hal::embedded_can::nb::Can::transmit(check.robot().can_mut(), &frame);
+            // On the drive's bus: another bus may have a drive of the same id.
+            if let Some((bus, frame)) = zero_frame.and_then(|f| Some((f.bus, f.frame.to_can()?))) {
+                let _ = footfall_hal::bus::StampedReceive::transmit_on(
+                    check.robot().can_mut(),
+                    bus,
+                    &frame,
+                );
             }
         }
         if t_us >= 500_000 {

@@ -39,6 +39,7 @@ fn odrive_ids_that_hold_footfall_identifiers_are_refused() {
             b.validate(),
             Err(DescriptionError::FootfallCollision {
                 joint: Joint::HipL,
+                bus: 0,
                 id
             }),
             "node {node}"
@@ -56,25 +57,95 @@ fn odrive_ids_that_hold_footfall_identifiers_are_refused() {
             b.validate(),
             Err(DescriptionError::FootfallCollision {
                 joint: Joint::HipR,
+                bus: 1,
                 id
             }),
             "node {node} on the second bus"
         );
     }
-    // Two axes with one id collide, on one bus and on two: the client and the routing
-    // tell drives apart by identifier alone.
+    // Two axes with one id on one bus collide; on two buses they are two joints: the client
+    // and the routing tell drives apart by bus and identifier.
     let mut b = all_odrive();
     b.joints[1] = odrive(2, 0);
-    assert!(matches!(
-        b.validate(),
-        Err(DescriptionError::Collision { id: 0x040, .. })
-    ));
+    let e = b.validate().unwrap_err();
+    assert_eq!(
+        e,
+        DescriptionError::Collision {
+            first: Joint::HipL,
+            second: Joint::KneeL,
+            bus: 0,
+            id: 0x040
+        }
+    );
+    let text = message(e);
+    assert!(
+        text.starts_with("joints.hip_l and joints.knee_l are both on bus 0")
+            && text.contains("0x040")
+            && text.contains("joints.knee_l.node_id")
+            && text.contains("joints.knee_l.bus"),
+        "{text}"
+    );
     b.buses = 2;
     b.joints[1].bus = 1;
+    assert_eq!(b.validate(), Ok(()));
+    // A MIT drive of one id on each bus, the same.
+    let mit = |bus| JointDrive {
+        drive: Drive::Mit {
+            drive_id: 0x102,
+            reply_id: 0x1F2,
+            ranges: MitRanges::MINI_CHEETAH,
+        },
+        bus,
+        ..JointDrive::FOOTFALL
+    };
+    b.joints = [mit(0), odrive(3, 0), mit(1), odrive(5, 1)];
+    assert_eq!(b.validate(), Ok(()));
+    b.joints[2].bus = 0;
     assert!(matches!(
         b.validate(),
-        Err(DescriptionError::Collision { id: 0x040, .. })
+        Err(DescriptionError::Collision {
+            bus: 0,
+            id: 0x102,
+            ..
+        })
     ));
+}
+
+#[test]
+fn footfalls_identifiers_are_refused_with_the_bus_and_the_fix_named() {
+    // COMMAND's 0x010 on the boom's bus: another id, or the bus without the boom.
+    let mut b = all_odrive();
+    b.buses = 2;
+    b.joints[3].drive = Drive::Mit {
+        drive_id: 0x010,
+        reply_id: 0x0F5,
+        ranges: MitRanges::MINI_CHEETAH,
+    };
+    let text = message(b.validate().unwrap_err());
+    assert!(
+        text.starts_with("joints.knee_r: its drive on bus 0 uses identifier 0x010")
+            && text.contains("COMMAND")
+            && text.ends_with("or put it on a bus without the boom (joints.knee_r.bus)"),
+        "{text}"
+    );
+    b.joints[3].bus = 1;
+    assert_eq!(b.validate(), Ok(()));
+    // The controller's heartbeat goes on every bus: no other bus helps.
+    b.joints[3].drive = Drive::ODrive { node_id: 0x38 };
+    let e = b.validate().unwrap_err();
+    assert_eq!(
+        e,
+        DescriptionError::FootfallCollision {
+            joint: Joint::KneeR,
+            bus: 1,
+            id: 0x701
+        }
+    );
+    let text = message(e);
+    assert!(
+        text.contains("on bus 1 uses identifier 0x701") && !text.contains("without the boom"),
+        "{text}"
+    );
 }
 
 #[test]
