@@ -161,7 +161,7 @@ fn the_check_says_each_odrive_axis_state_and_what_to_do() {
     // The hip's axis e-stopped by its own input; the knee's calibrating from odrivetool.
     let drives = bench.node.drives_mut().unwrap();
     let estop = odrive::frame_id(2, Cmd::Estop).unwrap();
-    drives.hear(estop, &[], |_| None, &mut Vec::new());
+    drives.hear(0, estop, &[], |_| None, &mut Vec::new());
     drives.run_procedure(Joint::KneeL, AxisState::Other(4), 5_000);
     bench.run_ms(600);
     let lines = bench.check.odrive_lines(bench.now());

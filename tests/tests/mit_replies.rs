@@ -72,7 +72,7 @@ impl Rig {
             while let Ok(frame) = self.port.receive() {
                 let raw = RawFrame::from_can(&frame).unwrap();
                 self.actuators
-                    .hear(raw.raw_id(), raw.data(), |_| Some(STATE), &mut replies);
+                    .hear(0, raw.raw_id(), raw.data(), |_| Some(STATE), &mut replies);
             }
             self.actuators.advance(WATCHDOG_PERIODS);
             for frame in replies {

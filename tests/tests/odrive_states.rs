@@ -87,7 +87,7 @@ impl Rig {
             }
             let raw = RawFrame::from_can(&frame).unwrap();
             self.axes
-                .hear(raw.raw_id(), raw.data(), |_| Some(STATE), &mut replies);
+                .hear(0, raw.raw_id(), raw.data(), |_| Some(STATE), &mut replies);
         }
         self.axes.advance(WATCHDOG_PERIODS);
         if self.ms.is_multiple_of(100) {
@@ -154,7 +154,8 @@ fn an_e_stop_raised_on_the_axis_stays_latched_until_an_operator_clear_then_walks
     assert!(rig.all_walk());
     // The knee's axis is e-stopped by something else (its own e-stop input, another tool).
     let estop = odrive::frame_id(3, Cmd::Estop).unwrap();
-    rig.axes.hear(estop, &[], |_| Some(STATE), &mut Vec::new());
+    rig.axes
+        .hear(0, estop, &[], |_| Some(STATE), &mut Vec::new());
     rig.cycles(&mut c, 200, true);
     assert!(matches!(
         c.read_joint(Joint::KneeL),

@@ -19,13 +19,13 @@ use footfall_firmware::controller::{Controller, Mode, Outcome};
 use footfall_firmware::learner::{Policy, PolicyOnly};
 use footfall_hal::bus::{BusConfig, BusError, BusRobot, StampedReceive};
 use footfall_hal::can::TxStats;
-use footfall_hal::drives::description::{Drive, RobotBus};
+use footfall_hal::drives::description::{DescriptionError, Drive, JointDrive, RobotBus};
 use footfall_hal::drives::file::RobotBusDescription;
 use footfall_hal::drives::load::loads;
 use footfall_hal::drives::odrive::AxisState;
 use footfall_hal::protocol::schedule::LOAD_BUDGET;
 use footfall_hal::protocol::{ErrorCode, FaultCode};
-use footfall_hal::robot::{JointMotors, Robot as _, apply, read_sensors};
+use footfall_hal::robot::{JointEncoders, JointMotors, Robot as _, apply, read_sensors};
 use footfall_hal::tx::Queued;
 use footfall_hal::types::{Command, Instant, Joint, JointTorques};
 use footfall_sim::can_node::drives::ESTOP_REQUESTED;
@@ -88,6 +88,7 @@ fn four_odrive_axes_coming_up_overflow_three_mailboxes_but_not_the_queue() {
 
 struct Rig {
     file: &'static str,
+    robot: RobotBus,
     plant: BusPlant,
     controller: Controller<PolicyOnly<Box<Policy>>>,
     // Commands that failed, reads that failed.
@@ -101,6 +102,10 @@ fn learn() -> LearnConfig {
 
 impl Rig {
     fn new(file: &'static str) -> Rig {
+        Rig::with_robot(file, description(file))
+    }
+
+    fn with_robot(file: &'static str, robot: RobotBus) -> Rig {
         let learn = learn();
         let blob = include_bytes!("../../firmware/boards/nucleo-f446re/policy/default.fflp");
         let policy = load_policy(&learn, blob).unwrap();
@@ -109,8 +114,8 @@ impl Rig {
             .unwrap()
             .with_sensors(Sensing::Bus.sensors(1))
             .unwrap();
-        let mut plant = BusPlant::timed_with_robot_bus(sim, description(file), BITS_PER_S).unwrap();
-        assert_eq!(plant.buses().len(), usize::from(description(file).buses));
+        let mut plant = BusPlant::timed_with_robot_bus(sim, robot, BITS_PER_S).unwrap();
+        assert_eq!(plant.buses().len(), usize::from(robot.buses));
         plant.reset(initial).unwrap();
         // Walking on past the trial's 50 steps, for the e-stop to find the robot walking.
         let mut config = learn.controller;
@@ -121,6 +126,7 @@ impl Rig {
         );
         Rig {
             file,
+            robot,
             plant,
             controller,
             faults: 0,
@@ -251,7 +257,7 @@ impl Rig {
         }
         assert_ne!(self.controller.mode(), Mode::Walking, "{}", self.file);
         assert!(self.plant.sim().is_torque_off(), "{}", self.file);
-        let robot = description(self.file);
+        let robot = self.robot;
         let drives = self.plant.node().drives().unwrap();
         for (j, d) in robot.present() {
             match d.drive {
@@ -321,7 +327,7 @@ fn walk_stop_clear_walk(file: &'static str) -> (Rig, Losses) {
     rig.trial(10, 10_000);
     // Every drive came back from its own stop through the clear: each ODrive axis cleared
     // (Clear_Errors before its closed loop), each MIT actuator in motor mode again.
-    let robot = description(file);
+    let robot = rig.robot;
     let drives = rig.plant.node().drives().unwrap();
     for (j, d) in robot.present() {
         match d.drive {
@@ -443,4 +449,62 @@ fn mit_actuators_on_one_wire_are_over_its_bit_rate_and_go_stale() {
     assert!(ticks < 100, "{file}: {ticks} ticks");
     // Nothing the controller sent was late: its commands win the wire.
     assert_eq!(rig.losses().late, 0, "{file}");
+}
+
+#[test]
+fn one_odrive_node_id_on_each_bus_is_two_joints_each_read_from_its_own_bus() {
+    // odrive-two-buses.toml with the right leg's axes on the left leg's node ids (2 and 3):
+    // a drive is its bus and its identifier together.
+    let mut robot = description("odrive-two-buses.toml");
+    for (joint, node_id) in [(Joint::HipR, 2), (Joint::KneeR, 3)] {
+        assert_eq!(robot.joint(joint).bus, 1);
+        robot.joints[joint.index()].drive = Drive::ODrive { node_id };
+    }
+    assert_eq!(robot.validate(), Ok(()));
+    // On one bus the same ids are one drive's: refused.
+    let one_bus = RobotBus {
+        buses: 1,
+        joints: robot.joints.map(|d| JointDrive { bus: 0, ..d }),
+        ..robot
+    };
+    assert_eq!(
+        one_bus.validate(),
+        Err(DescriptionError::Collision {
+            first: Joint::HipL,
+            second: Joint::HipR,
+            bus: 0,
+            id: 0x040
+        })
+    );
+    let mut rig = Rig::with_robot("node ids 2 and 3 on each bus", robot);
+    rig.rest(100);
+    rig.put_back();
+    rig.controller
+        .start_trial(learn().initial_step.trial_start())
+        .unwrap();
+    // Each joint reads its own axis (one period old: within 0.03 rad of the truth), and the
+    // legs, half a cycle apart, differ: one axis's frames taken for both would not.
+    let (mut worst, mut apart) = (0.0f32, 0.0f32);
+    while rig.controller.steps() < 50 && rig.controller.mode() == Mode::Walking {
+        rig.tick();
+        let mut truth = rig.plant.sim().clone();
+        let robot = rig.plant.robot();
+        let read = Joint::ALL.map(|j| robot.read_joint(j).unwrap().value.angle_rad);
+        for j in Joint::ALL {
+            let true_rad = truth.read_joint(j).unwrap().value.angle_rad;
+            worst = worst.max((read[j.index()] - true_rad).abs());
+        }
+        apart = apart.max((read[0] - read[2]).abs());
+    }
+    assert_eq!(rig.controller.mode(), Mode::Walking);
+    assert!(
+        rig.controller.steps() >= 50,
+        "{} steps",
+        rig.controller.steps()
+    );
+    assert_eq!((rig.faults, rig.read_errors), (0, 0));
+    assert_eq!(rig.losses(), Losses::default());
+    eprintln!("one node id per bus: worst |reading − truth| {worst} rad, hips apart {apart} rad");
+    assert!(worst < 0.03, "a reading {worst} rad off its joint");
+    assert!(apart > 0.2, "the hips read {apart} rad apart at most");
 }

@@ -92,7 +92,7 @@ fn open_with_filters(iface: &str, filters: &[Filter]) -> Result<SocketBus> {
 }
 
 /// Builds the node for `args` on `can`.
-pub fn node_for<C: footfall_hal::embedded_can::nb::Can>(
+pub fn node_for<C: footfall_hal::bus::StampedReceive>(
     args: &CanNodeArgs,
     can: C,
 ) -> Result<CanNode<C>> {
@@ -100,7 +100,7 @@ pub fn node_for<C: footfall_hal::embedded_can::nb::Can>(
 }
 
 // The node for `args` playing `variation` (`args.variation`'s).
-fn node_playing<C: footfall_hal::embedded_can::nb::Can>(
+fn node_playing<C: footfall_hal::bus::StampedReceive>(
     args: &CanNodeArgs,
     variation: &Variation,
     can: C,

@@ -26,6 +26,7 @@
 //! Neither hears Footfall's e-stop frame (real ones do not): the controller relays the stop to
 //! them in their own protocol ([`footfall_hal::drives::client`]).
 
+use footfall_hal::drives::client::DriveFrame;
 use footfall_hal::drives::description::{Drive, RobotBus};
 use footfall_hal::drives::mit::{self, MitCommand, MitReply, MitStatus};
 use footfall_hal::drives::odrive::{self, AxisState, Cmd, EncoderEstimates, Heartbeat, axis_error};
@@ -132,15 +133,20 @@ impl SimDrives {
         &self.robot
     }
 
-    /// Handles a frame; replies (a MIT drive's) go to `out`. `state` reads a joint's state now.
+    /// Handles a frame received on bus `bus` (a drive hears its own bus only); replies (a MIT
+    /// drive's) go to `out`. `state` reads a joint's state now.
     pub fn hear(
         &mut self,
+        bus: u8,
         id: u16,
         data: &[u8],
         state: impl Fn(Joint) -> Option<JointState>,
-        out: &mut Vec<RawFrame>,
+        out: &mut Vec<DriveFrame>,
     ) -> Heard {
         for (joint, d) in self.robot.present() {
+            if d.bus != bus {
+                continue;
+            }
             let i = joint.index();
             match d.drive {
                 Drive::Footfall => {}
@@ -293,7 +299,7 @@ impl SimDrives {
         &self,
         state: impl Fn(Joint) -> Option<JointState>,
         silent: &[bool; 4],
-        out: &mut Vec<RawFrame>,
+        out: &mut Vec<DriveFrame>,
     ) {
         for (joint, d) in self.robot.present() {
             let Drive::ODrive { node_id } = d.drive else {
@@ -312,7 +318,7 @@ impl SimDrives {
                     velocity_turns_s: v / core::f32::consts::TAU,
                 };
                 if let Some(frame) = RawFrame::from_parts(id, &e.emit()) {
-                    out.push(frame);
+                    out.push(DriveFrame { bus: d.bus, frame });
                 }
             }
         }
@@ -320,14 +326,14 @@ impl SimDrives {
 
     /// Every MIT actuator's reply for states now (what each last sent, for a robot put in a
     /// new state between trials), to `out`.
-    pub fn replies(&self, state: impl Fn(Joint) -> Option<JointState>, out: &mut Vec<RawFrame>) {
+    pub fn replies(&self, state: impl Fn(Joint) -> Option<JointState>, out: &mut Vec<DriveFrame>) {
         for (joint, _) in self.robot.present() {
             self.reply_of(joint, state(joint), out);
         }
     }
 
     // `joint`'s MIT reply for state `s`, if it is a MIT actuator.
-    fn reply_of(&self, joint: Joint, s: Option<JointState>, out: &mut Vec<RawFrame>) {
+    fn reply_of(&self, joint: Joint, s: Option<JointState>, out: &mut Vec<DriveFrame>) {
         let d = self.robot.joint(joint);
         let (
             Drive::Mit {
@@ -354,12 +360,12 @@ impl SimDrives {
             None => RawFrame::from_parts(reply_id, &reply.emit(&ranges)),
         };
         if let Some(frame) = frame {
-            out.push(frame);
+            out.push(DriveFrame { bus: d.bus, frame });
         }
     }
 
     /// The ODrive axes' heartbeats, to `out`.
-    pub fn heartbeats(&self, silent: &[bool; 4], out: &mut Vec<RawFrame>) {
+    pub fn heartbeats(&self, silent: &[bool; 4], out: &mut Vec<DriveFrame>) {
         for (joint, d) in self.robot.present() {
             let Drive::ODrive { node_id } = d.drive else {
                 continue;
@@ -377,7 +383,7 @@ impl SimDrives {
             if let Some(frame) = odrive::frame_id(node_id, Cmd::Heartbeat)
                 .and_then(|id| RawFrame::from_parts(id, &h.emit()))
             {
-                out.push(frame);
+                out.push(DriveFrame { bus: d.bus, frame });
             }
         }
     }
@@ -471,9 +477,9 @@ mod tests {
         velocity_rad_s: -1.0,
     };
 
-    fn send(d: &mut SimDrives, id: u16, data: &[u8]) -> (Heard, Vec<RawFrame>) {
+    fn send(d: &mut SimDrives, id: u16, data: &[u8]) -> (Heard, Vec<DriveFrame>) {
         let mut out = Vec::new();
-        let heard = d.hear(id, data, |_| Some(S), &mut out);
+        let heard = d.hear(0, id, data, |_| Some(S), &mut out);
         (heard, out)
     }
 

@@ -2,8 +2,8 @@
 
 use std::fmt;
 
-use footfall_hal::bus::switch_drive;
-use footfall_hal::embedded_can::nb::Can;
+use footfall_hal::bus::{StampedReceive, switch_drive};
+use footfall_hal::drives::client::DriveFrame;
 use footfall_hal::protocol::ids::Node;
 use footfall_hal::protocol::schedule::CYCLE_PERIOD_US;
 use footfall_hal::protocol::{
@@ -22,8 +22,9 @@ use footfall_hal::types::JointState;
 
 use super::*;
 
-/// The simulated robot's drives and boom board on a CAN bus.
-pub struct CanNode<C: Can> {
+/// The simulated robot's drives and boom board on a CAN bus (or two: a drive hears and sends on
+/// its own bus, [`StampedReceive::received_bus`] and [`StampedReceive::transmit_on`]).
+pub struct CanNode<C: StampedReceive> {
     can: C,
     sim: SimRobot,
     config: NodeConfig,
@@ -56,7 +57,7 @@ pub struct CanNode<C: Can> {
     cycle_marks: [bool; 4],
 }
 
-impl<C: Can> CanNode<C> {
+impl<C: StampedReceive> CanNode<C> {
     /// The nodes of `sim` on `can`; torque off until the first COMMAND.
     pub fn new(can: C, sim: SimRobot, config: NodeConfig) -> Self {
         let topology = sim.topology();
@@ -117,7 +118,7 @@ impl<C: Can> CanNode<C> {
             drives.replies(|j| states[j.index()], &mut frames);
         }
         for frame in frames {
-            self.send_raw(frame)?;
+            self.send_drive(frame)?;
         }
         for &joint in self.topology.joints() {
             let Some(state) = states[joint.index()] else {
@@ -170,13 +171,14 @@ impl<C: Can> CanNode<C> {
             return Ok(false);
         };
         let heard = drives.hear(
+            self.can.received_bus(),
             raw.raw_id(),
             raw.data(),
             |j| states[j.index()],
             &mut replies,
         );
         for reply in replies {
-            self.send_raw(reply)?;
+            self.send_drive(reply)?;
         }
         match heard {
             Heard::NotOurs => return Ok(false),
@@ -381,7 +383,7 @@ impl<C: Can> CanNode<C> {
             drives.estimates(|j| states[j.index()], &self.silent_drives, &mut frames);
         }
         for frame in frames {
-            self.send_raw(frame)?;
+            self.send_drive(frame)?;
         }
         let divider = u64::from(self.config.boom_divider.max(1));
         if !self.robot.any_footfall() && self.stats.periods.is_multiple_of(divider) {
@@ -514,7 +516,7 @@ impl<C: Can> CanNode<C> {
             drives.heartbeats(&self.silent_drives, &mut frames);
         }
         for frame in frames {
-            self.send_raw(frame)?;
+            self.send_drive(frame)?;
         }
         for &joint in self.topology.joints() {
             if !self.silent_drives[joint.index()]
@@ -559,7 +561,24 @@ impl<C: Can> CanNode<C> {
         let Some(frame) = raw.to_can::<C::Frame>() else {
             return Ok(());
         };
-        match self.can.transmit(&frame) {
+        let sent = self.can.transmit(&frame);
+        self.count_sent(sent)
+    }
+
+    // A drive's frame, on its drive's bus.
+    fn send_drive(&mut self, drive: DriveFrame) -> Result<(), NodeError<C::Error>> {
+        let Some(frame) = drive.frame.to_can::<C::Frame>() else {
+            return Ok(());
+        };
+        let sent = self.can.transmit_on(drive.bus, &frame);
+        self.count_sent(sent)
+    }
+
+    fn count_sent(
+        &mut self,
+        sent: nb::Result<Option<C::Frame>, C::Error>,
+    ) -> Result<(), NodeError<C::Error>> {
+        match sent {
             Ok(_) => {
                 self.stats.frames_sent += 1;
                 Ok(())
@@ -665,7 +684,7 @@ impl<C: Can> CanNode<C> {
     }
 }
 
-impl<C: Can> fmt::Debug for CanNode<C> {
+impl<C: StampedReceive> fmt::Debug for CanNode<C> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("CanNode")
             .field("config", &self.config)

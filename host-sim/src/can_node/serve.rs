@@ -1,7 +1,5 @@
 //! [`serve`]: a node run until a stop flag is set, in lockstep or on a 1 ms clock.
 
-use footfall_hal::embedded_can::nb::Can;
-
 use super::*;
 
 /// What [`serve`] did.
@@ -24,7 +22,7 @@ pub struct ServeReport {
 ///   (`start + k · period`, so sleep errors do not add up); COMMANDs that arrived in between set
 ///   the torques. A tick woken more than a period late is an overrun; the periods it missed are
 ///   simulated at once, so simulated time keeps to wall time.
-pub fn serve<C: Can>(
+pub fn serve<C: footfall_hal::bus::StampedReceive>(
     node: &mut CanNode<C>,
     stop: &std::sync::atomic::AtomicBool,
     max_periods: Option<u64>,

@@ -26,7 +26,6 @@ use footfall_firmware::controller::{ControllerConfig, FixedPlacement, Outcome};
 use footfall_firmware::profile::Profile;
 use footfall_hal::bus::StampedReceive;
 use footfall_hal::drives::description::RobotBus;
-use footfall_hal::embedded_can::nb::Can;
 use footfall_hal::protocol::{CommandRepr, HeartbeatRepr, Message, NodeState, RawFrame};
 use footfall_sim::can_node::{CanNode, NodeConfig, NodeError, TrialReset};
 use footfall_sim::experiments::walk::{InitialStep, drive_sim, walk_once};
@@ -100,16 +99,16 @@ pub fn placement(config: &RunnerConfig, theta_act_rad: f32) -> Placement {
 }
 
 /// The simulated robot on its initial step as bus nodes in lockstep, with trial resets.
-pub fn node<C: Can>(can: C) -> CanNode<C> {
+pub fn node<C: StampedReceive>(can: C) -> CanNode<C> {
     five_link_node(can, None)
 }
 
 /// [`node`] behind the drives `robot` describes (their protocols, identifiers and buses).
-pub fn drives_node<C: Can>(can: C, robot: RobotBus) -> CanNode<C> {
+pub fn drives_node<C: StampedReceive>(can: C, robot: RobotBus) -> CanNode<C> {
     five_link_node(can, Some(robot))
 }
 
-fn five_link_node<C: Can>(can: C, robot: Option<RobotBus>) -> CanNode<C> {
+fn five_link_node<C: StampedReceive>(can: C, robot: Option<RobotBus>) -> CanNode<C> {
     let model = RobotModel::five_link();
     let initial = InitialStep::default().state(&model, 0.0);
     let sim = drive_sim(model, 0.0, initial).unwrap();
@@ -163,12 +162,12 @@ pub fn assert_walks_in_process(theta_act_rad: f32) {
 
 /// A node loop in a thread: polls until stopped, calling `after_command` after every poll that
 /// handled a COMMAND (to silence a drive, inject a frame, …).
-pub struct NodeThread<C: Can> {
+pub struct NodeThread<C: StampedReceive> {
     stop: Arc<AtomicBool>,
     handle: JoinHandle<Result<CanNode<C>, String>>,
 }
 
-impl<C: Can + Send + 'static> NodeThread<C>
+impl<C: StampedReceive + Send + 'static> NodeThread<C>
 where
     C::Error: std::fmt::Debug,
 {
