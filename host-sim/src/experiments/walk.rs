@@ -303,6 +303,7 @@ pub fn run_trial<P: FootPlacement, R: Plant + ?Sized>(
             telemetry: controller.telemetry(),
         });
     }
+    TICKS_RUN.fetch_add(ticks, std::sync::atomic::Ordering::Relaxed);
     if controller.mode() == Mode::Walking {
         controller.stop_trial();
     }
@@ -311,6 +312,15 @@ pub fn run_trial<P: FootPlacement, R: Plant + ?Sized>(
     record.duration_s = robot.sim().time_s() - t0;
     record.distance_m = robot.sim().world().state().q[0] - x0_m;
     Ok(record)
+}
+
+// Control ticks run by every [`run_trial`] of the process.
+static TICKS_RUN: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// The control ticks every [`run_trial`] of this process has run so far, on every thread: the
+/// simulated milliseconds (at 1 ms) a benchmark divides by its CPU time.
+pub fn ticks_run() -> u64 {
+    TICKS_RUN.load(std::sync::atomic::Ordering::Relaxed)
 }
 
 /// The control ticks a trial of at most `max_duration_s` runs with a control period of
