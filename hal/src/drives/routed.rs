@@ -111,6 +111,10 @@ impl<C: Can> Can for Routed<C> {
     /// Sends on each bus the frame goes on; the first bus's answer (a displaced frame) is
     /// returned, and the first error after trying them all.
     fn transmit(&mut self, frame: &C::Frame) -> nb::Result<Option<C::Frame>, C::Error> {
+        // One bus: every frame goes on it.
+        if let [bus] = self.buses.as_mut_slice() {
+            return bus.transmit(frame);
+        }
         let route = self.route(route_id(frame));
         let mut result = Ok(None);
         for (i, bus) in self.buses.iter_mut().enumerate() {
@@ -155,6 +159,10 @@ impl<C: StampedReceive> StampedReceive for Routed<C> {
         &mut self,
         now: Instant,
     ) -> nb::Result<(C::Frame, Option<Instant>), C::Error> {
+        // One bus: no turns to take (`next` and `last` stay 0).
+        if let [bus] = self.buses.as_mut_slice() {
+            return bus.receive_stamped(now);
+        }
         let n = self.buses.len();
         for k in 0..n {
             let i = (self.next + k) % n;

@@ -231,6 +231,7 @@ impl MemoryBus {
         MemoryPort {
             wire: Arc::clone(&self.wire),
             index,
+            taken: VecDeque::new(),
         }
     }
 
@@ -341,6 +342,10 @@ impl MemoryBus {
 pub struct MemoryPort {
     wire: Arc<Mutex<Wire>>,
     index: usize,
+    // On a bus without time: the frames taken from the inbox at once, in order, handed out
+    // before the inbox is locked again (a poll of five frames locks the bus twice, not six
+    // times).
+    taken: VecDeque<(MemoryFrame, Option<Instant>)>,
 }
 
 impl Can for MemoryPort {
@@ -385,14 +390,24 @@ impl StampedReceive for MemoryPort {
         &mut self,
         _now: Instant,
     ) -> nb::Result<(MemoryFrame, Option<Instant>), Self::Error> {
+        if let Some(frame) = self.taken.pop_front() {
+            return Ok(frame);
+        }
         let mut wire = self
             .wire
             .lock()
             .map_err(|_| nb::Error::Other(MemoryBusError::Poisoned))?;
-        wire.inboxes
+        let timed = wire.timing.is_some();
+        let inbox = wire
+            .inboxes
             .get_mut(self.index)
-            .and_then(VecDeque::pop_front)
-            .ok_or(nb::Error::WouldBlock)
+            .ok_or(nb::Error::WouldBlock)?;
+        if timed {
+            // The receive queue's bound counts what the node has not taken: one at a time.
+            return inbox.pop_front().ok_or(nb::Error::WouldBlock);
+        }
+        std::mem::swap(inbox, &mut self.taken);
+        self.taken.pop_front().ok_or(nb::Error::WouldBlock)
     }
 
     fn frames_lost(&self) -> u32 {
