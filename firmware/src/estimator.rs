@@ -254,9 +254,9 @@ pub struct Estimator {
     changes: [[f32; 2 * CHANGES]; 4],
     head: usize,
     // Per joint and lag: the forgetting sums of innovation × torque change and of torque
-    // change², and of innovation².
-    s_eu: [[f32; LAGS]; 4],
-    s_uu: [[f32; LAGS]; 4],
+    // change².
+    // `sums[i][lag]` is (Σ e·u, Σ u²), side by side: one load and one store of the pair.
+    sums: [[[f32; 2]; LAGS]; 4],
     forget: f32,
     extra_periods: u8,
     ticks: u32,
@@ -278,8 +278,7 @@ impl Estimator {
             last_torques_nm: [0.0; 4],
             changes: [[0.0; 2 * CHANGES]; 4],
             head: 0,
-            s_eu: [[0.0; LAGS]; 4],
-            s_uu: [[0.0; LAGS]; 4],
+            sums: [[[0.0; 2]; LAGS]; 4],
             forget: 1.0 - 1.0 / (config.age_time_constant_s.max(1.0e-3) * decisions_per_s),
             extra_periods: 0,
             ticks: 0,
@@ -316,8 +315,7 @@ impl Estimator {
         self.last_torques_nm = [0.0; 4];
         self.changes = [[0.0; 2 * CHANGES]; 4];
         self.head = 0;
-        self.s_eu = [[0.0; LAGS]; 4];
-        self.s_uu = [[0.0; LAGS]; 4];
+        self.sums = [[[0.0; 2]; LAGS]; 4];
         self.extra_periods = 0;
         self.ticks = 0;
     }
@@ -461,17 +459,24 @@ impl Estimator {
                 if n == 1 && self.config.max_extra_periods > 0 {
                     let base =
                         (base_age_us.saturating_add(self.period_us / 2) / self.period_us) as usize;
-                    if base < CHANGES {
-                        let start = self.head + base;
-                        let lags = LAGS.min(CHANGES - base);
-                        let forget = self.forget;
-                        for ((eu, uu), &u) in self.s_eu[i]
-                            .iter_mut()
-                            .zip(self.s_uu[i].iter_mut())
-                            .zip(&self.changes[i][start..start + lags])
-                        {
-                            *eu = forget * *eu + e_w * u;
-                            *uu = forget * *uu + u * u;
+                    let start = self.head + base;
+                    let forget = self.forget;
+                    let step = |sum: &mut [f32; 2], u: f32| {
+                        *sum = [forget * sum[0] + e_w * u, forget * sum[1] + u * u];
+                    };
+                    if base <= CHANGES - LAGS {
+                        // Every lag: a loop of fixed length, unrolled without a test a lag.
+                        let changes: &[f32; LAGS] = self.changes[i][start..start + LAGS]
+                            .try_into()
+                            .unwrap_or(&[0.0; LAGS]);
+                        for (sum, &u) in self.sums[i].iter_mut().zip(changes) {
+                            step(sum, u);
+                        }
+                    } else if base < CHANGES {
+                        // The lags whose torque change is still kept.
+                        let changes = &self.changes[i][start..start + (CHANGES - base)];
+                        for (sum, &u) in self.sums[i].iter_mut().zip(changes) {
+                            step(sum, u);
                         }
                     }
                 }
@@ -539,7 +544,7 @@ impl Estimator {
             }
             let i = joint.index();
             for (lag, e) in explained.iter_mut().enumerate().take(max + 1) {
-                let (eu, uu) = (self.s_eu[i][lag], self.s_uu[i][lag]);
+                let [eu, uu] = self.sums[i][lag];
                 if eu > 0.0 && uu > 0.0 {
                     *e += eu * eu / uu;
                 }

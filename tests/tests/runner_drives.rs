@@ -295,13 +295,21 @@ impl footfall_hal::bus::StampedReceive for InterfaceQueue {
     }
 }
 
-fn walk_behind_interface_queue(capacity: usize) -> footfall_controller::runner::RunReport {
-    let file = "odrive.toml";
+fn walk_behind_interface_queue(
+    file: &str,
+    capacity: usize,
+) -> footfall_controller::runner::RunReport {
     let robot = description(file);
-    let bus = MemoryBus::new();
-    let node = NodeThread::spawn(node_of(robot, vec![bus.port()]), |_| {});
-    let socket = footfall_hal::tx::Queued::<_>::new(InterfaceQueue::new(bus.port(), capacity, 1));
-    let can = Routed::new([socket], robot, Role::Controller).unwrap();
+    let buses: Vec<MemoryBus> = (0..robot.buses).map(|_| MemoryBus::new()).collect();
+    let node = NodeThread::spawn(
+        node_of(robot, buses.iter().map(MemoryBus::port).collect()),
+        |_| {},
+    );
+    // Each bus's interface with its own queue, as each of `can0` and `can1` has.
+    let sockets = buses.iter().map(|bus| {
+        footfall_hal::tx::Queued::<_>::new(InterfaceQueue::new(bus.port(), capacity, 1))
+    });
+    let can = Routed::new(sockets, robot, Role::Controller).unwrap();
     let (config, placement) = config(Limits::trials(1));
     let mut runner = Runner::with_robot_bus(can, config, placement, robot);
     let report = runner.run(&AtomicBool::new(false), |_, _| {}).unwrap();
@@ -310,16 +318,16 @@ fn walk_behind_interface_queue(capacity: usize) -> footfall_controller::runner::
     assert_eq!(
         (trial.outcome, trial.steps),
         (TrialOutcome::Success, 50),
-        "a queue of {capacity}"
+        "{file}, a queue of {capacity}"
     );
     assert_eq!(
         report.feedback_timeouts, 0,
-        "a queue of {capacity}: {:?}",
+        "{file}, a queue of {capacity}: {:?}",
         report.bus
     );
     assert_eq!(
         report.bus.transmit_late, 0,
-        "a queue of {capacity}: {:?}",
+        "{file}, a queue of {capacity}: {:?}",
         report.bus
     );
     assert_eq!(node.stats().malformed, 0);
@@ -331,15 +339,29 @@ fn walk_behind_interface_queue(capacity: usize) -> footfall_controller::runner::
 fn the_runner_walks_behind_an_interface_queue_of_ten_frames() {
     // A walking cycle of four axes is four frames; the bring-up and a trial's end more: what
     // meets the full interface waits in the runner's queue, none late.
-    let report = walk_behind_interface_queue(10);
+    let report = walk_behind_interface_queue("odrive.toml", 10);
     assert!(report.bus.transmit_queued < 10, "{:?}", report.bus);
+}
+
+#[test]
+fn every_example_robot_walks_behind_interface_queues_of_ten_frames() {
+    // Linux's default `txqueuelen` for a CAN interface, a queue per bus: each example walks 50
+    // steps with no torque late (a MIT cycle is four 8-byte commands on one bus).
+    for file in [
+        "odrive.toml",
+        "odrive-two-buses.toml",
+        "mit.toml",
+        "mit-two-buses.toml",
+    ] {
+        walk_behind_interface_queue(file, 10);
+    }
 }
 
 #[test]
 fn a_full_interface_queue_is_back_pressure_not_a_fault() {
     // Two frames: every cycle's four torques and each bring-up meet a full queue (ENOBUFS);
     // they wait in the runner's queue and go as the interface drains, none late.
-    let report = walk_behind_interface_queue(2);
+    let report = walk_behind_interface_queue("odrive.toml", 2);
     assert!(report.bus.transmit_queued > 1_000, "{:?}", report.bus);
     assert!(
         report.bus.transmit_queue_high_water >= 2,
