@@ -427,16 +427,30 @@ pub fn open_bus(
 /// (`drives::load`): it may still run (the nominal load is lower), without the margin the budget
 /// keeps for retransmissions and a transfer.
 pub fn warn_bus_load(bus: &RobotBusDescription) {
+    let example = if bus
+        .robot
+        .present()
+        .any(|(_, d)| matches!(d.drive, Drive::Mit { .. }))
+    {
+        "docs/robot-bus/mit-two-buses.toml"
+    } else {
+        "docs/robot-bus/odrive-two-buses.toml"
+    };
     for (i, l) in loads(&bus.robot).iter().enumerate() {
         if l.worst_case > LOAD_BUDGET {
+            // Past the whole bit rate a cycle's frames do not fit its millisecond: the last
+            // replies come late every cycle and the readings go stale.
+            let outcome = if l.worst_case > 1.0 {
+                "more than the wire carries in a cycle, so its readings will go stale".to_string()
+            } else {
+                format!("over the {:.0} % budget", 100.0 * LOAD_BUDGET)
+            };
             eprintln!(
                 "footfall-controller: warning: {} carries {:.1} % of its bit rate at worst \
-                 ({:.1} % nominal), over the {:.0} % budget: put each leg on a bus of its own \
-                 (docs/robot-bus/odrive-two-buses.toml)",
+                 ({:.1} % nominal), {outcome}: put each leg on a bus of its own ({example})",
                 bus.buses.get(i).map_or("a bus", |b| b.interface.as_str()),
                 100.0 * l.worst_case,
                 100.0 * l.nominal,
-                100.0 * LOAD_BUDGET
             );
         }
     }
