@@ -11,7 +11,8 @@
 //!               oscillator state (φ, ω̂, φ̄ₗ, φ̄ᵣ as f32)
 //! …       …     sections in order policy, value, map, as flagged in `contents`; each section is
 //!               its fields in grid order, each field (postcard) w (row-major), P (row-major),
-//!               trained flag
+//!               trained flag; the map compact instead (contents flag 8): a u16 count, then
+//!               that many (grid index u16, field), the trained fields in grid order
 //! len−4   4     CRC-32 (ISO-HDLC, as zlib), little-endian, of every byte before it
 //! ```
 //!
@@ -29,9 +30,9 @@ use serde::ser::SerializeTuple;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::controller::ControllerConfig;
-use crate::learner::{LearnerConfig, MAP_FIELDS, Models, Policy, STATE_FIELDS};
+use crate::learner::{DenseMapFields, LearnerConfig, MAP_FIELDS, Models, Policy, STATE_FIELDS};
 use crate::oscillator::OscillatorState;
-use crate::rfwr::{Field, Rfwr, RfwrConfig};
+use crate::rfwr::{Field, FieldStorage, Rfwr, RfwrConfig};
 
 /// The first four bytes of every blob.
 pub const MAGIC: [u8; 4] = *b"FFLP";
@@ -54,11 +55,14 @@ impl Contents {
     pub const POLICY_VALUE: Contents = Contents(1 | 2);
     /// Everything: policy, value and map (to go on learning).
     pub const ALL: Contents = Contents(1 | 2 | 4);
+    /// Everything, the map compact: only its trained fields, each with its grid index (a
+    /// sparse map's state, [`crate::learner::SparseModels`]; 2 + 99 bytes a field).
+    pub const ALL_COMPACT: Contents = Contents(1 | 2 | 8);
 
     /// From the flag byte, if it is a combination this format defines (the policy always).
     pub const fn from_bits(bits: u8) -> Option<Contents> {
         match bits {
-            1 | 3 | 7 => Some(Contents(bits)),
+            1 | 3 | 7 | 11 => Some(Contents(bits)),
             _ => None,
         }
     }
@@ -73,9 +77,14 @@ impl Contents {
         self.0 & 2 != 0
     }
 
-    /// Whether the Poincaré map is included.
+    /// Whether the Poincaré map is included (every field, or compact).
     pub const fn has_map(self) -> bool {
-        self.0 & 4 != 0
+        self.0 & (4 | 8) != 0
+    }
+
+    /// Whether the map is compact: its trained fields only, with their grid indices.
+    pub const fn map_compact(self) -> bool {
+        self.0 & 8 != 0
     }
 }
 
@@ -131,6 +140,13 @@ pub enum ParamsError {
     Malformed,
     /// A value is NaN or infinite, or the oscillator state is invalid.
     InvalidValue,
+    /// The blob's map has more trained fields than the target's sparse map holds.
+    PoolTooSmall {
+        /// Trained fields in the blob.
+        fields: usize,
+        /// Fields the target holds.
+        capacity: usize,
+    },
 }
 
 impl fmt::Display for ParamsError {
@@ -165,6 +181,10 @@ impl fmt::Display for ParamsError {
             Self::MissingModel(name) => write!(f, "blob does not contain the {name}"),
             Self::Malformed => f.write_str("blob malformed"),
             Self::InvalidValue => f.write_str("blob holds a non-finite or invalid value"),
+            Self::PoolTooSmall { fields, capacity } => write!(
+                f,
+                "blob's map has {fields} trained fields, the target's pool holds {capacity}"
+            ),
         }
     }
 }
@@ -331,22 +351,54 @@ const POLICY_LEN: usize = STATE_FIELDS * field_len(3, 1);
 const VALUE_LEN: usize = STATE_FIELDS * field_len(3, 1);
 const MAP_LEN: usize = MAP_FIELDS * field_len(4, 2);
 
-fn sections_len(contents: Contents) -> usize {
+// Bytes of a compact map section of `fields` fields: the count, then index and field each.
+const fn compact_map_len(fields: usize) -> usize {
+    2 + fields * (2 + field_len(4, 2))
+}
+
+// Bytes of the sections with `contents`; a compact map of `map_fields` fields.
+fn sections_len(contents: Contents, map_fields: usize) -> usize {
     POLICY_LEN
         + if contents.has_value() { VALUE_LEN } else { 0 }
-        + if contents.has_map() { MAP_LEN } else { 0 }
+        + match (contents.has_map(), contents.map_compact()) {
+            (false, _) => 0,
+            (true, false) => MAP_LEN,
+            (true, true) => compact_map_len(map_fields),
+        }
 }
 
-/// The size of a blob with `contents`, at most (the header's varints may be shorter), bytes.
+/// The size of a blob with `contents`, at most (the header's varints may be shorter; a compact
+/// map with every field trained), bytes.
 pub fn max_encoded_len(contents: Contents) -> usize {
-    MAGIC.len() + HEADER_MAX + sections_len(contents) + CRC_LEN
+    max_encoded_len_fields(contents, MAP_FIELDS)
 }
 
-/// What to save.
-#[derive(Clone, Copy)]
-pub struct Snapshot<'a> {
+/// The size of a blob with `contents` whose map has at most `map_fields` trained fields, at
+/// most, bytes: for a compact map, what a sparse map of that pool saves to.
+pub const fn max_encoded_len_fields(contents: Contents, map_fields: usize) -> usize {
+    let map = if !contents.has_map() {
+        0
+    } else if contents.map_compact() {
+        compact_map_len(if map_fields < MAP_FIELDS {
+            map_fields
+        } else {
+            MAP_FIELDS
+        })
+    } else {
+        MAP_LEN
+    };
+    MAGIC.len()
+        + HEADER_MAX
+        + POLICY_LEN
+        + if contents.has_value() { VALUE_LEN } else { 0 }
+        + map
+        + CRC_LEN
+}
+
+/// What to save: models with the map's fields in `S` (the dense map by default).
+pub struct Snapshot<'a, S = DenseMapFields> {
     /// The models; only those in `contents` are written.
-    pub models: &'a Models,
+    pub models: &'a Models<S>,
     /// Which models.
     pub contents: Contents,
     /// The oscillator's state.
@@ -357,27 +409,105 @@ pub struct Snapshot<'a> {
     pub fingerprint: u32,
 }
 
-fn write_section<const N: usize, const NA: usize, const M: usize, const K: usize>(
-    rfwr: &Rfwr<N, NA, M, K>,
-    out: &mut [u8],
-    mut at: usize,
-) -> Result<usize, ParamsError> {
-    for field in rfwr.fields() {
-        let used = postcard::to_slice(&FieldRef(field), &mut out[at..])
-            .map_err(|_| ParamsError::BufferTooSmall { needed: at })?
-            .len();
-        at += used;
+impl<S> Clone for Snapshot<'_, S> {
+    fn clone(&self) -> Self {
+        *self
     }
-    Ok(at)
+}
+
+impl<S> Copy for Snapshot<'_, S> {}
+
+// Serialises one field (with its grid index first, for a compact section) into `sink`.
+fn put_field<const NA: usize, const M: usize, E: From<ParamsError>>(
+    field: &Field<NA, M>,
+    index: Option<u16>,
+    sink: &mut impl FnMut(&[u8]) -> Result<(), E>,
+) -> Result<usize, E> {
+    let mut buf = [0u8; 2 + field_len(4, 4)];
+    let at = match index {
+        Some(k) => {
+            buf[..2].copy_from_slice(&k.to_le_bytes());
+            2
+        }
+        None => 0,
+    };
+    let used = postcard::to_slice(&FieldRef(field), &mut buf[at..])
+        .map_err(|_| ParamsError::BufferTooSmall {
+            needed: 2 + field_len(NA, M),
+        })?
+        .len();
+    sink(&buf[..at + used])?;
+    Ok(at + used)
+}
+
+fn put_section<const N: usize, const NA: usize, const M: usize, S: FieldStorage<NA, M>, E>(
+    rfwr: &crate::rfwr::RfwrWith<N, NA, M, S>,
+    compact: bool,
+    sink: &mut impl FnMut(&[u8]) -> Result<(), E>,
+) -> Result<usize, E>
+where
+    E: From<ParamsError>,
+{
+    let untrained: Field<NA, M> = bytemuck::Zeroable::zeroed();
+    let mut len = 0;
+    if compact {
+        let count = rfwr.trained_count().min(u16::MAX as usize) as u16;
+        sink(&count.to_le_bytes())?;
+        len += 2;
+        let mut written = 0u16;
+        for k in 0..S::GRID_FIELDS {
+            if let Some(field) = rfwr.trained_field(k)
+                && written < count
+            {
+                len += put_field(field, Some(k as u16), sink)?;
+                written += 1;
+            }
+        }
+        if written != count {
+            return Err(ParamsError::Malformed.into());
+        }
+    } else {
+        for k in 0..S::GRID_FIELDS {
+            let field = rfwr.storage().stored_field(k).unwrap_or(&untrained);
+            len += put_field(field, None, sink)?;
+        }
+    }
+    Ok(len)
 }
 
 /// Writes the blob into `out`; returns its length. Allocation-free, for boards and hosts alike.
-pub fn encode(snapshot: &Snapshot<'_>, out: &mut [u8]) -> Result<usize, ParamsError> {
-    let needed = max_encoded_len(snapshot.contents);
+pub fn encode<S: FieldStorage<4, 2>>(
+    snapshot: &Snapshot<'_, S>,
+    out: &mut [u8],
+) -> Result<usize, ParamsError> {
+    let needed = max_encoded_len_fields(snapshot.contents, snapshot.models.map.trained_count());
     if out.len() < needed {
         return Err(ParamsError::BufferTooSmall { needed });
     }
-    out[..4].copy_from_slice(&MAGIC);
+    let mut at = 0;
+    encode_into(snapshot, |bytes: &[u8]| {
+        let to = out
+            .get_mut(at..at + bytes.len())
+            .ok_or(ParamsError::BufferTooSmall { needed })?;
+        to.copy_from_slice(bytes);
+        at += bytes.len();
+        Ok::<(), ParamsError>(())
+    })
+}
+
+/// Writes the blob into `sink`, a few bytes at a time (at most a field with its index, 101
+/// bytes), in order; returns its length. The same bytes as [`encode`], for a blob larger than
+/// any buffer: a board streams it into flash ([`crate::store::FlashStore::save_with`]).
+pub fn encode_into<S: FieldStorage<4, 2>, E: From<ParamsError>>(
+    snapshot: &Snapshot<'_, S>,
+    mut sink: impl FnMut(&[u8]) -> Result<(), E>,
+) -> Result<usize, E> {
+    let mut digest = CRC.digest();
+    let mut out = |bytes: &[u8]| {
+        digest.update(bytes);
+        sink(bytes)
+    };
+    out(&MAGIC)?;
     let o = snapshot.oscillator;
     let header = Header {
         version: FORMAT_VERSION,
@@ -391,19 +521,22 @@ pub fn encode(snapshot: &Snapshot<'_>, out: &mut [u8]) -> Result<usize, ParamsEr
             o.phi_bar_rad[1],
         ],
     };
-    let mut at = 4 + postcard::to_slice(&header, &mut out[4..])
-        .map_err(|_| ParamsError::BufferTooSmall { needed })?
-        .len();
-    at = write_section(&snapshot.models.policy, out, at)?;
+    let mut buf = [0u8; HEADER_MAX];
+    let header = postcard::to_slice(&header, &mut buf)
+        .map_err(|_| ParamsError::BufferTooSmall { needed: HEADER_MAX })?;
+    out(header)?;
+    let mut len = MAGIC.len() + header.len();
+    let models = snapshot.models;
+    len += put_section(&models.policy, false, &mut out)?;
     if snapshot.contents.has_value() {
-        at = write_section(&snapshot.models.value, out, at)?;
+        len += put_section(&models.value, false, &mut out)?;
     }
     if snapshot.contents.has_map() {
-        at = write_section(&snapshot.models.map, out, at)?;
+        len += put_section(&models.map, snapshot.contents.map_compact(), &mut out)?;
     }
-    let crc = CRC.checksum(&out[..at]);
-    out[at..at + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
-    Ok(at + CRC_LEN)
+    let crc = digest.finalize();
+    sink(&crc.to_le_bytes())?;
+    Ok(len + CRC_LEN)
 }
 
 /// Where a decoded blob goes.
@@ -416,20 +549,31 @@ pub enum Target<'a> {
     Models(&'a mut Models),
 }
 
+// A decoded blob's destination, for any storage of the map.
+enum Sink<'a, S> {
+    None,
+    Policy(&'a mut Policy),
+    Models(&'a mut Models<S>),
+}
+
+fn decode_error(e: postcard::Error) -> ParamsError {
+    match e {
+        postcard::Error::DeserializeUnexpectedEnd => ParamsError::Malformed,
+        postcard::Error::SerdeDeCustom => ParamsError::InvalidValue,
+        _ => ParamsError::Malformed,
+    }
+}
+
 // Reads (and in the second pass writes) one section; returns the offset after it.
 fn read_section<const N: usize, const NA: usize, const M: usize, const K: usize>(
     blob: &[u8],
     at: usize,
     mut sink: Option<&mut Rfwr<N, NA, M, K>>,
 ) -> Result<usize, ParamsError> {
-    let mut rest = &blob[at..];
+    let mut rest = blob.get(at..).ok_or(ParamsError::Malformed)?;
     for k in 0..K {
-        let (FieldOwned(field), tail) = postcard::take_from_bytes::<FieldOwned<NA, M>>(rest)
-            .map_err(|e| match e {
-                postcard::Error::DeserializeUnexpectedEnd => ParamsError::Malformed,
-                postcard::Error::SerdeDeCustom => ParamsError::InvalidValue,
-                _ => ParamsError::Malformed,
-            })?;
+        let (FieldOwned(field), tail) =
+            postcard::take_from_bytes::<FieldOwned<NA, M>>(rest).map_err(decode_error)?;
         if let Some(rfwr) = sink.as_deref_mut() {
             rfwr.fields_mut()[k] = field;
         }
@@ -438,12 +582,98 @@ fn read_section<const N: usize, const NA: usize, const M: usize, const K: usize>
     Ok(blob.len() - rest.len())
 }
 
+// The map section, every field or compact, checked (and in the second pass written) into a
+// map of any storage: the map forgets what it held, then takes the blob's trained fields.
+// Returns the offset after it and the trained fields it holds.
+fn read_map<S: FieldStorage<4, 2>>(
+    blob: &[u8],
+    at: usize,
+    compact: bool,
+    mut sink: Option<&mut crate::rfwr::RfwrWith<3, 4, 2, S>>,
+) -> Result<(usize, usize), ParamsError> {
+    let mut rest = blob.get(at..).ok_or(ParamsError::Malformed)?;
+    if let Some(map) = sink.as_deref_mut() {
+        map.reset(*map.config())
+            .map_err(|_| ParamsError::MissingModel("configured Poincaré map"))?;
+    }
+    let count = if compact {
+        let (count, tail) = rest
+            .split_first_chunk::<2>()
+            .ok_or(ParamsError::Malformed)?;
+        rest = tail;
+        usize::from(u16::from_le_bytes(*count))
+    } else {
+        MAP_FIELDS
+    };
+    let mut trained = 0;
+    let mut next_index = 0;
+    for n in 0..count {
+        let k = if compact {
+            let (index, tail) = rest
+                .split_first_chunk::<2>()
+                .ok_or(ParamsError::Malformed)?;
+            rest = tail;
+            let k = usize::from(u16::from_le_bytes(*index));
+            // Strictly increasing, inside the grid: no field twice.
+            if k < next_index || k >= MAP_FIELDS {
+                return Err(ParamsError::Malformed);
+            }
+            k
+        } else {
+            n
+        };
+        next_index = k + 1;
+        let (FieldOwned(field), tail) =
+            postcard::take_from_bytes::<FieldOwned<4, 2>>(rest).map_err(decode_error)?;
+        rest = tail;
+        if compact && !field.trained {
+            return Err(ParamsError::InvalidValue);
+        }
+        if field.trained {
+            trained += 1;
+        }
+        if let Some(map) = sink.as_deref_mut() {
+            map.store_field(k, &field)
+                .map_err(|_| ParamsError::PoolTooSmall {
+                    fields: trained,
+                    capacity: map.usage().capacity,
+                })?;
+        }
+    }
+    Ok((blob.len() - rest.len(), trained))
+}
+
 /// Checks `blob` against `expected_fingerprint` and, if every check passes, loads it into
 /// `target`. On any error nothing in `target` has changed.
 pub fn decode(
     blob: &[u8],
     expected_fingerprint: u32,
-    mut target: Target<'_>,
+    target: Target<'_>,
+) -> Result<Loaded, ParamsError> {
+    let sink: Sink<'_, DenseMapFields> = match target {
+        Target::None => Sink::None,
+        Target::Policy(p) => Sink::Policy(p),
+        Target::Models(m) => Sink::Models(m),
+    };
+    decode_into(blob, expected_fingerprint, sink)
+}
+
+/// Checks `blob` as [`decode`] does and loads every model into `models`, whose map keeps its
+/// fields in any storage (a sparse map: [`crate::learner::SparseModels`]); a blob with more
+/// trained map fields than the pool holds is refused ([`ParamsError::PoolTooSmall`]). On any
+/// error nothing in `models` has changed. A blob without the map is refused.
+pub fn decode_models<S: FieldStorage<4, 2>>(
+    blob: &[u8],
+    expected_fingerprint: u32,
+    models: &mut Models<S>,
+) -> Result<Loaded, ParamsError> {
+    decode_into(blob, expected_fingerprint, Sink::Models(models))
+}
+
+fn decode_into<S: FieldStorage<4, 2>>(
+    blob: &[u8],
+    expected_fingerprint: u32,
+    mut target: Sink<'_, S>,
 ) -> Result<Loaded, ParamsError> {
     // Framing: magic, CRC over everything, then the header.
     if blob.len() < MAGIC.len() + CRC_LEN + 1 {
@@ -463,8 +693,14 @@ pub fn decode(
     // A truncated blob fails the CRC too; say "truncated" when the length shows it.
     let header_len = body.len() - rest.len();
     let contents = Contents::from_bits(header.contents);
+    // A compact map's field count, where the blob holds it (0 where it is cut short before).
+    let map_fields = |c: Contents| {
+        let at = header_len + sections_len(c, 0) - 2;
+        body.get(at..at + 2)
+            .map_or(0, |b| usize::from(u16::from_le_bytes([b[0], b[1]])))
+    };
     if let Some(c) = contents {
-        let expected = header_len + sections_len(c) + CRC_LEN;
+        let expected = header_len + sections_len(c, map_fields(c)) + CRC_LEN;
         if stored != computed && blob.len() < expected {
             return Err(ParamsError::Truncated {
                 len: blob.len(),
@@ -487,7 +723,7 @@ pub fn decode(
         });
     }
     let contents = contents.ok_or(ParamsError::UnknownContents(header.contents))?;
-    let expected = header_len + sections_len(contents) + CRC_LEN;
+    let expected = header_len + sections_len(contents, map_fields(contents)) + CRC_LEN;
     if blob.len() < expected {
         return Err(ParamsError::Truncated {
             len: blob.len(),
@@ -509,20 +745,19 @@ pub fn decode(
     if !(header.oscillator.iter().all(|v| v.is_finite()) && omega_hat_rad_s > 0.0) {
         return Err(ParamsError::InvalidValue);
     }
-    if matches!(target, Target::Models(_)) && !contents.has_map() {
+    if matches!(target, Sink::Models(_)) && !contents.has_map() {
         // Loading models to learn on needs them all; a policy-only blob goes to Target::Policy.
         return Err(ParamsError::MissingModel("Poincaré map and value function"));
     }
-
     // Pass 1 checks every field; pass 2 writes. Only a blob that passed pass 1 is written.
     for write in [false, true] {
-        if write && matches!(target, Target::None) {
+        if write && matches!(target, Sink::None) {
             break;
         }
         let body = &blob[..blob.len() - CRC_LEN];
         let (policy, models) = match (&mut target, write) {
-            (Target::Policy(p), true) => (Some(&mut **p), None),
-            (Target::Models(m), true) => (None, Some(&mut **m)),
+            (Sink::Policy(p), true) => (Some(&mut **p), None),
+            (Sink::Models(m), true) => (None, Some(&mut **m)),
             _ => (None, None),
         };
         let (policy, value, map) = match models {
@@ -534,7 +769,18 @@ pub fn decode(
             at = read_section(body, at, value)?;
         }
         if contents.has_map() {
-            at = read_section(body, at, map)?;
+            let trained;
+            (at, trained) = read_map(body, at, contents.map_compact(), map)?;
+            // The map's trained fields must fit the target's storage: checked before anything
+            // is written.
+            if let Sink::Models(m) = &target
+                && trained > m.map.usage().capacity
+            {
+                return Err(ParamsError::PoolTooSmall {
+                    fields: trained,
+                    capacity: m.map.usage().capacity,
+                });
+            }
         }
         if at != body.len() {
             return Err(ParamsError::Malformed);
@@ -548,253 +794,4 @@ pub fn decode(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::learner::{FootPlacement, Learner, TrialEnd, state};
-    use proptest::prelude::*;
-    use std::boxed::Box;
-    use std::vec;
-    use std::vec::Vec;
-
-    fn trained_learner() -> Learner<Box<Models>> {
-        let mut l = Learner::new(LearnerConfig::default(), bytemuck::zeroed_box()).unwrap();
-        for trial in 0..5 {
-            l.start_trial();
-            let mut x = state(0.02 * trial as f32 - 0.04, -0.3);
-            for _ in 0..8 {
-                let d = l.section(x, Some(0.1));
-                x = state(0.5 * x[0] + 0.05 * d.theta_act_rad, 0.8 * x[1] - 0.05);
-            }
-            l.end_trial(TrialEnd::Fell { reward: -1.0 });
-        }
-        l
-    }
-
-    fn fp() -> u32 {
-        fingerprint(&ControllerConfig::five_link(), &LearnerConfig::default())
-    }
-
-    fn osc() -> OscillatorState {
-        OscillatorState {
-            phase_rad: 1.0,
-            omega_hat_rad_s: 8.3,
-            phi_bar_rad: [3.1, 0.1],
-        }
-    }
-
-    fn encode_vec(models: &Models, contents: Contents) -> Vec<u8> {
-        let mut buf = vec![0u8; max_encoded_len(contents)];
-        let n = encode(
-            &Snapshot {
-                models,
-                contents,
-                oscillator: osc(),
-                trials: 5,
-                fingerprint: fp(),
-            },
-            &mut buf,
-        )
-        .unwrap();
-        buf.truncate(n);
-        buf
-    }
-
-    fn fields_equal<const N: usize, const NA: usize, const M: usize, const K: usize>(
-        a: &Rfwr<N, NA, M, K>,
-        b: &Rfwr<N, NA, M, K>,
-    ) -> bool {
-        // Bit equality: the round trip must be exact.
-        a.fields().iter().zip(b.fields()).all(|(x, y)| {
-            x.trained == y.trained
-                && x.w
-                    .iter()
-                    .zip(y.w.iter())
-                    .all(|(p, q)| p.to_bits() == q.to_bits())
-                && x.p
-                    .iter()
-                    .zip(y.p.iter())
-                    .all(|(p, q)| p.to_bits() == q.to_bits())
-        })
-    }
-
-    #[test]
-    fn a_full_blob_round_trips_exactly() {
-        let l = trained_learner();
-        let blob = encode_vec(l.models(), Contents::ALL);
-        let mut fresh = Models::new_boxed(&LearnerConfig::default()).unwrap();
-        let loaded = decode(&blob, fp(), Target::Models(&mut fresh)).unwrap();
-        assert_eq!(loaded.trials, 5);
-        assert_eq!(loaded.oscillator, osc());
-        assert_eq!(loaded.contents, Contents::ALL);
-        assert!(fields_equal(&l.models().policy, &fresh.policy));
-        assert!(fields_equal(&l.models().value, &fresh.value));
-        assert!(fields_equal(&l.models().map, &fresh.map));
-        assert!(
-            l.models().map.trained_count() > 0,
-            "the test must carry learned fields"
-        );
-        // Predictions agree bit for bit.
-        let x = state(0.01, -0.3);
-        assert_eq!(
-            l.models().policy.predict(&x)[0].to_bits(),
-            fresh.policy.predict(&x)[0].to_bits()
-        );
-    }
-
-    #[test]
-    fn a_policy_blob_loads_into_a_policy_only_target() {
-        let l = trained_learner();
-        let blob = encode_vec(l.models(), Contents::POLICY);
-        assert!(blob.len() < 20_000, "policy blob {} bytes", blob.len());
-        let mut policy = Policy::new(LearnerConfig::default().state_grid).unwrap();
-        decode(&blob, fp(), Target::Policy(&mut policy)).unwrap();
-        assert!(fields_equal(&l.models().policy, &policy));
-        // A full blob feeds a policy-only target too.
-        let full = encode_vec(l.models(), Contents::ALL);
-        let mut policy2 = Policy::new(LearnerConfig::default().state_grid).unwrap();
-        decode(&full, fp(), Target::Policy(&mut policy2)).unwrap();
-        assert!(fields_equal(&l.models().policy, &policy2));
-        // A policy-only blob cannot restart learning.
-        let mut models = Models::new_boxed(&LearnerConfig::default()).unwrap();
-        assert_eq!(
-            decode(&blob, fp(), Target::Models(&mut models)).err(),
-            Some(ParamsError::MissingModel("Poincaré map and value function"))
-        );
-    }
-
-    #[test]
-    fn a_blob_for_another_configuration_is_refused() {
-        let l = trained_learner();
-        let blob = encode_vec(l.models(), Contents::POLICY);
-        let other = fingerprint(&ControllerConfig::three_link(), &LearnerConfig::default());
-        assert_ne!(other, fp());
-        let mut policy = Policy::new(LearnerConfig::default().state_grid).unwrap();
-        let before = policy.clone();
-        assert_eq!(
-            decode(&blob, other, Target::Policy(&mut policy)).err(),
-            Some(ParamsError::FingerprintMismatch {
-                blob: fp(),
-                expected: other
-            })
-        );
-        assert!(fields_equal(&before, &policy));
-        let mut grid = LearnerConfig::default();
-        grid.state_grid.metric_diag[0] = 2000.0;
-        assert_ne!(fingerprint(&ControllerConfig::five_link(), &grid), fp());
-        // Learned at other servo gains: the same robot, another Poincaré map.
-        let mut stiffer = ControllerConfig::five_link();
-        stiffer.servo = stiffer.servo.with_gains_scaled(5.0);
-        assert_ne!(fingerprint(&stiffer, &LearnerConfig::default()), fp());
-        // Learned under other torque limits: they bind at push-off and shape the map too.
-        let mut limited = ControllerConfig::five_link();
-        limited.servo.torque_limit_nm = [1.0; 4];
-        assert_ne!(fingerprint(&limited, &LearnerConfig::default()), fp());
-    }
-
-    #[test]
-    fn a_non_finite_value_is_refused_even_with_a_valid_crc() {
-        let mut l = trained_learner();
-        l.models_mut().policy.fields_mut()[399].w[(0, 0)] = f32::NAN;
-        let blob = encode_vec(l.models(), Contents::POLICY);
-        let mut policy = Policy::new(LearnerConfig::default().state_grid).unwrap();
-        let before = policy.clone();
-        assert_eq!(
-            decode(&blob, fp(), Target::Policy(&mut policy)).err(),
-            Some(ParamsError::InvalidValue)
-        );
-        // The first 399 fields were valid, yet nothing was written.
-        assert!(fields_equal(&before, &policy));
-    }
-
-    fn policy_blob() -> Vec<u8> {
-        use std::sync::OnceLock;
-        static BLOB: OnceLock<Vec<u8>> = OnceLock::new();
-        BLOB.get_or_init(|| encode_vec(trained_learner().models(), Contents::POLICY))
-            .clone()
-    }
-
-    proptest! {
-        #![proptest_config(ProptestConfig::with_cases(256))]
-
-        #[test]
-        fn every_single_byte_corruption_is_refused(pos in 0usize..POLICY_LEN + 40, flip in 1u8..=255) {
-            let mut blob = policy_blob();
-            let pos = pos % blob.len();
-            blob[pos] ^= flip;
-            let mut policy = Policy::new(LearnerConfig::default().state_grid).unwrap();
-            let before = policy.clone();
-            prop_assert!(decode(&blob, fp(), Target::Policy(&mut policy)).is_err());
-            prop_assert!(fields_equal(&before, &policy));
-        }
-
-        #[test]
-        fn every_truncation_is_refused(len in 0usize..POLICY_LEN + 40) {
-            let blob = policy_blob();
-            let len = len % blob.len();
-            let mut policy = Policy::new(LearnerConfig::default().state_grid).unwrap();
-            let before = policy.clone();
-            prop_assert!(decode(&blob[..len], fp(), Target::Policy(&mut policy)).is_err());
-            prop_assert!(fields_equal(&before, &policy));
-        }
-    }
-
-    #[test]
-    fn every_truncation_and_every_byte_flip_of_a_small_region_is_refused() {
-        // Exhaustive over the framing: magic, header and the first field, and the CRC.
-        let blob = policy_blob();
-        let n = blob.len();
-        for len in 0..n {
-            assert!(
-                decode(&blob[..len], fp(), Target::None).is_err(),
-                "len {len}"
-            );
-        }
-        for pos in (0..80).chain(n - 8..n) {
-            for flip in [0x01u8, 0x80, 0xff] {
-                let mut b = blob.clone();
-                b[pos] ^= flip;
-                assert!(
-                    decode(&b, fp(), Target::None).is_err(),
-                    "pos {pos} flip {flip}"
-                );
-            }
-        }
-        assert!(decode(&blob, fp(), Target::None).is_ok());
-        let mut longer = blob.clone();
-        longer.push(0);
-        assert!(decode(&longer, fp(), Target::None).is_err());
-    }
-
-    #[test]
-    fn errors_say_what_is_wrong() {
-        let blob = policy_blob();
-        assert_eq!(
-            decode(&blob[..100], fp(), Target::None).err(),
-            Some(ParamsError::Truncated {
-                len: 100,
-                needed: blob.len()
-            })
-        );
-        let mut bad = blob.clone();
-        bad[0] = b'X';
-        assert_eq!(
-            decode(&bad, fp(), Target::None).err(),
-            Some(ParamsError::BadMagic)
-        );
-        let mut bad = blob.clone();
-        let mid = bad.len() / 2;
-        bad[mid] ^= 0x10;
-        assert!(matches!(
-            decode(&bad, fp(), Target::None).err(),
-            Some(ParamsError::ChecksumMismatch { .. })
-        ));
-        let msg = std::format!(
-            "{}",
-            ParamsError::FingerprintMismatch {
-                blob: 1,
-                expected: 2
-            }
-        );
-        assert!(msg.contains("another configuration"), "{msg}");
-    }
-}
+mod tests;

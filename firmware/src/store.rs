@@ -172,6 +172,11 @@ impl<F: NorFlash> FlashStore<F> {
         Ok(FlashStore { flash, layout })
     }
 
+    /// The flash.
+    pub fn flash(&self) -> &F {
+        &self.flash
+    }
+
     /// The flash, back.
     pub fn into_inner(self) -> F {
         self.flash
@@ -237,9 +242,9 @@ impl<F: NorFlash> FlashStore<F> {
         Ok(digest.finalize() == header.payload_crc)
     }
 
-    // The sound records, newest first, in `out`; returns how many. With more sound records than
-    // `out` holds, the newest are kept.
-    fn records(&mut self, out: &mut [Option<Record>]) -> Result<usize, StoreError> {
+    /// The sound records (header and payload CRC), newest first, in `out`; returns how many.
+    /// With more sound records than `out` holds, the newest are kept.
+    pub fn sound_records(&mut self, out: &mut [Option<Record>]) -> Result<usize, StoreError> {
         out.fill(None);
         for slot in 0..self.layout.slots {
             let Some(h) = self.header(slot)? else {
@@ -270,8 +275,14 @@ impl<F: NorFlash> FlashStore<F> {
     /// The newest sound record (header and payload CRC), `None` if there is none.
     pub fn newest(&mut self) -> Result<Option<Record>, StoreError> {
         let mut one = [None];
-        self.records(&mut one)?;
+        self.sound_records(&mut one)?;
         Ok(one[0])
+    }
+
+    /// Where `record`'s payload starts in the flash, bytes: for a flash the core reads
+    /// memory-mapped, the payload can be used where it lies instead of copied into a buffer.
+    pub fn payload_offset(&self, record: &Record) -> u32 {
+        self.slot_offset(record.slot) + header_area::<F>() as u32
     }
 
     /// Copies the newest sound record's payload into `buf`; returns it, or `None` if there is
@@ -307,7 +318,7 @@ impl<F: NorFlash> FlashStore<F> {
         mut target: Target<'_>,
     ) -> Result<Option<(Record, Loaded)>, StoreError> {
         let mut records = [None; 8];
-        let n = self.records(&mut records)?;
+        let n = self.sound_records(&mut records)?;
         let mut first_error = None;
         for record in records[..n].iter().flatten() {
             let blob = match self.copy_payload(*record, buf) {
@@ -348,6 +359,22 @@ impl<F: NorFlash> FlashStore<F> {
                 capacity: self.capacity(),
             });
         }
+        self.save_with(|w| w.write(payload))
+    }
+
+    /// Saves the payload that `fill` writes into the [`PayloadWriter`] it is given, in pieces
+    /// of any size, as the newest record: [`FlashStore::save`] for a payload that is in no
+    /// buffer (a board streams the learner's blob, [`crate::params::encode_into`]). The slot is
+    /// erased first; the header, the commit, is programmed only if `fill` returns `Ok` and
+    /// every byte went to flash. A payload longer than a slot fails with
+    /// [`StoreError::TooLarge`] and leaves no record.
+    pub fn save_with<E>(
+        &mut self,
+        fill: impl FnOnce(&mut PayloadWriter<'_, F>) -> Result<(), E>,
+    ) -> Result<Record, E>
+    where
+        E: From<StoreError>,
+    {
         // The slot after the newest sound record, so that a save never erases it; a sequence
         // number above every header that checks.
         let newest = self.newest()?;
@@ -363,27 +390,33 @@ impl<F: NorFlash> FlashStore<F> {
         self.flash
             .erase(from, from + self.slot_bytes() as u32)
             .map_err(flash_error)?;
-        // The payload: whole words straight from `payload`, the last one padded with 0xFF.
-        let start = from + header_area::<F>() as u32;
-        let whole = payload.len() - payload.len() % F::WRITE_SIZE;
-        if whole > 0 {
-            self.flash
-                .write(start, &payload[..whole])
+        let capacity = self.capacity();
+        let mut writer = PayloadWriter {
+            flash: &mut self.flash,
+            start: from + header_area::<F>() as u32,
+            capacity,
+            len: 0,
+            word: [0xFF; MAX_WRITE_SIZE],
+            fill: 0,
+            digest: STORE_CRC.digest(),
+        };
+        fill(&mut writer)?;
+        // The last word, padded with 0xFF.
+        if writer.fill > 0 {
+            let at = writer.start + (writer.len - writer.fill) as u32;
+            writer.word[writer.fill..].fill(0xFF);
+            writer
+                .flash
+                .write(at, &writer.word[..F::WRITE_SIZE])
                 .map_err(flash_error)?;
         }
-        if whole < payload.len() {
-            let mut word = [0xFFu8; MAX_WRITE_SIZE];
-            let tail = &payload[whole..];
-            word[..tail.len()].copy_from_slice(tail);
-            self.flash
-                .write(start + whole as u32, &word[..F::WRITE_SIZE])
-                .map_err(flash_error)?;
-        }
+        let len = writer.len;
+        let payload_crc = writer.digest.finalize();
         // The header, last: the commit.
         let header = Header {
             sequence,
-            len: payload.len() as u32,
-            payload_crc: CRC.checksum(payload),
+            len: len as u32,
+            payload_crc,
         };
         let mut area = [0xFFu8; HEADER_BYTES.next_multiple_of(MAX_WRITE_SIZE)];
         area[..HEADER_BYTES].copy_from_slice(&header.to_bytes());
@@ -393,8 +426,81 @@ impl<F: NorFlash> FlashStore<F> {
         Ok(Record {
             slot,
             sequence,
-            len: payload.len(),
+            len,
         })
+    }
+}
+
+// The CRC for a payload streamed through a `PayloadWriter` (a static: its digest borrows it).
+static STORE_CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
+
+/// A save's payload on its way into the erased slot ([`FlashStore::save_with`]): whole words go
+/// to flash as they fill, each programmed once.
+pub struct PayloadWriter<'a, F> {
+    flash: &'a mut F,
+    start: u32,
+    capacity: usize,
+    // Bytes written so far; the last `fill` of them wait in `word`.
+    len: usize,
+    word: [u8; MAX_WRITE_SIZE],
+    fill: usize,
+    digest: crc::Digest<'static, u32>,
+}
+
+impl<F: NorFlash> PayloadWriter<'_, F> {
+    /// Appends `bytes` to the payload.
+    pub fn write(&mut self, mut bytes: &[u8]) -> Result<(), StoreError> {
+        if self.len + bytes.len() > self.capacity {
+            return Err(StoreError::TooLarge {
+                len: self.len + bytes.len(),
+                capacity: self.capacity,
+            });
+        }
+        self.digest.update(bytes);
+        let word = F::WRITE_SIZE;
+        // Top up a part-filled word first.
+        if self.fill > 0 {
+            let n = (word - self.fill).min(bytes.len());
+            self.word[self.fill..self.fill + n].copy_from_slice(&bytes[..n]);
+            (self.fill, self.len, bytes) = (self.fill + n, self.len + n, &bytes[n..]);
+            if self.fill < word {
+                return Ok(());
+            }
+            let at = self.start + (self.len - word) as u32;
+            self.flash
+                .write(at, &self.word[..word])
+                .map_err(flash_error)?;
+            self.fill = 0;
+        }
+        // Whole words straight from `bytes`; the rest waits.
+        let whole = bytes.len() - bytes.len() % word;
+        if whole > 0 {
+            self.flash
+                .write(self.start + self.len as u32, &bytes[..whole])
+                .map_err(flash_error)?;
+            self.len += whole;
+        }
+        let tail = &bytes[whole..];
+        self.word[..tail.len()].copy_from_slice(tail);
+        self.fill = tail.len();
+        self.len += tail.len();
+        Ok(())
+    }
+
+    /// Bytes of payload written so far.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether nothing was written yet.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+}
+
+impl From<crate::params::ParamsError> for StoreError {
+    fn from(e: crate::params::ParamsError) -> Self {
+        StoreError::Blob(e)
     }
 }
 

@@ -84,6 +84,13 @@ pub trait FieldStorage<const NA: usize, const M: usize> {
     /// when it returns false.
     fn learn(&mut self, k: usize, update: impl FnOnce(&mut Field<NA, M>) -> bool) -> Learned;
 
+    /// Field `k`'s state as stored, trained or not (a dense storage keeps every field, a sparse
+    /// one its trained fields only): what a blob that lists every field writes for `k`.
+    /// `None`: not stored, an untrained field.
+    fn stored_field(&self, k: usize) -> Option<&Field<NA, M>> {
+        self.trained(k)
+    }
+
     /// Sets field `k`'s state to `field` (loading a saved state); an untrained `field` makes
     /// field `k` untrained.
     fn store(&mut self, k: usize, field: &Field<NA, M>) -> Result<(), StoreError>;
@@ -138,6 +145,10 @@ impl<const NA: usize, const M: usize, const K: usize> FieldStorage<NA, M>
             Some(false) => Learned::Rejected,
             None => Learned::OutOfGrid,
         }
+    }
+
+    fn stored_field(&self, k: usize) -> Option<&Field<NA, M>> {
+        self.fields.get(k)
     }
 
     fn store(&mut self, k: usize, field: &Field<NA, M>) -> Result<(), StoreError> {

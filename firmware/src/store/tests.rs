@@ -424,3 +424,89 @@ fn the_learners_state_goes_through_flash_with_the_blobs_checks() {
     assert!(p.fields() == l.models().policy.fields());
     assert!(l.models().policy.trained_count() > 0);
 }
+
+#[test]
+fn a_streamed_save_is_the_saved_payload_in_any_pieces() {
+    let data = payload(7, 1500);
+    let mut whole = FlashStore::new(Flash::new(8), LAYOUT).unwrap();
+    whole.save(&data).unwrap();
+    // Pieces of 1, 3, 5, … bytes: words cross every piece's edge.
+    let mut streamed = FlashStore::new(Flash::new(8), LAYOUT).unwrap();
+    let record = streamed
+        .save_with(|w| {
+            let (mut at, mut n) = (0, 1);
+            while at < data.len() {
+                let end = (at + n).min(data.len());
+                w.write(&data[at..end])?;
+                (at, n) = (end, n + 2);
+            }
+            Ok::<(), StoreError>(())
+        })
+        .unwrap();
+    assert_eq!(record.len, data.len());
+    assert_eq!(streamed.into_inner().data, whole.into_inner().data);
+    // Longer than a slot: an error, and no record.
+    let mut store = FlashStore::new(Flash::new(8), LAYOUT).unwrap();
+    let capacity = store.capacity();
+    let too_long = payload(8, capacity + 1);
+    assert!(matches!(
+        store.save_with(|w| w.write(&too_long)),
+        Err(StoreError::TooLarge { .. })
+    ));
+    assert_eq!(store.newest().unwrap(), None);
+    // A fill that fails commits nothing.
+    assert_eq!(
+        store.save_with(|w| {
+            w.write(&data[..100])?;
+            Err(StoreError::BadLayout)
+        }),
+        Err(StoreError::BadLayout)
+    );
+    assert_eq!(store.newest().unwrap(), None);
+}
+
+#[test]
+fn a_sparse_learners_compact_blob_streams_into_flash_and_loads_in_place() {
+    use crate::learner::SparseModels;
+    let l = learned();
+    let mut sparse: Box<SparseModels<1000>> =
+        SparseModels::<1000>::boxed(&LearnerConfig::default()).unwrap();
+    let dense_blob = blob(l.models(), Contents::ALL, 5);
+    params::decode_models(&dense_blob, 0xF00D, &mut *sparse).unwrap();
+    let snapshot = Snapshot {
+        models: &*sparse,
+        contents: Contents::ALL_COMPACT,
+        oscillator: OscillatorState {
+            phase_rad: 0.5,
+            omega_hat_rad_s: 6.0,
+            phi_bar_rad: [0.1, 3.2],
+        },
+        trials: 5,
+        fingerprint: 0xF00D,
+    };
+    type Big = SimFlash<32, { 128 * 1024 }>;
+    let layout = Layout {
+        base: 0,
+        slots: 2,
+        sectors_per_slot: 1,
+    };
+    let mut store = FlashStore::new(Big::new(2), layout).unwrap();
+    let record = store
+        .save_with(|w| params::encode_into(&snapshot, |b| w.write(b)).map(|_| ()))
+        .unwrap();
+    let mut records = [None; 2];
+    assert_eq!(store.sound_records(&mut records).unwrap(), 1);
+    assert_eq!(records[0], Some(record));
+    // The payload where it lies in the flash, decoded into a fresh sparse learner and a dense one.
+    let at = store.payload_offset(&record) as usize;
+    let flash = store.into_inner();
+    let in_place = &flash.data[at..at + record.len];
+    let mut back = SparseModels::<1000>::boxed(&LearnerConfig::default()).unwrap();
+    let loaded = params::decode_models(in_place, 0xF00D, &mut *back).unwrap();
+    assert_eq!(loaded.trials, 5);
+    assert_eq!(back.map.trained_count(), l.models().map.trained_count());
+    let mut dense = Models::new_boxed(&LearnerConfig::default()).unwrap();
+    params::decode(in_place, 0xF00D, Target::Models(&mut dense)).unwrap();
+    assert!(dense.map.fields() == l.models().map.fields());
+    assert!(dense.policy.fields() == l.models().policy.fields());
+}
