@@ -24,7 +24,7 @@
 //! thread mode ─► the save between trials (erasing a sector takes about a second), then WFI
 //! ```
 //!
-//! Wiring: FDCAN1 on PD1 (TX) and PD0 (RX), CN9 pins 25 and 29 of the ST Zio connector; a
+//! Wiring: FDCAN1 on PD1 (TX) and PD0 (RX), on the ST Zio connector CN9 (UM2407); a
 //! 3.3 V CAN transceiver (e.g. SN65HVD230) between them and the bus, 120 Ω at each end.
 #![no_std]
 #![no_main]
