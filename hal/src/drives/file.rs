@@ -401,6 +401,79 @@ impl fmt::Display for FileError {
 
 impl std::error::Error for FileError {}
 
+/// `r` as a Rust expression of its own types (`RobotBus { … }`), every `f32` by its bits
+/// (`f32::from_bits(0x…)`), so that a board's build script can embed the very description the
+/// Linux runner reads: the code that uses it names `RobotBus`, `Topology`, `FootSwitches`,
+/// `JointDrive`, `Drive` and `MitRanges`.
+pub fn rust_literal(r: &RobotBus) -> String {
+    use fmt::Write as _;
+    use std::format;
+    let f = |x: f32| format!("f32::from_bits({:#010x})", x.to_bits());
+    let mut s = String::new();
+    let topology = match r.topology {
+        Topology::HipsAndKnees => "HipsAndKnees",
+        Topology::HipsOnly => "HipsOnly",
+    };
+    let switches = match r.foot_switches {
+        FootSwitches::Drives => "Drives",
+        FootSwitches::Boom => "Boom",
+    };
+    let _ = write!(
+        s,
+        "RobotBus {{ topology: Topology::{topology}, buses: {}, boom_bus: {}, \
+         foot_switches: FootSwitches::{switches}, joints: [",
+        r.buses, r.boom_bus
+    );
+    for j in &r.joints {
+        let JointDrive {
+            drive,
+            bus,
+            sign,
+            zero_offset_rad,
+            gear_ratio,
+            torque_constant_nm_per_a,
+            torque_limit_nm,
+            velocity_limit_rad_s,
+            servo_in_drive,
+        } = *j;
+        let drive = match drive {
+            Drive::Footfall => "Drive::Footfall".to_string(),
+            Drive::ODrive { node_id } => format!("Drive::ODrive {{ node_id: {node_id} }}"),
+            Drive::Mit {
+                drive_id,
+                reply_id,
+                ranges,
+            } => format!(
+                "Drive::Mit {{ drive_id: {drive_id}, reply_id: {reply_id}, ranges: MitRanges {{ \
+                 position_rad: {}, velocity_rad_s: {}, torque_nm: {}, kp_max_nm_per_rad: {}, \
+                 kd_max_nm_s_per_rad: {} }} }}",
+                f(ranges.position_rad),
+                f(ranges.velocity_rad_s),
+                f(ranges.torque_nm),
+                f(ranges.kp_max_nm_per_rad),
+                f(ranges.kd_max_nm_s_per_rad)
+            ),
+        };
+        let kt = match torque_constant_nm_per_a {
+            None => "None".to_string(),
+            Some(kt) => format!("Some({})", f(kt)),
+        };
+        let _ = write!(
+            s,
+            "JointDrive {{ drive: {drive}, bus: {bus}, sign: {}, zero_offset_rad: {}, \
+             gear_ratio: {}, torque_constant_nm_per_a: {kt}, torque_limit_nm: {}, \
+             velocity_limit_rad_s: {}, servo_in_drive: {servo_in_drive} }}, ",
+            f(sign),
+            f(zero_offset_rad),
+            f(gear_ratio),
+            f(torque_limit_nm),
+            f(velocity_limit_rad_s)
+        );
+    }
+    s.push_str("] }");
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -450,6 +523,51 @@ mit_ranges = { p_max_rad = 12.5, v_max_rad_s = 65.0, t_max_nm = 18.0, kp_max = 5
             panic!("hip_r is a MIT joint");
         };
         assert_eq!((ranges.torque_nm, ranges.velocity_rad_s), (65.0, 50.0));
+    }
+
+    #[test]
+    fn the_rust_literal_holds_every_value_bit_for_bit_in_field_order() {
+        let d = RobotBusDescription::from_toml_str(ODRIVE).unwrap();
+        let literal = rust_literal(&d.robot);
+        // The f32s as the literal spells them, in order, against the fields read another way.
+        let spelled: Vec<f32> = literal
+            .split("f32::from_bits(")
+            .skip(1)
+            .map(|rest| {
+                let hex = rest.split(')').next().unwrap().trim_start_matches("0x");
+                f32::from_bits(u32::from_str_radix(hex, 16).unwrap())
+            })
+            .collect();
+        let mut expected = Vec::new();
+        for j in &d.robot.joints {
+            if let Drive::Mit { ranges, .. } = j.drive {
+                expected.extend([
+                    ranges.position_rad,
+                    ranges.velocity_rad_s,
+                    ranges.torque_nm,
+                    ranges.kp_max_nm_per_rad,
+                    ranges.kd_max_nm_s_per_rad,
+                ]);
+            }
+            expected.extend([j.sign, j.zero_offset_rad, j.gear_ratio]);
+            expected.extend(j.torque_constant_nm_per_a);
+            expected.extend([j.torque_limit_nm, j.velocity_limit_rad_s]);
+        }
+        assert_eq!(
+            spelled.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            expected.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        );
+        for needle in [
+            "Topology::HipsAndKnees",
+            "FootSwitches::Boom",
+            "Drive::ODrive { node_id: 2 }",
+            "Drive::ODrive { node_id: 3 }",
+            "drive_id: 4, reply_id: 240",
+            "drive_id: 5, reply_id: 240",
+        ] {
+            assert!(literal.contains(needle), "{needle} in {literal}");
+        }
+        assert_eq!(literal.matches("JointDrive {").count(), 4);
     }
 
     #[test]
