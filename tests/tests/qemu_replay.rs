@@ -5,6 +5,11 @@
 //! torques as `f32` bit patterns. This test replays the same log through the same code built
 //! for the host and compares the two outputs line by line.
 //!
+//! The Cortex-M7 build (`--features an500`, QEMU `mps2-an500`) runs the learner with the sparse
+//! map (`replay::SparseReplayModels`) over several trials of the log and prints the learned state
+//! after them; `FOOTFALL_QEMU_M7_ELF` names it, and the host's sparse learner is compared the same
+//! way (and, on the host alone, with the dense one).
+//!
 //! QEMU runs when `FOOTFALL_QEMU_ELF` names the built `footfall-qemu-replay` (the `qemu` stage
 //! of `.ci/run` builds it and sets it, with `FOOTFALL_QEMU_REQUIRED=1` so that a missing QEMU
 //! fails rather than skips). `FOOTFALL_QEMU_PERTURB=1` flips one bit of one expected torque, to
@@ -14,6 +19,7 @@ use std::process::Command;
 
 use footfall_firmware::controller::TickOutput;
 use footfall_firmware::learner::Models;
+use footfall_firmware::rfwr::FieldStorage;
 use footfall_hal::types::Command as MotorCommand;
 
 #[path = "../../firmware/qemu/src/replay.rs"]
@@ -55,6 +61,38 @@ fn host_output(perturb: bool) -> String {
         }
         push_line(&mut text, i, &o);
     });
+    text.push_str("end\n");
+    text
+}
+
+/// What the Cortex-M7 build prints, computed on the host with `models` (the map's fields in `F`): the
+/// policy case, then [`replay::LEARNER_TRIALS`] trials of one learner, then its learned state;
+/// with `perturb`, the first trial's second section's first torque has its lowest bit flipped.
+fn host_output_m7<F: FieldStorage<4, 2>>(mut models: Box<Models<F>>, perturb: bool) -> String {
+    let log = replay::Log::parse(SENSOR_LOG).expect("the fixture log parses");
+    let mut text = String::from("case policy\n");
+    replay::load_policy(POLICY, &mut models.policy).expect("the board's default policy loads");
+    replay::replay(
+        &log,
+        &mut replay::policy_controller(&models.policy),
+        |i, o| push_line(&mut text, i, o),
+    );
+    let mut controller = replay::learner_controller(models).unwrap();
+    let mut sections = 0;
+    for trial in 1..=replay::LEARNER_TRIALS {
+        text.push_str(&format!("case learner trial {trial}\n"));
+        replay::replay(&log, &mut controller, |i, o| {
+            let mut o = o.clone();
+            if replay::tick_kind(&o) == b'S' {
+                sections += 1;
+                if let (true, 2, MotorCommand::Torques(t)) = (perturb, sections, &mut o.command) {
+                    t.0[0] = f32::from_bits(t.0[0].to_bits() ^ 1);
+                }
+            }
+            push_line(&mut text, i, &o);
+        });
+    }
+    replay::write_state(&mut text, controller.placement().models()).unwrap();
     text.push_str("end\n");
     text
 }
@@ -181,6 +219,95 @@ fn cortex_m4f_torques_equal_the_host_builds_bit_for_bit() {
         assert_eq!(
             a, e,
             "line {n} (tick index, kind, torque bits HipL KneeL HipR KneeR): Cortex-M4F left, host right"
+        );
+    }
+    assert_eq!(
+        actual.lines().count(),
+        expected.lines().count(),
+        "the target printed a different number of lines"
+    );
+}
+
+#[test]
+fn sparse_learner_over_the_fixture_learns_as_the_dense_one() {
+    let sparse = host_output_m7(sparse_models(), false);
+    let dense = host_output_m7(Models::new_boxed(&replay::learner_config()).unwrap(), false);
+    assert_eq!(
+        sparse, dense,
+        "the sparse map's pool changed what was learned"
+    );
+    // Every trial learns from its transitions, and none is refused for want of room.
+    for trial in 1..=replay::LEARNER_TRIALS {
+        let learner = kinds(&sparse, &format!("learner trial {trial}"));
+        assert!(
+            learner.iter().filter(|&&k| k == b'S').count() >= 3,
+            "trial {trial}: too few sections"
+        );
+    }
+    let map = sparse
+        .lines()
+        .find(|l| l.starts_with("state map "))
+        .expect("the learned state is printed");
+    let fields: Vec<&str> = map.split(' ').collect();
+    let trained: usize = fields[2].parse().unwrap();
+    assert!(trained > 0 && trained <= replay::MAP_POOL, "{map}");
+    assert_eq!(fields[3], "0", "updates skipped for want of room: {map}");
+}
+
+fn sparse_models() -> Box<replay::SparseReplayModels> {
+    replay::SparseReplayModels::boxed(&replay::learner_config()).unwrap()
+}
+
+#[test]
+fn cortex_m7_sparse_learner_equals_the_host_builds_bit_for_bit() {
+    let required = std::env::var_os("FOOTFALL_QEMU_REQUIRED").is_some_and(|v| v == "1");
+    let Some(elf) = std::env::var_os("FOOTFALL_QEMU_M7_ELF") else {
+        assert!(
+            !required,
+            "FOOTFALL_QEMU_REQUIRED=1 but FOOTFALL_QEMU_M7_ELF is not set"
+        );
+        eprintln!("skipped: FOOTFALL_QEMU_M7_ELF is not set (bash .ci/run qemu runs this)");
+        return;
+    };
+    let perturb = std::env::var_os("FOOTFALL_QEMU_PERTURB").is_some_and(|v| v == "1");
+    let expected = host_output_m7(sparse_models(), perturb);
+    let run = Command::new("timeout")
+        .args([
+            "120",
+            "qemu-system-arm",
+            "-cpu",
+            "cortex-m7",
+            "-machine",
+            "mps2-an500",
+        ])
+        .args([
+            "-nographic",
+            "-semihosting-config",
+            "enable=on,target=native",
+            "-kernel",
+        ])
+        .arg(&elf)
+        .output();
+    let run = match run {
+        Ok(run) => run,
+        Err(e) => {
+            assert!(!required, "qemu-system-arm did not start: {e}");
+            eprintln!("skipped: qemu-system-arm did not start: {e}");
+            return;
+        }
+    };
+    assert!(
+        run.status.success(),
+        "the target failed ({}): {}{}",
+        run.status,
+        String::from_utf8_lossy(&run.stdout),
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let actual = String::from_utf8_lossy(&run.stdout);
+    for (n, (a, e)) in actual.lines().zip(expected.lines()).enumerate() {
+        assert_eq!(
+            a, e,
+            "line {n} (tick index, kind, torque bits HipL KneeL HipR KneeR; or the learned state): Cortex-M7 left, host right"
         );
     }
     assert_eq!(

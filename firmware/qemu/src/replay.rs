@@ -27,10 +27,11 @@ use core::borrow::{Borrow, BorrowMut};
 
 use footfall_firmware::controller::{Controller, Event, TickOutput, TrialStart};
 use footfall_firmware::learner::{
-    FootPlacement, Learner, LearnerConfig, Models, Policy, PolicyOnly,
+    FootPlacement, Learner, LearnerConfig, MAP_FIELDS, Models, Policy, PolicyOnly, STATE_FIELDS,
+    SparseModels,
 };
 use footfall_firmware::profile::{LoadError, Profile};
-use footfall_firmware::rfwr::ConfigError;
+use footfall_firmware::rfwr::{ConfigError, Field, FieldStorage, RfwrWith};
 use footfall_hal::types::{Command, HipPosition, Instant, JointState, Sample, Sensors, Topology};
 
 /// The first four bytes of a log.
@@ -265,12 +266,72 @@ pub fn policy_controller<P: Borrow<Policy>>(policy: P) -> Controller<PolicyOnly<
     Controller::new(profile().controller, placement)
 }
 
-/// The 5-link controller learning from fresh `models` (reset here).
-pub fn learner_controller<S: BorrowMut<Models>>(
+/// The 5-link controller learning from fresh `models` (reset here), the map's fields kept in
+/// `F` (the dense map, or [`SparseReplayModels`]' pool).
+pub fn learner_controller<S: BorrowMut<Models<F>>, F: FieldStorage<4, 2>>(
     models: S,
-) -> Result<Controller<Learner<S>>, SetupError> {
+) -> Result<Controller<Learner<S, F>>, SetupError> {
     let learner = Learner::new(learner_config(), models).map_err(SetupError::Grid)?;
     Ok(Controller::new(profile().controller, learner))
+}
+
+/// The sparse map's pool for the Cortex-M7 replay: the fields at which every default seed learns
+/// as the dense map does, bit for bit (docs/measurements.md, "A sparse map").
+pub const MAP_POOL: usize = 3_524;
+/// The models of the Cortex-M7 replay: the map in a pool of [`MAP_POOL`] fields.
+pub type SparseReplayModels = SparseModels<MAP_POOL>;
+/// Trials the Cortex-M7 replay runs through one learner, the fixture log replayed in each.
+pub const LEARNER_TRIALS: usize = 3;
+
+// FNV-1a, 64 bits, over 32-bit words.
+fn fnv(hash: u64, word: u32) -> u64 {
+    (hash ^ u64::from(word)).wrapping_mul(0x0000_0100_0000_01b3)
+}
+
+fn digest<const N: usize, const NA: usize, const M: usize, S: FieldStorage<NA, M>>(
+    rfwr: &RfwrWith<N, NA, M, S>,
+    grid_fields: usize,
+) -> u64 {
+    let mut hash = 0xcbf2_9ce4_8422_2325;
+    for k in 0..grid_fields {
+        if let Some(Field { w, p, .. }) = rfwr.trained_field(k) {
+            hash = fnv(hash, k as u32);
+            for v in w.iter().chain(p.iter()) {
+                hash = fnv(hash, v.to_bits());
+            }
+        }
+    }
+    hash
+}
+
+/// The learned state of `models` as text, one line a model: `state map <fields trained>
+/// <updates skipped for want of room> <digest>`, then `state value` and `state policy` with
+/// their fields trained and digests. The digest is FNV-1a over every trained field's index, its
+/// weights and its RLS matrix as bits, so two builds that learned the same print the same lines.
+pub fn write_state<F: FieldStorage<4, 2>>(
+    out: &mut impl core::fmt::Write,
+    models: &Models<F>,
+) -> core::fmt::Result {
+    let usage = models.map.usage();
+    writeln!(
+        out,
+        "state map {} {} {:016x}",
+        models.map.trained_count(),
+        usage.unstored_updates,
+        digest(&models.map, MAP_FIELDS)
+    )?;
+    writeln!(
+        out,
+        "state value {} {:016x}",
+        models.value.trained_count(),
+        digest(&models.value, STATE_FIELDS)
+    )?;
+    writeln!(
+        out,
+        "state policy {} {:016x}",
+        models.policy.trained_count(),
+        digest(&models.policy, STATE_FIELDS)
+    )
 }
 
 /// What kind of tick an output is: `b'S'` a Poincaré section, `b'T'` a touchdown without one,
