@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Instructions and modelled cycles per controller tick on a Cortex-M4F.
+# Instructions and modelled cycles per controller tick on a Cortex-M4F (MACHINE=an386, the
+# default) or a Cortex-M7 (MACHINE=an500: the `an500` build, its learner's map sparse).
 #
-# QEMU mps2-an386 runs footfall-qemu-count (loading the board's default policy, then the fixture log replayed
+# QEMU mps2-an386 (or mps2-an500) runs footfall-qemu-count (loading the board's default policy, then the fixture log replayed
 # three times: the policy-only controller, the learning controller, and the policy-only
 # controller behind the bus client as the board runs it) with -singlestep -d exec,nochain, so that its execution log has one line per
 # instruction; the instructions between the calls of footfall_marker around each tick are that
@@ -13,16 +14,28 @@
 # LDR/STR/VLDR/VSTR 2; LDRD/STRD 3; LDM/STM/PUSH/POP/VLDM/VSTM/VPUSH/VPOP 1 + registers;
 # VMLA/VMLS/VFMA 3; VDIV/VSQRT 14; SDIV/UDIV 7 (2–12); +2 for a taken branch (a pipeline refill);
 # flash wait states taken as hidden by the ART accelerator. A model, not a measurement.
+# ARM publishes no instruction timings for the Cortex-M7 (its TRM has no such table), so on the
+# an500 the same M4 model is applied: it assumes each instruction costs the M7 no more cycles
+# than the M4, and gives nothing for the M7's dual issue (two instructions a cycle at best, CPI
+# 0.5) or against its cache misses (code and data taken as in TCM or cache). CPI 1 is then a
+# single-issue estimate, and half of it the dual-issue floor.
 #   bash firmware/qemu/count.sh            # the table (one to two minutes)
 #   MHZ=180 bash firmware/qemu/count.sh    # another core clock
+#   MACHINE=an500 bash firmware/qemu/count.sh  # the Cortex-M7 (mps2-an500), MHZ 480 by default
 #   PROFILE=1 bash firmware/qemu/count.sh  # instead: where the longest ticks' time goes
 #   PROFILE=1 SPAN_MIN=25000 SPAN_MAX=30000 bash firmware/qemu/count.sh  # ... of ticks that long
 #   TIMEOUT_S=1800 bash firmware/qemu/count.sh  # on a loaded machine (QEMU single-steps: slow)
 set -euo pipefail
 cd "$(dirname "$0")"
-mhz=${MHZ:-168}
 target_dir=${CARGO_TARGET_DIR:-target}
-cargo build --release --locked --quiet --bin footfall-qemu-count
+case "${MACHINE:-an386}" in
+  an386) cpu=cortex-m4; mhz=${MHZ:-168}; features=() ;;
+  # Its own target directory: the feature changes the ELF, which lies at the same path.
+  an500) cpu=cortex-m7; mhz=${MHZ:-480}; features=(--features an500); target_dir=$target_dir/an500 ;;
+  *) echo "count.sh: MACHINE is an386 or an500, not '$MACHINE'" >&2; exit 2 ;;
+esac
+machine=mps2-${MACHINE:-an386}
+CARGO_TARGET_DIR=$target_dir cargo build --release --locked --quiet "${features[@]}" --bin footfall-qemu-count
 elf=$target_dir/thumbv7em-none-eabihf/release/footfall-qemu-count
 
 tmp=$(mktemp -d)
@@ -71,7 +84,7 @@ awk -v profile="${PROFILE:-0}" -v lo="${SPAN_MIN:-20000}" -v hi="${SPAN_MAX:-100
           for (k in byf) printf "insns %.0f %s\n", byf[k] / big, k } }' \
   "$tmp/cost" "$tmp/exec.log" >"$tmp/spans" &
 awk_pid=$!
-timeout "${TIMEOUT_S:-600}" qemu-system-arm -cpu cortex-m4 -machine mps2-an386 -nographic \
+timeout "${TIMEOUT_S:-600}" qemu-system-arm -cpu "$cpu" -machine "$machine" -nographic \
   -semihosting-config enable=on,target=native -singlestep -d exec,nochain -D "$tmp/exec.log" \
   -kernel "$elf" >"$tmp/stdout"
 wait "$awk_pid"

@@ -5,7 +5,8 @@
 //! replay, the learning replay, and the board's tick (the bus client over an in-memory CAN).
 //! After the last it prints what each span was (`kinds <case> …`, one letter a tick, see
 //! `replay::tick_kind`) and the stack each case used below its loop (`stack <case> …`, bytes,
-//! by painting), outside the marked spans.
+//! by painting), outside the marked spans. With the `an500` feature (the Cortex-M7 build) the
+//! learner's map is sparse (`replay::SparseReplayModels`).
 #![no_std]
 #![no_main]
 
@@ -16,7 +17,7 @@ use core::fmt::Write;
 use cortex_m_rt::entry;
 use cortex_m_semihosting::hio;
 use footfall_firmware::controller::{Controller, TickOutput};
-use footfall_firmware::learner::{FootPlacement, Models};
+use footfall_firmware::learner::FootPlacement;
 use footfall_hal::bus::{BusConfig, BusRobot, switch_drive};
 use footfall_hal::drives::client::FootfallOnly;
 use footfall_hal::protocol::{BoomFeedbackRepr, DriveFeedbackRepr, Message};
@@ -33,8 +34,13 @@ use footfall_qemu::{POLICY, SENSOR_LOG, exit, footfall_marker, stack};
 /// The control period, µs (1 kHz).
 const PERIOD_US: u64 = 1_000;
 
+#[cfg(not(feature = "an500"))]
+type CountModels = footfall_firmware::learner::Models;
+#[cfg(feature = "an500")]
+type CountModels = replay::SparseReplayModels;
+
 #[allow(unsafe_code, reason = "a zeroed static too large for the stack")]
-static mut MODELS: Models = unsafe { core::mem::zeroed() };
+static mut MODELS: CountModels = unsafe { core::mem::zeroed() };
 
 // One letter per tick; the fixture has at most this many ticks.
 const MAX_TICKS: usize = 4096;
@@ -195,7 +201,7 @@ fn run_rx(kinds: &mut [u8]) -> usize {
 #[entry]
 fn main() -> ! {
     #[allow(unsafe_code, reason = "the only reference to MODELS, taken once")]
-    let models: &'static mut Models = unsafe { &mut *addr_of_mut!(MODELS) };
+    let models: &'static mut CountModels = unsafe { &mut *addr_of_mut!(MODELS) };
     let Ok(log) = Log::parse(SENSOR_LOG) else {
         exit(false)
     };
