@@ -16,9 +16,9 @@
 # flash wait states taken as hidden by the ART accelerator. A model, not a measurement.
 # ARM publishes no instruction timings for the Cortex-M7 (its TRM has no such table), so on the
 # an500 the same M4 model is applied: it assumes each instruction costs the M7 no more cycles
-# than the M4, and gives nothing for the M7's dual issue (two instructions a cycle at best, CPI
-# 0.5) or against its cache misses (code and data taken as in TCM or cache). CPI 1 is then a
-# single-issue estimate, and half of it the dual-issue floor.
+# than the M4, and gives nothing for the M7's superscalar pipeline (two instructions a cycle at
+# best, CPI 0.5) or against its cache misses (code and data taken as in TCM or cache). CPI 1 is
+# then one instruction a cycle, and half of it the floor.
 #   bash firmware/qemu/count.sh            # the table (one to two minutes)
 #   MHZ=180 bash firmware/qemu/count.sh    # another core clock
 #   MACHINE=an500 bash firmware/qemu/count.sh  # the Cortex-M7 (mps2-an500), MHZ 480 by default
