@@ -14,6 +14,10 @@
 //!   time as the board runs them, the policy-only controller behind footfall-hal's bus client
 //!   over an in-memory CAN ([`memory_can`]) fed the log's readings as drive and boom frames.
 //!
+//! With the `an500` feature both are built for QEMU's `mps2-an500` (Cortex-M7, the same memory
+//! map: `memory-an500.x`), the learner's map sparse ([`replay::SparseReplayModels`]); the
+//! replay then learns over [`replay::LEARNER_TRIALS`] trials and prints the learned state.
+//!
 //! ```text
 //! fixtures/sensor_log.ffsl ─► replay::Log ─► Controller::tick (policy only | learner) ─► torques
 //! ../boards/…/default.fflp ─► params::decode ─┘                                          │
