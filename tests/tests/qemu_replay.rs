@@ -168,29 +168,29 @@ fn sensor_log_parser_refuses_damaged_logs_without_panicking() {
     assert!(log.sensors(log.len()).is_none());
 }
 
-#[test]
-fn cortex_m4f_torques_equal_the_host_builds_bit_for_bit() {
+/// Runs the ELF that `elf_var` names under `qemu-system-arm -cpu CPU -machine MACHINE` and
+/// compares what it prints with `expected(perturb)`, line by line (`what` names the lines).
+/// Skipped when the variable is unset or QEMU does not start, unless `FOOTFALL_QEMU_REQUIRED=1`.
+fn target_prints_the_hosts(
+    elf_var: &str,
+    (cpu, machine, name): (&str, &str, &str),
+    what: &str,
+    expected: impl FnOnce(bool) -> String,
+) {
     let required = std::env::var_os("FOOTFALL_QEMU_REQUIRED").is_some_and(|v| v == "1");
-    let Some(elf) = std::env::var_os("FOOTFALL_QEMU_ELF") else {
+    let Some(elf) = std::env::var_os(elf_var) else {
         assert!(
             !required,
-            "FOOTFALL_QEMU_REQUIRED=1 but FOOTFALL_QEMU_ELF is not set"
+            "FOOTFALL_QEMU_REQUIRED=1 but {elf_var} is not set"
         );
-        eprintln!("skipped: FOOTFALL_QEMU_ELF is not set (bash .ci/run qemu runs this)");
+        eprintln!("skipped: {elf_var} is not set (bash .ci/run qemu runs this)");
         return;
     };
     let perturb = std::env::var_os("FOOTFALL_QEMU_PERTURB").is_some_and(|v| v == "1");
-    let expected = host_output(perturb);
+    let expected = expected(perturb);
     // `timeout`: a target that hangs fails the test instead of stalling it.
     let run = Command::new("timeout")
-        .args([
-            "120",
-            "qemu-system-arm",
-            "-cpu",
-            "cortex-m4",
-            "-machine",
-            "mps2-an386",
-        ])
+        .args(["120", "qemu-system-arm", "-cpu", cpu, "-machine", machine])
         .args([
             "-nographic",
             "-semihosting-config",
@@ -216,15 +216,22 @@ fn cortex_m4f_torques_equal_the_host_builds_bit_for_bit() {
     );
     let actual = String::from_utf8_lossy(&run.stdout);
     for (n, (a, e)) in actual.lines().zip(expected.lines()).enumerate() {
-        assert_eq!(
-            a, e,
-            "line {n} (tick index, kind, torque bits HipL KneeL HipR KneeR): Cortex-M4F left, host right"
-        );
+        assert_eq!(a, e, "line {n} ({what}): {name} left, host right");
     }
     assert_eq!(
         actual.lines().count(),
         expected.lines().count(),
         "the target printed a different number of lines"
+    );
+}
+
+#[test]
+fn cortex_m4f_torques_equal_the_host_builds_bit_for_bit() {
+    target_prints_the_hosts(
+        "FOOTFALL_QEMU_ELF",
+        ("cortex-m4", "mps2-an386", "Cortex-M4F"),
+        "tick index, kind, torque bits HipL KneeL HipR KneeR",
+        host_output,
     );
 }
 
@@ -260,59 +267,10 @@ fn sparse_models() -> Box<replay::SparseReplayModels> {
 
 #[test]
 fn cortex_m7_sparse_learner_equals_the_host_builds_bit_for_bit() {
-    let required = std::env::var_os("FOOTFALL_QEMU_REQUIRED").is_some_and(|v| v == "1");
-    let Some(elf) = std::env::var_os("FOOTFALL_QEMU_M7_ELF") else {
-        assert!(
-            !required,
-            "FOOTFALL_QEMU_REQUIRED=1 but FOOTFALL_QEMU_M7_ELF is not set"
-        );
-        eprintln!("skipped: FOOTFALL_QEMU_M7_ELF is not set (bash .ci/run qemu runs this)");
-        return;
-    };
-    let perturb = std::env::var_os("FOOTFALL_QEMU_PERTURB").is_some_and(|v| v == "1");
-    let expected = host_output_m7(sparse_models(), perturb);
-    let run = Command::new("timeout")
-        .args([
-            "120",
-            "qemu-system-arm",
-            "-cpu",
-            "cortex-m7",
-            "-machine",
-            "mps2-an500",
-        ])
-        .args([
-            "-nographic",
-            "-semihosting-config",
-            "enable=on,target=native",
-            "-kernel",
-        ])
-        .arg(&elf)
-        .output();
-    let run = match run {
-        Ok(run) => run,
-        Err(e) => {
-            assert!(!required, "qemu-system-arm did not start: {e}");
-            eprintln!("skipped: qemu-system-arm did not start: {e}");
-            return;
-        }
-    };
-    assert!(
-        run.status.success(),
-        "the target failed ({}): {}{}",
-        run.status,
-        String::from_utf8_lossy(&run.stdout),
-        String::from_utf8_lossy(&run.stderr)
-    );
-    let actual = String::from_utf8_lossy(&run.stdout);
-    for (n, (a, e)) in actual.lines().zip(expected.lines()).enumerate() {
-        assert_eq!(
-            a, e,
-            "line {n} (tick index, kind, torque bits HipL KneeL HipR KneeR; or the learned state): Cortex-M7 left, host right"
-        );
-    }
-    assert_eq!(
-        actual.lines().count(),
-        expected.lines().count(),
-        "the target printed a different number of lines"
+    target_prints_the_hosts(
+        "FOOTFALL_QEMU_M7_ELF",
+        ("cortex-m7", "mps2-an500", "Cortex-M7"),
+        "tick index, kind, torque bits HipL KneeL HipR KneeR; or the learned state",
+        |perturb| host_output_m7(sparse_models(), perturb),
     );
 }
