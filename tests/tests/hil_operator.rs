@@ -153,6 +153,15 @@ fn send_policy_then_estop_on_a_walking_controller_and_monitor_decodes_every_fram
     }
     let mut node = node(vcan.name());
     let mut controller = controller(vcan.name(), &a, &dir, 1_000);
+    // Its loop running (it answers a transfer from there on): its first COMMAND on the bus. On
+    // a loaded machine the start, waiting for the node, can take longer than send-policy waits
+    // for an answer.
+    watch.until(
+        &mut controller,
+        Duration::from_secs(600),
+        "the controller's first COMMAND",
+        |f| command_of(f).is_some(),
+    );
 
     // send-policy, while the controller walks its first policy.
     let sent = Command::new(program("footfall-controller"))
