@@ -29,6 +29,25 @@ mod replay;
 static SENSOR_LOG: &[u8] = include_bytes!("../../firmware/qemu/fixtures/sensor_log.ffsl");
 static POLICY: &[u8] = include_bytes!("../../firmware/boards/nucleo-f446re/policy/default.fflp");
 
+// A learner's tick as `push_line` writes it, counting its sections in `sections`; with
+// `perturb`, the second section's first torque has its lowest bit flipped.
+fn push_learner_line(
+    text: &mut String,
+    i: usize,
+    out: &TickOutput,
+    perturb: bool,
+    sections: &mut u32,
+) {
+    let mut o = out.clone();
+    if replay::tick_kind(&o) == b'S' {
+        *sections += 1;
+        if let (true, 2, MotorCommand::Torques(t)) = (perturb, *sections, &mut o.command) {
+            t.0[0] = f32::from_bits(t.0[0].to_bits() ^ 1);
+        }
+    }
+    push_line(text, i, &o);
+}
+
 fn push_line(text: &mut String, i: usize, out: &TickOutput) {
     let mut line = [0u8; replay::LINE_MAX];
     let n = replay::format_line(i, out, &mut line);
@@ -52,14 +71,7 @@ fn host_output(perturb: bool) -> String {
     let mut controller = replay::learner_controller(models).unwrap();
     let mut sections = 0;
     replay::replay(&log, &mut controller, |i, o| {
-        let mut o = o.clone();
-        if replay::tick_kind(&o) == b'S' {
-            sections += 1;
-            if let (true, 2, MotorCommand::Torques(t)) = (perturb, sections, &mut o.command) {
-                t.0[0] = f32::from_bits(t.0[0].to_bits() ^ 1);
-            }
-        }
-        push_line(&mut text, i, &o);
+        push_learner_line(&mut text, i, o, perturb, &mut sections);
     });
     text.push_str("end\n");
     text
@@ -82,14 +94,7 @@ fn host_output_m7<F: FieldStorage<4, 2>>(mut models: Box<Models<F>>, perturb: bo
     for trial in 1..=replay::LEARNER_TRIALS {
         text.push_str(&format!("case learner trial {trial}\n"));
         replay::replay(&log, &mut controller, |i, o| {
-            let mut o = o.clone();
-            if replay::tick_kind(&o) == b'S' {
-                sections += 1;
-                if let (true, 2, MotorCommand::Torques(t)) = (perturb, sections, &mut o.command) {
-                    t.0[0] = f32::from_bits(t.0[0].to_bits() ^ 1);
-                }
-            }
-            push_line(&mut text, i, &o);
+            push_learner_line(&mut text, i, o, perturb, &mut sections);
         });
     }
     replay::write_state(&mut text, controller.placement().models()).unwrap();
