@@ -76,7 +76,7 @@ fn main() {
         out.join("robot_bus.rs"),
         format!(
             "/// The robot's bus as `FOOTFALL_ROBOT_BUS` described it at build time (None: \
-             Footfall's own robot).\npub const ROBOT_BUS: Option<RobotBus> = {code};\n"
+             Footfall's own robot).\npub const ROBOT_BUS: Option<::footfall_hal::drives::description::RobotBus> = {code};\n"
         ),
     )
     .expect("OUT_DIR is writable");

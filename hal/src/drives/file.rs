@@ -401,14 +401,15 @@ impl fmt::Display for FileError {
 
 impl std::error::Error for FileError {}
 
-/// `r` as a Rust expression of its own types (`RobotBus { … }`), every `f32` by its bits
-/// (`f32::from_bits(0x…)`), so that a board's build script can embed the very description the
-/// Linux runner reads: the code that uses it names `RobotBus`, `Topology`, `FootSwitches`,
-/// `JointDrive`, `Drive` and `MitRanges`.
+/// `r` as a Rust expression of its own types (`RobotBus { … }`, every path from
+/// `::footfall_hal`), every `f32` by its bits (`f32::from_bits(0x…)`), so that a board's build
+/// script can embed the very description the Linux runner reads.
 pub fn rust_literal(r: &RobotBus) -> String {
     use fmt::Write as _;
     use std::format;
     let f = |x: f32| format!("f32::from_bits({:#010x})", x.to_bits());
+    // Every path whole: the file that includes it needs no imports.
+    let d = "::footfall_hal::drives::description::";
     let mut s = String::new();
     let topology = match r.topology {
         Topology::HipsAndKnees => "HipsAndKnees",
@@ -420,8 +421,8 @@ pub fn rust_literal(r: &RobotBus) -> String {
     };
     let _ = write!(
         s,
-        "RobotBus {{ topology: Topology::{topology}, buses: {}, boom_bus: {}, \
-         foot_switches: FootSwitches::{switches}, joints: [",
+        "{d}RobotBus {{ topology: ::footfall_hal::types::Topology::{topology}, buses: {}, \
+         boom_bus: {}, foot_switches: {d}FootSwitches::{switches}, joints: [",
         r.buses, r.boom_bus
     );
     for j in &r.joints {
@@ -437,14 +438,15 @@ pub fn rust_literal(r: &RobotBus) -> String {
             servo_in_drive,
         } = *j;
         let drive = match drive {
-            Drive::Footfall => "Drive::Footfall".to_string(),
-            Drive::ODrive { node_id } => format!("Drive::ODrive {{ node_id: {node_id} }}"),
+            Drive::Footfall => format!("{d}Drive::Footfall"),
+            Drive::ODrive { node_id } => format!("{d}Drive::ODrive {{ node_id: {node_id} }}"),
             Drive::Mit {
                 drive_id,
                 reply_id,
                 ranges,
             } => format!(
-                "Drive::Mit {{ drive_id: {drive_id}, reply_id: {reply_id}, ranges: MitRanges {{ \
+                "{d}Drive::Mit {{ drive_id: {drive_id}, reply_id: {reply_id}, ranges: \
+                 ::footfall_hal::drives::mit::MitRanges {{ \
                  position_rad: {}, velocity_rad_s: {}, torque_nm: {}, kp_max_nm_per_rad: {}, \
                  kd_max_nm_s_per_rad: {} }} }}",
                 f(ranges.position_rad),
@@ -460,8 +462,8 @@ pub fn rust_literal(r: &RobotBus) -> String {
         };
         let _ = write!(
             s,
-            "JointDrive {{ drive: {drive}, bus: {bus}, sign: {}, zero_offset_rad: {}, \
-             gear_ratio: {}, torque_constant_nm_per_a: {kt}, torque_limit_nm: {}, \
+            "{d}JointDrive {{ drive: {drive}, bus: {bus}, sign: {}, \
+             zero_offset_rad: {}, gear_ratio: {}, torque_constant_nm_per_a: {kt}, torque_limit_nm: {}, \
              velocity_limit_rad_s: {}, servo_in_drive: {servo_in_drive} }}, ",
             f(sign),
             f(zero_offset_rad),

@@ -100,14 +100,8 @@ const WATCHDOG_MS: u32 = 20;
 /// drive's feedback computed before it heard the `CLEAR` may still carry its fault bit.
 const CLEAR_SETTLE_US: u64 = 20_000;
 
-/// The robot's bus, built in (build.rs, `FOOTFALL_ROBOT_BUS`).
+/// The robot's bus, built in (build.rs, `FOOTFALL_ROBOT_BUS`; every path in it whole).
 mod robot_bus {
-    #[allow(unused_imports, reason = "what the generated description names")]
-    use footfall_hal::drives::description::{Drive, FootSwitches, JointDrive, RobotBus};
-    #[allow(unused_imports, reason = "what the generated description names")]
-    use footfall_hal::drives::mit::MitRanges;
-    #[allow(unused_imports, reason = "what the generated description names")]
-    use footfall_hal::types::Topology;
     include!(concat!(env!("OUT_DIR"), "/robot_bus.rs"));
 }
 

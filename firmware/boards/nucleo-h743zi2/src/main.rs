@@ -119,14 +119,8 @@ const _: () = assert!(
     "the learner's models must fit the AXI SRAM"
 );
 
-/// The robot's bus, built in (build.rs, `FOOTFALL_ROBOT_BUS`).
+/// The robot's bus, built in (build.rs, `FOOTFALL_ROBOT_BUS`; every path in it whole).
 mod robot_bus {
-    #[allow(unused_imports, reason = "what the generated description names")]
-    use footfall_hal::drives::description::{Drive, FootSwitches, JointDrive, RobotBus};
-    #[allow(unused_imports, reason = "what the generated description names")]
-    use footfall_hal::drives::mit::MitRanges;
-    #[allow(unused_imports, reason = "what the generated description names")]
-    use footfall_hal::types::Topology;
     include!(concat!(env!("OUT_DIR"), "/robot_bus.rs"));
 }
 
