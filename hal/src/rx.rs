@@ -150,6 +150,35 @@ pub fn arrival_us(tick_now_us: u64, tick_counter: u32, stamp: u32, ticks_per_us:
     tick_now_us.saturating_sub(u64::from(behind / ticks_per_us.max(1)))
 }
 
+/// The tick's clock on a board: µs since boot from a 32-bit cycle counter (the DWT's, which
+/// wraps every 25.6 s at 168 MHz, 8.9 s at 480 MHz) extended to 64 bits, at `CYCLES_PER_US`
+/// counts a µs (the core clock in MHz; a constant, so that the tick divides by a constant, not
+/// through a library call). Read at least once between two wraps (every millisecond, by the
+/// tick), so at most one wrap lies between reads.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct CycleClock<const CYCLES_PER_US: u32> {
+    last: u32,
+    high: u64,
+}
+
+impl<const CYCLES_PER_US: u32> CycleClock<CYCLES_PER_US> {
+    /// A clock at 0 when the counter is.
+    pub const fn new() -> Self {
+        CycleClock { last: 0, high: 0 }
+    }
+
+    /// The time at counter value `cycles`, read now.
+    pub fn at(&mut self, cycles: u32) -> crate::types::Instant {
+        if cycles < self.last {
+            self.high += 1 << 32;
+        }
+        self.last = cycles;
+        crate::types::Instant::from_ticks(
+            (self.high | u64::from(cycles)) / u64::from(CYCLES_PER_US),
+        )
+    }
+}
+
 #[cfg(test)]
 mod tests {
     extern crate std;
@@ -157,6 +186,23 @@ mod tests {
     use heapless::spsc::Queue;
 
     use super::*;
+
+    #[test]
+    fn the_cycle_clock_counts_through_the_counters_wraps() {
+        // A 64-bit count of cycles read in steps of up to one wrap, against its truncation:
+        // the clock's µs are the whole count's, over five wraps.
+        let mut clock = CycleClock::<480>::new();
+        let (mut cycles, mut step) = (0u64, 1u64);
+        while cycles < 5 << 32 {
+            let now = clock.at(cycles as u32);
+            assert_eq!(now.as_ticks(), cycles / 480, "at {cycles} cycles");
+            step = step
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407)
+                >> 33;
+            cycles += 1 + step % (u64::from(u32::MAX) - 1);
+        }
+    }
 
     #[test]
     fn urgent_frames_come_first_and_a_full_queue_counts_what_it_drops() {

@@ -67,7 +67,7 @@ use footfall_hal::protocol::ids::Role;
 use footfall_hal::protocol::segmented::BlobKind;
 use footfall_hal::protocol::{ClearRepr, ErrorCode};
 use footfall_hal::robot::{apply, read_sensors_into};
-use footfall_hal::rx::{self, RxCounts, RxDrain, RxLosses, RxProducer};
+use footfall_hal::rx::{self, CycleClock, RxCounts, RxDrain, RxLosses, RxProducer};
 use footfall_hal::tx::{QUEUE_FRAMES, TxQueue, TxStats};
 use footfall_hal::types::{Command, Duration, Instant, Sample, Sensors};
 use heapless::spsc::Queue;
@@ -419,31 +419,13 @@ fn losses(can: &mut CanBus) -> RxLosses {
 mod placement;
 use placement::ReplaceablePolicy;
 
-/// Microseconds since boot from the DWT cycle counter, which wraps every 25.6 s at 168 MHz;
-/// read every millisecond, so at most one wrap lies between two reads.
-struct Clock {
-    last: u32,
-    high: u64,
-}
-
-impl Clock {
-    /// The time at cycle count `c`, read now.
-    fn at(&mut self, c: u32) -> Instant {
-        if c < self.last {
-            self.high += 1 << 32;
-        }
-        self.last = c;
-        Instant::from_ticks((self.high | u64::from(c)) / u64::from(SYSCLK_HZ / 1_000_000))
-    }
-}
-
 struct App {
     // Footfall's own robot: no state or test in the tick for ODrive or MIT drives.
     bus: BusRobot<CanBus, &'static mut [u8; BLOB_CAPACITY], DriveKinds>,
     controller: Controller<ReplaceablePolicy>,
     fingerprint: u32,
     policy_ok: bool,
-    clock: Clock,
+    clock: CycleClock<{ SYSCLK_HZ / 1_000_000 }>,
     timer: CounterHz<TIM2>,
     watchdog: IndependentWatchdog,
     off_since: Option<Instant>,
@@ -886,7 +868,7 @@ fn main() -> ! {
         ),
         fingerprint,
         policy_ok,
-        clock: Clock { last: 0, high: 0 },
+        clock: CycleClock::new(),
         timer,
         watchdog,
         off_since: None,

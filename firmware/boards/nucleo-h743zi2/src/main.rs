@@ -58,7 +58,7 @@ use footfall_hal::protocol::ids::Role;
 use footfall_hal::protocol::segmented::BlobKind;
 use footfall_hal::protocol::{ClearRepr, ErrorCode};
 use footfall_hal::robot::{apply, read_sensors_into};
-use footfall_hal::rx::{self, RxCounts, RxDrain, RxLosses, RxProducer};
+use footfall_hal::rx::{self, CycleClock, RxCounts, RxDrain, RxLosses, RxProducer};
 use footfall_hal::tx::{TxQueue, TxStats};
 use footfall_hal::types::{Command, Duration, Instant, Sample, Sensors};
 use heapless::spsc::Queue;
@@ -219,29 +219,12 @@ impl StampedReceive for BoardCan {
     }
 }
 
-/// Microseconds since boot from the DWT cycle counter, which wraps every 8.9 s at 480 MHz;
-/// read every millisecond, so at most one wrap lies between two reads.
-struct Clock {
-    last: u32,
-    high: u64,
-}
-
-impl Clock {
-    fn at(&mut self, c: u32) -> Instant {
-        if c < self.last {
-            self.high += 1 << 32;
-        }
-        self.last = c;
-        Instant::from_ticks((self.high | u64::from(c)) / u64::from(SYSCLK_HZ / 1_000_000))
-    }
-}
-
 struct App {
     bus: BusRobot<BoardCan, &'static mut [u8; BLOB_CAPACITY], DriveKinds>,
     controller: Controller<BoardLearner>,
     fingerprint: u32,
     config_ok: bool,
-    clock: Clock,
+    clock: CycleClock<{ SYSCLK_HZ / 1_000_000 }>,
     timer: Timer<TIM2>,
     watchdog: IndependentWatchdog,
     off_since: Option<Instant>,
@@ -449,7 +432,7 @@ fn main() -> ! {
         controller: Controller::new(controller_config, learner),
         fingerprint,
         config_ok: limits_ok && filters_ok,
-        clock: Clock { last: 0, high: 0 },
+        clock: CycleClock::new(),
         timer,
         watchdog,
         off_since: None,
