@@ -70,6 +70,10 @@ const PUMP_SLICE_US: u64 = 100;
 /// drive's feedback computed before it heard the `CLEAR` may still carry its fault bit.
 const CLEAR_SETTLE_US: u64 = 20_000;
 
+/// Polls a lockstep cycle yields the core between before it sleeps between them: some tens of
+/// microseconds, what a node on this machine takes to answer.
+const LOCKSTEP_YIELDS: u32 = 200;
+
 /// How the loop keeps time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Pacing {
@@ -462,6 +466,9 @@ impl<C: StampedReceive> Runner<C> {
             0 => now,
             _ => Instant::from_ticks(self.cycle * self.config.period_us()),
         };
+        // The answers of a node on this machine come within microseconds: yield the core for
+        // that long (a sleep would take tens of microseconds each cycle), then sleep.
+        let mut polls = 0u32;
         loop {
             let _ = self.robot.poll_arrived(now, sent);
             if self.cycle == 0 || self.answers_in(sent) {
@@ -474,7 +481,12 @@ impl<C: StampedReceive> Runner<C> {
                 }
                 break;
             }
-            std::thread::sleep(StdDuration::from_micros(10));
+            polls += 1;
+            if polls < LOCKSTEP_YIELDS {
+                std::thread::yield_now();
+            } else {
+                std::thread::sleep(StdDuration::from_micros(10));
+            }
         }
         let boom = self.robot.answer_stamps().1 == sent;
         self.boom_fresh_last_cycle = match self.boom_fresh_last_cycle {

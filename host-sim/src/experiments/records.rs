@@ -452,11 +452,17 @@ pub fn first_success(trials: &[TrialSummary]) -> Option<u32> {
 
 /// The acquisition trial: the first trial from which `run` consecutive trials succeed.
 pub fn acquisition_trial(trials: &[TrialSummary], run: u32) -> Option<u32> {
+    let succeeded: Vec<bool> = trials.iter().map(TrialSummary::succeeded).collect();
+    first_run_of_successes(&succeeded, run).map(|i| trials[i].trial)
+}
+
+/// The acquisition rule on any record of trials, `succeeded[i]` for the i-th trial run: the
+/// index of the first trial from which `run` consecutive trials succeed (what
+/// [`acquisition_trial`] reads of `learn`'s trials, and a rehearsal over the bus of the
+/// runner's).
+pub fn first_run_of_successes(succeeded: &[bool], run: u32) -> Option<usize> {
     let run = run.max(1) as usize;
-    trials
-        .windows(run)
-        .find(|w| w.iter().all(TrialSummary::succeeded))
-        .map(|w| w[0].trial)
+    succeeded.windows(run).position(|w| w.iter().all(|&s| s))
 }
 
 /// What one seed learned.
