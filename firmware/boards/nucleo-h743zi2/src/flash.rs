@@ -11,12 +11,9 @@
 //! other writes).
 
 use embedded_storage::nor_flash::{ErrorType, NorFlash, ReadNorFlash};
+use footfall_board::h743::{SECTOR_BYTES, WORD_BYTES};
+use footfall_board::persist::MappedFlash;
 use stm32h7xx_hal::flash::{Error, LockedFlashBank};
-
-/// Bytes of a sector.
-pub const SECTOR_BYTES: usize = 128 * 1024;
-/// Bytes of a flash word, the unit of programming.
-pub const WORD_BYTES: usize = 32;
 
 /// Bank 2, for the learner's state.
 pub struct Bank2 {
@@ -29,11 +26,6 @@ impl Bank2 {
         Bank2 { bank }
     }
 
-    /// The bank's bytes as the core reads them (memory-mapped; the data cache is off).
-    pub fn mapped(&self) -> &[u8] {
-        self.bank.read_all()
-    }
-
     // `offset..offset + len` within the bank, or OutOfBounds.
     fn check(&self, offset: u32, len: usize) -> Result<usize, Error> {
         let from = offset as usize;
@@ -41,6 +33,13 @@ impl Bank2 {
             Some(end) if end <= self.bank.len() => Ok(from),
             _ => Err(Error::OutOfBounds),
         }
+    }
+}
+
+impl MappedFlash for Bank2 {
+    /// The bank's bytes as the core reads them (memory-mapped; the data cache is off).
+    fn mapped(&self) -> &[u8] {
+        self.bank.read_all()
     }
 }
 

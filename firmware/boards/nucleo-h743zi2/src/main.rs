@@ -13,16 +13,19 @@
 //! FDCAN1_IT1 ─► TX buffers refilled from the transmit queue (hal::tx)
 //! TIM2 update, 1 kHz ─► tick():
 //!   now      DWT cycle counter, extended to 64 bits, in µs
-//!   bus      BusRobot::poll(now): drain the queues (urgent first); heartbeat, blob status
-//!   losses   a frame lost on receive since the first tick → fault (BusError), torque off
-//!   control  read_sensors → Controller::tick (safety, oscillator, learner, trajectory, servo)
-//!   command  apply: one COMMAND frame (packed torques, or torque-off)
-//!   trials   a trial ends at a fall, at the step limit (the controller) or after 60 s (here);
-//!            then torque off: the learner's updates finish, its state is saved (thread mode,
-//!            persist.rs), and after REST_MS the next trial starts if the fault policy re-arms
-//!   IWDG     fed here and nowhere else: a tick that stops coming resets the board
+//!   app      footfall_board::App::tick (the code the F446 board and the host's tests run):
+//!            BusRobot::poll(now), the losses, the clear, Controller::tick, the COMMAND;
+//!            a trial ends at a fall, at the step limit (the controller) or after 60 s; then
+//!            torque off: the learner's updates finish, its state is saved (thread mode,
+//!            persist.rs), and after 2 s of rest the next trial starts if the fault policy
+//!            re-arms
+//!   IWDG     fed by the app's tick and nowhere else: a tick that stops coming resets the board
 //! thread mode ─► the save between trials (erasing a sector takes about a second), then WFI
 //! ```
+//!
+//! Everything the tick does past the clock is `footfall-board` (firmware/board-app), with the
+//! learner, the store's layout and the trials' times of [`footfall_board::h743`]; this crate is
+//! the chip: clocks, FDCAN1 and its interrupts, flash bank 2, the IWDG, the models' place.
 //!
 //! Wiring: FDCAN1 on PD1 (TX) and PD0 (RX), on the ST Zio connector CN9 (UM2407); a
 //! 3.3 V CAN transceiver (e.g. SN65HVD230) between them and the bus, 120 Ω at each end.
@@ -41,12 +44,13 @@ use panic_probe as _;
 use fdcan::config::{GlobalFilter, NominalBitTiming};
 use fdcan::filter::{Action, FilterType, StandardFilter, StandardFilterSlot};
 use fdcan::interrupt::{InterruptLine, Interrupts};
-use footfall_firmware::controller::{Controller, Event, Mode, TickOutput, TrialStart};
-use footfall_firmware::learner::{Learner, SparseMapFields, SparseModels};
-use footfall_firmware::params::{self, Target};
-use footfall_firmware::profile::{Profile, TRIAL_TIME_LIMIT_S};
-use footfall_firmware::safety::Recovery;
-use footfall_firmware::store::FlashStore;
+use footfall_board::h743::{BoardFields, BoardModels, POOL};
+use footfall_board::{Board, Setup};
+use footfall_firmware::controller::Controller;
+use footfall_firmware::learner::Learner;
+use footfall_firmware::oscillator::OscillatorState;
+use footfall_firmware::profile::Profile;
+use footfall_firmware::store::{FlashStore, Record, StoreError};
 use footfall_hal::bus::{BusConfig, BusRobot, StampedReceive};
 #[cfg(footfall_drives)]
 use footfall_hal::drives::client::Drives;
@@ -55,12 +59,9 @@ use footfall_hal::drives::client::FootfallOnly;
 use footfall_hal::drives::description::RobotBus;
 use footfall_hal::protocol::ids;
 use footfall_hal::protocol::ids::Role;
-use footfall_hal::protocol::segmented::BlobKind;
-use footfall_hal::protocol::{ClearRepr, ErrorCode};
-use footfall_hal::robot::{apply, read_sensors_into};
 use footfall_hal::rx::{self, CycleClock, RxCounts, RxDrain, RxLosses, RxProducer};
 use footfall_hal::tx::{TxQueue, TxStats};
-use footfall_hal::types::{Command, Duration, Instant, Sample, Sensors};
+use footfall_hal::types::Instant;
 use heapless::spsc::Queue;
 use stm32h7xx_hal::flash::FlashExt as _;
 
@@ -91,26 +92,12 @@ const BIT_SEG2: u8 = 2;
 const BIT_SJW: u8 = 2;
 /// Bytes a blob received over the bus may have: a policy-only blob is 19.6 kB.
 const BLOB_CAPACITY: usize = 20 * 1024;
-/// Torque-off time between trials, ms: the operator (or the simulator's boom node) puts the
-/// robot back in the initial posture meanwhile. 2 s, as the simulator's node waits.
-const REST_MS: u64 = 2_000;
-/// The longest trial, µs ([`TRIAL_TIME_LIMIT_S`], as `learn` and the Linux runner stop theirs).
-const TRIAL_LIMIT_US: u64 = TRIAL_TIME_LIMIT_S as u64 * 1_000_000;
 /// IWDG timeout, ms: 20 ticks. The tick never waits for the flash: the save runs in thread
 /// mode while the tick goes on.
 const WATCHDOG_MS: u32 = 20;
-/// How long an operator's clear waits for readings with no e-stop and no drive fault, µs.
-const CLEAR_SETTLE_US: u64 = 20_000;
 
-/// Fields the sparse Poincaré map holds: the most any of `learn`'s 20 default seeds trained
-/// in 150 trials, with which all 20 learn as the dense map does, bit for bit
-/// (docs/measurements.md, "A sparse map"). A full pool stores no new field and counts the
-/// updates it skips ([`footfall_firmware::rfwr::PoolUsage`]).
-pub const POOL: usize = 3_524;
-/// The learner's models with the sparse map.
-pub type BoardModels = SparseModels<POOL>;
 /// The learner over the models in the AXI SRAM.
-pub type BoardLearner = Learner<ModelsHandle, SparseMapFields<POOL>>;
+pub type BoardLearner = Learner<ModelsHandle, BoardFields>;
 
 /// The AXI SRAM, 512 KiB.
 const AXI_SRAM_BYTES: usize = 512 * 1024;
@@ -154,8 +141,6 @@ static APP: Mutex<RefCell<Option<App>>> = Mutex::new(RefCell::new(None));
 const URGENT_QUEUE: usize = 17;
 /// Frames the feedback queue holds (FIFO 0): 6 cycles, past the 5 ms stale timeout.
 const FEEDBACK_QUEUE: usize = 31;
-/// Frames lost on receive the board tolerates before it treats its bus as broken.
-const RX_LOSS_LIMIT: u32 = 0;
 
 static RX_COUNTS: RxCounts = RxCounts::new();
 static mut URGENT: Queue<(CanFrame, u32), URGENT_QUEUE> = Queue::new();
@@ -219,27 +204,57 @@ impl StampedReceive for BoardCan {
     }
 }
 
+/// The tick over the bus (footfall-board), and what it needs of the chip.
 struct App {
-    bus: BusRobot<BoardCan, &'static mut [u8; BLOB_CAPACITY], DriveKinds>,
-    controller: Controller<BoardLearner>,
-    fingerprint: u32,
-    config_ok: bool,
+    app: footfall_board::App<BoardCan, &'static mut [u8; BLOB_CAPACITY], DriveKinds, BoardLearner>,
     clock: CycleClock<{ SYSCLK_HZ / 1_000_000 }>,
     timer: Timer<TIM2>,
     watchdog: IndependentWatchdog,
-    off_since: Option<Instant>,
-    trial_since: Option<Instant>,
-    // A trial ended since the last save: the learner's state is saved before the next one.
-    unsaved: bool,
-    bus_errors: u32,
-    rx_losses: Option<(RxLosses, u32)>,
-    rx_fault: bool,
-    clearing: Option<Instant>,
-    sensors: Sensors,
-    out: TickOutput,
 }
 
-mod app;
+impl App {
+    fn tick(&mut self) {
+        let cycles = cortex_m::peripheral::DWT::cycle_count();
+        let now = self.clock.at(cycles);
+        let can = self.app.bus_mut().can_mut();
+        (can.tick_us, can.tick_cycles) = (now.as_ticks(), cycles);
+        self.app.tick(
+            now,
+            &mut Chip {
+                watchdog: &mut self.watchdog,
+            },
+        );
+    }
+}
+
+/// What the tick needs of the chip: the IWDG, the receive path's counters, the save in
+/// thread mode (persist.rs).
+struct Chip<'a> {
+    watchdog: &'a mut IndependentWatchdog,
+}
+
+impl Board<BoardCan, BoardLearner> for Chip<'_> {
+    fn feed_watchdog(&mut self) {
+        self.watchdog.feed();
+    }
+
+    fn rx_losses(&mut self, can: &mut BoardCan) -> RxLosses {
+        can.rx.losses()
+    }
+
+    fn save_busy(&self) -> bool {
+        persist::busy()
+    }
+
+    fn take_save_result(&mut self) -> Option<Result<Record, StoreError>> {
+        persist::take_result()
+    }
+
+    // Thread mode reads the models (persist.rs); the learner is not needed here.
+    fn request_save(&mut self, _: &BoardLearner, trials: u32, oscillator: OscillatorState) -> bool {
+        persist::request(trials, oscillator)
+    }
+}
 
 #[cortex_m_rt::entry]
 fn main() -> ! {
@@ -271,7 +286,10 @@ fn main() -> ! {
     // The configuration walking is learned with in the simulator (the fingerprint checks it).
     let profile = Profile::learning();
     let controller_config = profile.controller;
-    let learner_config = profile.learner;
+    // The exploration of `learn`'s seed 1 (h743::RUN_SEED).
+    let learner_config = profile
+        .learner
+        .with_run_seed(footfall_board::h743::RUN_SEED);
     let fingerprint = profile.fingerprint();
 
     let models = models::take();
@@ -283,11 +301,13 @@ fn main() -> ! {
     let Some(bank2) = dp.FLASH.split().1 else {
         panic!("the STM32H743ZI has two flash banks");
     };
-    let mut store = match FlashStore::new(flash::Bank2::new(bank2), persist::LAYOUT) {
+    let mut store = match FlashStore::new(flash::Bank2::new(bank2), footfall_board::h743::LAYOUT) {
         Ok(store) => store,
         Err(_) => panic!("the store's layout fits bank 2"),
     };
-    if let Some(trials) = persist::load(&mut store, fingerprint, learner.models_mut()) {
+    if let Some(trials) =
+        footfall_board::persist::load(&mut store, fingerprint, learner.models_mut())
+    {
         learner.set_trials(trials);
     }
 
@@ -427,29 +447,17 @@ fn main() -> ! {
     let mut watchdog = IndependentWatchdog::new(dp.IWDG);
     watchdog.start(WATCHDOG_MS.millis());
 
-    let app = App {
-        bus,
-        controller: Controller::new(controller_config, learner),
+    let setup = Setup {
+        timing: footfall_board::h743::TIMING,
         fingerprint,
         config_ok: limits_ok && filters_ok,
+        policy_ok: true,
+    };
+    let app = App {
+        app: footfall_board::App::new(bus, Controller::new(controller_config, learner), setup),
         clock: CycleClock::new(),
         timer,
         watchdog,
-        off_since: None,
-        trial_since: None,
-        unsaved: false,
-        bus_errors: 0,
-        rx_losses: None,
-        rx_fault: false,
-        clearing: None,
-        sensors: Sensors {
-            now: Instant::from_ticks(0),
-            topology: controller_config.topology,
-            joints: [Sample::default(); 4],
-            contacts: [Sample::default(); 2],
-            hip: Sample::default(),
-        },
-        out: TickOutput::default(),
     };
     critical_section::with(|cs| APP.borrow(cs).replace(Some(app)));
     defmt::info!(

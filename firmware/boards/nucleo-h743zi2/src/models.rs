@@ -4,7 +4,9 @@
 use core::borrow::{Borrow, BorrowMut};
 use core::ptr::addr_of_mut;
 
-use super::{BoardModels, MODELS};
+use footfall_board::h743::BoardModels;
+
+use super::MODELS;
 
 /// The models, reached through a pointer to their static. The learner (in the tick) borrows
 /// them only while it updates or decides: during a trial, and at its end to finish the updates.

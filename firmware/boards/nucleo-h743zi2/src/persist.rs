@@ -1,9 +1,11 @@
 //! The learner's state in flash bank 2: loaded at power-up, saved between trials.
 //!
-//! Layout (bank 2, eight sectors of 128 KiB): a ring of two slots of three sectors each
-//! (384 KiB, sectors 0–2 and 3–5; sectors 6 and 7 unused), `FlashStore`'s records. The payload
-//! is the learner's blob with the map compact (`Contents::ALL_COMPACT`): at most
-//! [`MAX_BLOB`] bytes for the pool of [`POOL`] fields, which a slot holds.
+//! Layout (bank 2, eight sectors of 128 KiB): [`footfall_board::h743::LAYOUT`], a ring of two
+//! slots of three sectors each (sectors 0–2 and 3–5; sectors 6 and 7 unused), `FlashStore`'s
+//! records. The payload is the learner's blob with the map compact (`Contents::ALL_COMPACT`):
+//! at most `h743::MAX_BLOB` bytes for the pool, which a slot holds. Encoding and decoding are
+//! `footfall_board::persist` (the host's tests save and load with the same code); this module
+//! hands the save to thread mode.
 //!
 //! The save runs in thread mode (`main`'s loop): erasing three sectors takes seconds, which the
 //! tick (TIM2) cannot wait. The tick asks for a save with the trial count and the oscillator's
@@ -16,25 +18,12 @@ use core::cell::RefCell;
 use core::sync::atomic::{AtomicU8, Ordering};
 
 use critical_section::Mutex;
+use footfall_board::h743::BoardModels;
 use footfall_firmware::oscillator::OscillatorState;
-use footfall_firmware::params::{self, Contents, Snapshot};
-use footfall_firmware::store::{FlashStore, Layout, Record, StoreError};
+use footfall_firmware::store::{FlashStore, Record, StoreError};
 
-use crate::flash::{Bank2, SECTOR_BYTES};
-use crate::{BoardModels, POOL, models};
-
-/// The ring in bank 2.
-pub const LAYOUT: Layout = Layout {
-    base: 0,
-    slots: 2,
-    sectors_per_slot: 3,
-};
-/// The largest blob the learner saves: every pool field trained.
-pub const MAX_BLOB: usize = params::max_encoded_len_fields(Contents::ALL_COMPACT, POOL);
-const _: () = assert!(
-    MAX_BLOB + 32 <= LAYOUT.sectors_per_slot as usize * SECTOR_BYTES,
-    "a slot holds the largest blob of the pool (and its header)"
-);
+use crate::flash::Bank2;
+use crate::models;
 
 const IDLE: u8 = 0;
 const REQUESTED: u8 = 1;
@@ -88,61 +77,9 @@ pub fn run(store: &mut FlashStore<Bank2>, fingerprint: u32) {
             // SAFETY: the state is SAVING: the tick starts no trial and, its learner having no
             // update under way, borrows no model until the state is DONE (module doc).
             let models: &BoardModels = unsafe { models::shared() };
-            let snapshot = Snapshot {
-                models,
-                contents: Contents::ALL_COMPACT,
-                oscillator,
-                trials,
-                fingerprint,
-            };
-            store.save_with(|w| params::encode_into(&snapshot, |b| w.write(b)).map(|_| ()))
+            footfall_board::persist::save(store, models, oscillator, trials, fingerprint)
         }
     };
     critical_section::with(|cs| RESULT.borrow(cs).replace(Some(result)));
     STATE.store(DONE, Ordering::Release);
-}
-
-/// At power-up, before the tick runs: the newest record whose blob passes every check
-/// (fingerprint, CRC, values, the pool's size) into `models`, read where it lies in flash;
-/// returns its trial count. `None`: no record loads, and `models` are as they were.
-pub fn load(
-    store: &mut FlashStore<Bank2>,
-    fingerprint: u32,
-    models: &mut BoardModels,
-) -> Option<u32> {
-    let mut records = [None; LAYOUT.slots as usize];
-    let n = match store.sound_records(&mut records) {
-        Ok(n) => n,
-        Err(e) => {
-            defmt::error!(
-                "flash bank 2 unreadable ({}): a fresh learner",
-                defmt::Debug2Format(&e)
-            );
-            return None;
-        }
-    };
-    for record in records[..n].iter().flatten() {
-        let at = store.payload_offset(record) as usize;
-        let Some(blob) = store.flash().mapped().get(at..at + record.len) else {
-            continue;
-        };
-        match params::decode_models(blob, fingerprint, models) {
-            Ok(loaded) => {
-                defmt::info!(
-                    "learner loaded from flash: record {}, {} trials, {} map fields",
-                    record.sequence,
-                    loaded.trials,
-                    models.map.trained_count()
-                );
-                return Some(loaded.trials);
-            }
-            Err(e) => defmt::warn!(
-                "record {} in flash refused ({})",
-                record.sequence,
-                defmt::Debug2Format(&e)
-            ),
-        }
-    }
-    defmt::info!("no learner state in flash loads: a fresh learner");
-    None
 }
