@@ -11,6 +11,7 @@
 //!                                    into the urgent / feedback queue (hal::rx); losses counted
 //! TIM2 update, 1 kHz ─► tick():
 //!   now      DWT cycle counter, extended to 64 bits, in µs
+//!   app      footfall_board::App::tick (the code the H7 board and the host's tests run):
 //!   bus      BusRobot::poll(now): drain the queues (urgent first), each reading stamped with its
 //!            arrival; heartbeat (with the frames lost), blob status
 //!   losses   a frame lost on receive since the first tick → fault (BusError), torque off
@@ -49,11 +50,11 @@ use critical_section::Mutex;
 use defmt_rtt as _;
 use panic_probe as _;
 
-use footfall_firmware::controller::{Controller, Event, Mode, TickOutput, TrialStart};
+use footfall_board::{Board, Setup, Timing};
+use footfall_firmware::controller::Controller;
 use footfall_firmware::learner::Policy;
 use footfall_firmware::params::{self, Contents, Target};
 use footfall_firmware::profile::Profile;
-use footfall_firmware::safety::Recovery;
 use footfall_hal::bus::{BusConfig, BusRobot, StampedReceive};
 #[cfg(footfall_drives)]
 use footfall_hal::drives::client::Drives;
@@ -64,12 +65,9 @@ use footfall_hal::drives::description::RobotBus;
 use footfall_hal::drives::routed::Routed;
 use footfall_hal::protocol::ids;
 use footfall_hal::protocol::ids::Role;
-use footfall_hal::protocol::segmented::BlobKind;
-use footfall_hal::protocol::{ClearRepr, ErrorCode};
-use footfall_hal::robot::{apply, read_sensors_into};
 use footfall_hal::rx::{self, CycleClock, RxCounts, RxDrain, RxLosses, RxProducer};
 use footfall_hal::tx::{QUEUE_FRAMES, TxQueue, TxStats};
-use footfall_hal::types::{Command, Duration, Instant, Sample, Sensors};
+use footfall_hal::types::Instant;
 use heapless::spsc::Queue;
 
 use stm32f4xx_hal::can::Can;
@@ -91,14 +89,8 @@ const PCLK1_HZ: u32 = 42_000_000;
 const CAN_BTR: u32 = (1 << 20) | (10 << 16) | 2;
 /// Bytes a blob received over the bus may have: a policy-only blob is 19.6 kB.
 const BLOB_CAPACITY: usize = 20 * 1024;
-/// Torque-off time between trials, ms: the operator (or the simulator's boom node) puts the
-/// robot back in the initial posture meanwhile. 2 s, as the simulator's node waits.
-const REST_MS: u64 = 2_000;
 /// IWDG timeout, ms: 20 ticks; long enough for loading a blob between trials (~2 ms).
 const WATCHDOG_MS: u32 = 20;
-/// How long an operator's clear waits for readings with no e-stop and no drive fault, µs: a
-/// drive's feedback computed before it heard the `CLEAR` may still carry its fault bit.
-const CLEAR_SETTLE_US: u64 = 20_000;
 
 /// The robot's bus, built in (build.rs, `FOOTFALL_ROBOT_BUS`; every path in it whole).
 mod robot_bus {
@@ -144,9 +136,6 @@ const URGENT_QUEUE: usize = 17;
 /// the boom every second: 5 at most; the queue holds 6 cycles, past the 5 ms stale timeout, so a
 /// stalled tick loses no reading it could still use.
 const FEEDBACK_QUEUE: usize = 31;
-/// Frames lost on receive (FIFO overruns and full queues) the board tolerates before it treats
-/// its bus as broken: a fault with torque off, like a bus error (0: every frame counts).
-const RX_LOSS_LIMIT: u32 = 0;
 
 static RX_COUNTS: RxCounts = RxCounts::new();
 static mut URGENT: Queue<Stamped, URGENT_QUEUE> = Queue::new();
@@ -419,215 +408,49 @@ fn losses(can: &mut CanBus) -> RxLosses {
 mod placement;
 use placement::ReplaceablePolicy;
 
+/// The tick over the bus (footfall-board), and what it needs of the chip.
 struct App {
     // Footfall's own robot: no state or test in the tick for ODrive or MIT drives.
-    bus: BusRobot<CanBus, &'static mut [u8; BLOB_CAPACITY], DriveKinds>,
-    controller: Controller<ReplaceablePolicy>,
-    fingerprint: u32,
-    policy_ok: bool,
+    app: footfall_board::App<
+        CanBus,
+        &'static mut [u8; BLOB_CAPACITY],
+        DriveKinds,
+        ReplaceablePolicy,
+    >,
     clock: CycleClock<{ SYSCLK_HZ / 1_000_000 }>,
     timer: CounterHz<TIM2>,
     watchdog: IndependentWatchdog,
-    off_since: Option<Instant>,
-    bus_errors: u32,
-    // The receive path's losses at the first tick (what was lost while the board started,
-    // before its interrupts ran, does not count) and the count last reported.
-    rx_losses: Option<(RxLosses, u32)>,
-    // Whether the latched fault came from a frame lost on receive (the heartbeat says BusError).
-    rx_fault: bool,
-    // An operator's clear waiting for clean readings, until then.
-    clearing: Option<Instant>,
-    // The tick's snapshot and output, kept and filled in place: moving them on each return
-    // cost ~800 instructions a tick (firmware/qemu/count.sh).
-    sensors: Sensors,
-    out: TickOutput,
 }
 
 impl App {
     fn tick(&mut self) {
         let cycles = cortex_m::peripheral::DWT::cycle_count();
         let now = self.clock.at(cycles);
-        for can in boards(self.bus.can_mut()) {
+        for can in boards(self.app.bus_mut().can_mut()) {
             (can.tick_us, can.tick_cycles) = (now.as_ticks(), cycles);
         }
-        if self.bus.poll(now).is_err() {
-            self.bus_errors = self.bus_errors.wrapping_add(1);
-            if self.bus_errors.is_power_of_two() {
-                defmt::warn!("CAN receive errors: {}", self.bus_errors);
-            }
-        }
-        self.load_blob();
-        if let Some(clear) = self.bus.take_clear_request() {
-            self.on_clear(now, clear);
-        }
-        let losses = losses(self.bus.can_mut());
-        let (start, reported) = self.rx_losses.get_or_insert((losses, losses.lost()));
-        if losses.lost() > *reported {
-            *reported = losses.lost();
-            defmt::warn!(
-                "CAN receive since start: {} FIFO overruns, {} frames dropped from full queues",
-                losses.fifo_overruns - start.fifo_overruns,
-                losses.queue_overflows - start.queue_overflows
-            );
-            if losses.lost() - start.lost() > RX_LOSS_LIMIT {
-                // Readings were lost: the bus is not fit to walk on. The heartbeat says why.
-                self.rx_fault = true;
-                for event in &self.controller.robot_error(now) {
-                    log_event(event);
-                }
-            }
-        }
-
-        let command = match read_sensors_into(&mut self.bus, &mut self.sensors) {
-            Ok(()) => {
-                if self.clearing.is_some() {
-                    self.finish_clear();
-                }
-                self.controller.tick_into(now, &self.sensors, &mut self.out);
-                for event in &self.out.events {
-                    log_event(event);
-                }
-                self.out.command
-            }
-            Err(_) => {
-                if self.clearing.is_some_and(|until| now >= until) {
-                    self.clearing = None;
-                    defmt::warn!("clear: the readings did not come clean within 20 ms; latched");
-                }
-                // An emergency stop or a drive's fault: latched by the controller, which ends
-                // the trial as at any fault.
-                let events = if self.bus.emergency_stop().is_some() {
-                    self.controller.emergency_stop(now)
-                } else {
-                    self.controller.robot_error(now)
-                };
-                for event in &events {
-                    log_event(event);
-                }
-                Command::TorqueOff
-            }
-        };
-        if apply(&mut self.bus, &command).is_err() {
-            for event in &self.controller.robot_error(now) {
-                log_event(event);
-            }
-        }
-        // The heartbeat says what is latched: a frame lost on receive as BusError, else the
-        // gate's fault (what the tool's `clear` reads back).
-        let code = match self.controller.fault() {
-            None => ErrorCode::None,
-            Some(_) if self.rx_fault => ErrorCode::BusError,
-            Some(f) => ErrorCode::from(f.code),
-        };
-        self.bus.set_fault(code);
-        self.next_trial(now, &command);
-        self.watchdog.feed();
-    }
-
-    // The tool's CLEAR: the bus client's e-stop at once; a fault that waits for an operator, if
-    // the clear names it, once the readings are clean (`finish_clear`).
-    fn on_clear(&mut self, now: Instant, clear: ClearRepr) {
-        if clear.emergency_stop && self.bus.emergency_stop().is_some() {
-            self.bus.clear_emergency_stop();
-            defmt::info!("clear: emergency stop cleared");
-        }
-        let named = self
-            .controller
-            .fault()
-            .is_some_and(|f| Recovery::of(f.code) == Recovery::Operator && clear.covers(f.code));
-        if named {
-            self.clearing = Some(now + Duration::from_ticks(CLEAR_SETTLE_US));
-        }
-    }
-
-    // The readings are clean after a clear: the fault goes, the rest before the next trial
-    // begins.
-    fn finish_clear(&mut self) {
-        self.clearing = None;
-        if let Some(fault) = self.controller.fault() {
-            self.controller.reset_fault();
-            self.rx_fault = false;
-            self.off_since = None;
-            defmt::info!(
-                "clear: {} cleared; rest, then a trial",
-                fault.code.description()
-            );
-        }
-    }
-
-    // A complete blob from the bus: loaded only between trials, checked before it is written.
-    fn load_blob(&mut self) {
-        let Some((kind, blob)) = self.bus.blob() else {
-            return;
-        };
-        if self.controller.mode() == Mode::Walking {
-            return;
-        }
-        if kind == BlobKind::LearnedState {
-            let policy = &mut *self.controller.placement_mut().policy;
-            match params::decode(blob, self.fingerprint, Target::Policy(policy)) {
-                Ok(loaded) => {
-                    self.policy_ok = true;
-                    defmt::info!(
-                        "policy loaded over the bus: {} bytes, {} trials",
-                        blob.len(),
-                        loaded.trials
-                    );
-                }
-                Err(e) => defmt::error!(
-                    "policy over the bus refused ({}), the old one stays",
-                    defmt::Debug2Format(&e)
-                ),
-            }
-        } else {
-            defmt::warn!("blob of kind {} ignored", kind.code());
-        }
-        self.bus.release_blob();
-    }
-
-    // Torque off for REST_MS between trials; then the fault policy (`Recovery`) decides: a fall
-    // or a joint limit clears, anything else (stale or non-finite readings, a drive or bus
-    // error, an emergency stop) holds torque off until an operator clears it (the tool's
-    // CLEAR) or resets the board.
-    fn next_trial(&mut self, now: Instant, command: &Command) {
-        if self.controller.mode() == Mode::Walking || !matches!(command, Command::TorqueOff) {
-            self.off_since = None;
-            return;
-        }
-        let since = *self.off_since.get_or_insert(now);
-        let rested = now
-            .checked_duration_since(since)
-            .is_some_and(|d| d >= Duration::from_ticks(REST_MS * 1_000));
-        if !(rested && self.policy_ok && self.bus.emergency_stop().is_none()) {
-            return;
-        }
-        if self.controller.rearm().is_err() {
-            return;
-        }
-        let start = TrialStart {
-            phase_rad: 0.0,
-            theta_act_rad: [0.0, 0.0],
-        };
-        if self.controller.start_trial(start).is_ok() {
-            defmt::info!("trial starts");
-        }
-        self.off_since = None;
+        self.app.tick(
+            now,
+            &mut Chip {
+                watchdog: &mut self.watchdog,
+            },
+        );
     }
 }
 
-fn log_event(event: &Event) {
-    match *event {
-        Event::Touchdown { leg, steps, .. } => {
-            defmt::debug!("touchdown leg {} step {}", leg.index(), steps)
-        }
-        Event::Section { x, decision, .. } => defmt::debug!(
-            "section x = ({}, {}), theta_act {}",
-            x[0],
-            x[1],
-            decision.theta_act_rad
-        ),
-        Event::TrialEnded { steps, .. } => defmt::info!("trial ended after {} steps", steps),
-        Event::Fault(f) => defmt::warn!("fault latched: {}", f.code.description()),
+/// What the tick needs of the chip: the IWDG and the receive path's counters. Nothing is
+/// saved between trials: the policy does not learn.
+struct Chip<'a> {
+    watchdog: &'a mut IndependentWatchdog,
+}
+
+impl Board<CanBus, ReplaceablePolicy> for Chip<'_> {
+    fn feed_watchdog(&mut self) {
+        self.watchdog.feed();
+    }
+
+    fn rx_losses(&mut self, can: &mut CanBus) -> RxLosses {
+        losses(can)
     }
 }
 
@@ -845,7 +668,6 @@ fn main() -> ! {
             "a drive of FOOTFALL_ROBOT_BUS gives less torque than the servo's limit: torque off"
         );
     }
-    let policy_ok = policy_ok && limits_ok;
     let bus = BusRobot::with_drive_set(can_bus, BusConfig::with_robot(ROBOT), blob);
 
     let mut timer = dp.TIM2.counter_hz(&mut rcc);
@@ -857,33 +679,24 @@ fn main() -> ! {
     let mut watchdog = IndependentWatchdog::new(dp.IWDG);
     watchdog.start(WATCHDOG_MS.millis());
 
-    let app = App {
-        bus,
-        controller: Controller::new(
-            controller_config,
-            ReplaceablePolicy {
-                policy,
-                action_range_rad: learner_config.action_range_rad(),
-            },
-        ),
+    let controller = Controller::new(
+        controller_config,
+        ReplaceablePolicy {
+            policy,
+            action_range_rad: learner_config.action_range_rad(),
+        },
+    );
+    let setup = Setup {
+        timing: Timing::POLICY,
         fingerprint,
+        config_ok: limits_ok,
         policy_ok,
+    };
+    let app = App {
+        app: footfall_board::App::new(bus, controller, setup),
         clock: CycleClock::new(),
         timer,
         watchdog,
-        off_since: None,
-        bus_errors: 0,
-        rx_losses: None,
-        rx_fault: false,
-        clearing: None,
-        sensors: Sensors {
-            now: Instant::from_ticks(0),
-            topology: controller_config.topology,
-            joints: [Sample::default(); 4],
-            contacts: [Sample::default(); 2],
-            hip: Sample::default(),
-        },
-        out: TickOutput::default(),
     };
     critical_section::with(|cs| APP.borrow(cs).replace(Some(app)));
     defmt::info!("footfall: policy only, 1 kHz tick on TIM2");

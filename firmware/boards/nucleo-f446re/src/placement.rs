@@ -1,5 +1,6 @@
 //! The board's foot placement: the policy run as it is, replaceable by a blob from the bus.
 
+use footfall_board::Replaceable;
 use footfall_firmware::learner::{Decision, FootPlacement, Policy, PolicyOnly, State, TrialEnd};
 
 /// The policy run as is, over storage a blob from the bus can overwrite between trials.
@@ -27,4 +28,11 @@ impl FootPlacement for ReplaceablePolicy {
         self.run().policy_mean(x)
     }
     fn work(&mut self) {}
+}
+
+/// A blob from the bus replaces the policy (footfall-board checks it first).
+impl Replaceable for ReplaceablePolicy {
+    fn policy_mut(&mut self) -> &mut Policy {
+        self.policy
+    }
 }
