@@ -215,6 +215,12 @@ impl MappedFlash for RamBank {
 
 type HostLearner = Learner<Box<BoardModels>, BoardFields>;
 
+/// A trial under way: the cycle of its first tick, its sections (x, θ_act).
+struct Running {
+    start: u64,
+    sections: Vec<([f32; 2], f32)>,
+}
+
 /// What the test's board does for the app: no watchdog, no losses; the save between trials at
 /// once into the store; the trials as they run, from the events.
 struct HostBoard {
@@ -224,7 +230,7 @@ struct HostBoard {
     saves: u32,
     // The tick under way (its cycle, counted from 0).
     cycle: u64,
-    running: Option<(u64, Vec<([f32; 2], f32)>)>,
+    running: Option<Running>,
     trials: Vec<Trial>,
 }
 
@@ -242,15 +248,16 @@ impl Board<HostCan, HostLearner> for HostBoard {
     fn event(&mut self, event: &Event) {
         match *event {
             Event::Section { x, decision, .. } => {
-                let (_, sections) = self.running.as_mut().expect("a section in a trial");
-                sections.push((x, decision.theta_act_rad));
+                let running = self.running.as_mut().expect("a section in a trial");
+                running.sections.push((x, decision.theta_act_rad));
             }
             Event::TrialEnded {
                 outcome,
                 steps,
                 total_reward,
             } => {
-                let (start, sections) = self.running.take().expect("a trial ends that started");
+                let Running { start, sections } =
+                    self.running.take().expect("a trial ends that started");
                 self.trials.push(Trial {
                     steps,
                     outcome: match outcome {
@@ -349,7 +356,10 @@ fn board_trials(trials: u32, timing: Timing) -> BoardRun {
         app.tick(now, &mut board);
         if !walking && app.controller().mode() == Mode::Walking {
             // The trial's first tick is the next one.
-            board.running = Some((cycle + 1, Vec::new()));
+            board.running = Some(Running {
+                start: cycle + 1,
+                sections: Vec::new(),
+            });
         }
         // Lockstep: the node answers this tick's COMMAND before the next tick.
         let mut answered = 0;
