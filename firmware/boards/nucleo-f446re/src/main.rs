@@ -11,18 +11,20 @@
 //!                                    into the urgent / feedback queue (hal::rx); losses counted
 //! TIM2 update, 1 kHz ─► tick():
 //!   now      DWT cycle counter, extended to 64 bits, in µs
-//!   app      footfall_board::App::tick (the code the H7 board and the host's tests run):
+//!   app      footfall_board::App::tick (the code the H7 board and the host's tests run),
+//!            with this board's IWDG and receive losses:
 //!   bus      BusRobot::poll(now): drain the queues (urgent first), each reading stamped with its
 //!            arrival; heartbeat (with the frames lost), blob status
 //!   losses   a frame lost on receive since the first tick → fault (BusError), torque off
 //!   blob     a complete policy blob received over the bus → checked, then loaded (torque off)
 //!   control  read_sensors → Controller::tick (safety, oscillator, policy, trajectory, servo)
 //!   command  apply: one COMMAND frame (packed torques, or torque-off)
-//!   trials   after REST_MS torque-off (the operator re-seats the robot), the next trial starts
-//!            if the fault policy re-arms (`Controller::rearm`: after a fall or a joint limit)
+//!   trials   after 2 s torque-off (the operator re-seats the robot), the next trial starts
+//!            if the fault policy re-arms (`Controller::rearm`: after a fall or a joint limit),
+//!            on a cycle whose COMMAND the boom board answers
 //!   clear    the tool's CLEAR: the e-stop latch at once, a fault that waits for an operator
 //!            once the readings are clean; then the rest, then the next trial
-//!   IWDG     fed here and nowhere else: a tick that stops coming resets the board
+//!   IWDG     fed by the app's tick and nowhere else: a tick that stops coming resets the board
 //! ```
 //!
 //! The policy is embedded at build time (`FOOTFALL_POLICY=path`, else `policy/default.fflp`;
