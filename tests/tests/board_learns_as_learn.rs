@@ -82,9 +82,13 @@ fn models_bits<F: FieldStorage<4, 2>>(m: &Models<F>) -> Vec<Option<Vec<u32>>> {
     map.chain(state).collect()
 }
 
-/// `learn`'s run of `SEED` through the bus's sensing: `trials` trials of at most
+/// `learn`'s run of `seed` through the bus's sensing: `trials` trials of at most
 /// `time_limit_s` (`None`: `learn`'s default), and its learner's models after them.
-fn learn_trials(trials: u32, time_limit_s: Option<f64>) -> (Vec<Trial>, Vec<Option<Vec<u32>>>) {
+fn learn_trials(
+    seed: u64,
+    trials: u32,
+    time_limit_s: Option<f64>,
+) -> (Vec<Trial>, Vec<Option<Vec<u32>>>) {
     let mut config = LearnConfig {
         sensing: Sensing::Bus,
         // The board learns on the robot it has: the one robot, as `learn --envelope none`.
@@ -94,7 +98,7 @@ fn learn_trials(trials: u32, time_limit_s: Option<f64>) -> (Vec<Trial>, Vec<Opti
     if let Some(s) = time_limit_s {
         config.max_trial_duration_s = s;
     }
-    let mut run = SeedRun::new(&config, SEED).unwrap();
+    let mut run = SeedRun::new(&config, seed).unwrap();
     let trials = (1..=trials)
         .map(|_| {
             let t = run.run_trial().unwrap().clone();
@@ -307,11 +311,11 @@ struct BoardRun {
     fingerprint: u32,
 }
 
-/// The board's app in the H7's configuration (with `timing`) against the node, until `trials`
-/// trials have ended and been saved.
-fn board_trials(trials: u32, timing: Timing) -> BoardRun {
+/// The board's app in the H7's configuration (with `timing`, exploring as `learn`'s `seed`)
+/// against the node, until `trials` trials have ended and been saved.
+fn board_trials(seed: u64, trials: u32, timing: Timing) -> BoardRun {
     let profile = Profile::learning();
-    let learner_config = profile.learner.with_run_seed(h743::RUN_SEED);
+    let learner_config = profile.learner.with_run_seed(seed);
     let fingerprint = profile.fingerprint();
     let models = BoardModels::boxed(&learner_config).unwrap();
     let learner = Learner::new(learner_config, models).unwrap();
@@ -389,13 +393,18 @@ fn board_trials(trials: u32, timing: Timing) -> BoardRun {
 
 /// Asserts that the board's trials are learn's, trial for trial; gives learn's trials and the
 /// board's run.
-fn same_trials(trials: u32, timing: Timing, time_limit_s: Option<f64>) -> (Vec<Trial>, BoardRun) {
+fn same_trials(
+    seed: u64,
+    trials: u32,
+    timing: Timing,
+    time_limit_s: Option<f64>,
+) -> (Vec<Trial>, BoardRun) {
     let started = std::time::Instant::now();
-    let board = board_trials(trials, timing);
+    let board = board_trials(seed, trials, timing);
     let board_s = started.elapsed().as_secs_f64();
-    let (reference, learned) = learn_trials(trials, time_limit_s);
+    let (reference, learned) = learn_trials(seed, trials, time_limit_s);
     println!(
-        "{trials} trials: the board's code on the bus {board_s:.1} s, learn {:.1} s",
+        "seed {seed}, {trials} trials: the board's code on the bus {board_s:.1} s, learn {:.1} s",
         started.elapsed().as_secs_f64() - board_s
     );
     for (n, (got, want)) in board.trials.iter().zip(&reference).enumerate() {
@@ -411,7 +420,7 @@ fn same_trials(trials: u32, timing: Timing, time_limit_s: Option<f64>) -> (Vec<T
 
 #[test]
 fn the_board_learning_on_the_bus_runs_the_trials_learn_runs_and_saves_its_learner() {
-    let (reference, mut board) = same_trials(TRIALS, h743::TIMING, None);
+    let (reference, mut board) = same_trials(SEED, TRIALS, h743::TIMING, None);
     // Not a comparison of nothing: trials with sections, explored actions, and trials that
     // differ from each other (the learner learned between them).
     let sections: usize = reference.iter().map(|t| t.sections.len()).sum();
@@ -453,7 +462,7 @@ fn trials_that_reach_the_time_limit_end_alike_on_the_board_and_in_learn() {
         trial_limit_us: Some(1_000_000),
         ..h743::TIMING
     };
-    let (reference, _) = same_trials(LIMITED, timing, Some(1.0));
+    let (reference, _) = same_trials(SEED, LIMITED, timing, Some(1.0));
     let limited: Vec<_> = reference
         .iter()
         .filter(|t| t.outcome == "TimeLimit")
@@ -464,4 +473,25 @@ fn trials_that_reach_the_time_limit_end_alike_on_the_board_and_in_learn() {
         limited.len()
     );
     assert!(limited.iter().all(|t| t.periods == 1000));
+}
+
+/// The target in full: the board's code learns each of `learn`'s five default seeds, 150
+/// trials, as `learn --sensing bus --envelope none` does, trial for trial and field for field
+/// (the pool of 3,524 lasts), and acquires where it does. Minutes even optimised, so not in the
+/// ordinary run: `cargo test --release -p footfall-tests --test board_learns_as_learn --
+/// --ignored --nocapture` (docs/measurements.md).
+#[test]
+#[ignore = "minutes: run with --release -- --ignored"]
+fn the_board_learns_the_default_seeds_as_learn_does() {
+    use footfall_sim::experiments::records::{ACQUISITION_RUN, first_run_of_successes};
+    for seed in 1..=5 {
+        let (reference, _) = same_trials(seed, 150, h743::TIMING, None);
+        let succeeded: Vec<bool> = reference.iter().map(|t| t.outcome == "Success").collect();
+        let acquisition = first_run_of_successes(&succeeded, ACQUISITION_RUN).map(|i| i + 1);
+        println!(
+            "seed {seed}: {} of 150 trials succeed, acquisition trial {acquisition:?}, on the board's code as in learn",
+            succeeded.iter().filter(|&&s| s).count()
+        );
+        assert!(acquisition.is_some(), "seed {seed} does not acquire");
+    }
 }
