@@ -48,9 +48,10 @@ pub const MAP_FIELDS: usize = 8000;
 pub type PoincareMap = Rfwr<3, 4, 2, MAP_FIELDS>;
 /// Where [`PoincareMap`] keeps its fields: all 8,000 (800,000 bytes).
 pub type DenseMapFields = DenseFields<4, 2, MAP_FIELDS>;
-/// Where [`SparsePoincareMap`] keeps its fields: at most `P` of the 8,000, from a pool
-/// (`16,000 + 102·P` bytes; [`crate::rfwr::SparseFields`]).
-pub type SparseMapFields<const P: usize> = SparseFields<4, 2, MAP_FIELDS, P>;
+/// Where [`SparsePoincareMap`] keeps its fields: at most `P` of the 8,000, from a pool, each
+/// field its `w` and the upper triangle of its RLS matrix, 10 values (`16,000 + 74·P` bytes;
+/// [`crate::rfwr::SparseFields`]).
+pub type SparseMapFields<const P: usize> = SparseFields<4, 2, MAP_FIELDS, P, 10>;
 /// The Poincaré map with at most `P` fields stored: the same predictions and updates as
 /// [`PoincareMap`] bit for bit while its pool lasts.
 pub type SparsePoincareMap<const P: usize> = RfwrWith<3, 4, 2, SparseMapFields<P>>;

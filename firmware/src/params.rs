@@ -32,7 +32,7 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use crate::controller::ControllerConfig;
 use crate::learner::{DenseMapFields, LearnerConfig, MAP_FIELDS, Models, Policy, STATE_FIELDS};
 use crate::oscillator::OscillatorState;
-use crate::rfwr::{Field, FieldStorage, Rfwr, RfwrConfig};
+use crate::rfwr::{Field, FieldStorage, Rfwr, RfwrConfig, StoreError};
 
 /// The first four bytes of every blob.
 pub const MAGIC: [u8; 4] = *b"FFLP";
@@ -138,7 +138,9 @@ pub enum ParamsError {
     MissingModel(&'static str),
     /// A field could not be decoded.
     Malformed,
-    /// A value is NaN or infinite, or the oscillator state is invalid.
+    /// A value is NaN or infinite, the oscillator state is invalid, or a trained map field's
+    /// RLS matrix is not symmetric bit for bit and the target's map keeps its upper triangle
+    /// only (a sparse map, [`crate::rfwr::StoreError::AsymmetricP`]).
     InvalidValue,
     /// The blob's map has more trained fields than the target's sparse map holds.
     PoolTooSmall {
@@ -459,7 +461,7 @@ where
             if let Some(field) = rfwr.trained_field(k)
                 && written < count
             {
-                len += put_field(field, Some(k as u16), sink)?;
+                len += put_field(&field, Some(k as u16), sink)?;
                 written += 1;
             }
         }
@@ -468,8 +470,8 @@ where
         }
     } else {
         for k in 0..S::GRID_FIELDS {
-            let field = rfwr.storage().stored_field(k).unwrap_or(&untrained);
-            len += put_field(field, None, sink)?;
+            let field = rfwr.storage().stored_field(k).unwrap_or(untrained);
+            len += put_field(&field, None, sink)?;
         }
     }
     Ok(len)
@@ -632,12 +634,17 @@ fn read_map<S: FieldStorage<4, 2>>(
         if field.trained {
             trained += 1;
         }
+        // What the target's storage cannot keep as it is (a sparse map: an asymmetric P),
+        // refused in the pass that checks, before anything is written.
+        S::check_field(&field).map_err(|_| ParamsError::InvalidValue)?;
         if let Some(map) = sink.as_deref_mut() {
-            map.store_field(k, &field)
-                .map_err(|_| ParamsError::PoolTooSmall {
+            map.store_field(k, &field).map_err(|e| match e {
+                StoreError::NoRoom => ParamsError::PoolTooSmall {
                     fields: trained,
                     capacity: map.usage().capacity,
-                })?;
+                },
+                StoreError::OutOfGrid | StoreError::AsymmetricP => ParamsError::InvalidValue,
+            })?;
         }
     }
     Ok((blob.len() - rest.len(), trained))

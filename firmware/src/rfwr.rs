@@ -435,14 +435,16 @@ pub type Rfwr<const N: usize, const NA: usize, const M: usize, const K: usize> =
     RfwrWith<N, NA, M, DenseFields<NA, M, K>>;
 
 /// RFWR on a fixed grid of `K` fields, at most `P` of them stored, allocated from a pool as
-/// they learn ([`SparseFields`]).
+/// they learn ([`SparseFields`]); `L = NA·(NA + 1)/2`, the packed upper triangle of a field's
+/// RLS matrix (checked at compile time).
 pub type SparseRfwr<
     const N: usize,
     const NA: usize,
     const M: usize,
     const K: usize,
     const P: usize,
-> = RfwrWith<N, NA, M, SparseFields<NA, M, K, P>>;
+    const L: usize,
+> = RfwrWith<N, NA, M, SparseFields<NA, M, K, P, L>>;
 
 impl<const N: usize, const NA: usize, const M: usize, S: FieldStorage<NA, M>> fmt::Debug
     for RfwrWith<N, NA, M, S>
@@ -532,14 +534,19 @@ impl<const N: usize, const NA: usize, const M: usize, S: FieldStorage<NA, M>>
         &self.store
     }
 
-    /// The learned state of field `k` if it is trained; `None` while untrained or for `k ≥ K`.
-    pub fn trained_field(&self, k: usize) -> Option<&Field<NA, M>> {
+    /// The learned state of field `k` if it is trained, by value (a sparse storage keeps it
+    /// packed); `None` while untrained or for `k ≥ K`.
+    pub fn trained_field(&self, k: usize) -> Option<Field<NA, M>> {
         self.store.trained(k)
     }
 
     /// The local model of field `k` (zeros while untrained), `None` for `k ≥ K`.
     pub fn weights(&self, k: usize) -> Option<SMatrix<f32, NA, M>> {
-        (k < S::GRID_FIELDS).then(|| self.store.trained(k).map_or_else(SMatrix::zeros, |f| f.w))
+        (k < S::GRID_FIELDS).then(|| {
+            self.store
+                .trained_weights(k)
+                .map_or_else(SMatrix::zeros, |w| *w)
+        })
     }
 
     /// Number of fields updated at least once.
@@ -602,8 +609,8 @@ impl<const N: usize, const NA: usize, const M: usize, S: FieldStorage<NA, M>>
         let mut sum_ah = SVector::<f32, M>::zeros();
         self.visit_active(x, |k, a, delta| {
             sum_a += a;
-            if let Some(field) = self.store.trained(k) {
-                sum_ah += local_model(field, delta) * a;
+            if let Some(w) = self.store.trained_weights(k) {
+                sum_ah += local_model(w, delta) * a;
             }
         });
         (sum_a > 0.0).then(|| sum_ah / sum_a)
@@ -642,13 +649,13 @@ impl<const N: usize, const NA: usize, const M: usize, S: FieldStorage<NA, M>>
             }
             sum_a += a;
             sum_a_g += g * a;
-            if let Some(field) = self.store.trained(k) {
-                let h = local_model(field, delta);
+            if let Some(w) = self.store.trained_weights(k) {
+                let h = local_model(w, delta);
                 sum_ah += h * a;
                 sum_a_h_g += (h * a) * g.transpose();
                 for m in 0..M {
                     for i in 0..N {
-                        sum_a_slope[(m, i)] += a * field.w[(i, m)];
+                        sum_a_slope[(m, i)] += a * w[(i, m)];
                     }
                 }
             }
@@ -683,8 +690,8 @@ impl<const N: usize, const NA: usize, const M: usize, S: FieldStorage<NA, M>>
             let idx = grid_index_of(&self.config, k);
             if let Some((a, delta)) = activation(&self.config, &self.grid, &idx, x) {
                 sum_a += a;
-                if let Some(field) = self.store.trained(k) {
-                    sum_ah += local_model(field, &delta) * a;
+                if let Some(w) = self.store.trained_weights(k) {
+                    sum_ah += local_model(w, &delta) * a;
                 }
             }
         }
@@ -798,14 +805,14 @@ fn activation<const N: usize>(
 // Eq. (17): h = wᵀ x̃ with x̃ = (δᵀ, 1)ᵀ, written without building x̃.
 #[inline(always)]
 fn local_model<const N: usize, const NA: usize, const M: usize>(
-    field: &Field<NA, M>,
+    w: &SMatrix<f32, NA, M>,
     delta: &SVector<f32, N>,
 ) -> SVector<f32, M> {
     let mut h = SVector::<f32, M>::zeros();
     for m in 0..M {
-        let mut acc = field.w[(N, m)];
+        let mut acc = w[(N, m)];
         for i in 0..N {
-            acc += field.w[(i, m)] * delta[i];
+            acc += w[(i, m)] * delta[i];
         }
         h[m] = acc;
     }

@@ -8,7 +8,7 @@
 //! field of the three models. A small pool shows the other side: trials are `learn`'s until the
 //! trial in which the pool ran out, and the updates it skipped are counted.
 
-use footfall_firmware::learner::{Models, SparseModels};
+use footfall_firmware::learner::{Learner, Models, SparseMapFields, SparseModels};
 use footfall_firmware::rfwr::{Field, FieldStorage};
 use footfall_sim::experiments::learn::{LearnConfig, SeedRun, TrialOutcome};
 use footfall_sim::experiments::map_storage::{MapRun, MapTrial};
@@ -49,7 +49,7 @@ fn of_map_trial(t: &MapTrial) -> Trial {
     }
 }
 
-fn field_bits<const NA: usize, const M: usize>(f: Option<&Field<NA, M>>) -> Option<Vec<u32>> {
+fn field_bits<const NA: usize, const M: usize>(f: Option<Field<NA, M>>) -> Option<Vec<u32>> {
     f.map(|f| f.w.iter().chain(f.p.iter()).map(|v| v.to_bits()).collect())
 }
 
@@ -134,4 +134,18 @@ fn a_sparse_map_learns_as_learn_does_bit_for_bit_while_its_pool_lasts() {
             "seed {seed}: full at {full_at}"
         );
     }
+}
+
+#[test]
+fn the_learner_of_a_default_run_fits_400_kb() {
+    // The pool at which every default seed learns as the dense map does (docs/measurements.md,
+    // "A sparse map"): the learner's models and its own state, as `probe_sparse_pool` counts.
+    const POOL: usize = 3_524;
+    let bytes = SparseModels::<POOL>::BYTES
+        + std::mem::size_of::<Learner<&mut SparseModels<POOL>, SparseMapFields<POOL>>>();
+    assert!(bytes <= 400_000, "{bytes} B");
+    println!(
+        "learner state, P = {POOL}: {bytes} B (models {})",
+        SparseModels::<POOL>::BYTES
+    );
 }

@@ -319,3 +319,35 @@ fn a_compact_map_round_trips_between_dense_and_sparse_maps() {
         assert!(decode_models(&bad, fp(), &mut *small).is_err());
     }
 }
+
+#[test]
+fn a_map_field_with_an_asymmetric_p_loads_into_a_dense_map_and_is_refused_by_a_sparse_one() {
+    use crate::learner::SparseModels;
+    let l = trained_learner();
+    let mut models = Models::new_boxed(&LearnerConfig::default()).unwrap();
+    decode(
+        &encode_vec(l.models(), Contents::ALL),
+        fp(),
+        Target::Models(&mut models),
+    )
+    .unwrap();
+    let k = (0..MAP_FIELDS)
+        .find(|&k| models.map.fields()[k].trained)
+        .unwrap();
+    // One bit off in P's lower triangle: no RFWR update leaves such a P.
+    let p = &mut models.map.fields_mut()[k].p;
+    p[(3, 1)] = f32::from_bits(p[(3, 1)].to_bits() ^ 1);
+    let blob = encode_vec(&models, Contents::ALL_COMPACT);
+    let mut dense = Models::new_boxed(&LearnerConfig::default()).unwrap();
+    decode(&blob, fp(), Target::Models(&mut dense)).unwrap();
+    assert!(fields_equal(&dense.map, &models.map));
+    // The sparse map keeps P's upper triangle only: refused before anything is written.
+    let mut sparse = SparseModels::<2000>::boxed(&LearnerConfig::default()).unwrap();
+    assert_eq!(
+        decode_models(&blob, fp(), &mut *sparse).err(),
+        Some(ParamsError::InvalidValue)
+    );
+    assert_eq!(sparse.map.trained_count(), 0);
+    assert_eq!(sparse.value.trained_count(), 0);
+    assert_eq!(sparse.policy.trained_count(), 0);
+}

@@ -9,7 +9,7 @@ use std::collections::BTreeSet;
 use std::vec::Vec;
 
 type Map = Rfwr<3, 4, 2, 8000>;
-type SparseMap<const P: usize> = SparseRfwr<3, 4, 2, 8000, P>;
+type SparseMap<const P: usize> = SparseRfwr<3, 4, 2, 8000, P, 10>;
 
 fn rng(seed: u64) -> Xoshiro256PlusPlus {
     Xoshiro256PlusPlus::seed_from_u64(seed)
@@ -73,7 +73,7 @@ fn assert_same_fields<const N: usize, const NA: usize, const M: usize, const K: 
         match sparse.trained_field(k) {
             Some(s) => {
                 assert!(d.trained, "field {k} trained in the sparse map only");
-                assert_eq!(field_bits(s), field_bits(&d), "field {k}");
+                assert_eq!(field_bits(&s), field_bits(&d), "field {k}");
             }
             None => assert!(!d.trained, "field {k} trained in the dense map only"),
         }
@@ -154,7 +154,7 @@ fn a_full_pool_trains_no_new_field_and_counts_each_update_it_skips() {
     config.axes[0].count = 6;
     config.axes[1].count = 5;
     config.metric_diag = config.axes.map(|a| 1.0 / (a.spacing() * a.spacing()));
-    let mut sparse = SparseRfwr::<2, 3, 1, 30, P>::new(config).unwrap();
+    let mut sparse = SparseRfwr::<2, 3, 1, 30, P, 6>::new(config).unwrap();
     // The expectation, from the dense map alone: the first P fields an update reaches (in the
     // order the neighbourhood visits them) are the pool's; every other field's update is
     // skipped, so after each dense update those fields are put back to untrained.
@@ -221,7 +221,7 @@ fn stored_fields_load_into_either_storage_and_predict_alike() {
     let trained = dense.trained_count();
     assert!(trained > 50 && trained < 200, "{trained}");
     // Loading the dense map's fields, untrained ones included, stores the trained ones only.
-    let mut sparse = SparseRfwr::<2, 3, 1, 400, 200>::new(config).unwrap();
+    let mut sparse = SparseRfwr::<2, 3, 1, 400, 200, 6>::new(config).unwrap();
     for (k, field) in dense.fields().iter().enumerate() {
         sparse.store_field(k, field).unwrap();
     }
@@ -238,7 +238,7 @@ fn stored_fields_load_into_either_storage_and_predict_alike() {
     assert_same_fields(&dense, &sparse);
     assert_eq!(sparse.usage().stored, trained - 1);
     // Too small a pool refuses the field that does not fit, and says so.
-    let mut small = SparseRfwr::<2, 3, 1, 400, 10>::new(config).unwrap();
+    let mut small = SparseRfwr::<2, 3, 1, 400, 10, 6>::new(config).unwrap();
     let results: Vec<_> = dense
         .fields()
         .iter()
@@ -269,13 +269,79 @@ fn a_zeroed_sparse_map_is_unconfigured_and_its_bytes_are_stated() {
         UpdateStatus::NotConfigured
     );
     assert_eq!(sparse.usage().stored, 0);
-    // The doc's figure: 2·K + P·(2 + 100) bytes and a few words.
+    // The doc's figure: 2·K + P·(2 + 72) bytes and a few words; a pool field is w (8 values)
+    // and P's upper triangle (10), against a whole field's 100 bytes.
     assert_eq!(core::mem::size_of::<Field<4, 2>>(), 100);
-    let bytes = SparseFields::<4, 2, 8000, 2500>::BYTES;
-    assert!((16_000 + 102 * 2500..=16_000 + 102 * 2500 + 16).contains(&bytes));
+    assert_eq!(SparseFields::<4, 2, 8000, 2500, 10>::FIELD_BYTES, 72);
+    let bytes = SparseFields::<4, 2, 8000, 2500, 10>::BYTES;
+    assert!((16_000 + 74 * 2500..=16_000 + 74 * 2500 + 16).contains(&bytes));
     sparse.reset(RfwrConfig::paper_poincare_map()).unwrap();
     assert_eq!(
         sparse.update(&x, &Vector2::new(1.0, 0.0)).status,
         UpdateStatus::Updated
     );
+}
+
+#[test]
+fn every_update_leaves_p_symmetric_to_the_bit_so_its_upper_triangle_is_all_of_it() {
+    // The dense map keeps P whole: after updates of every kind (deferred slices, far and
+    // clustered samples, the anti-windup's rescaling with λ < 1) each trained field's P equals
+    // its transpose bit for bit, which is what lets the pool keep the upper triangle only.
+    let config = RfwrConfig::paper_poincare_map();
+    let mut dense: Box<Map> = bytemuck::zeroed_box();
+    dense.reset(config).unwrap();
+    let mut r = rng(41);
+    for _ in 0..400 {
+        let x = point(&mut r, &config, 0.05);
+        let y = Vector2::new(uniform(&mut r, -1.0, 1.0), uniform(&mut r, -2.0, 2.0));
+        dense.update(&x, &y);
+    }
+    let mut trained = 0;
+    for field in dense.fields().iter().filter(|f| f.trained) {
+        trained += 1;
+        assert_eq!(bits(&field.p), bits(&field.p.transpose()));
+    }
+    assert!(trained > 1000, "{trained}");
+}
+
+#[test]
+fn a_stored_field_comes_back_bit_for_bit_and_an_asymmetric_p_is_refused() {
+    let config = RfwrConfig::paper_poincare_map();
+    let mut sparse: Box<SparseMap<20>> = bytemuck::zeroed_box();
+    sparse.reset(config).unwrap();
+    let mut r = rng(43);
+    let mut field = Field::<4, 2>::zeroed();
+    field.trained = true;
+    field.w = SMatrix::from_fn(|_, _| uniform(&mut r, -1.0, 1.0));
+    let a = SMatrix::<f32, 4, 4>::from_fn(|_, _| uniform(&mut r, -1.0, 1.0));
+    // Symmetric by construction, with a negative zero and a subnormal to keep.
+    field.p = (a + a.transpose()) * 0.5;
+    field.p[(0, 3)] = -0.0;
+    field.p[(3, 0)] = -0.0;
+    field.p[(1, 2)] = f32::MIN_POSITIVE / 4.0;
+    field.p[(2, 1)] = f32::MIN_POSITIVE / 4.0;
+    sparse.store_field(7, &field).unwrap();
+    let back = sparse.trained_field(7).unwrap();
+    assert_eq!(field_bits(&back), field_bits(&field));
+    assert_eq!(back, field);
+    assert_eq!(sparse.storage().stored().next(), Some((7, field)));
+    // One bit off in the lower triangle: refused, nothing changed, stored or not.
+    let mut skew = field;
+    skew.p[(3, 1)] = f32::from_bits(skew.p[(3, 1)].to_bits() ^ 1);
+    assert_eq!(sparse.store_field(7, &skew), Err(StoreError::AsymmetricP));
+    assert_eq!(sparse.store_field(8, &skew), Err(StoreError::AsymmetricP));
+    assert_eq!(sparse.trained_field(7), Some(field));
+    assert_eq!(sparse.trained_field(8), None);
+    assert_eq!(sparse.usage().stored, 1);
+    let message = std::format!("{}", StoreError::AsymmetricP);
+    assert!(message.contains("not symmetric") && message.contains("symmetrise"));
+    // An untrained field's P is never read: any bytes untrain the field.
+    skew.trained = false;
+    assert_eq!(sparse.store_field(7, &skew), Ok(()));
+    assert_eq!(sparse.usage().stored, 0);
+    // The dense storage keeps whatever it is given.
+    let mut dense: Box<Map> = bytemuck::zeroed_box();
+    skew.trained = true;
+    assert_eq!(dense.store_field(7, &skew), Ok(()));
+    assert_eq!(dense.trained_field(7), Some(skew));
 }

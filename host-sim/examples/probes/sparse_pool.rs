@@ -38,7 +38,7 @@ fn trial_bits(t: &MapTrial) -> (String, Vec<u32>) {
     (format!("{:?}", t.outcome), v)
 }
 
-fn field_bits<const NA: usize, const M: usize>(out: &mut Vec<u32>, f: Option<&Field<NA, M>>) {
+fn field_bits<const NA: usize, const M: usize>(out: &mut Vec<u32>, f: Option<Field<NA, M>>) {
     match f {
         Some(f) => {
             out.push(1);
