@@ -122,7 +122,7 @@ type DriveKinds = FootfallOnly;
 #[cfg(footfall_drives)]
 type DriveKinds = Drives;
 
-// The learner's models (417 kB) in the AXI SRAM: a NOLOAD section (memory.x), zeroed in main
+// The learner's models (319 kB) in the AXI SRAM: a NOLOAD section (memory.x), zeroed in main
 // before anything reads it (all zeros is a valid, never-configured `Models`).
 #[allow(
     unsafe_code,
