@@ -66,7 +66,7 @@ fn bits(sections: impl Iterator<Item = ([f32; 2], f32)>) -> Vec<([u32; 2], u32)>
         .collect()
 }
 
-fn field_bits<const NA: usize, const M: usize>(f: Option<&Field<NA, M>>) -> Option<Vec<u32>> {
+fn field_bits<const NA: usize, const M: usize>(f: Option<Field<NA, M>>) -> Option<Vec<u32>> {
     f.map(|f| f.w.iter().chain(f.p.iter()).map(|v| v.to_bits()).collect())
 }
 
