@@ -19,6 +19,7 @@
 //! controller sees neither. The trial starts on a cycle whose COMMAND the boom board answers,
 //! as on `learn`'s fresh nodes.
 
+mod learn_reference;
 mod runner_rig;
 
 use embedded_storage::nor_flash::{ErrorType, NorFlash, NorFlashErrorKind, ReadNorFlash};
@@ -26,10 +27,9 @@ use footfall_board::h743::{self, BoardFields, BoardModels};
 use footfall_board::persist::{self, MappedFlash};
 use footfall_board::{App, Board, Setup, Timing};
 use footfall_firmware::controller::{Controller, Event, Mode, Outcome};
-use footfall_firmware::learner::{Learner, Models};
+use footfall_firmware::learner::Learner;
 use footfall_firmware::oscillator::OscillatorState;
 use footfall_firmware::profile::Profile;
-use footfall_firmware::rfwr::{Field, FieldStorage};
 use footfall_firmware::safety::Recovery;
 use footfall_firmware::store::{FlashStore, Record, StoreError};
 use footfall_hal::bus::{BusConfig, BusRobot, StampedReceive};
@@ -39,8 +39,8 @@ use footfall_hal::embedded_can::nb::Can;
 use footfall_hal::rx::RxLosses;
 use footfall_hal::types::{Instant, Topology};
 use footfall_sim::can_node::{CanNode, MemoryBus, MemoryBusError, MemoryFrame, MemoryPort};
-use footfall_sim::experiments::learn::{self, LearnConfig, SeedRun};
-use footfall_sim::experiments::walk::Sensing;
+
+use learn_reference::{Trial, bits, learn_trials, models_bits};
 
 /// The seed: `learn`'s first default seed, the board's (`h743::RUN_SEED`).
 const SEED: u64 = h743::RUN_SEED;
@@ -49,76 +49,6 @@ const SEED: u64 = h743::RUN_SEED;
 const TRIALS: u32 = 10;
 /// The control period, µs.
 const PERIOD_US: u64 = 1_000;
-
-/// A trial as both sides report it. Sections: x = (d, ḋ) and θ_act, as f32 bits.
-#[derive(Debug, Clone, PartialEq, Eq)]
-struct Trial {
-    steps: u32,
-    outcome: String,
-    reward_bits: u32,
-    periods: u64,
-    sections: Vec<([u32; 2], u32)>,
-}
-
-fn bits(sections: impl Iterator<Item = ([f32; 2], f32)>) -> Vec<([u32; 2], u32)> {
-    sections
-        .map(|(x, theta)| (x.map(f32::to_bits), theta.to_bits()))
-        .collect()
-}
-
-fn field_bits<const NA: usize, const M: usize>(f: Option<Field<NA, M>>) -> Option<Vec<u32>> {
-    f.map(|f| f.w.iter().chain(f.p.iter()).map(|v| v.to_bits()).collect())
-}
-
-/// Every field of the three models as bits (`None`: untrained), as sparse_map.rs compares them.
-fn models_bits<F: FieldStorage<4, 2>>(m: &Models<F>) -> Vec<Option<Vec<u32>>> {
-    let map = (0..8000).map(|k| field_bits(m.map.trained_field(k)));
-    let state = (0..400).flat_map(|k| {
-        [
-            field_bits(m.value.trained_field(k)),
-            field_bits(m.policy.trained_field(k)),
-        ]
-    });
-    map.chain(state).collect()
-}
-
-/// `learn`'s run of `seed` through the bus's sensing: `trials` trials of at most
-/// `time_limit_s` (`None`: `learn`'s default), and its learner's models after them.
-fn learn_trials(
-    seed: u64,
-    trials: u32,
-    time_limit_s: Option<f64>,
-) -> (Vec<Trial>, Vec<Option<Vec<u32>>>) {
-    let mut config = LearnConfig {
-        sensing: Sensing::Bus,
-        // The board learns on the robot it has: the one robot, as `learn --envelope none`.
-        envelope: footfall_sim::envelope::Envelope::none(),
-        ..LearnConfig::default()
-    };
-    if let Some(s) = time_limit_s {
-        config.max_trial_duration_s = s;
-    }
-    let mut run = SeedRun::new(&config, seed).unwrap();
-    let trials = (1..=trials)
-        .map(|_| {
-            let t = run.run_trial().unwrap().clone();
-            Trial {
-                steps: t.steps,
-                outcome: match t.outcome {
-                    learn::TrialOutcome::Success => "Success".into(),
-                    learn::TrialOutcome::Fell => "Fell".into(),
-                    learn::TrialOutcome::Fault(name) => name,
-                    learn::TrialOutcome::TimeLimit => "TimeLimit".into(),
-                },
-                reward_bits: t.reward.to_bits(),
-                // Whole milliseconds of simulated time: control periods after the first tick.
-                periods: (t.duration_s * 1000.0).round() as u64,
-                sections: bits(run.last_sections().iter().copied()),
-            }
-        })
-        .collect();
-    (trials, models_bits(run.models()))
-}
 
 /// The board's receive path on the host: the in-memory bus, each frame stamped with the time
 /// of the tick before the one that reads it (the COMMAND it answers went out then), as the

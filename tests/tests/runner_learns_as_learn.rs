@@ -15,6 +15,7 @@
 //! its updates when a trial ends, and the controller uses differences of times only. The trial
 //! starts on a cycle whose COMMAND the boom board answers, as on `learn`'s fresh nodes.
 
+mod learn_reference;
 mod runner_rig;
 
 use clap::Parser as _;
@@ -22,9 +23,8 @@ use footfall_controller::cli::Cli;
 use footfall_controller::runner::{Pacing, TrialOutcome};
 use footfall_firmware::safety::FaultCode;
 use footfall_sim::can_node::MemoryBus;
-use footfall_sim::experiments::learn::{self, LearnConfig, SeedRun};
-use footfall_sim::experiments::walk::Sensing;
 
+use learn_reference::{Trial, bits, learn_trials};
 use runner_rig::*;
 
 /// The seed: `learn`'s first default seed.
@@ -32,55 +32,6 @@ const SEED: u64 = 1;
 /// Trials compared: enough for the learner to have learned from several falls, few enough for a
 /// few seconds of test.
 const TRIALS: u32 = 10;
-
-/// A trial as both sides report it. Sections: x = (d, ḋ) and θ_act, as f32 bits.
-#[derive(Debug, Clone, PartialEq, Eq)]
-struct Trial {
-    steps: u32,
-    outcome: String,
-    reward_bits: u32,
-    periods: u64,
-    sections: Vec<([u32; 2], u32)>,
-}
-
-fn bits(sections: impl Iterator<Item = ([f32; 2], f32)>) -> Vec<([u32; 2], u32)> {
-    sections
-        .map(|(x, theta)| (x.map(f32::to_bits), theta.to_bits()))
-        .collect()
-}
-
-/// `learn`'s run of `SEED` through the bus's sensing: `trials` trials of at most
-/// `time_limit_s` (`None`: `learn`'s default).
-fn learn_trials(trials: u32, time_limit_s: Option<f64>) -> Vec<Trial> {
-    let mut config = LearnConfig {
-        sensing: Sensing::Bus,
-        // The runner learns on the robot it has: the one robot, as `learn --envelope none`.
-        envelope: footfall_sim::envelope::Envelope::none(),
-        ..LearnConfig::default()
-    };
-    if let Some(s) = time_limit_s {
-        config.max_trial_duration_s = s;
-    }
-    let mut run = SeedRun::new(&config, SEED).unwrap();
-    (1..=trials)
-        .map(|_| {
-            let t = run.run_trial().unwrap().clone();
-            Trial {
-                steps: t.steps,
-                outcome: match t.outcome {
-                    learn::TrialOutcome::Success => "Success".into(),
-                    learn::TrialOutcome::Fell => "Fell".into(),
-                    learn::TrialOutcome::Fault(name) => name,
-                    learn::TrialOutcome::TimeLimit => "TimeLimit".into(),
-                },
-                reward_bits: t.reward.to_bits(),
-                // Whole milliseconds of simulated time: control periods after the first tick.
-                periods: (t.duration_s * 1000.0).round() as u64,
-                sections: bits(run.last_sections().iter().copied()),
-            }
-        })
-        .collect()
-}
 
 /// `footfall-controller --learn --lockstep --seed SEED --trials <trials> <args>` against the
 /// node.
@@ -173,7 +124,7 @@ fn same_trials(
     time_limit_s: Option<f64>,
 ) -> (Vec<Trial>, footfall_controller::runner::RunReport) {
     let (runner, report) = runner_trials(trials, args);
-    let reference = learn_trials(trials, time_limit_s);
+    let (reference, _) = learn_trials(SEED, trials, time_limit_s);
     assert_eq!(report.trials_ended, trials);
     assert!(
         !report.halted,

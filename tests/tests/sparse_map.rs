@@ -8,10 +8,12 @@
 //! field of the three models. A small pool shows the other side: trials are `learn`'s until the
 //! trial in which the pool ran out, and the updates it skipped are counted.
 
-use footfall_firmware::learner::{Learner, Models, SparseMapFields, SparseModels};
-use footfall_firmware::rfwr::{Field, FieldStorage};
+mod learn_reference;
+
+use footfall_firmware::learner::{Learner, SparseMapFields, SparseModels};
 use footfall_sim::experiments::learn::{LearnConfig, SeedRun, TrialOutcome};
 use footfall_sim::experiments::map_storage::{MapRun, MapTrial};
+use learn_reference::models_bits;
 
 /// Seeds compared: `learn`'s first two.
 const SEEDS: [u64; 2] = [1, 2];
@@ -47,21 +49,6 @@ fn of_map_trial(t: &MapTrial) -> Trial {
         reward_bits: t.total_reward.to_bits(),
         sections: sections(&t.sections),
     }
-}
-
-fn field_bits<const NA: usize, const M: usize>(f: Option<Field<NA, M>>) -> Option<Vec<u32>> {
-    f.map(|f| f.w.iter().chain(f.p.iter()).map(|v| v.to_bits()).collect())
-}
-
-fn models_bits<F: FieldStorage<4, 2>>(m: &Models<F>) -> Vec<Option<Vec<u32>>> {
-    let map = (0..8000).map(|k| field_bits(m.map.trained_field(k)));
-    let state = (0..400).flat_map(|k| {
-        [
-            field_bits(m.value.trained_field(k)),
-            field_bits(m.policy.trained_field(k)),
-        ]
-    });
-    map.chain(state).collect()
 }
 
 /// `learn`'s run of `seed`: its trials and its learned models as bits, and the map's fields
