@@ -40,7 +40,7 @@ use footfall_hal::rx::RxLosses;
 use footfall_hal::types::{Instant, Topology};
 use footfall_sim::can_node::{CanNode, MemoryBus, MemoryBusError, MemoryFrame, MemoryPort};
 
-use learn_reference::{Trial, bits, learn_trials, models_bits};
+use learn_reference::{Trial, assert_learned_something, bits, learn_trials, models_bits};
 
 /// The seed: `learn`'s first default seed, the board's (`h743::RUN_SEED`).
 const SEED: u64 = h743::RUN_SEED;
@@ -351,22 +351,7 @@ fn same_trials(
 #[test]
 fn the_board_learning_on_the_bus_runs_the_trials_learn_runs_and_saves_its_learner() {
     let (reference, mut board) = same_trials(SEED, TRIALS, h743::TIMING, None);
-    // Not a comparison of nothing: trials with sections, explored actions, and trials that
-    // differ from each other (the learner learned between them).
-    let sections: usize = reference.iter().map(|t| t.sections.len()).sum();
-    assert!(sections >= 2 * TRIALS as usize, "only {sections} sections");
-    assert!(
-        reference
-            .iter()
-            .flat_map(|t| &t.sections)
-            .any(|s| f32::from_bits(s.1).abs() > 1e-3),
-        "no action was explored"
-    );
-    assert!(reference.windows(2).any(|w| w[0] != w[1]));
-    println!(
-        "{TRIALS} trials of seed {SEED}, {sections} sections: steps {:?}",
-        reference.iter().map(|t| t.steps).collect::<Vec<_>>()
-    );
+    assert_learned_something(&reference, SEED);
 
     // What the board saved after the last trial loads, as at its power-up, into a fresh pool:
     // learn's learner, every field, and the trial count.

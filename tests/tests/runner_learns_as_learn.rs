@@ -24,7 +24,7 @@ use footfall_controller::runner::{Pacing, TrialOutcome};
 use footfall_firmware::safety::FaultCode;
 use footfall_sim::can_node::MemoryBus;
 
-use learn_reference::{Trial, bits, learn_trials};
+use learn_reference::{Trial, assert_learned_something, bits, learn_trials};
 use runner_rig::*;
 
 /// The seed: `learn`'s first default seed.
@@ -97,22 +97,7 @@ fn runner_trials(
 fn the_runner_learning_on_the_bus_runs_the_trials_learn_runs_through_the_bus_bit_for_bit() {
     let (reference, report) = same_trials(TRIALS, &[], None);
     assert_eq!(report.feedback_timeouts, 0);
-    // Not a comparison of nothing: trials with sections, explored actions, and trials that
-    // differ from each other (the learner learned between them).
-    let sections: usize = reference.iter().map(|t| t.sections.len()).sum();
-    assert!(sections >= 2 * TRIALS as usize, "only {sections} sections");
-    assert!(
-        reference
-            .iter()
-            .flat_map(|t| &t.sections)
-            .any(|s| f32::from_bits(s.1).abs() > 1e-3),
-        "no action was explored"
-    );
-    assert!(reference.windows(2).any(|w| w[0] != w[1]));
-    println!(
-        "{TRIALS} trials of seed {SEED}, {sections} sections: steps {:?}",
-        reference.iter().map(|t| t.steps).collect::<Vec<_>>()
-    );
+    assert_learned_something(&reference, SEED);
 }
 
 /// Runs `trials` trials in the runner (with `args`) and in learn (with `time_limit_s`), and

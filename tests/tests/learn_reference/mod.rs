@@ -29,6 +29,27 @@ pub fn bits(sections: impl Iterator<Item = ([f32; 2], f32)>) -> Vec<([u32; 2], u
         .collect()
 }
 
+/// Asserts that `reference` (`learn`'s trials of `seed`) is not a comparison of nothing:
+/// trials with sections, two a trial on average, explored actions, and trials that differ from
+/// each other (the learner learned between them); prints their steps.
+pub fn assert_learned_something(reference: &[Trial], seed: u64) {
+    let trials = reference.len();
+    let sections: usize = reference.iter().map(|t| t.sections.len()).sum();
+    assert!(sections >= 2 * trials, "only {sections} sections");
+    assert!(
+        reference
+            .iter()
+            .flat_map(|t| &t.sections)
+            .any(|s| f32::from_bits(s.1).abs() > 1e-3),
+        "no action was explored"
+    );
+    assert!(reference.windows(2).any(|w| w[0] != w[1]));
+    println!(
+        "{trials} trials of seed {seed}, {sections} sections: steps {:?}",
+        reference.iter().map(|t| t.steps).collect::<Vec<_>>()
+    );
+}
+
 /// A trained field's weights and RLS matrix as bits; `None` untrained.
 pub fn field_bits<const NA: usize, const M: usize>(f: Option<Field<NA, M>>) -> Option<Vec<u32>> {
     f.map(|f| f.w.iter().chain(f.p.iter()).map(|v| v.to_bits()).collect())
