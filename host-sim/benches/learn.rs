@@ -1,7 +1,7 @@
 //! The speed targets for the main job: the default `learn` (5 seeds × 150 trials, each
 //! seed on its own thread, as `learn` runs them by default) in at most 5 s of wall time on
 //! this 2-core machine, and at least 2 million simulated control ticks a second of CPU, all of
-//! learning included (the trials and the policy check after each).
+//! learning included (the trials and the policy checks, every tenth trial and the last).
 //!
 //! `cargo bench -p footfall-sim --bench learn` runs it three times and prints each wall time,
 //! the CPU time of the process and the ticks per CPU second; no figures are written. A run takes seconds, so this is a plain

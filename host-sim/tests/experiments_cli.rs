@@ -68,7 +68,13 @@ fn learn_writes_the_summary_policies_and_figures_and_resumes_bit_identically() {
     assert!(stdout.contains("acquired:"), "a summary table: {stdout}");
     let second = summary(&resumed);
     assert_eq!(second.seeds[1].trials.len(), 5);
-    assert_eq!(second.seeds[1].trials[..3], first.seeds[1].trials[..]);
+    // ...but for the check of the first run's last trial, which a run that goes on drops
+    // (checks are every tenth trial and a run's last).
+    let mut kept = first.seeds[1].trials.clone();
+    assert!(kept[2].policy.is_some() && kept[..2].iter().all(|t| t.policy.is_none()));
+    kept[2].policy = None;
+    assert_eq!(second.seeds[1].trials[..3], kept[..]);
+    assert!(second.seeds[1].trials[4].policy.is_some());
 
     // A straight 5-trial run gives the same summary.json apart from the wall times.
     let straight = dir.path().join("straight");

@@ -224,9 +224,12 @@ fn the_checkpoint_writer_lands_the_newest_checkpoint_and_reports_a_failed_write(
 fn the_kept_policy_survives_a_resume_and_a_kill_between_records_and_blob() {
     // At servo gains × 6 the untrained policy already walks (docs/choices.md, "Learning on this
     // plant"), so policies are kept from the first trial on.
-    let config = LearnConfig::section_iv_a()
-        .with_servo_gain_scale(6.0)
-        .unwrap();
+    let config = LearnConfig {
+        check_interval_trials: 1,
+        ..LearnConfig::section_iv_a()
+            .with_servo_gain_scale(6.0)
+            .unwrap()
+    };
     let (ahead, behind) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let mut run = straight(&config, 2, 4);
     let at_four = run.board_policy().unwrap();
@@ -275,6 +278,90 @@ fn the_kept_policy_survives_a_resume_and_a_kill_between_records_and_blob() {
             && err.to_string().contains("trials-2.json"),
         "{err}"
     );
+}
+
+#[test]
+fn the_policy_is_checked_at_its_interval_and_after_the_last_trial_learning_unchanged() {
+    // At servo gains × 6 the untrained policy walks: every check keeps a policy.
+    let every = LearnConfig {
+        check_interval_trials: 1,
+        ..LearnConfig::section_iv_a()
+            .with_servo_gain_scale(6.0)
+            .unwrap()
+    };
+    let sparse = LearnConfig {
+        check_interval_trials: 3,
+        ..every.clone()
+    };
+    let reference = straight(&every, 5, 5);
+    let mut run = straight(&sparse, 5, 5);
+    // Mid-run the board's policy is the newest checked one: trial 3's.
+    assert_eq!(run.board_policy().unwrap().0.trial, 3);
+    run.check_last_trial().unwrap();
+    // Checking twice checks once.
+    run.check_last_trial().unwrap();
+    let checked: Vec<u32> = run
+        .trials()
+        .iter()
+        .filter(|t| t.policy.is_some())
+        .map(|t| t.trial)
+        .collect();
+    assert_eq!(checked, [3, 5]);
+    // The checks are the reference's, and everything else, the models included, is the same:
+    // checking less changes no learning.
+    for (a, b) in run.trials().iter().zip(reference.trials()) {
+        if a.policy.is_some() {
+            assert_eq!(a, b);
+        } else {
+            assert_eq!(
+                a,
+                &TrialSummary {
+                    policy: None,
+                    ..b.clone()
+                }
+            );
+        }
+    }
+    assert_eq!(run.encode().unwrap(), reference.encode().unwrap());
+    assert_eq!(
+        run.board_policy().unwrap(),
+        reference.board_policy().unwrap()
+    );
+    // A run that goes on, in memory or resumed from the checkpoint of its last trial, checks
+    // as one that never stopped: trial 5's check was the last trial's, and is dropped.
+    let dir = tempfile::tempdir().unwrap();
+    run.save_checkpoint(dir.path()).unwrap();
+    let mut resumed = resumed(&sparse, 5, dir.path());
+    let result = run.into_result().unwrap();
+    assert_eq!(result.board_policy.trial, 5);
+    let mut on = straight(&sparse, 5, 5);
+    on.check_last_trial().unwrap();
+    on.run_trial().unwrap();
+    resumed.run_trial().unwrap();
+    let six = straight(&sparse, 5, 6);
+    assert_eq!(records(&on), records(&six));
+    assert_eq!(records(&resumed), records(&six));
+    assert!(
+        six.trials()
+            .iter()
+            .all(|t| t.policy.is_some() == (t.trial % 3 == 0))
+    );
+    assert_eq!(on.board_policy().unwrap().0.trial, 6);
+    // Resumed where it stopped, it checks its last trial again, to the same result.
+    let mut again = SeedRun::resume(&sparse, 5, dir.path()).unwrap().unwrap();
+    assert!(again.trials()[4].policy.is_none());
+    again.check_last_trial().unwrap();
+    assert_eq!(
+        again.into_result().unwrap().board_policy,
+        result.board_policy
+    );
+    // An interval of 0 is refused, saying what to give.
+    let zero = LearnConfig {
+        check_interval_trials: 0,
+        ..every
+    };
+    let err = SeedRun::new(&zero, 5).err().unwrap();
+    assert!(err.to_string().contains("at least 1"), "{err}");
 }
 
 /// The learning profile's servo saturates at the robot's 5 N·m: the simulated motors never clip

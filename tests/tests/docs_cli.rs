@@ -42,14 +42,15 @@ robot: the [README](../README.md).
   0.1 rad/s velocity noise and a period more delay; `--sensing ideal`: the simulator's exact
   state), resumes from the
   checkpoints in `--out`, and writes `summary.json` (per seed and trial: reward, steps, distance, |λ| of eq. 21;
-  first success; acquisition trial; whether the policy after each trial, run once more without
-  exploration, walks 50 steps; the settings), `learner-<seed>.bin` (the learner's whole state as a
-  checksummed blob; `policy-<seed>.bin`, its old name, is still read, with a warning), `policy-<seed>.fflp` (the policy alone, for a board: the newest one that
+  first success; acquisition trial; whether the policy, run once more without exploration
+  after every tenth trial (`--check-interval`) and after the last, walks 50 steps; the
+  settings), `learner-<seed>.bin` (the learner's whole state as a
+  checksummed blob; `policy-<seed>.bin`, its old name, is still read, with a warning), `policy-<seed>.fflp` (the policy alone, for a board: the newest checked one that
   walked without exploration, which is the final one unless learning lost the walk; `learn`
   says which trial's it is, and warns when none walked) and
   the paper's figures as SVG and PNG: Fig. 8 (stick figures before, after 30 trials, after
   learning), Fig. 9 (joint angles), Fig. 10 (reward per trial, and beside it the steps of
-  the policy walked without exploration after each trial), Fig. 11 (value function),
+  the policy walked without exploration at each check), Fig. 11 (value function),
   Fig. 13 (|λ| per trial). At its end it prints the short robustness grid of its board
   policies (`--no-robustness` skips it).
 - `estimation` walks every policy of a `learn` directory under each sensing variant with each

@@ -101,13 +101,30 @@ fn a_saved_policy_loads_and_walks_50_steps_without_exploration() {
     let last = result.trials.last().unwrap();
     let final_blob = result.encode(config, Contents::POLICY).unwrap();
     let final_walk = walk_saved_policy(config, &final_blob, config.max_trial_duration_s).unwrap();
-    assert_eq!(final_walk.steps, last.policy.steps);
+    let last_check = last.policy.expect("a run's last trial is checked");
+    assert_eq!(final_walk.steps, last_check.steps);
     if final_walk.outcome == Some(Outcome::Success) {
         assert_eq!((board.trial, &blob), (TRIALS, &final_blob));
     } else {
-        let newest = result.trials.iter().rev().find(|t| t.policy.walks);
+        let newest = result
+            .trials
+            .iter()
+            .rev()
+            .find(|t| t.policy.is_some_and(|p| p.walks));
         assert_eq!(newest.map(|t| t.trial), Some(board.trial));
     }
+    // Checked are the trials of the interval and the last, no others.
+    let checked: Vec<u32> = result
+        .trials
+        .iter()
+        .filter(|t| t.policy.is_some())
+        .map(|t| t.trial)
+        .collect();
+    let interval = config.check_interval_trials;
+    let expected: Vec<u32> = (1..=TRIALS)
+        .filter(|n| n % interval == 0 || *n == TRIALS)
+        .collect();
+    assert_eq!(checked, expected);
 }
 
 #[test]

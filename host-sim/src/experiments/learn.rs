@@ -57,11 +57,11 @@ pub use super::policy::{
     walk_saved_policy,
 };
 pub use super::records::{
-    ACQUISITION_RUN, Aggregate, BoardPolicy, CHECK_NOISE_SEED, CHECKPOINT_FORMAT, EXPLORATION,
-    FIGURE_TRIALS, FIGURE_WINDOW_S, FRAME_INTERVAL_TICKS, FrameSample, LearnConfig, LearnError,
-    POLICY_WALK_S, PolicyCheck, SERVO_GAIN_SCALE, SUMMARY_FORMAT, SeedResult, SeedSummary,
-    SeedWall, Settings, Shard, Summary, TrialFrames, TrialOutcome, TrialSummary,
-    VALUE_POLICY_P_INIT, WallTime, acquisition_trial, first_success,
+    ACQUISITION_RUN, Aggregate, BoardPolicy, CHECK_INTERVAL_TRIALS, CHECK_NOISE_SEED,
+    CHECKPOINT_FORMAT, EXPLORATION, FIGURE_TRIALS, FIGURE_WINDOW_S, FRAME_INTERVAL_TICKS,
+    FrameSample, LearnConfig, LearnError, POLICY_WALK_S, PolicyCheck, SERVO_GAIN_SCALE,
+    SUMMARY_FORMAT, SeedResult, SeedSummary, SeedWall, Settings, Shard, Summary, TrialFrames,
+    TrialOutcome, TrialSummary, VALUE_POLICY_P_INIT, WallTime, acquisition_trial, first_success,
 };
 pub use super::shards::ShardArg;
 pub use args::{EstimatorArg, LearnArgs};
@@ -80,8 +80,12 @@ pub struct SeedRun {
     trials: Vec<TrialSummary>,
     frames: Vec<TrialFrames>,
     wall_s: f64,
-    // The newest policies that walked their check, oldest first ([`KEPT_POLICIES`]).
+    // The newest policies that walked their check at the interval, oldest first
+    // ([`KEPT_POLICIES`]).
     kept: Vec<KeptPolicy>,
+    // The policy of the last trial if it walked a check off the interval
+    // ([`SeedRun::check_last_trial`]); never in a checkpoint, which drops that check.
+    last_kept: Option<KeptPolicy>,
     // The last trial's sections: x = (d, ḋ) and θ_act.
     last_sections: Vec<([f32; 2], f32)>,
     // Which trials to log, and where ([`SeedRun::log_trials`]).
@@ -135,11 +139,11 @@ mod tests {
             sections: 2,
             exploration_std_rad: 0.1,
             stability: None,
-            policy: PolicyCheck {
+            policy: Some(PolicyCheck {
                 steps: 3,
                 walks: false,
                 distance_m: 0.3,
-            },
+            }),
             robot: None,
         }
     }

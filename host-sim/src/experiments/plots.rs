@@ -197,8 +197,8 @@ fn legend_line(style: ShapeStyle) -> impl Fn((i32, i32)) -> PathElement<(i32, i3
 /// One value per trial, one line per seed: the accumulated reward of Fig. 10, or the steps of
 /// the policy walked without exploration after each trial.
 pub struct TrialPlot<'a> {
-    /// (seed, value of trial 1, 2, …).
-    pub seeds: &'a [(u64, Vec<f32>)],
+    /// (seed, (trial, value) in trial order): every trial, or those with a value.
+    pub seeds: &'a [(u64, Vec<(u32, f32)>)],
     /// The title.
     pub title: &'a str,
     /// The y axis, with its unit.
@@ -211,14 +211,14 @@ impl Chart for TrialPlot<'_> {
         let trials = self
             .seeds
             .iter()
-            .map(|(_, r)| r.len())
+            .filter_map(|(_, r)| r.last().map(|&(n, _)| n))
             .max()
             .unwrap_or(1)
             .max(2);
         let (lo, hi) = padded_range(
             self.seeds
                 .iter()
-                .flat_map(|(_, r)| r.iter().map(|v| f64::from(*v))),
+                .flat_map(|(_, r)| r.iter().map(|&(_, v)| f64::from(v))),
             (-1.0, 1.0),
         );
         let mut chart = line_chart(
@@ -236,10 +236,7 @@ impl Chart for TrialPlot<'_> {
             let color = seed_color(i);
             chart
                 .draw_series(LineSeries::new(
-                    rewards
-                        .iter()
-                        .enumerate()
-                        .map(|(n, r)| ((n + 1) as f64, f64::from(*r))),
+                    rewards.iter().map(|&(n, r)| (f64::from(n), f64::from(r))),
                     color.stroke_width(2),
                 ))
                 .map_err(err)?
@@ -794,9 +791,14 @@ pub fn stick_figures(
 
 /// Fig. 10 and Fig. 13 over every seed of a learning run, into `dir`.
 pub fn run_figures(dir: &Path, results: &[SeedResult]) -> Result<Vec<PathBuf>, PlotError> {
-    let rewards: Vec<(u64, Vec<f32>)> = results
+    let rewards: Vec<(u64, Vec<(u32, f32)>)> = results
         .iter()
-        .map(|r| (r.seed, r.trials.iter().map(|t| t.reward).collect()))
+        .map(|r| {
+            (
+                r.seed,
+                r.trials.iter().map(|t| (t.trial, t.reward)).collect(),
+            )
+        })
         .collect();
     let mut written = save(
         &TrialPlot {
@@ -807,17 +809,21 @@ pub fn run_figures(dir: &Path, results: &[SeedResult]) -> Result<Vec<PathBuf>, P
         &dir.join("fig10-reward"),
         SIZE_PX,
     )?;
-    let policy_steps: Vec<(u64, Vec<f32>)> = results
+    let policy_steps: Vec<(u64, Vec<(u32, f32)>)> = results
         .iter()
         .map(|r| {
-            let steps = r.trials.iter().map(|t| t.policy.steps as f32).collect();
+            let steps = r
+                .trials
+                .iter()
+                .filter_map(|t| Some((t.trial, t.policy?.steps as f32)))
+                .collect();
             (r.seed, steps)
         })
         .collect();
     written.extend(save(
         &TrialPlot {
             seeds: &policy_steps,
-            title: "Steps of the policy after each trial, walked without exploration (50: it walks)",
+            title: "Steps of the policy at each check, walked without exploration (50: it walks)",
             y_desc: "steps",
         },
         &dir.join("fig10-policy-steps"),

@@ -33,10 +33,15 @@ pub const FIGURE_TRIALS: [u32; 2] = [1, 31];
 pub const FIGURE_WINDOW_S: f64 = 4.0;
 /// Ticks (1 ms) between kept frames: 10 ms, fine enough for figures every 0.1 s.
 pub const FRAME_INTERVAL_TICKS: u32 = 10;
+/// Trials between two policy checks by default ([`LearnConfig::check_interval_trials`]): a
+/// check walks the nominal robot up to 50 steps, longer than the average trial, so checking
+/// after every trial more than doubles `learn`'s work (docs/choices.md, "The speed of
+/// learning").
+pub const CHECK_INTERVAL_TRIALS: u32 = 10;
 /// How long the learned policy walks without exploration for Figs. 8 (bottom) and 9, s.
 pub const POLICY_WALK_S: f64 = 6.0;
 /// The version of `trials-<seed>.json` this code reads and writes.
-pub const CHECKPOINT_FORMAT: u32 = 2;
+pub const CHECKPOINT_FORMAT: u32 = 3;
 /// The version of `summary.json`.
 pub const SUMMARY_FORMAT: u32 = 2;
 /// The noise seed of a policy's checks and walks under [`Sensing::Noisy`] (a learning run's
@@ -192,6 +197,10 @@ pub struct LearnConfig {
     /// of sensing and body ([`Envelope::default_envelope`] by default; [`Envelope::none`]: the
     /// one robot of `model`, `slope_rad` and `sensing`).
     pub envelope: Envelope,
+    /// The policy is checked (walked without exploration, [`PolicyCheck`]) after every this
+    /// many trials and after a run's last ([`CHECK_INTERVAL_TRIALS`] by default; 1: after every
+    /// trial). The board's policy is the newest checked one that walks.
+    pub check_interval_trials: u32,
 }
 
 impl LearnConfig {
@@ -223,6 +232,7 @@ impl LearnConfig {
             sensing: Sensing::default(),
             max_trial_duration_s: f64::from(TRIAL_TIME_LIMIT_S),
             envelope: Envelope::default_envelope(),
+            check_interval_trials: CHECK_INTERVAL_TRIALS,
         }
     }
 
@@ -285,6 +295,12 @@ impl LearnConfig {
                 "trial time limit {} s: must be > 0",
                 self.max_trial_duration_s
             )));
+        }
+        if self.check_interval_trials == 0 {
+            return Err(LearnError::Config(
+                "policy check interval 0 trials: must be at least 1 (1 checks after every trial)"
+                    .into(),
+            ));
         }
         if self.model.legs.shin.is_none() {
             return Err(LearnError::Config(format!(
@@ -399,8 +415,10 @@ pub struct TrialSummary {
     /// models could not be evaluated near the trial's states.
     pub stability: Option<StabilityEstimate>,
     /// The policy A(x) as the trial left it, walked once without exploration or learning: what
-    /// a board flashed with it after this trial would do.
-    pub policy: PolicyCheck,
+    /// a board flashed with it after this trial would do. Checked after every
+    /// [`LearnConfig::check_interval_trials`]-th trial and after a run's last; `None` between.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub policy: Option<PolicyCheck>,
     /// The robot of this trial, drawn from the envelope (`None`: the one robot).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub robot: Option<Variation>,
@@ -642,6 +660,10 @@ pub struct Settings {
     /// The controller's state estimator (`learn --estimator`).
     #[serde(default = "kalman")]
     pub estimation: Estimation,
+    /// Trials between two policy checks ([`LearnConfig::check_interval_trials`]; absent:
+    /// after every trial).
+    #[serde(default = "every_trial")]
+    pub check_interval_trials: u32,
     /// Steps that make a successful trial.
     pub steps_per_trial: Option<u32>,
     /// Trials per seed.
@@ -652,6 +674,11 @@ pub struct Settings {
     pub config: String,
     /// How `stability` in each trial was evaluated.
     pub stability_method: String,
+}
+
+// Summaries without `check_interval_trials` checked after every trial.
+fn every_trial() -> u32 {
+    1
 }
 
 /// One seed in `summary.json`.

@@ -60,6 +60,12 @@ pub struct LearnArgs {
     /// the full grid).
     #[arg(long)]
     pub no_robustness: bool,
+    /// Check the policy (walk it once without exploration on the nominal robot) after every
+    /// TRIALS-th trial and after the last; the board's policy is the newest checked one that
+    /// walks. 1 checks after every trial, which more than doubles the work.
+    #[arg(long, value_name = "TRIALS", default_value_t = CHECK_INTERVAL_TRIALS,
+          value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
+    pub check_interval: u32,
     /// How the controller reads the robot: `bus`, as `footfall-controller` reads `can-node`
     /// (Footfall's drives: 14-bit encoders and the velocity from their counts; the codec's
     /// resolution, the drives' readings one period old and predicted to now, the boom at
@@ -129,6 +135,7 @@ impl LearnArgs {
             .on(model, self.slope.to_radians())
             .context("--slope/--robot")?;
         config.sensing = self.sensing;
+        config.check_interval_trials = self.check_interval;
         config.envelope = Envelope::from_arg(&self.envelope).context("--envelope")?;
         config.controller.estimator = match self.estimator {
             EstimatorArg::Kalman => EstimatorConfig::kalman(),

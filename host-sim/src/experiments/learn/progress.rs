@@ -8,10 +8,10 @@ pub(super) fn progress_message(trials: &[TrialSummary]) -> String {
     };
     let acquisition = acquisition_trial(trials, ACQUISITION_RUN)
         .map_or(String::new(), |a| format!(", acquired at {a}"));
-    let walks = if last.policy.walks {
-        ", policy walks without noise"
-    } else {
-        ""
+    // The newest check: the policy is checked every few trials.
+    let walks = match trials.iter().rev().find_map(|t| t.policy) {
+        Some(check) if check.walks => ", policy walks without noise",
+        _ => "",
     };
     format!(
         "last trial {} steps, reward {:+.1}{acquisition}{walks}",

@@ -130,7 +130,7 @@ pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
     for s in &summary.seeds {
         let path = board_policy_path(&args.out, s.seed);
         let board = &s.board_policy;
-        let final_check = s.trials.last().map(|t| t.policy);
+        let final_check = s.trials.last().and_then(|t| t.policy);
         if !board.check.walks {
             eprintln!(
                 "footfall-sim: warning: no policy of seed {} walked without exploration; {} is its final one, which falls after {} steps: not one to flash",
@@ -140,7 +140,7 @@ pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
             );
         } else if let Some(check) = final_check.filter(|c| !c.walks) {
             eprintln!(
-                "footfall-sim: seed {}'s final policy falls after {} steps without exploration; {} holds the policy of trial {}, the newest that walked",
+                "footfall-sim: seed {}'s final policy falls after {} steps without exploration; {} holds the policy of trial {}, the newest checked that walked",
                 s.seed,
                 check.steps,
                 path.display(),
@@ -216,7 +216,9 @@ pub(super) fn learn_one(
         bar.inc(1);
         bar.set_message(progress_message(run.trials()));
     }
-    // The last trial on disk before the figures and the summary are made of it.
+    // The last trial on disk, its policy checked, before the figures and the summary are made
+    // of it.
+    run.check_last_trial()?;
     writer.submit(run.checkpoint()?)?;
     writer.flush(seed, run.trials_done())?;
     let result = run.into_result()?;

@@ -79,7 +79,11 @@ pub fn aggregate(seeds: &[SeedSummary]) -> Aggregate {
         board_policies_walking: seeds.iter().filter(|s| s.board_policy.check.walks).count() as u32,
         final_policies_walking: seeds
             .iter()
-            .filter(|s| s.trials.last().is_some_and(|t| t.policy.walks))
+            .filter(|s| {
+                s.trials
+                    .last()
+                    .is_some_and(|t| t.policy.is_some_and(|p| p.walks))
+            })
             .count() as u32,
     }
 }
@@ -109,6 +113,7 @@ fn settings(config: &LearnConfig, trials: u32) -> Settings {
         sensors: Some(config.sensing.sensors(0)),
         envelope: config.envelope,
         estimation: config.controller.estimator.estimation,
+        check_interval_trials: config.check_interval_trials,
         steps_per_trial: config.controller.gait.steps_per_trial,
         trials,
         acquisition_run: ACQUISITION_RUN,

@@ -64,6 +64,7 @@ impl SeedRun {
             frames,
             wall_s,
             kept,
+            last_kept: None,
             last_sections: Vec::new(),
             trial_logs: None,
         })
@@ -112,6 +113,7 @@ impl SeedRun {
     pub fn run_trial(&mut self) -> Result<&TrialSummary, LearnError> {
         let started = Instant::now();
         let trial = self.trials_done() + 1;
+        self.forget_last_check();
         let c = &self.config;
         let fail = |source| LearnError::Trial { trial, source };
         let drawn =
@@ -192,15 +194,19 @@ impl SeedRun {
             })?;
         }
 
-        let learner = self.controller.placement();
-        let policy = PolicyCheck::of(c, &learner.models().policy)?;
-        if policy.walks {
-            let blob = self.policy_blob(trial)?;
-            if self.kept.len() == KEPT_POLICIES {
-                self.kept.remove(0);
+        let policy = if trial.is_multiple_of(c.check_interval_trials) {
+            let (check, kept) = self.check_policy(trial)?;
+            if let Some(kept) = kept {
+                if self.kept.len() == KEPT_POLICIES {
+                    self.kept.remove(0);
+                }
+                self.kept.push(kept);
             }
-            self.kept.push(KeptPolicy { trial, blob });
-        }
+            Some(check)
+        } else {
+            None
+        };
+        let learner = self.controller.placement();
         let states: Vec<[f32; 2]> = record.sections.iter().map(|(x, _)| *x).collect();
         let summary = TrialSummary {
             trial,
@@ -223,6 +229,54 @@ impl SeedRun {
         self.trials.push(summary);
         self.wall_s += started.elapsed().as_secs_f64();
         Ok(self.trials.last().expect("a trial was just pushed"))
+    }
+
+    // Walks the policy as it is after `trial` ([`PolicyCheck::of`]); its blob if it walks.
+    fn check_policy(&self, trial: u32) -> Result<(PolicyCheck, Option<KeptPolicy>), LearnError> {
+        let check = PolicyCheck::of(&self.config, &self.models().policy)?;
+        let kept = if check.walks {
+            Some(KeptPolicy {
+                trial,
+                blob: self.policy_blob(trial)?,
+            })
+        } else {
+            None
+        };
+        Ok((check, kept))
+    }
+
+    /// Checks the policy of the last trial run if its interval did not
+    /// ([`LearnConfig::check_interval_trials`]): a run's last policy is always checked, so that
+    /// its board policy is the final one if that walks. Call it once the run's trials are done
+    /// and before its last checkpoint; [`SeedRun::into_result`] calls it too. A trial run after
+    /// it, or a resume, drops that check again: a run that goes on checks as one that never
+    /// stopped.
+    pub fn check_last_trial(&mut self) -> Result<(), LearnError> {
+        let Some(last) = self.trials.last() else {
+            return Ok(());
+        };
+        if last.policy.is_none() {
+            let trial = last.trial;
+            let started = Instant::now();
+            let (check, kept) = self.check_policy(trial)?;
+            if let Some(last) = self.trials.last_mut() {
+                last.policy = Some(check);
+            }
+            self.last_kept = kept;
+            self.wall_s += started.elapsed().as_secs_f64();
+        }
+        Ok(())
+    }
+
+    // Drops the last trial's check if it is off the interval: [`SeedRun::check_last_trial`]'s.
+    fn forget_last_check(&mut self) {
+        let interval = self.config.check_interval_trials;
+        if let Some(last) = self.trials.last_mut()
+            && !last.trial.is_multiple_of(interval)
+        {
+            last.policy = None;
+        }
+        self.last_kept = None;
     }
 
     /// The blob of everything learned so far: every model, so that learning can go on.
@@ -353,11 +407,20 @@ impl SeedRun {
         }
         // A kept policy of the trial the blob does not hold yet is dropped with it.
         records.kept.retain(|k| k.trial as usize <= done);
+        // The last trial's check off the interval was a run's last: a run that goes on does
+        // not have it, and one that stops here does it again.
+        if let Some(last) = records.trials.last_mut()
+            && !last.trial.is_multiple_of(config.check_interval_trials)
+        {
+            last.policy = None;
+            let trial = last.trial;
+            records.kept.retain(|k| k.trial != trial);
+        }
         for k in &records.kept {
             let walked = (k.trial as usize)
                 .checked_sub(1)
                 .and_then(|i| records.trials.get(i))
-                .is_some_and(|t| t.policy.walks);
+                .is_some_and(|t| t.policy.is_some_and(|p| p.walks));
             let header = params::decode(&k.blob, config.fingerprint(), Target::None)
                 .map_err(|e| bad(format!("the kept policy of trial {}: {e}", k.trial)))?;
             if !walked || header.trials != k.trial || header.contents != Contents::POLICY {
@@ -389,7 +452,8 @@ impl SeedRun {
     }
 
     /// What was learned.
-    pub fn into_result(self) -> Result<SeedResult, LearnError> {
+    pub fn into_result(mut self) -> Result<SeedResult, LearnError> {
+        self.check_last_trial()?;
         let (board_policy, board_blob) = self.board_policy()?;
         let oscillator = self.controller.oscillator().state();
         let first_success = first_success(&self.trials);
@@ -427,12 +491,12 @@ impl SeedRun {
 
     /// The policy for a board so far ([`BoardPolicy`]) and its blob.
     pub fn board_policy(&self) -> Result<(BoardPolicy, Vec<u8>), LearnError> {
-        let newest = self.kept.last().and_then(|k| {
+        let newest = self.last_kept.as_ref().or(self.kept.last()).and_then(|k| {
             let trial = self.trials.get(k.trial as usize - 1)?;
             Some((
                 BoardPolicy {
                     trial: k.trial,
-                    check: trial.policy,
+                    check: trial.policy?,
                 },
                 k.blob.clone(),
             ))
@@ -440,8 +504,8 @@ impl SeedRun {
         if let Some(kept) = newest {
             return Ok(kept);
         }
-        let check = match self.trials.last() {
-            Some(t) => t.policy,
+        let check = match self.trials.last().and_then(|t| t.policy) {
+            Some(check) => check,
             None => PolicyCheck::of(&self.config, &self.models().policy)?,
         };
         let blob = self.policy_blob(self.trials_done())?;
