@@ -5,7 +5,7 @@ use std::path::Path;
 
 use assert_cmd::Command;
 use footfall_firmware::params::{self, Contents, Target};
-use footfall_sim::experiments::learn::{LearnConfig, Summary};
+use footfall_sim::experiments::learn::{LearnConfig, Summary, TrialSummary};
 use footfall_sim::experiments::timing::{TimingSummary, Walker};
 
 fn sim() -> Command {
@@ -68,12 +68,22 @@ fn learn_writes_the_summary_policies_and_figures_and_resumes_bit_identically() {
     assert!(stdout.contains("acquired:"), "a summary table: {stdout}");
     let second = summary(&resumed);
     assert_eq!(second.seeds[1].trials.len(), 5);
-    // ...but for the check of the first run's last trial, which a run that goes on drops
-    // (checks are every tenth trial and a run's last).
-    let mut kept = first.seeds[1].trials.clone();
-    assert!(kept[2].policy.is_some() && kept[..2].iter().all(|t| t.policy.is_none()));
-    kept[2].policy = None;
-    assert_eq!(second.seeds[1].trials[..3], kept[..]);
+    // ...but for the policy checks: every tenth trial and a run's last (and, if that falls, the
+    // ones before it), which a run that goes on drops and does again at its own end.
+    let unchecked = |trials: &[TrialSummary]| -> Vec<TrialSummary> {
+        trials
+            .iter()
+            .map(|t| TrialSummary {
+                policy: None,
+                ..t.clone()
+            })
+            .collect()
+    };
+    assert!(first.seeds[1].trials[2].policy.is_some());
+    assert_eq!(
+        unchecked(&second.seeds[1].trials[..3]),
+        unchecked(&first.seeds[1].trials)
+    );
     assert!(second.seeds[1].trials[4].policy.is_some());
 
     // A straight 5-trial run gives the same summary.json apart from the wall times.

@@ -364,6 +364,48 @@ fn the_policy_is_checked_at_its_interval_and_after_the_last_trial_learning_uncha
     assert!(err.to_string().contains("at least 1"), "{err}");
 }
 
+#[test]
+fn when_the_last_policy_falls_the_board_gets_the_newest_since_the_last_check_that_walks() {
+    // At servo gains × 6 on the one robot, seed 7's policies walk after trials 1 and 2 and fall
+    // after trial 3 (checked after every trial).
+    let every = LearnConfig {
+        check_interval_trials: 1,
+        envelope: footfall_sim::envelope::Envelope::none(),
+        ..LearnConfig::section_iv_a()
+            .with_servo_gain_scale(6.0)
+            .unwrap()
+    };
+    let sparse = LearnConfig {
+        check_interval_trials: 10,
+        ..every.clone()
+    };
+    let reference = straight(&every, 7, 3);
+    let walks: Vec<bool> = reference
+        .trials()
+        .iter()
+        .map(|t| t.policy.unwrap().walks)
+        .collect();
+    assert_eq!(walks, [true, true, false]);
+    let mut run = straight(&sparse, 7, 3);
+    assert!(run.trials().iter().all(|t| t.policy.is_none()));
+    let dir = tempfile::tempdir().unwrap();
+    run.save_checkpoint(dir.path()).unwrap();
+    run.check_last_trial().unwrap();
+    // Trial 3's falls, trial 2's walks: the search stops there, trial 1 is not walked.
+    let checked: Vec<Option<_>> = run.trials().iter().map(|t| t.policy).collect();
+    let expected: Vec<Option<_>> = reference.trials().iter().map(|t| t.policy).collect();
+    assert_eq!(checked, [None, expected[1], expected[2]]);
+    let board = run.board_policy().unwrap();
+    assert_eq!(board, reference.board_policy().unwrap());
+    assert_eq!(board.0.trial, 2);
+    // Resumed from the checkpoint before the search (its policies since the last check kept
+    // in it), it finds the same; run on, it drops the search's checks.
+    let resumed = resumed(&sparse, 7, dir.path());
+    assert_eq!(resumed.into_result().unwrap().board_blob, board.1);
+    run.run_trial().unwrap();
+    assert_eq!(records(&run), records(&straight(&sparse, 7, 4)));
+}
+
 /// The learning profile's servo saturates at the robot's 5 N·m: the simulated motors never clip
 /// a command the controller did not know about. The reference is the servo as it was before
 /// (30 N·m for scaled gains): the same trial then has the plant clip at its push-offs.

@@ -83,9 +83,14 @@ pub struct SeedRun {
     // The newest policies that walked their check at the interval, oldest first
     // ([`KEPT_POLICIES`]).
     kept: Vec<KeptPolicy>,
-    // The policy of the last trial if it walked a check off the interval
-    // ([`SeedRun::check_last_trial`]); never in a checkpoint, which drops that check.
+    // The policies of the last [`LearnConfig::check_interval_trials`] trials, oldest first:
+    // where [`SeedRun::check_last_trial`] looks back when the last one falls.
+    recent: std::collections::VecDeque<KeptPolicy>,
+    // The newest of those that walked [`SeedRun::check_last_trial`]'s checks; never in a
+    // checkpoint, which drops those checks.
     last_kept: Option<KeptPolicy>,
+    // [`SeedRun::check_last_trial`] has run since the last trial.
+    searched: bool,
     // The last trial's sections: x = (d, ḋ) and θ_act.
     last_sections: Vec<([f32; 2], f32)>,
     // Which trials to log, and where ([`SeedRun::log_trials`]).
@@ -117,6 +122,9 @@ struct Checkpoint {
     wall_s: f64,
     // The newest policies that walked, as blobs ([`KEPT_POLICIES`]).
     kept: Vec<KeptPolicy>,
+    // The policies of the last trials ([`SeedRun`]'s `recent`).
+    #[serde(default)]
+    recent: std::collections::VecDeque<KeptPolicy>,
 }
 
 #[cfg(test)]

@@ -11,6 +11,7 @@ use footfall_firmware::params::{self, Contents, ParamsError, Target};
 use super::*;
 use footfall_log::{Backpressure, Limits, Record, Recorder};
 
+use crate::experiments::policy::load_policy;
 use crate::experiments::records::{TrialOutcome, encode_models};
 use crate::experiments::stability;
 use crate::experiments::walk::{self, Testbed, TrialError};
@@ -64,7 +65,9 @@ impl SeedRun {
             frames,
             wall_s,
             kept,
+            recent: std::collections::VecDeque::new(),
             last_kept: None,
+            searched: false,
             last_sections: Vec::new(),
             trial_logs: None,
         })
@@ -206,6 +209,11 @@ impl SeedRun {
         } else {
             None
         };
+        let blob = self.policy_blob(trial)?;
+        self.recent.push_back(KeptPolicy { trial, blob });
+        while self.recent.len() > c.check_interval_trials as usize {
+            self.recent.pop_front();
+        }
         let learner = self.controller.placement();
         let states: Vec<[f32; 2]> = record.sections.iter().map(|(x, _)| *x).collect();
         let summary = TrialSummary {
@@ -246,37 +254,59 @@ impl SeedRun {
     }
 
     /// Checks the policy of the last trial run if its interval did not
-    /// ([`LearnConfig::check_interval_trials`]): a run's last policy is always checked, so that
-    /// its board policy is the final one if that walks. Call it once the run's trials are done
-    /// and before its last checkpoint; [`SeedRun::into_result`] calls it too. A trial run after
-    /// it, or a resume, drops that check again: a run that goes on checks as one that never
-    /// stopped.
+    /// ([`LearnConfig::check_interval_trials`]), and if it falls, those of the trials before it
+    /// back to the last check, newest first, until one walks: a run's board policy is its final
+    /// one if that walks, else the newest that walked of the trials since the last check and
+    /// the checked ones. Call it once the run's trials are done and before its last
+    /// checkpoint; [`SeedRun::into_result`] calls it too. A trial run after it, or a resume,
+    /// drops those checks again: a run that goes on checks as one that never stopped.
     pub fn check_last_trial(&mut self) -> Result<(), LearnError> {
         let Some(last) = self.trials.last() else {
             return Ok(());
         };
-        if last.policy.is_none() {
-            let trial = last.trial;
-            let started = Instant::now();
-            let (check, kept) = self.check_policy(trial)?;
-            if let Some(last) = self.trials.last_mut() {
-                last.policy = Some(check);
-            }
-            self.last_kept = kept;
-            self.wall_s += started.elapsed().as_secs_f64();
+        if self.searched {
+            return Ok(());
         }
+        let started = Instant::now();
+        let interval = self.config.check_interval_trials;
+        let last_walks = match last.policy {
+            Some(check) => check.walks,
+            None => {
+                let trial = last.trial;
+                let (check, kept) = self.check_policy(trial)?;
+                if let Some(last) = self.trials.last_mut() {
+                    last.policy = Some(check);
+                }
+                self.last_kept = kept;
+                check.walks
+            }
+        };
+        if !last_walks {
+            // Back to the trial checked at the interval: if that one walked, `kept` has it.
+            let before = self.recent.iter().rev().skip(1);
+            for k in before.take_while(|k| !k.trial.is_multiple_of(interval)) {
+                let policy = load_policy(&self.config, &k.blob)?;
+                let check = PolicyCheck::of(&self.config, &policy)?;
+                if let Some(t) = self.trials.get_mut(k.trial as usize - 1) {
+                    t.policy = Some(check);
+                }
+                if check.walks {
+                    self.last_kept = Some(k.clone());
+                    break;
+                }
+            }
+        }
+        self.searched = true;
+        self.wall_s += started.elapsed().as_secs_f64();
         Ok(())
     }
 
-    // Drops the last trial's check if it is off the interval: [`SeedRun::check_last_trial`]'s.
+    // Drops [`SeedRun::check_last_trial`]'s checks: those off the interval from the last trial
+    // back to the one checked at the interval before it.
     fn forget_last_check(&mut self) {
-        let interval = self.config.check_interval_trials;
-        if let Some(last) = self.trials.last_mut()
-            && !last.trial.is_multiple_of(interval)
-        {
-            last.policy = None;
-        }
+        forget_search(&mut self.trials, self.config.check_interval_trials);
         self.last_kept = None;
+        self.searched = false;
     }
 
     /// The blob of everything learned so far: every model, so that learning can go on.
@@ -300,6 +330,7 @@ impl SeedRun {
             frames: self.frames.clone(),
             wall_s: self.wall_s,
             kept: self.kept.clone(),
+            recent: self.recent.clone(),
         };
         // Serialising plain numbers and strings into JSON cannot fail.
         let records = serde_json::to_vec(&records).unwrap_or_default();
@@ -407,14 +438,23 @@ impl SeedRun {
         }
         // A kept policy of the trial the blob does not hold yet is dropped with it.
         records.kept.retain(|k| k.trial as usize <= done);
-        // The last trial's check off the interval was a run's last: a run that goes on does
-        // not have it, and one that stops here does it again.
-        if let Some(last) = records.trials.last_mut()
-            && !last.trial.is_multiple_of(config.check_interval_trials)
-        {
-            last.policy = None;
-            let trial = last.trial;
-            records.kept.retain(|k| k.trial != trial);
+        // Checks off the interval at the end were a run's last: a run that goes on does not
+        // have them, and one that stops here does them again.
+        forget_search(&mut records.trials, config.check_interval_trials);
+        let interval = config.check_interval_trials;
+        records
+            .kept
+            .retain(|k| k.trial.is_multiple_of(interval) && k.trial as usize <= done);
+        records.recent.retain(|k| k.trial as usize <= done);
+        for k in &records.recent {
+            let header = params::decode(&k.blob, config.fingerprint(), Target::None)
+                .map_err(|e| bad(format!("the policy of trial {}: {e}", k.trial)))?;
+            if header.trials != k.trial || header.contents != Contents::POLICY {
+                return Err(bad(format!(
+                    "the policy recorded for trial {} is not of that trial",
+                    k.trial
+                )));
+            }
         }
         for k in &records.kept {
             let walked = (k.trial as usize)
@@ -441,6 +481,7 @@ impl SeedRun {
             records.wall_s,
             records.kept,
         )?;
+        run.recent = records.recent;
         run.controller
             .oscillator_mut()
             .set_state(loaded.oscillator)
@@ -516,6 +557,20 @@ impl SeedRun {
             },
             blob,
         ))
+    }
+}
+
+// The checks [`SeedRun::check_last_trial`] adds to `trials`: off the `interval`, from the last
+// trial back to the one checked at the interval before it.
+fn forget_search(trials: &mut [TrialSummary], interval: u32) {
+    for (i, t) in trials.iter_mut().rev().enumerate() {
+        if t.trial.is_multiple_of(interval) {
+            if i == 0 {
+                continue;
+            }
+            break;
+        }
+        t.policy = None;
     }
 }
 
