@@ -242,6 +242,15 @@ impl Chart for TrialPlot<'_> {
                 .map_err(err)?
                 .label(format!("seed {seed}"))
                 .legend(legend_line(color.stroke_width(2)));
+            // Values of some trials only (the policy checks): a dot at each, the line between
+            // them drawn, not measured.
+            if rewards.len() < trials as usize / 2 {
+                chart
+                    .draw_series(rewards.iter().map(|&(n, r)| {
+                        Circle::new((f64::from(n), f64::from(r)), 3, color.filled())
+                    }))
+                    .map_err(err)?;
+            }
         }
         draw_legend(&mut chart, SeriesLabelPosition::LowerRight, 14)
     }
