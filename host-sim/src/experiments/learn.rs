@@ -12,14 +12,15 @@
 //!                  │ reset robot, clear fault, reseed exploration for trial N
 //!                  │ walk::run_trial (≤ 50 steps or a fall)
 //!                  │ TrialSummary: reward, steps, outcome, |λ(J)| of eq. (21)
-//!                  │ PolicyCheck: A(x) walked without noise; kept if it walks (BoardPolicy)
+//!                  │ PolicyCheck (every 10th trial): A(x) walked without noise; kept if it walks
+//!                  │   (BoardPolicy; after the last trial also: check_last_trial)
 //!                  └ save_checkpoint: trials-<seed>.json, then learner-<seed>.bin (atomic)
 //! ```
 //!
 //! One run per seed; [`run`] runs the seeds in parallel and writes to the output directory:
 //! `summary.json` ([`Summary`]), `learner-<seed>.bin` (the learner's whole state: the parameter
 //! blob with every model, so learning can go on), `policy-<seed>.fflp` (the policy alone, for a
-//! board: the newest that walked without noise, [`BoardPolicy`]), `trials-<seed>.json` (the
+//! board: the newest checked one that walked without noise, [`BoardPolicy`]), `trials-<seed>.json` (the
 //! checkpoint's trial records, with the newest kept policies) and the figures of
 //! [`super::plots`]. Run again with the same directory, a run goes on from the last finished
 //! trial of each seed; because the exploration noise of trial N is seeded from (seed, N), a

@@ -5,7 +5,7 @@
 //! [`MapRun`] runs the trials of a seed as [`super::learn::SeedRun`] learns them: the same robot
 //! per trial (the envelope's draw, or the one robot put back on its initial step), the fault
 //! cleared, the learner's trial count set to the run's, and [`walk::run_trial`]. It leaves out
-//! what does not touch the learner (the policy check after each trial, the stability estimate,
+//! what does not touch the learner (the policy checks, the stability estimate,
 //! checkpoints, figures), so a seed's trials and learned models are `learn`'s bit for bit while
 //! the map holds what `learn`'s does.
 

@@ -1,5 +1,5 @@
-//! One seed's learning, trial by trial ([`SeedRun`]): the trial loop, the policy check after
-//! each trial, resuming from a checkpoint.
+//! One seed's learning, trial by trial ([`SeedRun`]): the trial loop, the policy checks (every
+//! [`LearnConfig::check_interval_trials`]-th trial and the last), resuming from a checkpoint.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
