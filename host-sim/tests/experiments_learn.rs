@@ -24,6 +24,17 @@ fn straight(config: &LearnConfig, seed: u64, trials: u32) -> SeedRun {
     run
 }
 
+// At servo gains × 6 the untrained policy already walks (docs/choices.md, "Learning on this
+// plant"): policies are kept from the first trial on. The policy checked every `interval` trials.
+fn walking_from_the_start(interval: u32) -> LearnConfig {
+    LearnConfig {
+        check_interval_trials: interval,
+        ..LearnConfig::section_iv_a()
+            .with_servo_gain_scale(6.0)
+            .unwrap()
+    }
+}
+
 fn resumed(config: &LearnConfig, seed: u64, dir: &Path) -> SeedRun {
     SeedRun::resume(config, seed, dir)
         .unwrap()
@@ -222,14 +233,8 @@ fn the_checkpoint_writer_lands_the_newest_checkpoint_and_reports_a_failed_write(
 
 #[test]
 fn the_kept_policy_survives_a_resume_and_a_kill_between_records_and_blob() {
-    // At servo gains × 6 the untrained policy already walks (docs/choices.md, "Learning on this
-    // plant"), so policies are kept from the first trial on.
-    let config = LearnConfig {
-        check_interval_trials: 1,
-        ..LearnConfig::section_iv_a()
-            .with_servo_gain_scale(6.0)
-            .unwrap()
-    };
+    // Policies kept from the first trial on, each trial's checked.
+    let config = walking_from_the_start(1);
     let (ahead, behind) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let mut run = straight(&config, 2, 4);
     let at_four = run.board_policy().unwrap();
@@ -282,17 +287,8 @@ fn the_kept_policy_survives_a_resume_and_a_kill_between_records_and_blob() {
 
 #[test]
 fn the_policy_is_checked_at_its_interval_and_after_the_last_trial_learning_unchanged() {
-    // At servo gains × 6 the untrained policy walks: every check keeps a policy.
-    let every = LearnConfig {
-        check_interval_trials: 1,
-        ..LearnConfig::section_iv_a()
-            .with_servo_gain_scale(6.0)
-            .unwrap()
-    };
-    let sparse = LearnConfig {
-        check_interval_trials: 3,
-        ..every.clone()
-    };
+    // Every check keeps a policy.
+    let (every, sparse) = (walking_from_the_start(1), walking_from_the_start(3));
     let reference = straight(&every, 5, 5);
     let mut run = straight(&sparse, 5, 5);
     // Mid-run the board's policy is the newest checked one: trial 3's.
@@ -356,11 +352,7 @@ fn the_policy_is_checked_at_its_interval_and_after_the_last_trial_learning_uncha
         result.board_policy
     );
     // An interval of 0 is refused, saying what to give.
-    let zero = LearnConfig {
-        check_interval_trials: 0,
-        ..every
-    };
-    let err = SeedRun::new(&zero, 5).err().unwrap();
+    let err = SeedRun::new(&walking_from_the_start(0), 5).err().unwrap();
     assert!(err.to_string().contains("at least 1"), "{err}");
 }
 
@@ -368,17 +360,11 @@ fn the_policy_is_checked_at_its_interval_and_after_the_last_trial_learning_uncha
 fn when_the_last_policy_falls_the_board_gets_the_newest_since_the_last_check_that_walks() {
     // At servo gains × 6 on the one robot, seed 7's policies walk after trials 1 and 2 and fall
     // after trial 3 (checked after every trial).
-    let every = LearnConfig {
-        check_interval_trials: 1,
+    let one_robot = |interval| LearnConfig {
         envelope: footfall_sim::envelope::Envelope::none(),
-        ..LearnConfig::section_iv_a()
-            .with_servo_gain_scale(6.0)
-            .unwrap()
+        ..walking_from_the_start(interval)
     };
-    let sparse = LearnConfig {
-        check_interval_trials: 10,
-        ..every.clone()
-    };
+    let (every, sparse) = (one_robot(1), one_robot(10));
     let reference = straight(&every, 7, 3);
     let walks: Vec<bool> = reference
         .trials()
