@@ -133,8 +133,9 @@ pub fn run(args: &LearnArgs) -> anyhow::Result<()> {
         let final_check = s.trials.last().and_then(|t| t.policy);
         if !board.check.walks {
             eprintln!(
-                "footfall-sim: warning: no policy of seed {} walked without exploration; {} is its final one, which falls after {} steps: not one to flash",
+                "footfall-sim: warning: no checked policy of seed {} walked without exploration (checked every {} trials, and back from the last to the check before it); {} is its final one, which falls after {} steps: not one to flash (learn more trials, or check every trial with --check-interval 1)",
                 s.seed,
+                config.check_interval_trials,
                 path.display(),
                 board.check.steps
             );
