@@ -199,7 +199,8 @@ pub struct LearnConfig {
     pub envelope: Envelope,
     /// The policy is checked (walked without exploration, [`PolicyCheck`]) after every this
     /// many trials and after a run's last ([`CHECK_INTERVAL_TRIALS`] by default; 1: after every
-    /// trial). The board's policy is the newest checked one that walks.
+    /// trial). The board's policy is the final one if it walks, else the newest that walks of
+    /// the trials back to the check before it and of the checked ones.
     pub check_interval_trials: u32,
 }
 
@@ -416,7 +417,8 @@ pub struct TrialSummary {
     pub stability: Option<StabilityEstimate>,
     /// The policy A(x) as the trial left it, walked once without exploration or learning: what
     /// a board flashed with it after this trial would do. Checked after every
-    /// [`LearnConfig::check_interval_trials`]-th trial and after a run's last; `None` between.
+    /// [`LearnConfig::check_interval_trials`]-th trial and after a run's last (if that falls,
+    /// also the trials back to the check before it, until one walks); `None` between.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub policy: Option<PolicyCheck>,
     /// The robot of this trial, drawn from the envelope (`None`: the one robot).

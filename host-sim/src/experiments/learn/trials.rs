@@ -197,21 +197,26 @@ impl SeedRun {
             })?;
         }
 
+        // The policy's blob, once: for the look back from a run's last trial, and kept if its
+        // check walks.
+        let blob = KeptPolicy {
+            trial,
+            blob: self.policy_blob(trial)?,
+        };
         let policy = if trial.is_multiple_of(c.check_interval_trials) {
-            let (check, kept) = self.check_policy(trial)?;
-            if let Some(kept) = kept {
+            let check = PolicyCheck::of(c, &self.models().policy)?;
+            if check.walks {
                 if self.kept.len() == KEPT_POLICIES {
                     self.kept.remove(0);
                 }
-                self.kept.push(kept);
+                self.kept.push(blob.clone());
             }
             Some(check)
         } else {
             None
         };
-        let blob = self.policy_blob(trial)?;
-        self.recent.push_back(KeptPolicy { trial, blob });
-        while self.recent.len() > c.check_interval_trials as usize {
+        self.recent.push_back(blob);
+        while self.recent.len() > self.config.check_interval_trials as usize {
             self.recent.pop_front();
         }
         let learner = self.controller.placement();
@@ -239,20 +244,6 @@ impl SeedRun {
         Ok(self.trials.last().expect("a trial was just pushed"))
     }
 
-    // Walks the policy as it is after `trial` ([`PolicyCheck::of`]); its blob if it walks.
-    fn check_policy(&self, trial: u32) -> Result<(PolicyCheck, Option<KeptPolicy>), LearnError> {
-        let check = PolicyCheck::of(&self.config, &self.models().policy)?;
-        let kept = if check.walks {
-            Some(KeptPolicy {
-                trial,
-                blob: self.policy_blob(trial)?,
-            })
-        } else {
-            None
-        };
-        Ok((check, kept))
-    }
-
     /// Checks the policy of the last trial run if its interval did not
     /// ([`LearnConfig::check_interval_trials`]), and if it falls, those of the trials before it
     /// back to the last check, newest first, until one walks: a run's board policy is its final
@@ -272,12 +263,12 @@ impl SeedRun {
         let last_walks = match last.policy {
             Some(check) => check.walks,
             None => {
-                let trial = last.trial;
-                let (check, kept) = self.check_policy(trial)?;
+                let check = PolicyCheck::of(&self.config, &self.models().policy)?;
                 if let Some(last) = self.trials.last_mut() {
                     last.policy = Some(check);
                 }
-                self.last_kept = kept;
+                // The last trial's blob is the newest of `recent`.
+                self.last_kept = self.recent.back().filter(|_| check.walks).cloned();
                 check.walks
             }
         };
